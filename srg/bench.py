@@ -1,0 +1,105 @@
+"""Speed figures (`srg bench ...`), printed and written as JSON. Figures, not tests: medians
+over repeats, and ratios measured in the same run."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from srg.provenance import provenance
+
+
+def _pin_to_one_core() -> list[int]:
+    """The targets are per core: pin this process (and the renderer's threads) to one core."""
+    try:
+        core = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {core})
+        return [core]
+    except (AttributeError, OSError):
+        return []
+
+
+def _median_ms(fn, n: int) -> float:
+    ts = []
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts) * 1000)
+
+
+def _measure_profile(sim: str, profile: str, image_size, episodes: int) -> dict:
+    from srg.env import make_env
+    from srg.tasks import ScriptedExpert
+
+    env = make_env("pickbig", sim, image_size=image_size, exposure_ms=100, render_profile=profile)
+    try:
+        # environment steps: expert episodes with both cameras and the sensor model, as in a sweep
+        steps, wall = 0, 0.0
+        env.timings.clear()
+        for seed in range(episodes):
+            env.reset(seed=seed)
+            env.timings.clear() if seed == 0 else None
+            expert = ScriptedExpert(env.task, np.random.default_rng(seed))
+            expert.reset(env.backend)
+            while True:
+                t = time.perf_counter()
+                _, _, term, trunc, _ = env.step(expert.act(env.backend))
+                wall += time.perf_counter() - t
+                steps += 1
+                if term or trunc:
+                    break
+        breakdown = {k: round(v / steps * 1000, 3) for k, v in env.timings.items()}
+        # camera frames (colour + depth) and bare physics, mid-episode
+        env.reset(seed=0)
+        frame_ms = {c.name: _median_ms(lambda c=c: env.backend.render(c.name, depth=True), 30)
+                    for c in env.scene.cameras}
+        n_sub = env.scene.physics.substeps
+        physics_ms = _median_ms(lambda: env.backend.step(n_sub), 30)
+        return {
+            "env_steps_per_s": round(steps / wall, 2),
+            "env_step_ms": {k: v for k, v in sorted(breakdown.items())},
+            "ms_per_frame": {k: round(v, 3) for k, v in frame_ms.items()},
+            "physics_steps_per_s": round(n_sub / (physics_ms / 1000), 1),
+            "steps_measured": steps,
+        }
+    finally:
+        env.close()
+
+
+def _median_dict(runs: list[dict]) -> dict:
+    out = {}
+    for k, v in runs[0].items():
+        if isinstance(v, dict):
+            out[k] = _median_dict([r[k] for r in runs])
+        else:
+            out[k] = float(np.median([r[k] for r in runs]))
+    return out
+
+
+TARGET_ENV_STEPS = {"mujoco": 100.0, "pybullet": 25.0}
+
+
+def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> dict:
+    cores = _pin_to_one_core()
+    result = {"bench": "sim", "preset": preset.name, "image_size": list(preset.image_size), "cores": cores,
+              "repeats": repeats, "sims": {}}
+    for sim in sims:
+        per_profile = {}
+        for profile in ("harness", "plain"):
+            runs = [_measure_profile(sim, profile, preset.image_size, episodes) for _ in range(repeats)]
+            per_profile[profile] = _median_dict(runs)
+        ours, plain = per_profile["harness"], per_profile["plain"]
+        result["sims"][sim] = {
+            **ours,
+            "plain_per_camera_path": plain,
+            "env_steps_speedup_vs_plain": round(ours["env_steps_per_s"] / plain["env_steps_per_s"], 2),
+            "frame_speedup_vs_plain": {c: round(plain["ms_per_frame"][c] / ours["ms_per_frame"][c], 2)
+                                       for c in ours["ms_per_frame"]},
+            "target_env_steps_per_s": TARGET_ENV_STEPS.get(sim),
+            "meets_target": ours["env_steps_per_s"] >= TARGET_ENV_STEPS.get(sim, 0.0),
+        }
+    result["provenance"] = provenance(preset=preset.name)
+    return result

@@ -1,0 +1,168 @@
+"""The `srg` command line (also `python -m srg`). Measuring commands print one JSON object as
+their last stdout line; progress bars and logs go to stderr."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def _emit(obj) -> None:
+    print(json.dumps(obj, sort_keys=True, default=str), flush=True)
+
+
+def _add_common(p, task=True, sim=True, preset=True, seed=True, out=False, out_required=False):
+    if task:
+        p.add_argument("--task", default="pickbig", help="task name (see `srg list`)")
+    if sim:
+        p.add_argument("--sim", default="mujoco", help="simulator: mujoco or pybullet")
+    if preset:
+        p.add_argument("--preset", default="cpu", help="preset name (repro/presets/*.toml)")
+    if seed:
+        p.add_argument("--seed", type=int, default=0, help="first episode seed")
+    if out:
+        p.add_argument("--out", required=out_required, type=Path, help="output path")
+
+
+def _validate(args) -> None:
+    """Unknown names fail early with the list of valid ones."""
+    from srg.presets import PRESETS
+    from srg.sim import SIMULATORS
+    from srg.tasks import TASKS
+
+    if getattr(args, "task", None) is not None:
+        TASKS.get(args.task)
+    if getattr(args, "sim", None) is not None:
+        SIMULATORS.get(args.sim)
+    if getattr(args, "preset", None) is not None:
+        args.preset_obj = PRESETS.get(args.preset)
+
+
+def cmd_list(args) -> None:
+    from srg.camera import EXPOSURES_MS, NOMINAL_EXPOSURE_MS
+    from srg.presets import PRESETS
+    from srg.sim import SIMULATORS
+    from srg.tasks import TASKS
+
+    listing = {"tasks": TASKS.names(), "simulators": SIMULATORS.names(), "presets": PRESETS.names(),
+               "exposures_ms": list(EXPOSURES_MS), "nominal_exposure_ms": NOMINAL_EXPOSURE_MS}
+    for k, v in listing.items():
+        print(f"{k:20s} {' '.join(map(str, v)) if isinstance(v, list) else v}", file=sys.stderr)
+    _emit(listing)
+
+
+def cmd_expert(args) -> None:
+    import numpy as np
+    from tqdm import tqdm
+
+    from srg.env import make_env
+    from srg.tasks import ScriptedExpert
+
+    env = make_env(args.task, args.sim, image_size=args.preset_obj.image_size)
+    t0 = time.perf_counter()
+    rows = []
+    try:
+        bar = tqdm(range(args.seed, args.seed + args.episodes), desc=f"expert {args.task}/{args.sim}", unit="ep")
+        for seed in bar:
+            env.reset(seed=seed)
+            expert = ScriptedExpert(env.task, np.random.default_rng(np.random.SeedSequence([seed, 31])))
+            expert.reset(env.backend)
+            while True:
+                _, _, terminated, truncated, info = env.step(expert.act(env.backend))
+                if terminated or truncated:
+                    break
+            rows.append(info)
+            bar.set_postfix(tsr=f"{np.mean([r['tsr'] for r in rows]):.2f}")
+    finally:
+        env.close()
+    attempts = sum(r["grasp_attempts"] for r in rows)
+    successes = sum(r["grasp_successes"] for r in rows)
+    reasons = {}
+    for r in rows:
+        reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
+    _emit({"task": args.task, "sim": args.sim, "episodes": len(rows), "tsr": sum(r["tsr"] for r in rows) / len(rows),
+           "grasp_attempts": attempts, "grasp_successes": successes,
+           "gsr": successes / attempts if attempts else None, "end_reasons": reasons,
+           "wall_seconds": round(time.perf_counter() - t0, 2)})
+
+
+def cmd_demos(args) -> None:
+    from srg.data.demos import record_demos
+
+    episodes = args.episodes if args.episodes is not None else args.preset_obj.data.demos_per_task
+    out = args.out or Path("data") / args.preset / args.sim / args.task / "demos"
+    _emit(record_demos(args.task, args.sim, episodes, out, image_size=args.preset_obj.image_size,
+                       first_seed=args.seed))
+
+
+def cmd_exposure_strip(args) -> None:
+    from srg.strip import exposure_strip
+
+    _emit(exposure_strip(args.task, args.sim, args.out, image_size=args.preset_obj.image_size, seed=args.seed))
+
+
+def cmd_bench(args) -> None:
+    from srg.bench import bench_sim
+
+    if args.what == "sim":
+        sims = args.sims.split(",")
+        for s in sims:
+            args.sim = s
+            _validate(args)
+        result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
+        out = args.out or Path("results") / "bench" / "sim.json"
+        from srg.provenance import write_json_atomic
+
+        write_json_atomic(out, result)
+        _emit(result)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="srg", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("list", help="tasks, simulators, presets and exposures")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("expert", help="run the scripted expert and report TSR/GSR")
+    _add_common(p)
+    p.add_argument("--episodes", type=int, default=50)
+    p.set_defaults(func=cmd_expert)
+
+    p = sub.add_parser("demos", help="record expert demonstrations")
+    _add_common(p, out=True)
+    p.add_argument("--episodes", type=int, default=None, help="default: the preset's demos_per_task")
+    p.set_defaults(func=cmd_demos)
+
+    p = sub.add_parser("exposure-strip", help="one scene from both cameras at all ten exposures")
+    _add_common(p, out=True, out_required=True)
+    p.set_defaults(func=cmd_exposure_strip)
+
+    p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
+    p.add_argument("what", choices=["sim"])
+    _add_common(p, task=False, sim=False, seed=False, out=True)
+    p.add_argument("--sims", default="mujoco,pybullet")
+    p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")
+    p.set_defaults(func=cmd_bench, task=None, sim=None)
+    return parser
+
+
+def main(argv=None) -> int:
+    from srg.registry import UnknownNameError
+    from srg.sim.base import SimUnavailableError
+
+    args = build_parser().parse_args(argv)
+    try:
+        _validate(args)
+        args.func(args)
+    except (UnknownNameError, SimUnavailableError, ValueError) as e:
+        print(f"srg {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Presets (repro/presets/*.toml): the scale of a run, as typed, validated dataclasses.
+
+`smoke` proves the pipeline in minutes, `cpu` is a real reproduction on a 2-core machine,
+`paper` follows the paper's choices for GPUs. Sections are added as the harness grows; an
+unknown section or key, or a value of the wrong type, is an error naming the file and key.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+from srg.registry import Registry
+
+PRESET_DIR = Path(__file__).resolve().parent.parent / "repro" / "presets"
+
+
+class ConfigError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class SimSection:
+    image_height: int
+    image_width: int
+
+
+@dataclass(frozen=True)
+class DataSection:
+    demos_per_task: int
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    description: str
+    sim: SimSection
+    data: DataSection
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return (self.sim.image_height, self.sim.image_width)
+
+
+def _build(cls, table: dict, where: str):
+    known = {f.name: f for f in fields(cls)}
+    unknown = set(table) - set(known)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(known)}")
+    missing = [k for k in known if k not in table]
+    if missing:
+        raise ConfigError(f"{where}: missing key(s) {missing}")
+    values = {}
+    for name, f in known.items():
+        v = table[name]
+        sub = {"sim": SimSection, "data": DataSection}.get(name) if cls is Preset else None
+        if sub is not None:
+            if not isinstance(v, dict):
+                raise ConfigError(f"{where}: [{name}] must be a table")
+            values[name] = _build(sub, v, f"{where} [{name}]")
+            continue
+        expected = {"int": int, "str": str, "float": float}[f.type if isinstance(f.type, str) else f.type.__name__]
+        if expected is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, expected) or isinstance(v, bool):
+            raise ConfigError(f"{where}: key {name!r} must be {expected.__name__}, got {type(v).__name__} {v!r}")
+        values[name] = v
+    return cls(**values)
+
+
+def load_preset(path: Path) -> Preset:
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    preset = _build(Preset, table, str(path))
+    if preset.name != path.stem:
+        raise ConfigError(f"{path}: name {preset.name!r} must match the file name {path.stem!r}")
+    return preset
+
+
+PRESETS: Registry[Preset] = Registry("preset")
+for _p in sorted(PRESET_DIR.glob("*.toml")):
+    PRESETS.register_lazy(_p.stem, lambda p=_p: load_preset(p))

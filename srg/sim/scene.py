@@ -1,0 +1,126 @@
+"""Engine-agnostic description of the world: table, objects, light, cameras, physics.
+
+A task fills a `SceneSpec`; each backend builds exactly this scene in its engine. Everything
+that must agree between MuJoCo and PyBullet (sizes, masses, frictions, the light, the cameras'
+intrinsics and extrinsics, the time step) is a number here, so the two cannot drift apart.
+
+Frames: the world frame is the robot base frame, with the table top at z = 0. Camera poses are
+world-from-camera (or mount-link-from-camera) transforms with OpenCV axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from srg.geometry import look_at
+
+SEG_BACKGROUND = 0  # table, floor, sky
+SEG_ROBOT = 1
+FIRST_OBJECT_SEG_ID = 2  # objects get FIRST_OBJECT_SEG_ID + their index in SceneSpec.objects
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels, pixel centres at integer coordinates (OpenCV)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def matrix(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    name: str
+    width: int
+    height: int
+    fovy_deg: float  # vertical field of view; square pixels
+    mount: str  # "world" or the robot link the camera is fixed to
+    mount_T_cam: np.ndarray = field(repr=False)  # 4x4, OpenCV axes
+    near: float = 0.02
+    far: float = 4.0
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        # OpenGL rasterises pixel (i, j) at its centre (i + 0.5, j + 0.5); shifting by half a
+        # pixel gives OpenCV's integer-centre convention, hence (W - 1) / 2.
+        f = 0.5 * self.height / np.tan(np.radians(self.fovy_deg) / 2)
+        return Intrinsics(f, f, (self.width - 1) / 2, (self.height - 1) / 2, self.width, self.height)
+
+
+def default_cameras(width: int, height: int) -> tuple[CameraSpec, CameraSpec]:
+    """The `front` camera (fixed, facing the robot across the table, from above) and the
+    `wrist` camera (on the hand, beside the fingers, looking past the finger tips)."""
+    front = CameraSpec(
+        name="front", width=width, height=height, fovy_deg=45.0, mount="world",
+        mount_T_cam=look_at(eye=(1.08, 0.0, 0.60), target=(0.50, 0.0, 0.05)), near=0.05, far=10.0,
+    )
+    # In the hand frame z points along the fingers and y along the closing axis; the camera
+    # sits 7 cm to the side of the fingers and looks 20 cm beyond the finger tips.
+    wrist = CameraSpec(
+        name="wrist", width=width, height=height, fovy_deg=75.0, mount="panda_hand",
+        mount_T_cam=look_at(eye=(0.07, 0.0, 0.02), target=(0.0, 0.0, 0.30), up=(1.0, 0.0, 0.0)),
+        near=0.01, far=3.0,
+    )
+    return front, wrist
+
+
+@dataclass(frozen=True)
+class BoxObject:
+    name: str
+    size: tuple[float, float, float]  # full extents, metres
+    mass: float  # kg
+    friction: float  # Coulomb coefficient against the table and the fingers
+    rgba: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Lighting:
+    direction: tuple[float, float, float] = (-0.35, 0.25, -1.0)  # the way the light travels
+    # bright lab lighting: the lit desk top renders at ~212 in MuJoCo and ~225 in PyBullet
+    # (TinyRenderer's specular term is stronger); see srg/camera.py for why that matters
+    ambient: float = 0.38
+    diffuse: float = 0.69
+    specular: float = 0.08
+    shadows: bool = True
+
+
+@dataclass(frozen=True)
+class PhysicsSpec:
+    timestep: float = 0.002  # 500 Hz in both engines
+    control_hz: float = 10.0
+    gravity: float = -9.81
+
+    @property
+    def substeps(self) -> int:
+        return int(round(1.0 / (self.control_hz * self.timestep)))
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    objects: tuple[BoxObject, ...]
+    cameras: tuple[CameraSpec, ...]
+    lighting: Lighting = Lighting()
+    physics: PhysicsSpec = PhysicsSpec()
+    table_size: tuple[float, float, float] = (1.3, 1.2, 0.05)  # full extents
+    table_centre_xy: tuple[float, float] = (0.35, 0.0)
+    table_rgba: tuple[float, float, float, float] = (0.82, 0.76, 0.68, 1.0)  # a light desk top
+    floor_z: float = -0.75
+    floor_rgba: tuple[float, float, float, float] = (0.42, 0.42, 0.45, 1.0)
+
+    def camera(self, name: str) -> CameraSpec:
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        raise KeyError(f"unknown camera {name!r}; cameras: {', '.join(c.name for c in self.cameras)}")
+
+    def seg_id(self, object_name: str) -> int:
+        names = [o.name for o in self.objects]
+        return FIRST_OBJECT_SEG_ID + names.index(object_name)

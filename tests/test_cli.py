@@ -1,0 +1,63 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def srg(*args, check=True):
+    p = subprocess.run([sys.executable, "-m", "srg", *args], capture_output=True, text=True)
+    if check and p.returncode != 0:
+        raise AssertionError(p.stderr)
+    return p
+
+
+def last_json(p):
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_list():
+    out = last_json(srg("list"))
+    assert out["tasks"] == ["pickbig"] and out["simulators"] == ["mujoco", "pybullet"]
+    assert out["exposures_ms"] == [10, 20, 40, 60, 80, 100, 120, 140, 160, 170]
+    assert {"smoke", "cpu", "paper"} <= set(out["presets"])
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["expert", "--task", "pickhuge"], "pickbig"),
+    (["expert", "--sim", "gazebo"], "pybullet"),
+    (["expert", "--preset", "huge"], "smoke"),
+])
+def test_unknown_names_are_errors_listing_the_valid_ones(args, needle):
+    p = srg(*args, check=False)
+    assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_expert_prints_json_last(tmp_path):
+    out = last_json(srg("expert", "--episodes", "1", "--preset", "smoke", "--seed", "2"))
+    assert out["episodes"] == 1 and out["tsr"] == 1.0 and out["gsr"] == 1.0
+    assert {"grasp_attempts", "grasp_successes", "wall_seconds"} <= set(out)
+
+
+def test_exposure_strip_writes_a_png(tmp_path):
+    import cv2
+
+    out = last_json(srg("exposure-strip", "--sim", "pybullet", "--preset", "smoke", "--out", str(tmp_path / "s.png")))
+    img = cv2.imread(out["out"])
+    assert img is not None and img.shape[1] > 10 * img.shape[0] / 3
+
+
+def test_missing_egl_names_the_debian_packages(monkeypatch):
+    import mujoco
+
+    from srg.sim.base import SimUnavailableError
+    from srg.sim.mujoco_backend import MujocoBackend
+    from srg.tasks import TASKS
+
+    def no_egl(*a, **k):
+        raise RuntimeError("cannot open libEGL.so.1")
+
+    monkeypatch.setattr(mujoco, "GLContext", no_egl)
+    b = MujocoBackend(TASKS.get("pickbig").scene(80, 60))
+    with pytest.raises(SimUnavailableError, match="libegl1"):
+        b.render("front")

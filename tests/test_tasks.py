@@ -1,0 +1,96 @@
+import numpy as np
+import pytest
+
+import srg
+from srg.sim.robot import HOME_Q, MAX_FINGER_WIDTH, top_down_quat
+from srg.tasks import TASKS
+from srg.tasks.base import world_grasp
+
+from conftest import SMALL_IMAGE, run_expert
+
+
+@pytest.fixture(params=TASKS.names())
+def task(request):
+    return TASKS.get(request.param)
+
+
+def test_task_declares_what_the_harness_needs(task):
+    assert task.target in {o.name for o in task.objects}
+    assert set(task.grasps) == {o.name for o in task.objects}
+    assert len(task.classes) == len(task.objects) and task.prompt
+    for p in task.placements:
+        assert set(p.xy) == {o.name for o in task.objects}
+
+
+def test_pickbig_as_in_the_paper():
+    t = TASKS.get("pickbig")
+    assert len(t.placements) == 8 and len({p.name for p in t.placements}) == 8
+    big, small = t.object("big_block"), t.object("small_block")
+    assert big.rgba == small.rgba and np.allclose(np.array(small.size) / np.array(big.size), 0.7)
+    assert t.grasps["big_block"].strategy == "diameter" and t.grasps["big_block"].width == big.size[0]
+
+
+def test_initial_state_is_seeded(task):
+    a, b, c = task.initial_state(11), task.initial_state(11), task.initial_state(12)
+    for name in a.object_poses:
+        assert np.array_equal(a.object_poses[name][0], b.object_poses[name][0])
+    assert a.placement != c.placement
+    assert task.initial_state(3).placement == task.placements[3 % len(task.placements)].name
+    assert task.initial_state(3, placement=0).placement == task.placements[0].name
+
+
+def test_world_grasp_is_symmetric_under_a_half_turn():
+    t = TASKS.get("pickbig")
+    ann = t.grasps["big_block"]
+    from srg.geometry import yaw_quat
+
+    g1 = world_grasp(ann, np.zeros(3), yaw_quat(0.3))
+    g2 = world_grasp(ann, np.zeros(3), yaw_quat(0.3 + np.pi))
+    assert np.allclose(g1.closing_axis, g2.closing_axis) and np.allclose(g1.quat, g2.quat)
+    assert -np.pi / 2 < g1.yaw <= np.pi / 2
+
+
+def test_expert_solves_pickbig(sim_name):
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        for seed in (0, 5):
+            info = run_expert(env, seed)
+            assert info["end_reason"] == "success" and info["tsr"] == 1
+            assert info["grasp_attempts"] == 1 and info["grasp_successes"] == 1
+    finally:
+        env.close()
+
+
+def test_picking_the_wrong_block_is_an_attempt_but_no_success(sim_name):
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        info = run_expert(env, 1, object_name="small_block")
+        assert info["tsr"] == 0 and info["end_reason"] == "time_limit"
+        assert info["grasp_attempts"] == 1 and info["grasp_successes"] == 0
+    finally:
+        env.close()
+
+
+def test_closing_on_nothing_and_a_wrong_strategy(sim_name):
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        env.reset(seed=0)
+        hover = np.concatenate([[0.4, 0.0, 0.3], top_down_quat(0.0)])
+        for g in (1, 1, 0, 0, 1, 1):  # two closings in the air
+            _, _, _, _, info = env.step(np.concatenate([hover, [g]]))
+        assert info["grasp_attempts"] == 2 and info["grasp_successes"] == 0
+    finally:
+        env.close()
+
+
+def test_objects_flying_apart_end_the_episode_as_unstable(sim_name):
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        env.reset(seed=0)
+        poses = dict(env.initial_state.object_poses)
+        poses["big_block"] = (np.array([5.0, 0.0, 0.03]), poses["big_block"][1])
+        env.backend.reset(HOME_Q, MAX_FINGER_WIDTH, poses)
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        assert terminated and not truncated and info["end_reason"] == "sim_unstable" and info["tsr"] == 0
+    finally:
+        env.close()
