@@ -34,6 +34,7 @@ same seed gives the same image in both simulators.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -73,6 +74,7 @@ def linear_to_srgb(x: np.ndarray) -> np.ndarray:
 _LINEAR_OF_CODE = srgb_to_linear(np.arange(256) / 255.0).astype(np.float32)
 
 
+@lru_cache(maxsize=4)
 def _srgb_code_of_linear_code(bits: int) -> np.ndarray:
     levels = 2 ** bits - 1
     return np.round(255.0 * linear_to_srgb(np.arange(levels + 1) / levels)).astype(np.uint8)

@@ -1,13 +1,15 @@
 """The Panda asset both simulators load: pybullet_data's URDF with lighter visual meshes.
 
-pybullet_data's Panda visual meshes hold ~100k triangles. TinyRenderer (PyBullet's CPU
-rasteriser) transforms every one of them for every camera frame, twice with shadows, which
-makes a 160x120 frame cost ~30 ms; MuJoCo on Mesa pays for them as well. At the harness's
-resolutions a pixel spans several millimetres on the arm, so we simplify each visual mesh by
-vertex clustering on a grid much finer than a pixel (`CELL_SIZE`), keep the materials' colours
-by splitting each mesh per colour, and write a derived URDF that references the simplified
-meshes. The collision meshes, inertias, joints and limits are pybullet_data's, untouched. Both
-backends load the same derived URDF, so the two simulators show the same robot geometry.
+pybullet_data's Panda visual meshes hold ~100k triangles. Both CPU rasterisers pay for every
+one of them in every pass of every frame: TinyRenderer (PyBullet) draws the scene twice with
+shadows and MuJoCo three times (base, shadow map, shadowed light), which makes a 160x120 frame
+cost 30-50 ms. At the harness's resolutions a pixel spans ~5 mm on the arm, far coarser than
+those meshes' detail, so each visual mesh is simplified with quadric error metrics
+(Garland & Heckbert, via fast-simplification) to `KEEP_FRACTION` of its triangles, which
+keeps the silhouette and the large surfaces where clustering-style methods facet them. The
+materials' colours are kept by splitting each mesh per colour, and a derived URDF references
+the simplified meshes. The collision meshes, inertias, joints and limits are pybullet_data's,
+untouched. Both backends load the same derived URDF, so both simulators show the same robot.
 
 The derived asset is written once into a cache folder keyed by the source files and the
 generator's parameters, to a temporary folder that is then renamed (never half-written).
@@ -26,8 +28,9 @@ import numpy as np
 
 from srg.sim.robot import panda_urdf_path
 
-CELL_SIZE = 0.010  # metres; a 160x120 front-camera pixel spans ~5 mm on the arm
-GENERATOR_VERSION = "1"
+KEEP_FRACTION = 0.05  # of each visual mesh's triangles: ~100k -> ~6k for the whole arm
+MIN_TRIANGLES = 300  # small meshes (fingers, LEDs) are kept as they are below this
+GENERATOR_VERSION = "2"
 # Corners whose face normal differs from the smoothed vertex normal by more than this keep the
 # face normal, so the simplified links keep their hard edges.
 CREASE_COS = np.cos(np.radians(45))
@@ -75,23 +78,18 @@ def read_obj(path: Path) -> tuple[np.ndarray, dict[tuple[float, float, float], n
     return np.array(vertices), {c: np.array(f, dtype=np.int64) for c, f in groups.items()}
 
 
-def cluster_vertices(vertices: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
-    """Vertex-clustering simplification (Rossignac & Borrel): merge the vertices in each grid
-    cell into their mean, then drop faces that collapsed or became duplicates."""
-    used = np.unique(faces)
-    keys = np.floor(vertices[used] / cell).astype(np.int64)
-    _, cluster_of_used, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    cluster_of_used = cluster_of_used.reshape(-1)
-    new_vertices = np.zeros((len(counts), 3))
-    np.add.at(new_vertices, cluster_of_used, vertices[used])
-    new_vertices /= counts[:, None]
-    remap = np.full(len(vertices), -1, dtype=np.int64)
-    remap[used] = cluster_of_used
-    f = remap[faces]
-    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
-    f = f[keep]
-    _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
-    return new_vertices, f[np.sort(first)]
+def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, keep_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """Quadric-error simplification of one triangle mesh to about `keep_fraction` of its faces."""
+    import fast_simplification
+
+    used, compact = np.unique(faces, return_inverse=True)
+    v = vertices[used].astype(np.float32)
+    f = compact.reshape(faces.shape).astype(np.int32)
+    target = max(MIN_TRIANGLES, int(len(f) * keep_fraction))
+    if len(f) <= target:
+        return vertices[used], compact.reshape(faces.shape)
+    v2, f2 = fast_simplification.simplify(v, f, target_reduction=1.0 - target / len(f))
+    return v2.astype(np.float64), f2.astype(np.int64)
 
 
 def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
@@ -118,7 +116,7 @@ def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
 
 
 def _source_key(src_urdf: Path) -> str:
-    h = hashlib.sha256(f"{GENERATOR_VERSION}:{CELL_SIZE}".encode())
+    h = hashlib.sha256(f"{GENERATOR_VERSION}:{KEEP_FRACTION}:{MIN_TRIANGLES}".encode())
     for p in sorted(src_urdf.parent.rglob("*")):
         if p.is_file():
             h.update(f"{p.relative_to(src_urdf.parent)}:{p.stat().st_size}".encode())
@@ -137,10 +135,7 @@ def _build(src_urdf: Path, out: Path) -> None:
             vertices, groups = read_obj(mesh_path)
             link.remove(visual)
             for k, (colour, faces) in enumerate(sorted(groups.items())):
-                if len(faces) > 1000:
-                    v, f = cluster_vertices(vertices, faces, CELL_SIZE)
-                else:
-                    v, f = vertices, faces
+                v, f = simplify_mesh(vertices, faces, KEEP_FRACTION)
                 name = f"{link.get('name')}_{mesh_path.stem}_{k}.obj"
                 write_obj(out / "meshes" / name, v, f)
                 new_visual = ET.SubElement(link, "visual")

@@ -10,6 +10,7 @@ to geom group 3, which the cameras do not draw; the visual meshes are what they 
 from __future__ import annotations
 
 import os
+import re
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # must precede the first `import mujoco`
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
@@ -33,8 +34,15 @@ ARM_KP = np.array([4500, 4500, 3500, 3500, 2000, 2000, 2000], dtype=float)
 ARM_KV = np.array([450, 450, 350, 350, 200, 200, 200], dtype=float)
 ARM_EFFORT = np.array([87, 87, 87, 87, 12, 12, 12], dtype=float)
 FINGER_KP = 1000.0
-SHADOW_MAP_SIZE = 1024
-SHADOW_CLIP = 1.0
+# MuJoCo's default shadow map (4096 texels over +-2 m, around wherever the light happens to be)
+# costs ~40 ms a frame on Mesa. A 256 map over +-0.45 m centred on the workspace has 3.5 mm
+# texels: finer than a front-camera pixel on the table (~5 mm), about a wrist-camera pixel at
+# grasping height (~3 mm), and as fine as a 1024 map over +-2 m, at a tenth of its cost
+# (filtered shadow lookups keep the edges smooth). Shadows beyond that box (behind the robot's
+# base) are not drawn.
+SHADOW_MAP_SIZE = 256
+SHADOW_CLIP = 0.45
+SHADOW_CENTRE_XY = (0.5, 0.0)  # middle of the robot's reach on the table
 OFFSCREEN_SAMPLES = 0  # no MSAA: TinyRenderer has none either, and it doubles the fill cost
 # OpenCV camera axes (x right, y down, z forward) to MuJoCo's (x right, y up, looking along -z).
 CV_TO_MJ = np.diag([1.0, -1.0, -1.0])
@@ -51,12 +59,8 @@ def _urdf_for_mujoco(plain: bool) -> str:
         urdf = panda_asset_urdf().read_text()
     extension = ('<mujoco><compiler discardvisual="false" fusestatic="false" '
                  'strippath="false" balanceinertia="true"/></mujoco>')
-    head, sep, rest = urdf.partition(">")  # after the XML declaration or the <robot ...> tag
-    if head.startswith("<?xml"):
-        decl, _, rest = urdf.partition("?>")
-        robot_open, _, body = rest.partition(">")
-        return f"{decl}?>{robot_open}>{extension}{body}"
-    return f"{head}>{extension}{rest}"
+    robot_tag = re.search(r"<robot\b[^>]*>", urdf)
+    return urdf[:robot_tag.end()] + extension + urdf[robot_tag.end():]
 
 
 class MujocoBackend:
@@ -106,7 +110,8 @@ class MujocoBackend:
                 key = tuple(np.round(geom.rgba, 3))
                 if key not in colours:
                     colours[key] = spec.add_material(name=f"robot_{len(colours)}", rgba=geom.rgba,
-                                                     specular=0.3, shininess=0.3)
+                                                     specular=0.3, shininess=0.3,
+                                                     emission=self.scene.lighting.ambient)
                 geom.material = colours[key].name
             else:
                 geom.group = 3
@@ -147,22 +152,28 @@ class MujocoBackend:
         spec.visual.global_.offheight = max(c.height for c in s.cameras)
         spec.visual.map.znear = min(c.near for c in s.cameras) / spec.stat.extent
         spec.visual.map.zfar = max(c.far for c in s.cameras) / spec.stat.extent
-        # MuJoCo draws a shadow-casting light in an additive pass that the shadow masks, ambient
-        # included; the scene's ambient therefore lives in the (otherwise dark) headlight.
-        spec.visual.headlight.active = 1
-        spec.visual.headlight.ambient = [s.lighting.ambient] * 3
+        # MuJoCo draws a shadow-casting light in an additive pass that the shadow masks, its
+        # ambient term included. The scene's ambient light therefore enters as every material's
+        # emission (colour x ambient, unshadowed), which gives the same pixels as a headlight's
+        # ambient without the headlight's extra pass.
+        spec.visual.headlight.active = 0
+        spec.visual.headlight.ambient = [0, 0, 0]
         spec.visual.headlight.diffuse = [0, 0, 0]
         spec.visual.headlight.specular = [0, 0, 0]
         L = s.lighting
+        # A directional light's shadow map is an orthographic box of half-width SHADOW_CLIP
+        # around the light's axis: aim that axis at the workspace so the box covers it.
+        d = np.asarray(L.direction, dtype=float) / np.linalg.norm(L.direction)
         spec.worldbody.add_light(
-            name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=list(L.direction),
-            pos=[0.4, -0.3, 2.0], diffuse=[L.diffuse] * 3, ambient=[0, 0, 0],
+            name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=list(d),
+            pos=list(np.array([*SHADOW_CENTRE_XY, 0.0]) - 2.0 * d), diffuse=[L.diffuse] * 3, ambient=[0, 0, 0],
             specular=[L.specular] * 3, castshadow=L.shadows,
         )
         world = spec.worldbody
 
         def material(name, rgba):
-            return spec.add_material(name=name, rgba=list(rgba), specular=L.specular, shininess=0.2).name
+            return spec.add_material(name=name, rgba=list(rgba), specular=L.specular, shininess=0.2,
+                                     emission=L.ambient).name
 
         world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6, 6, 0.05],
                        pos=[0, 0, s.floor_z], material=material("floor", s.floor_rgba), castshadow=plain)
@@ -336,7 +347,7 @@ class _EglRenderer:
         rgb = np.ascontiguousarray(rgb[::-1])
         depth = None
         if want_depth:
-            depth = (self._d / (depth_buf[::-1].astype(np.float64) + self._c)).astype(np.float32)
+            depth = np.float32(self._d) / (depth_buf[::-1] + np.float32(self._c))
         seg = self._segmentation(rect, width, height) if want_seg else None
         return Frame(rgb=rgb, depth=depth, seg=seg)
 
