@@ -106,18 +106,15 @@ def cmd_exposure_strip(args) -> None:
 
 def cmd_bench(args) -> None:
     from srg.bench import bench_sim
+    from srg.provenance import write_json_atomic
+    from srg.sim import SIMULATORS
 
-    if args.what == "sim":
-        sims = args.sims.split(",")
-        for s in sims:
-            args.sim = s
-            _validate(args)
-        result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
-        out = args.out or Path("results") / "bench" / "sim.json"
-        from srg.provenance import write_json_atomic
-
-        write_json_atomic(out, result)
-        _emit(result)
+    sims = [s.strip() for s in args.sims.split(",") if s.strip()]
+    for s in sims:
+        SIMULATORS.get(s)
+    result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
+    write_json_atomic(args.out or Path("results") / "bench" / f"{args.what}.json", result)
+    _emit(result)
 
 
 def build_parser() -> argparse.ArgumentParser:

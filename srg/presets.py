@@ -8,8 +8,9 @@ unknown section or key, or a value of the wrong type, is an error naming the fil
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, is_dataclass
 from pathlib import Path
+from typing import get_type_hints
 
 from srg.registry import Registry
 
@@ -44,27 +45,26 @@ class Preset:
 
 
 def _build(cls, table: dict, where: str):
-    known = {f.name: f for f in fields(cls)}
-    unknown = set(table) - set(known)
+    """A dataclass from a TOML table: every key known, present and of its declared type."""
+    hints = get_type_hints(cls)
+    unknown = set(table) - set(hints)
     if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(known)}")
-    missing = [k for k in known if k not in table]
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(hints)}")
+    missing = [k for k in hints if k not in table]
     if missing:
         raise ConfigError(f"{where}: missing key(s) {missing}")
     values = {}
-    for name, f in known.items():
+    for name, typ in hints.items():
         v = table[name]
-        sub = {"sim": SimSection, "data": DataSection}.get(name) if cls is Preset else None
-        if sub is not None:
+        if is_dataclass(typ):
             if not isinstance(v, dict):
                 raise ConfigError(f"{where}: [{name}] must be a table")
-            values[name] = _build(sub, v, f"{where} [{name}]")
+            values[name] = _build(typ, v, f"{where} [{name}]")
             continue
-        expected = {"int": int, "str": str, "float": float}[f.type if isinstance(f.type, str) else f.type.__name__]
-        if expected is float and isinstance(v, int) and not isinstance(v, bool):
+        if typ is float and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
-        if not isinstance(v, expected) or isinstance(v, bool):
-            raise ConfigError(f"{where}: key {name!r} must be {expected.__name__}, got {type(v).__name__} {v!r}")
+        if not isinstance(v, typ) or (isinstance(v, bool) and typ is not bool):
+            raise ConfigError(f"{where}: key {name!r} must be {typ.__name__}, got {type(v).__name__} {v!r}")
         values[name] = v
     return cls(**values)
 

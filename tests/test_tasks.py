@@ -94,3 +94,16 @@ def test_objects_flying_apart_end_the_episode_as_unstable(sim_name):
         assert terminated and not truncated and info["end_reason"] == "sim_unstable" and info["tsr"] == 0
     finally:
         env.close()
+
+
+def test_nan_physics_ends_the_episode_as_unstable_not_a_crash(sim_name):
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        env.reset(seed=0)
+        poses = dict(env.initial_state.object_poses)
+        poses["small_block"] = (np.array([np.nan, 0.0, 0.03]), poses["small_block"][1])
+        env.backend.reset(HOME_Q, MAX_FINGER_WIDTH, poses)
+        _, _, terminated, _, info = env.step(np.concatenate([[0.45, 0.0, 0.4], top_down_quat(0.0), [0.0]]))
+        assert terminated and info["end_reason"] == "sim_unstable"
+    finally:
+        env.close()

@@ -198,6 +198,9 @@ def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(
     finally:
         env.close()
     rows = read_manifest(out_dir)
+    wall = round(time.perf_counter() - t_start, 2)
+    loaded = load_demos(out_dir, only_successful=False)  # read everything back: nothing silently broken
     return {"task": task, "sim": sim, "episodes": len(rows), "recorded": len(todo),
             "tsr": float(np.mean([r["tsr"] == "1" for r in rows])) if rows else 0.0,
-            "wall_seconds": round(time.perf_counter() - t_start, 2), "out": str(out_dir)}
+            "steps": int(sum(int(r["steps"]) for r in rows)), "loaded_back": len(loaded.episodes),
+            "load_errors": [str(e) for e in loaded.errors], "wall_seconds": wall, "out": str(out_dir)}

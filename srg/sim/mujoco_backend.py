@@ -9,6 +9,7 @@ to geom group 3, which the cameras do not draw; the visual meshes are what they 
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 
@@ -24,11 +25,17 @@ except ImportError as e:  # pragma: no cover - the dependency is in pyproject.to
 
     raise SimUnavailableError("MuJoCo is not installed: pip install mujoco") from e
 
-from srg.geometry import quat_to_matrix, matrix_to_quat, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
+from srg.geometry import matrix_to_quat, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from srg.sim.assets import panda_asset_urdf
 from srg.sim.base import Frame, SimUnavailableError
 from srg.sim.robot import ARM_JOINTS, FINGER_FORCE, FINGER_JOINTS, ROBOT_LINKS, panda_urdf_path
 from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, SceneSpec
+
+log = logging.getLogger(__name__)
+# MuJoCo appends its warnings (an unstable state, say) to MUJOCO_LOG.TXT in the working
+# directory unless a handler is set; send them to Python logging instead.
+if mujoco.get_mju_user_warning() is None:
+    mujoco.set_mju_user_warning(lambda msg: log.warning("MuJoCo: %s", msg))
 
 ARM_KP = np.array([4500, 4500, 3500, 3500, 2000, 2000, 2000], dtype=float)
 ARM_KV = np.array([450, 450, 350, 350, 200, 200, 200], dtype=float)
@@ -241,7 +248,12 @@ class MujocoBackend:
         return bool(np.any(((b1 == a) & (b2 == b)) | ((b1 == b) & (b2 == a))))
 
     def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+        # MuJoCo resets the data itself when the state diverges and only counts a warning, so a
+        # blown-up episode would otherwise continue from the reset pose.
+        w = self.data.warning
+        diverged = any(w[k].number > 0 for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                                   mujoco.mjtWarning.mjWARN_BADQVEL))
+        return not diverged and bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
 
     def camera_intrinsics(self, camera):
         return self.scene.camera(camera).intrinsics

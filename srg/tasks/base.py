@@ -14,7 +14,7 @@ import numpy as np
 
 from srg.geometry import invert_transform, make_transform, quat_to_matrix, wrap_angle, yaw_quat
 from srg.sim.base import SimBackend
-from srg.sim.robot import FINGER_LINKS, HAND_LINK, HOME_Q, MAX_FINGER_WIDTH, panda_kinematics, top_down_quat
+from srg.sim.robot import FINGER_LINKS, HAND_LINK, panda_kinematics, top_down_quat
 from srg.sim.scene import BoxObject, SceneSpec, default_cameras
 
 # ------------------------------------------------------------------------------------ grasps
@@ -325,6 +325,3 @@ class ScriptedExpert:
             self.phase, self.phase_steps = nxt, 0
         return np.concatenate([self.cmd_pos, top_down_quat(self.cmd_yaw), [gripper]]).astype(np.float32)
 
-
-def home_pose() -> tuple[np.ndarray, float]:
-    return HOME_Q.copy(), MAX_FINGER_WIDTH
