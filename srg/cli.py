@@ -61,7 +61,11 @@ def cmd_expert(args) -> None:
     from srg.env import make_env
     from srg.tasks import ScriptedExpert
 
+    from srg.provenance import provenance
+
     env = make_env(args.task, args.sim, image_size=args.preset_obj.image_size)
+    prov = provenance(task=args.task, sim=args.sim, preset=args.preset, first_seed=args.seed,
+                      episodes=args.episodes, physics=env.backend.physics_parameters())
     t0 = time.perf_counter()
     rows = []
     try:
@@ -86,7 +90,7 @@ def cmd_expert(args) -> None:
     _emit({"task": args.task, "sim": args.sim, "episodes": len(rows), "tsr": sum(r["tsr"] for r in rows) / len(rows),
            "grasp_attempts": attempts, "grasp_successes": successes,
            "gsr": successes / attempts if attempts else None, "end_reasons": reasons,
-           "wall_seconds": round(time.perf_counter() - t0, 2)})
+           "wall_seconds": round(time.perf_counter() - t0, 2), "provenance": prov})
 
 
 def cmd_demos(args) -> None:

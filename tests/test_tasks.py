@@ -50,8 +50,9 @@ def test_world_grasp_is_symmetric_under_a_half_turn():
     assert -np.pi / 2 < g1.yaw <= np.pi / 2
 
 
-def test_expert_solves_pickbig(sim_name):
-    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+@pytest.mark.parametrize("task_name", TASKS.names())
+def test_expert_solves_the_task(task_name, sim_name):
+    env = srg.make_env(task_name, sim_name, image_size=SMALL_IMAGE)
     try:
         for seed in (0, 5):
             info = run_expert(env, seed)
@@ -61,10 +62,13 @@ def test_expert_solves_pickbig(sim_name):
         env.close()
 
 
-def test_picking_the_wrong_block_is_an_attempt_but_no_success(sim_name):
-    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+@pytest.mark.parametrize("task_name", TASKS.names())
+def test_picking_the_wrong_object_is_an_attempt_but_no_success(task_name, sim_name):
+    task = TASKS.get(task_name)
+    wrong = next(o.name for o in task.objects if o.name != task.target)
+    env = srg.make_env(task_name, sim_name, image_size=SMALL_IMAGE)
     try:
-        info = run_expert(env, 1, object_name="small_block")
+        info = run_expert(env, 1, object_name=wrong)
         assert info["tsr"] == 0 and info["end_reason"] == "time_limit"
         assert info["grasp_attempts"] == 1 and info["grasp_successes"] == 0
     finally:
