@@ -75,7 +75,7 @@ def test_picking_the_wrong_object_is_an_attempt_but_no_success(task_name, sim_na
         env.close()
 
 
-def test_closing_on_nothing_and_a_wrong_strategy(sim_name):
+def test_closing_on_nothing_counts_attempts_without_success(sim_name):
     env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
     try:
         env.reset(seed=0)
@@ -87,27 +87,26 @@ def test_closing_on_nothing_and_a_wrong_strategy(sim_name):
         env.close()
 
 
-def test_objects_flying_apart_end_the_episode_as_unstable(sim_name):
+def test_a_grasp_about_the_wrong_axis_is_not_a_grasp_success(sim_name):
+    """The big block grasped across its long side lifts, but not with the task's strategy."""
     env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
     try:
-        env.reset(seed=0)
-        poses = dict(env.initial_state.object_poses)
-        poses["big_block"] = (np.array([5.0, 0.0, 0.03]), poses["big_block"][1])
-        env.backend.reset(HOME_Q, MAX_FINGER_WIDTH, poses)
-        _, _, terminated, truncated, info = env.step(env.action_space.sample())
-        assert terminated and not truncated and info["end_reason"] == "sim_unstable" and info["tsr"] == 0
+        info = run_expert(env, 2, yaw_offset=np.pi / 2)
+        assert info["tsr"] == 1  # the block was lifted, so the zero below is the strategy check
+        assert info["grasp_attempts"] == 1 and info["grasp_successes"] == 0
     finally:
         env.close()
 
 
-def test_nan_physics_ends_the_episode_as_unstable_not_a_crash(sim_name):
+@pytest.mark.parametrize("bad_position", [[5.0, 0.0, 0.03], [np.nan, 0.0, 0.03]], ids=["flew_away", "nan"])
+def test_diverged_physics_ends_the_episode_as_unstable_not_a_crash(sim_name, bad_position):
     env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
     try:
         env.reset(seed=0)
         poses = dict(env.initial_state.object_poses)
-        poses["small_block"] = (np.array([np.nan, 0.0, 0.03]), poses["small_block"][1])
+        poses["small_block"] = (np.array(bad_position), poses["small_block"][1])
         env.backend.reset(HOME_Q, MAX_FINGER_WIDTH, poses)
-        _, _, terminated, _, info = env.step(np.concatenate([[0.45, 0.0, 0.4], top_down_quat(0.0), [0.0]]))
-        assert terminated and info["end_reason"] == "sim_unstable"
+        _, _, terminated, truncated, info = env.step(np.concatenate([[0.45, 0.0, 0.4], top_down_quat(0.0), [0.0]]))
+        assert terminated and not truncated and info["end_reason"] == "sim_unstable" and info["tsr"] == 0
     finally:
         env.close()

@@ -21,6 +21,16 @@ class Frame:
     seg: np.ndarray | None  # (H, W) int32: SEG_BACKGROUND, SEG_ROBOT or an object's seg id
 
 
+RENDER_PROFILES = ("harness", "plain")
+
+
+def check_render_profile(profile: str) -> str:
+    """'harness': the harness's rendering choices; 'plain': the engine's defaults (bench baseline)."""
+    if profile not in RENDER_PROFILES:
+        raise ValueError(f"render_profile must be one of {', '.join(RENDER_PROFILES)}, got {profile!r}")
+    return profile
+
+
 class SimUnavailableError(RuntimeError):
     """The engine or its renderer cannot start here; the message says what to install."""
 

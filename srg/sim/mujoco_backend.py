@@ -27,7 +27,7 @@ except ImportError as e:  # pragma: no cover - the dependency is in pyproject.to
 
 from srg.geometry import matrix_to_quat, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from srg.sim.assets import panda_asset_urdf
-from srg.sim.base import Frame, SimUnavailableError
+from srg.sim.base import Frame, SimUnavailableError, check_render_profile
 from srg.sim.robot import ARM_JOINTS, FINGER_FORCE, FINGER_JOINTS, ROBOT_LINKS, panda_urdf_path
 from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, SceneSpec
 
@@ -79,10 +79,8 @@ class MujocoBackend:
     name = "mujoco"
 
     def __init__(self, scene: SceneSpec, render_profile: str = "harness"):
-        if render_profile not in ("harness", "plain"):
-            raise ValueError(f"render_profile must be 'harness' or 'plain', got {render_profile!r}")
+        self.render_profile = check_render_profile(render_profile)
         self.scene = scene
-        self.render_profile = render_profile
         spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(render_profile == "plain"))
         self._configure_robot(spec)
         self._add_world(spec)

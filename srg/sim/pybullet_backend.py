@@ -18,7 +18,7 @@ except ImportError as e:  # pragma: no cover - the dependency is in pyproject.to
 
 from srg.geometry import invert_transform, make_transform
 from srg.sim.assets import panda_asset_urdf
-from srg.sim.base import Frame
+from srg.sim.base import Frame, check_render_profile
 from srg.sim.robot import ARM_JOINTS, FINGER_FORCE, FINGER_JOINTS, panda_urdf_path
 from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, SceneSpec
 
@@ -46,10 +46,8 @@ class PybulletBackend:
     name = "pybullet"
 
     def __init__(self, scene: SceneSpec, render_profile: str = "harness"):
-        if render_profile not in ("harness", "plain"):
-            raise ValueError(f"render_profile must be 'harness' or 'plain', got {render_profile!r}")
+        self.render_profile = check_render_profile(render_profile)
         self.scene = scene
-        self.render_profile = render_profile
         self.client = pb.connect(pb.DIRECT)
         self._build_world()
 

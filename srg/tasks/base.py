@@ -268,9 +268,12 @@ class ScriptedExpert:
     phase_timeout = 25
 
     def __init__(self, task: Task, rng: np.random.Generator, control_dt: float = 0.1,
-                 object_name: str | None = None):
+                 object_name: str | None = None, yaw_offset: float = 0.0):
         self.task = task
-        self.object_name = object_name or task.target  # another object: a deliberately wrong pick
+        # Deliberately wrong demonstrations, for checking the metrics: another object, or the
+        # intended object grasped about another axis.
+        self.object_name = object_name or task.target
+        self.yaw_offset = yaw_offset
         self.style = ExpertStyle.sample(rng)
         self.dt = control_dt
         self.kin = panda_kinematics()
@@ -288,7 +291,7 @@ class ScriptedExpert:
         g = self.task.grasp(backend, self.object_name)
         grasp_pos = g.position + s.grasp_offset
         # the grasp is symmetric under a half turn: take the yaw nearest the current one
-        yaw = self.cmd_yaw + float((g.yaw - self.cmd_yaw + np.pi / 2) % np.pi - np.pi / 2)
+        yaw = self.cmd_yaw + float((g.yaw + self.yaw_offset - self.cmd_yaw + np.pi / 2) % np.pi - np.pi / 2)
         up = lambda h: np.array([0.0, 0.0, h])
         return {
             "wait": (self.cmd_pos, 0.0, 0.0, "approach"),
