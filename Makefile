@@ -10,7 +10,7 @@ SIMS   ?= mujoco
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: venv test table1 demos strips bench clean-venv
+.PHONY: venv test table1 demos perception strips bench clean-venv
 
 $(STAMP): pyproject.toml
 	@rm -f $(VENV)/.installed-*
@@ -30,12 +30,24 @@ demos: $(STAMP)
 	@for sim in $(SIMS); do for task in $$($(PY) -c "from srg.tasks import TASKS; print(' '.join(TASKS.names()))"); do \
 		$(PY) -m srg demos --task $$task --sim $$sim --preset $(PRESET) || exit 1; done; done
 
+# Perception models for every task and simulator: train what is not trained yet, then measure
+# both across the ten exposures (results/$(PRESET)/<sim>/perception_{depth,grasp}.csv).
+perception: demos
+	@for sim in $(SIMS); do for task in $$($(PY) -c "from srg.tasks import TASKS; print(' '.join(TASKS.names()))"); do \
+		dir=runs/$(PRESET)/$$sim/$$task/perception; \
+		test -f $$dir/depth_student.pt || $(PY) -m srg perception train-depth --task $$task --sim $$sim --preset $(PRESET) || exit 1; \
+		test -f $$dir/grasp_detector.pt || $(PY) -m srg perception train-grasp --task $$task --sim $$sim --preset $(PRESET) || exit 1; \
+		$(PY) -m srg perception eval --kind depth --task $$task --sim $$sim --preset $(PRESET) > /dev/null || exit 1; \
+		$(PY) -m srg perception eval --kind grasp --task $$task --sim $$sim --preset $(PRESET) > /dev/null || exit 1; \
+		done; done
+
 # Table 1 = demos -> perception models -> training -> exposure sweep -> report. The stages after
-# the demos (perception, policy, sweep, report) are not built yet; until they are, this target
-# records the demos and then stops with an error rather than print a table it did not compute.
-table1: demos
-	@echo "make table1: demos are recorded under data/$(PRESET)/; the perception, training, sweep and report" >&2
-	@echo "stages are not implemented yet (see the open issues), so there is no Table 1 to print." >&2
+# perception (policy, sweep, report) are not built yet; until they are, this target runs the
+# stages that exist and then stops with an error rather than print a table it did not compute.
+table1: perception
+	@echo "make table1: demos and perception models are under data/$(PRESET)/ and runs/$(PRESET)/; the policy" >&2
+	@echo "training, exposure sweep and report stages are not implemented yet (see the open issues)," >&2
+	@echo "so there is no Table 1 to print." >&2
 	@exit 1
 
 strips: $(STAMP)
@@ -44,6 +56,7 @@ strips: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m srg bench sim --preset $(PRESET)
+	$(PY) -m srg bench perception --preset $(PRESET)
 
 clean-venv:
 	rm -rf $(VENV)

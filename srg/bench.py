@@ -103,3 +103,62 @@ def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> d
         }
     result["provenance"] = provenance(preset=preset.name)
     return result
+
+
+def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats: int = 5) -> dict:
+    """AugFusion throughput on a batch of 64 at the preset's resolution and its share of a
+    training step; the depth student's and the grasp detector's milliseconds per frame."""
+    from pathlib import Path
+
+    import torch
+    import torchvision
+
+    from srg.perception import build_depth, build_detector
+    from srg.perception.augfusion import augfusion
+
+    cores = _pin_to_one_core()
+    torch.set_num_threads(1)
+    H, W = preset.image_size
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(64, 3, H, W, generator=g)
+    aug = augfusion()
+    aug(x[:4], g)  # warm-up (lazy imports, allocator)
+    aug_ms = _median_ms(lambda: aug(x, g), repeats)
+    # The policy's encoder is a ResNet + FPN per camera (issue 4): a ResNet-18 forward and
+    # backward over the two views of the same batch stands in for its training step.
+    net = torchvision.models.resnet18(num_classes=10)
+    opt = torch.optim.SGD(net.parameters(), lr=0.01)
+
+    def step():
+        opt.zero_grad()
+        net(torch.cat([x, x])).sum().backward()
+        opt.step()
+
+    step()
+    step_ms = _median_ms(step, max(2, repeats // 2))
+    result = {
+        "bench": "perception", "preset": preset.name, "image_size": [H, W], "cores": cores, "torch_threads": 1,
+        "augfusion_images_per_s": round(64 / (aug_ms / 1000), 1), "augfusion_ms_per_batch64": round(aug_ms, 2),
+        "resnet18_two_view_train_step_ms": round(step_ms, 1),
+        "augfusion_share_of_train_step": round(2 * aug_ms / step_ms, 3),  # both views are augmented
+        "target_share": 0.20,
+    }
+    perception_dir = Path("runs") / preset.name / sim / task / "perception"
+    frame = torch.rand(1, 3, H, W, generator=g)
+    for name, build in (("depth_student", lambda: build_depth("student", perception_dir)),
+                        ("grasp_detector", lambda: build_detector("learned", perception_dir))):
+        try:
+            model = build()
+        except FileNotFoundError as e:
+            result[f"{name}_ms_per_frame"] = None
+            result[f"{name}_missing"] = str(e)
+            continue
+        if name == "depth_student":
+            fn = lambda: model.estimate(frame, ["front"])
+        else:
+            depth = torch.full((1, 1, H, W), 0.9)
+            fn = lambda: model.detect(frame, depth, 0)
+        fn()
+        result[f"{name}_ms_per_frame"] = round(_median_ms(fn, 20), 2)
+    result["provenance"] = provenance(preset=preset.name, sim=sim, task=task)
+    return result

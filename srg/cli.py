@@ -108,15 +108,54 @@ def cmd_exposure_strip(args) -> None:
     _emit(exposure_strip(args.task, args.sim, args.out, image_size=args.preset_obj.image_size, seed=args.seed))
 
 
+def _demo_dir(args) -> Path:
+    return args.demos or Path("data") / args.preset / args.sim / args.task / "demos"
+
+
+def _perception_dir(args) -> Path:
+    return args.out or Path("runs") / args.preset / args.sim / args.task / "perception"
+
+
+def cmd_perception(args) -> None:
+    import torch
+
+    from srg.perception.frames import load_frames
+
+    torch.set_num_threads(args.threads)
+    p = args.preset_obj.perception
+    cfg = {"task": args.task, "sim": args.sim, "preset": args.preset, "demos": str(_demo_dir(args))}
+    if args.action == "train-depth":
+        from srg.perception.train import train_depth
+
+        frames = load_frames(_demo_dir(args), "train", p.train_fraction)
+        _emit(train_depth(frames, _perception_dir(args), steps=p.depth_steps, batch=p.depth_batch, lr=p.lr,
+                          width=p.depth_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg))
+    elif args.action == "train-grasp":
+        from srg.perception.train import train_grasp
+
+        frames = load_frames(_demo_dir(args), "train", p.train_fraction, cameras=("front",))
+        _emit(train_grasp(frames, _perception_dir(args), steps=p.grasp_steps, batch=p.grasp_batch, lr=p.lr,
+                          width=p.grasp_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg))
+    else:
+        from srg.perception.evaluate import evaluate
+
+        out = Path("results") / args.preset / args.sim
+        _emit(evaluate(args.kind, _demo_dir(args), _perception_dir(args), out, args.preset_obj, args.sim,
+                       seed=args.seed, depth_provider=args.depth, detector=args.detector))
+
+
 def cmd_bench(args) -> None:
-    from srg.bench import bench_sim
+    from srg.bench import bench_perception, bench_sim
     from srg.provenance import write_json_atomic
     from srg.sim import SIMULATORS
 
     sims = [s.strip() for s in args.sims.split(",") if s.strip()]
     for s in sims:
         SIMULATORS.get(s)
-    result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
+    if args.what == "sim":
+        result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
+    else:
+        result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5))
     write_json_atomic(args.out or Path("results") / "bench" / f"{args.what}.json", result)
     _emit(result)
 
@@ -142,8 +181,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p, out=True, out_required=True)
     p.set_defaults(func=cmd_exposure_strip)
 
+    p = sub.add_parser("perception", help="train and evaluate the depth student and the grasp detector")
+    p.add_argument("action", choices=["train-depth", "train-grasp", "eval"])
+    _add_common(p, out=True)
+    p.add_argument("--kind", choices=["depth", "grasp"], default="depth", help="what `eval` measures")
+    p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
+    p.add_argument("--depth", default="student", help="depth provider evaluated / used for the grasp prompt")
+    p.add_argument("--detector", default="learned", help="grasp detector evaluated")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.set_defaults(func=cmd_perception)
+
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
-    p.add_argument("what", choices=["sim"])
+    p.add_argument("what", choices=["sim", "perception"])
     _add_common(p, task=False, sim=False, seed=False, out=True)
     p.add_argument("--sims", default="mujoco,pybullet")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")

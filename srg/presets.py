@@ -33,11 +33,26 @@ class DataSection:
 
 
 @dataclass(frozen=True)
+class PerceptionSection:
+    train_fraction: float  # of each demo set's episodes; the rest are held out for evaluation
+    depth_steps: int
+    depth_batch: int
+    depth_width: int  # channels of the student's first stage
+    grasp_steps: int
+    grasp_batch: int
+    grasp_width: int
+    lr: float
+    augment_prob: float  # share of each training batch that also goes through AugFusion
+    eval_every: int  # evaluate every n-th step of the held-out episodes
+
+
+@dataclass(frozen=True)
 class Preset:
     name: str
     description: str
     sim: SimSection
     data: DataSection
+    perception: PerceptionSection
 
     @property
     def image_size(self) -> tuple[int, int]:

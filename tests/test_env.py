@@ -62,3 +62,14 @@ def test_pose_actions_move_the_tcp(sim_name):
         assert np.linalg.norm(obs["ee_pose"][:3] - target) < 0.005
     finally:
         env.close()
+
+
+def test_rendering_and_torch_training_share_a_process():
+    """Mesa's llvmpipe and triton's bundled LLVM must not clash (a segfault, before the fix)."""
+    import subprocess
+    import sys
+
+    code = ("import srg, torch; env = srg.make_env('pickbig', 'mujoco', image_size=(30, 40)); env.reset(seed=0); "
+            "m = torch.nn.Linear(2, 2); torch.optim.AdamW(m.parameters()); print('ok')")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip().endswith("ok"), p.stderr[-2000:]

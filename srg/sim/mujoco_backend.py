@@ -289,6 +289,7 @@ class MujocoBackend:
     def _render_plain(self, camera, depth, seg) -> Frame:
         c = self.scene.camera(camera)
         if self._renderer is None:
+            _load_triton_before_mesa()
             try:
                 self._renderer = mujoco.Renderer(self.model, c.height, c.width)
             except Exception as e:
@@ -318,6 +319,28 @@ class MujocoBackend:
             self._renderer = None
 
 
+def _load_triton_before_mesa() -> None:
+    """Triton (installed with torch) bundles its own LLVM. Loaded after Mesa's llvmpipe has
+    loaded the system's LLVM, the two clash and the process segfaults the first time torch
+    touches triton (creating an AdamW optimiser is enough); loaded first, both work. So any
+    process that renders with MuJoCo on Mesa loads triton, if it is installed, before its GL
+    context."""
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+
+
+def _gl_context(width: int, height: int):
+    _load_triton_before_mesa()
+    try:
+        ctx = mujoco.GLContext(width, height)
+        ctx.make_current()
+        return ctx
+    except Exception as e:  # missing libEGL / Mesa shows up as several exception types
+        raise SimUnavailableError(EGL_HINT.format(gl=os.environ.get("MUJOCO_GL"))) from e
+
+
 class _EglRenderer:
     """One GL context per backend (and so per process); colour and depth in one pass."""
 
@@ -325,11 +348,7 @@ class _EglRenderer:
         self.model = model
         self.geom_seg = geom_seg
         w, h = model.vis.global_.offwidth, model.vis.global_.offheight
-        try:
-            self.gl = mujoco.GLContext(w, h)
-            self.gl.make_current()
-        except Exception as e:  # missing libEGL / Mesa shows up as several exception types
-            raise SimUnavailableError(EGL_HINT.format(gl=os.environ.get("MUJOCO_GL"))) from e
+        self.gl = _gl_context(w, h)
         self.ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.ctx)
         self.ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR

@@ -1,0 +1,136 @@
+"""`srg perception eval`: the depth provider and the grasp detector on held-out demo frames at
+each of the ten exposures. Rows go to results/<preset>/<sim>/perception_{depth,grasp}.csv
+(written whole to a temporary file and renamed); the command prints them as JSON."""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from srg.camera import EXPOSURES_MS
+from srg.perception import build_depth, build_detector
+from srg.perception.depth import MAX_DEPTH, depth_metrics
+from srg.perception.frames import CAMERAS, load_frames
+from srg.perception.grasp import grasp_pose_from_box, wrap_half_turn
+from srg.perception.train import exposed_batch
+from srg.provenance import provenance, write_json_atomic
+from srg.sim.scene import Intrinsics
+
+BATCH = 64
+POSITION_TOLERANCE_M = 0.01
+ANGLE_TOLERANCE_DEG = 15.0
+MIN_VISIBLE = 0.5  # grasp frames count only where at least half the target's grasp box is in view
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _batches(n: int):
+    for s in range(0, n, BATCH):
+        yield np.arange(s, min(n, s + BATCH))
+
+
+def evaluate_depth(frames, provider, rng_seed: int) -> list[dict]:
+    rows = []
+    depth = torch.from_numpy(frames.depth).unsqueeze(1)
+    for t in EXPOSURES_MS:
+        rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 1]))
+        preds = torch.empty_like(depth)
+        for idx in _batches(len(frames)):
+            rgb = exposed_batch(frames, idx, rng, exposures_ms=t)
+            preds[idx] = provider.estimate(rgb, [CAMERAS[c] for c in frames.camera[idx]], oracle=depth[idx])
+        for c, cam in enumerate(CAMERAS):
+            sel = frames.camera == c
+            if sel.any():
+                m = depth_metrics(preds[sel], depth[sel], MAX_DEPTH)
+                rows.append({"camera": cam, "exposure_ms": t, "abs_rel": round(m["abs_rel"], 5),
+                             "delta1": round(m["delta1"], 5), "frames": int(sel.sum()), "pixels": m["pixels"]})
+    return rows
+
+
+def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed: int) -> list[dict]:
+    """Per exposure: detection rate, centre error (px), 3-D centre error after the 6-DoF
+    conversion and angle error, and the share of frames within 1 cm and 15 degrees. The 3-D
+    reference is the label's box converted with the renderer's depth. The detector's own error
+    uses the renderer's depth for the predicted box too (`*_oracle_depth`); the deployed
+    pipeline converts the predicted box with the depth provider's estimate."""
+    fx, fy, cx, cy = frames.intrinsics[0]
+    H, W = frames.rgb.shape[1:3]
+    K = Intrinsics(fx, fy, cx, cy, W, H)
+    T = frames.front_extrinsics
+    target = frames.target_index
+    labels = np.concatenate([frames.boxes, np.broadcast_to(frames.classes[None, :, None].astype(float),
+                                                           (*frames.boxes.shape[:2], 1))], axis=2)
+    oracle_depth = torch.from_numpy(frames.depth).unsqueeze(1)
+    ref = np.array([grasp_pose_from_box(frames.boxes[i, target], frames.depth[i], K, T) for i in range(len(frames))])
+    rows = []
+    for t in EXPOSURES_MS:
+        rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 2]))
+        px_err, mm_err, mm_err_oracle, ang_err, ok, ok_oracle, detected = [], [], [], [], [], [], []
+        for idx in _batches(len(frames)):
+            rgb = exposed_batch(frames, idx, rng, exposures_ms=t)
+            est = depth_provider.estimate(rgb, ["front"] * len(idx), oracle=oracle_depth[idx])
+            det = detector.detect(rgb, est, prompt_class, labels=labels[idx])
+            for j, i in enumerate(idx):
+                hit = bool(det.detected[j])
+                detected.append(hit)
+                if not hit:
+                    ok.append(False)
+                    ok_oracle.append(False)
+                    continue
+                box = det.boxes[j]
+                px_err.append(float(np.hypot(*(box[:2] - frames.boxes[i, target, :2]))))
+                a = abs(float(wrap_half_turn(box[4] - frames.boxes[i, target, 4])))
+                ang_err.append(np.degrees(a))
+                e = np.linalg.norm(grasp_pose_from_box(box, est[j, 0].numpy(), K, T)[:3] - ref[i, :3])
+                e_o = np.linalg.norm(grasp_pose_from_box(box, frames.depth[i], K, T)[:3] - ref[i, :3])
+                mm_err.append(1000 * e)
+                mm_err_oracle.append(1000 * e_o)
+                angle_ok = np.degrees(a) <= ANGLE_TOLERANCE_DEG
+                ok.append(bool(e <= POSITION_TOLERANCE_M and angle_ok))
+                ok_oracle.append(bool(e_o <= POSITION_TOLERANCE_M and angle_ok))
+        med = lambda v: round(float(np.median(v)), 3) if v else None
+        rows.append({
+            "exposure_ms": t, "frames": len(detected), "detection_rate": round(float(np.mean(detected)), 4),
+            "centre_err_px": med(px_err), "centre_err_mm_oracle_depth": med(mm_err_oracle),
+            "centre_err_mm": med(mm_err), "angle_err_deg": med(ang_err),
+            "within_tol_oracle_depth": round(float(np.mean(ok_oracle)), 4), "within_tol": round(float(np.mean(ok)), 4),
+        })
+    return rows
+
+
+def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out_dir: Path, preset, sim: str, seed: int = 0,
+             depth_provider: str = "student", detector: str = "learned") -> dict:
+    t0 = time.perf_counter()
+    p = preset.perception
+    provider = build_depth(depth_provider, perception_dir)
+    if kind == "depth":
+        frames = load_frames(demo_dir, "eval", p.train_fraction, every=p.eval_every)
+        rows = evaluate_depth(frames, provider, seed)
+    else:
+        frames = load_frames(demo_dir, "eval", p.train_fraction, cameras=("front",), every=p.eval_every)
+        frames = frames.subset(np.flatnonzero(frames.visible[:, frames.target_index] >= MIN_VISIBLE))
+        det = build_detector(detector, perception_dir, seed=seed)
+        rows = evaluate_grasp(frames, det, provider, int(frames.classes[frames.target_index]), seed)
+    common = {"sim": sim, "preset": preset.name, "depth_provider": depth_provider}
+    if kind == "grasp":
+        common["detector"] = detector
+    rows = [{**common, **r} for r in rows]
+    path = Path(out_dir) / f"perception_{kind}.csv"
+    _write_csv(path, rows)
+    write_json_atomic(path.with_suffix(".json"), {"rows": rows, "provenance": provenance(
+        kind=kind, sim=sim, preset=preset.name, demos=str(demo_dir), perception_dir=str(perception_dir),
+        seed=seed, depth_provider=depth_provider, detector=detector, eval_episodes_from=p.train_fraction)})
+    return {"kind": kind, "out": str(path), "rows": rows, "wall_seconds": round(time.perf_counter() - t0, 1)}

@@ -1,0 +1,100 @@
+"""Frames for perception training and evaluation, drawn from recorded demonstrations.
+
+Each frame is one camera's raw render at the nominal exposure, its renderer depth, and (front
+camera) the grasp boxes of every object. Episodes are split by index: the first
+`train_fraction` of a demo set trains, the rest is held out for evaluation, so no evaluated
+frame comes from an episode the model saw.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from srg.data.demos import load_demos
+
+CAMERAS = ("front", "wrist")
+
+
+@dataclass
+class FrameSet:
+    rgb: np.ndarray  # (N, H, W, 3) uint8, raw renders at the nominal exposure
+    depth: np.ndarray  # (N, H, W) float32 metres
+    camera: np.ndarray  # (N,) int: index into CAMERAS
+    boxes: np.ndarray  # (N, n_obj, 5) front-camera grasp boxes (NaN for wrist frames)
+    visible: np.ndarray  # (N, n_obj)
+    classes: np.ndarray  # (n_obj,) class id of each object's grasp
+    target_index: int
+    intrinsics: np.ndarray  # (2, 4): fx fy cx cy per camera
+    front_extrinsics: np.ndarray  # (4, 4) world-from-front-camera
+    episode: np.ndarray  # (N,) episode index within the demo set
+    step: np.ndarray  # (N,) step index within the episode
+    motion_px: np.ndarray  # (N, 2) image motion over one nominal exposure (wrist; zero for front)
+
+    def __len__(self) -> int:
+        return len(self.rgb)
+
+    def subset(self, idx) -> "FrameSet":
+        idx = np.asarray(idx)
+        return FrameSet(self.rgb[idx], self.depth[idx], self.camera[idx], self.boxes[idx], self.visible[idx],
+                        self.classes, self.target_index, self.intrinsics, self.front_extrinsics,
+                        self.episode[idx], self.step[idx], self.motion_px[idx])
+
+
+def wrist_motion_px(ep: dict, steps: np.ndarray) -> np.ndarray:
+    """The wrist camera's image motion at each step, from the recorded TCP poses: what the
+    camera sensor model needs for its motion blur."""
+    from srg.camera import image_motion_px
+    from srg.geometry import invert_transform, make_transform
+    from srg.sim.robot import panda_kinematics
+    from srg.sim.scene import Intrinsics, default_cameras
+
+    H, W = ep["wrist_rgb"].shape[1:3]
+    wrist = default_cameras(W, H)[1]
+    fx, fy, cx, cy = ep["intrinsics"][1]
+    K = Intrinsics(fx, fy, cx, cy, W, H)
+    tcp_T_cam = invert_transform(panda_kinematics().hand_T_tcp) @ wrist.mount_T_cam
+    poses = [make_transform(p[:3], p[3:]) @ tcp_T_cam for p in ep["ee_pose"].astype(np.float64)]
+    out = np.zeros((len(steps), 2), np.float32)
+    for i, t in enumerate(steps):
+        if t > 0:
+            out[i] = image_motion_px(K, poses[t - 1], poses[t], float(np.median(ep["wrist_depth"][t])))
+    return out
+
+
+def load_frames(demo_dir: Path, split: str, train_fraction: float = 0.8, cameras=CAMERAS,
+                every: int = 1) -> FrameSet:
+    """Frames of the `split` ("train" or "eval") episodes, every `every`-th step."""
+    if split not in ("train", "eval"):
+        raise ValueError(f"split must be 'train' or 'eval', got {split!r}")
+    demos = load_demos(demo_dir)
+    if not demos.episodes:
+        raise FileNotFoundError(f"no demonstrations under {demo_dir}; record them with `srg demos`")
+    n_train = int(round(len(demos.episodes) * train_fraction))
+    episodes = demos.episodes[:n_train] if split == "train" else demos.episodes[n_train:]
+    if not episodes:
+        raise ValueError(f"{demo_dir}: no {split} episodes with train_fraction={train_fraction}")
+    parts = {k: [] for k in ("rgb", "depth", "camera", "boxes", "visible", "episode", "step", "motion_px")}
+    first = episodes[0]
+    for e_idx, ep in enumerate(episodes):
+        steps = np.arange(0, len(ep["action"]), every)
+        for c, cam in enumerate(cameras):
+            parts["rgb"].append(ep[f"{cam}_rgb"][steps])
+            parts["depth"].append(ep[f"{cam}_depth"][steps])
+            parts["camera"].append(np.full(len(steps), CAMERAS.index(cam)))
+            boxes = ep["grasp_boxes"][steps] if cam == "front" else np.full_like(ep["grasp_boxes"][steps], np.nan)
+            vis = ep["grasp_visible"][steps] if cam == "front" else np.zeros_like(ep["grasp_visible"][steps])
+            parts["boxes"].append(boxes)
+            parts["visible"].append(vis)
+            parts["episode"].append(np.full(len(steps), e_idx + (0 if split == "train" else n_train)))
+            parts["step"].append(steps)
+            parts["motion_px"].append(wrist_motion_px(ep, steps) if cam == "wrist" else np.zeros((len(steps), 2), np.float32))
+    cat = {k: np.concatenate(v) for k, v in parts.items()}
+    return FrameSet(
+        rgb=cat["rgb"], depth=cat["depth"], camera=cat["camera"], boxes=cat["boxes"], visible=cat["visible"],
+        classes=first["grasp_classes"], target_index=first["object_names"].index(first["target"]),
+        intrinsics=first["intrinsics"], front_extrinsics=first["front_extrinsics"], episode=cat["episode"],
+        step=cat["step"], motion_px=cat["motion_px"],
+    )

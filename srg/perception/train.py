@@ -1,0 +1,180 @@
+"""Training of the perception models (depth student, grasp detector) on recorded demos.
+
+Both see what the cameras will see at evaluation: every training image goes through the camera
+sensor model at a random exposure (log-uniform over 8-190 ms, beyond the swept 10-170 ms) and,
+with probability `augment_prob`, through AugFusion. Checkpoints are state dicts (model and its
+EMA) written to a temporary file and renamed, next to a JSON of the resolved config and its
+provenance; `train_log.csv` gets a row every `log_every` steps, flushed.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import math
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from srg.camera import expose
+from srg.perception.augfusion import augfusion
+from srg.perception.frames import CAMERAS, FrameSet
+from srg.provenance import provenance, write_json_atomic
+
+EXPOSURE_RANGE_MS = (8.0, 190.0)
+
+
+def exposed_batch(frames: FrameSet, idx: np.ndarray, rng: np.random.Generator, exposures_ms=None) -> torch.Tensor:
+    """RGB of frames `idx` through the camera model, (B, 3, H, W) float in [0, 1]. Exposures
+    are drawn log-uniformly unless given (one per frame, or one for all)."""
+    if exposures_ms is None:
+        lo, hi = np.log(EXPOSURE_RANGE_MS)
+        exposures_ms = np.exp(rng.uniform(lo, hi, len(idx)))
+    exposures_ms = np.broadcast_to(np.asarray(exposures_ms, dtype=float), (len(idx),))
+    out = np.empty((len(idx), *frames.rgb.shape[1:]), np.uint8)
+    for j, (i, t) in enumerate(zip(idx, exposures_ms)):
+        motion = tuple(frames.motion_px[i]) if frames.camera[i] == CAMERAS.index("wrist") else None
+        out[j] = expose(frames.rgb[i], float(t), rng, motion_px=motion)
+    return torch.from_numpy(out).permute(0, 3, 1, 2).float().div_(255)
+
+
+class EMA:
+    """Exponential moving average of the weights, with the usual warm-up of the decay
+    ((1 + n) / (10 + n)) so that short runs are not dominated by the initial weights."""
+
+    def __init__(self, model: torch.nn.Module, decay: float):
+        self.decay = decay
+        self.updates = 0
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        self.updates += 1
+        decay = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        for e, p in zip(self.model.state_dict().values(), model.state_dict().values()):
+            if e.dtype.is_floating_point:
+                e.mul_(decay).add_(p.detach(), alpha=1 - decay)
+            else:
+                e.copy_(p)
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Generator], torch.Tensor], *,
+        steps: int, lr: float, out_dir: Path, name: str, config: dict, seed: int, log_every: int = 25,
+        ema_decay: float = 0.995, progress: bool = True) -> dict:
+    """The perception models' training loop: AdamW, cosine schedule with warm-up, EMA weights,
+    gradient clipping, a NaN guard, a progress bar, a CSV log and an atomic checkpoint."""
+    from tqdm import tqdm
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    gen = torch.Generator().manual_seed(seed)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    warmup = max(1, steps // 20)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / steps))))
+    ema = EMA(model, ema_decay)
+    write_json_atomic(out_dir / f"{name}.json", {**config, "provenance": provenance(**config, seed=seed)})
+    log_path = out_dir / f"{name}_train_log.csv"
+    t0 = time.perf_counter()
+    losses = []
+    with open(log_path, "w", newline="") as f:
+        log = csv.writer(f)
+        log.writerow(["step", "loss", "lr", "seconds"])
+        bar = tqdm(range(steps), desc=f"train {name}", disable=not progress, unit="step")
+        for step in bar:
+            model.train()
+            loss = loss_fn(rng, gen)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"{name}: loss is {loss.item()} at step {step}")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            sched.step()
+            ema.update(model)
+            losses.append(loss.item())
+            if step % log_every == 0 or step == steps - 1:
+                recent = float(np.mean(losses[-log_every:]))
+                log.writerow([step, f"{recent:.5f}", f"{sched.get_last_lr()[0]:.3g}", f"{time.perf_counter() - t0:.1f}"])
+                f.flush()
+                bar.set_postfix(loss=f"{recent:.4f}")
+    save_checkpoint(out_dir / f"{name}.pt", {"model": model.state_dict(), "ema": ema.model.state_dict()})
+    return {"name": name, "steps": steps, "first_loss": float(np.mean(losses[:log_every])),
+            "final_loss": float(np.mean(losses[-log_every:])), "wall_seconds": round(time.perf_counter() - t0, 1),
+            "checkpoint": str(out_dir / f"{name}.pt")}
+
+
+def augment(x: torch.Tensor, prob: float, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
+    """AugFusion on a random `prob` share of the batch (the rest keeps the sensor model alone)."""
+    pick = torch.from_numpy(rng.random(len(x)) < prob)
+    if pick.any():
+        x = x.clone()
+        x[pick] = _AUGFUSION(x[pick], gen)
+    return x
+
+
+_AUGFUSION = augfusion()
+
+
+def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
+                augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True) -> dict:
+    from srg.perception.depth import MAX_DEPTH, DepthStudentNet, depth_loss, input_planes
+
+    model = DepthStudentNet(width=width)
+    depth = torch.from_numpy(frames.depth)
+
+    def loss_fn(rng, gen):
+        idx = rng.integers(0, len(frames), batch)
+        rgb = augment(exposed_batch(frames, idx, rng), augment_prob, rng, gen)
+        gt = depth[idx].unsqueeze(1)
+        cams = [CAMERAS[c] for c in frames.camera[idx]]
+        return depth_loss(model(input_planes(rgb, cams)), gt, (gt > 0) & (gt < MAX_DEPTH))
+
+    cfg = {"kind": "depth_student", "width": width, "steps": steps, "batch": batch, "lr": lr,
+           "augment_prob": augment_prob, "train_frames": len(frames), **(config or {})}
+    return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="depth_student", config=cfg, seed=seed,
+               progress=progress)
+
+
+def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
+                augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True) -> dict:
+    """The learned grasp detector on front-camera frames. Its depth input is the renderer's
+    (the teacher's, as the policy's training data); at evaluation it gets the student's."""
+    from srg.perception.grasp import GraspNet, detector_inputs, detector_loss, grasp_targets
+
+    n_classes = int(frames.classes.max()) + 1
+    model = GraspNet(n_classes, width)
+    H, W = frames.rgb.shape[1:3]
+    with torch.no_grad():  # the network's output grid (stride 4, rounded as its convolutions round)
+        h, w = model(torch.zeros(1, 6, H, W))[0].shape[-2:]
+    depth = torch.from_numpy(frames.depth).unsqueeze(1)
+    # frames where no object is visible teach nothing but the background; keep a few of them
+    useful = np.flatnonzero((frames.visible >= 0.3).any(1))
+
+    def loss_fn(rng, gen):
+        idx = useful[rng.integers(0, len(useful), batch)]
+        rgb = augment(exposed_batch(frames, idx, rng), augment_prob, rng, gen)
+        heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
+        heat, reg = model(detector_inputs(rgb, depth[idx]))
+        return detector_loss(heat, reg, heat_t, reg_t, mask)
+
+    cfg = {"kind": "grasp_detector", "n_classes": n_classes, "width": width, "steps": steps, "batch": batch,
+           "lr": lr, "augment_prob": augment_prob, "train_frames": int(len(useful)), **(config or {})}
+    return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="grasp_detector", config=cfg, seed=seed,
+               progress=progress)

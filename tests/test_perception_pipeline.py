@@ -1,0 +1,64 @@
+"""End to end at toy scale: demos -> train-depth -> train-grasp -> eval, through the CLI code."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from srg.camera import EXPOSURES_MS
+from srg.data.demos import record_demos
+from srg.perception.evaluate import evaluate
+from srg.perception.frames import load_frames
+from srg.perception.train import train_depth, train_grasp
+from srg.presets import PRESETS
+
+from conftest import SMALL_IMAGE
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("perception")
+    demos = root / "demos"
+    record_demos("pickbig", "mujoco", 2, demos, image_size=SMALL_IMAGE, progress=False)
+    p = PRESETS.get("smoke").perception
+    train = load_frames(demos, "train", p.train_fraction, every=3)
+    assert set(train.episode) == {0} and len(train) > 0
+    d = train_depth(train, root / "perception", steps=6, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
+    front = load_frames(demos, "train", p.train_fraction, cameras=("front",), every=3)
+    g = train_grasp(front, root / "perception", steps=6, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
+    return root, demos, d, g
+
+
+def test_training_writes_checkpoints_configs_and_logs(trained):
+    root, _, d, g = trained
+    for name in ("depth_student", "grasp_detector"):
+        assert (root / "perception" / f"{name}.pt").exists()
+        assert (root / "perception" / f"{name}.json").exists()
+        rows = list(csv.DictReader(open(root / "perception" / f"{name}_train_log.csv")))
+        assert rows[-1]["step"] == "5"
+    assert np.isfinite(d["final_loss"]) and np.isfinite(g["final_loss"])
+
+
+@pytest.mark.parametrize("kind", ["depth", "grasp"])
+def test_eval_writes_a_row_per_exposure(trained, kind):
+    root, demos, *_ = trained
+    out = evaluate(kind, demos, root / "perception", root / "results", PRESETS.get("smoke"), "mujoco")
+    rows = list(csv.DictReader(open(root / "results" / f"perception_{kind}.csv")))
+    exposures = sorted({int(r["exposure_ms"]) for r in rows})
+    assert exposures == list(EXPOSURES_MS) and len(out["rows"]) == len(rows)
+    if kind == "depth":
+        assert {r["camera"] for r in rows} == {"front", "wrist"}
+        assert all(float(r["abs_rel"]) >= 0 for r in rows)
+    else:
+        assert all(0 <= float(r["detection_rate"]) <= 1 for r in rows)
+
+
+def test_oracle_perception_is_exact(trained):
+    """With the oracle depth and the oracle detector the pipeline reproduces the labels."""
+    root, demos, *_ = trained
+    depth = evaluate("depth", demos, root / "perception", root / "oracle", PRESETS.get("smoke"), "mujoco",
+                     depth_provider="oracle")
+    assert all(r["abs_rel"] == 0 and r["delta1"] == 1 for r in depth["rows"])
+    grasp = evaluate("grasp", demos, root / "perception", root / "oracle", PRESETS.get("smoke"), "mujoco",
+                     depth_provider="oracle", detector="oracle")
+    assert all(r["within_tol"] == 1 and r["centre_err_px"] == 0 for r in grasp["rows"])
