@@ -93,13 +93,16 @@ class DepthStudentNet(nn.Module):
         return log_depth.clamp(torch.log(torch.tensor(MIN_DEPTH)), torch.log(torch.tensor(MAX_DEPTH)))
 
 
-def depth_loss(log_pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+def depth_loss(log_pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor,
+               weight: torch.Tensor | None = None) -> torch.Tensor:
     """Scale-aware log-depth loss: L1 on log depth (absolute scale matters: the grasp prompt is
-    metric) plus the scale-invariant term of Eigen et al. for the shape."""
+    metric), optionally weighted per pixel, plus the scale-invariant term of Eigen et al. for
+    the shape."""
     d = (log_pred - torch.log(gt.clamp_min(MIN_DEPTH)))[valid]
     if d.numel() == 0:
         return log_pred.sum() * 0
-    return d.abs().mean() + torch.sqrt((d ** 2).mean() - 0.85 * d.mean() ** 2 + 1e-8)
+    w = torch.ones_like(d) if weight is None else weight[valid]
+    return (w * d.abs()).sum() / w.sum() + torch.sqrt((d ** 2).mean() - 0.85 * d.mean() ** 2 + 1e-8)
 
 
 class StudentDepth:

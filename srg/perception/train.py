@@ -132,6 +132,25 @@ def augment(x: torch.Tensor, prob: float, rng: np.random.Generator, gen: torch.G
 _AUGFUSION = augfusion()
 
 
+OBJECT_WEIGHT = 10.0  # the grasp prompt reads depth on the objects: weight their pixels up
+
+
+def object_weights(frames: FrameSet, idx: np.ndarray) -> torch.Tensor:
+    """Per-pixel loss weights: OBJECT_WEIGHT inside each visible object's grasp box (grown to
+    twice its size, to cover the object around the grasp), 1 elsewhere. Only the table plane
+    would otherwise dominate the loss, and the student would flatten the blocks into it."""
+    from srg.data.labels import box_pixel_mask
+
+    H, W = frames.depth.shape[1:]
+    w = np.ones((len(idx), 1, H, W), np.float32)
+    for j, i in enumerate(idx):
+        for o in range(frames.boxes.shape[1]):
+            if frames.visible[i, o] > 0 and np.isfinite(frames.boxes[i, o, 0]):
+                x, y, bw, bh, th = frames.boxes[i, o]
+                w[j, 0][box_pixel_mask((x, y, 2 * bw + 2, 2 * bh + 4, th), H, W)] = OBJECT_WEIGHT
+    return torch.from_numpy(w)
+
+
 def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True) -> dict:
     from srg.perception.depth import MAX_DEPTH, DepthStudentNet, depth_loss, input_planes
@@ -144,10 +163,11 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
         rgb = augment(exposed_batch(frames, idx, rng), augment_prob, rng, gen)
         gt = depth[idx].unsqueeze(1)
         cams = [CAMERAS[c] for c in frames.camera[idx]]
-        return depth_loss(model(input_planes(rgb, cams)), gt, (gt > 0) & (gt < MAX_DEPTH))
+        return depth_loss(model(input_planes(rgb, cams)), gt, (gt > 0) & (gt < MAX_DEPTH), object_weights(frames, idx))
 
     cfg = {"kind": "depth_student", "width": width, "steps": steps, "batch": batch, "lr": lr,
-           "augment_prob": augment_prob, "train_frames": len(frames), **(config or {})}
+           "augment_prob": augment_prob, "object_weight": OBJECT_WEIGHT, "train_frames": len(frames),
+           **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="depth_student", config=cfg, seed=seed,
                progress=progress)
 
