@@ -46,9 +46,11 @@ def cmd_list(args) -> None:
     from srg.presets import PRESETS
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
+    from srg.variants import VARIANTS
 
-    listing = {"tasks": TASKS.names(), "simulators": SIMULATORS.names(), "presets": PRESETS.names(),
-               "exposures_ms": list(EXPOSURES_MS), "nominal_exposure_ms": NOMINAL_EXPOSURE_MS}
+    listing = {"tasks": TASKS.names(), "simulators": SIMULATORS.names(), "variants": VARIANTS.names(),
+               "presets": PRESETS.names(), "exposures_ms": list(EXPOSURES_MS),
+               "nominal_exposure_ms": NOMINAL_EXPOSURE_MS}
     for k, v in listing.items():
         print(f"{k:20s} {' '.join(map(str, v)) if isinstance(v, list) else v}", file=sys.stderr)
     _emit(listing)

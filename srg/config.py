@@ -1,0 +1,55 @@
+"""Typed configuration from TOML: dataclasses validated on load.
+
+`from_table(cls, table, where)` builds a (nested) dataclass from a TOML table: every key must
+be a field, every field without a default must be present, every value must have the field's
+type (an int is accepted for a float). Errors name the file, the section and the key, and list
+the valid keys.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import MISSING, fields, is_dataclass
+from pathlib import Path
+from typing import get_type_hints
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def read_toml(path: Path) -> dict:
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    except FileNotFoundError as e:
+        raise ConfigError(f"{path}: no such file") from e
+
+
+def from_table(cls, table: dict, where: str):
+    hints = get_type_hints(cls)
+    defaults = {f.name for f in fields(cls) if f.default is not MISSING or f.default_factory is not MISSING}
+    unknown = set(table) - set(hints)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(hints)}")
+    missing = [k for k in hints if k not in table and k not in defaults]
+    if missing:
+        raise ConfigError(f"{where}: missing key(s) {missing}")
+    values = {}
+    for name, typ in hints.items():
+        if name not in table:
+            continue
+        v = table[name]
+        if is_dataclass(typ):
+            if not isinstance(v, dict):
+                raise ConfigError(f"{where}: [{name}] must be a table")
+            values[name] = from_table(typ, v, f"{where} [{name}]")
+            continue
+        if typ is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, typ) or (isinstance(v, bool) and typ is not bool):
+            raise ConfigError(f"{where}: key {name!r} must be {typ.__name__}, got {type(v).__name__} {v!r}")
+        values[name] = v
+    return cls(**values)

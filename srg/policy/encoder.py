@@ -1,0 +1,128 @@
+"""The observation encoder of the paper's method section.
+
+Per camera a ResNet (torchvision, BatchNorm replaced by GroupNorm so that EMA weights behave)
+with a Feature Pyramid Network over its four stages; each pyramid level is average-pooled and
+the levels concatenated, per camera, then across cameras. When the variant uses them: a depth
+stream (each camera's depth map through its own small convolutional encoder) and the 6-DoF
+grasp prompt (x, y, z, qx, qy, qz, qw, width) through an MLP. Always: the end-effector pose and
+gripper state, and a learned embedding of the task prompt. Everything is concatenated and
+linearly projected to one token per timestep; a small transformer self-attends over the To
+timesteps.
+
+Shapes: images (B, To, 3, H, W) in [0, 1]; depth (B, To, 1, H, W) metres; grasp prompt and
+state (B, To, 8); prompt ids (B,). Output: tokens (B, To, d_model).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+import torchvision
+from torchvision.ops import FeaturePyramidNetwork
+
+CAMERAS = ("front", "wrist")
+STATE_DIM = 8  # TCP position (3), quaternion (4), finger opening (1)
+PROMPT_DIM = 8  # the 6-DoF grasp prompt
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    backbone: str = "resnet18"  # torchvision resnet18 | resnet34
+    fpn_channels: int = 64
+    d_model: int = 256
+    n_obs_steps: int = 2  # To
+    transformer_layers: int = 2
+    n_heads: int = 4
+    use_rgb: bool = True
+    use_depth: bool = False
+    use_grasp_prompt: bool = False
+    n_prompts: int = 16  # size of the task-prompt vocabulary (index 0: unknown prompt)
+    weights: str | None = None  # torchvision weights name (e.g. "IMAGENET1K_V1") when a user has them
+
+
+def _group_norm(channels: int) -> nn.GroupNorm:
+    return nn.GroupNorm(max(1, channels // 16), channels)
+
+
+class CameraEncoder(nn.Module):
+    """ResNet stages 1-4 -> FPN -> average-pooled levels, concatenated: (N, 4 * fpn_channels)."""
+
+    def __init__(self, cfg: EncoderConfig):
+        super().__init__()
+        if cfg.backbone not in ("resnet18", "resnet34"):
+            raise ValueError(f"backbone must be resnet18 or resnet34, got {cfg.backbone!r}")
+        resnet = getattr(torchvision.models, cfg.backbone)(weights=cfg.weights, norm_layer=_group_norm)
+        self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
+        self.stages = nn.ModuleList([resnet.layer1, resnet.layer2, resnet.layer3, resnet.layer4])
+        self.fpn = FeaturePyramidNetwork([64, 128, 256, 512], cfg.fpn_channels)
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
+        self.out_dim = 4 * cfg.fpn_channels
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.stem((x - self.mean) / self.std)
+        feats = OrderedDict()
+        for i, stage in enumerate(self.stages):
+            x = stage(x)
+            feats[f"c{i + 2}"] = x
+        return torch.cat([f.mean(dim=(2, 3)) for f in self.fpn(feats).values()], dim=1)
+
+
+class DepthEncoder(nn.Module):
+    """Log-depth through a small strided CNN, pooled: (N, out_dim)."""
+
+    def __init__(self, out_dim: int = 128):
+        super().__init__()
+        layers, c = [], 1
+        for cout in (16, 32, 64, out_dim):
+            layers += [nn.Conv2d(c, cout, 3, 2, 1, bias=False), _group_norm(cout), nn.ReLU(inplace=True)]
+            c = cout
+        self.net = nn.Sequential(*layers)
+        self.out_dim = out_dim
+
+    def forward(self, depth: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.log(depth.clamp(0.05, 10.0))).mean(dim=(2, 3))
+
+
+class ObservationEncoder(nn.Module):
+    def __init__(self, cfg: EncoderConfig):
+        super().__init__()
+        self.cfg = cfg
+        dims = 0
+        if cfg.use_rgb:
+            self.rgb = nn.ModuleDict({c: CameraEncoder(cfg) for c in CAMERAS})
+            dims += sum(m.out_dim for m in self.rgb.values())
+        if cfg.use_depth:
+            self.depth = nn.ModuleDict({c: DepthEncoder() for c in CAMERAS})
+            dims += sum(m.out_dim for m in self.depth.values())
+        if cfg.use_grasp_prompt:
+            self.grasp = nn.Sequential(nn.Linear(PROMPT_DIM, 64), nn.Mish(), nn.Linear(64, 64))
+            dims += 64
+        self.state = nn.Sequential(nn.Linear(STATE_DIM, 64), nn.Mish(), nn.Linear(64, 64))
+        self.prompt = nn.Embedding(cfg.n_prompts, 32)
+        dims += 64 + 32
+        self.project = nn.Linear(dims, cfg.d_model)
+        self.time = nn.Parameter(torch.zeros(1, cfg.n_obs_steps, cfg.d_model))
+        layer = nn.TransformerEncoderLayer(cfg.d_model, cfg.n_heads, 4 * cfg.d_model, dropout=0.0,
+                                           batch_first=True, norm_first=True)
+        self.temporal = nn.TransformerEncoder(layer, cfg.transformer_layers, enable_nested_tensor=False)
+
+    def forward(self, obs: dict) -> torch.Tensor:
+        B, To = obs["state"].shape[:2]
+        parts = []
+        flat = lambda x: x.reshape(B * To, *x.shape[2:])
+        if self.cfg.use_rgb:
+            parts += [self.rgb[c](flat(obs[f"{c}_rgb"])) for c in CAMERAS]
+        if self.cfg.use_depth:
+            parts += [self.depth[c](flat(obs[f"{c}_depth"])) for c in CAMERAS]
+        if self.cfg.use_grasp_prompt:
+            parts.append(self.grasp(flat(obs["grasp_prompt"])))
+        parts.append(self.state(flat(obs["state"])))
+        parts.append(self.prompt(obs["prompt_id"]).repeat_interleave(To, dim=0))
+        tokens = self.project(torch.cat(parts, dim=1)).reshape(B, To, -1) + self.time[:, :To]
+        return self.temporal(tokens)

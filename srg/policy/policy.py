@@ -1,0 +1,108 @@
+"""The diffusion policy: one class for every variant; the variant only switches inputs.
+
+Interface (after LeRobot's policies):
+- `forward(batch) -> (loss, info)`: batch holds observations (B, To, ...) and "action"
+  (B, Tp, Da) in the environment's units; the policy normalises them itself.
+- `predict_action_chunk(obs) -> (B, Ta, Da)`: the Ta actions to execute, unnormalised, from
+  DDIM sampling with the scheduler's inference steps.
+- `select_action(obs) -> (Da,)`: for a rollout; keeps the observation history (To frames) and
+  a queue of actions, and runs the denoiser once every Ta steps.
+- `reset()`: at the start of an episode.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import torch
+import torch.nn as nn
+
+from srg.policy.diffusion import HeadConfig, TransformerDenoiser, make_scheduler
+from srg.policy.encoder import STATE_DIM, EncoderConfig, ObservationEncoder
+from srg.policy.normalizer import RangeNormalizer
+
+OBS_KEYS = ("front_rgb", "wrist_rgb", "front_depth", "wrist_depth", "grasp_prompt", "state")
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    head: HeadConfig = field(default_factory=HeadConfig)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class DiffusionPolicy(nn.Module):
+    def __init__(self, cfg: PolicyConfig):
+        super().__init__()
+        if cfg.encoder.d_model != cfg.head.d_model:
+            raise ValueError("encoder and head must share d_model")
+        self.cfg = cfg
+        self.encoder = ObservationEncoder(cfg.encoder)
+        self.denoiser = TransformerDenoiser(cfg.head)
+        self.scheduler = make_scheduler(cfg.head)
+        self.action_norm = RangeNormalizer(cfg.head.action_dim)
+        self.state_norm = RangeNormalizer(STATE_DIM)
+        self.reset()
+
+    # ---------------------------------------------------------------------------- training
+    def _encode(self, obs: dict) -> torch.Tensor:
+        obs = dict(obs)
+        obs["state"] = self.state_norm.normalize(obs["state"])
+        return self.encoder(obs)
+
+    def forward(self, batch: dict, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict]:
+        tokens = self._encode(batch)
+        actions = self.action_norm.normalize(batch["action"])
+        B = actions.shape[0]
+        noise = torch.randn(actions.shape, generator=generator, device=actions.device)
+        t = torch.randint(0, self.cfg.head.train_timesteps, (B,), generator=generator, device=actions.device)
+        noisy = self.scheduler.add_noise(actions, noise, t)
+        pred = self.denoiser(noisy, t, tokens)
+        loss = torch.sqrt(nn.functional.mse_loss(pred, noise) + 1e-12)  # RMSE, as the paper
+        return loss, {"loss": float(loss.detach())}
+
+    # --------------------------------------------------------------------------- inference
+    @torch.no_grad()
+    def predict_action_chunk(self, obs: dict, generator: torch.Generator | None = None) -> torch.Tensor:
+        tokens = self._encode(obs)
+        B = tokens.shape[0]
+        h = self.cfg.head
+        x = torch.randn((B, h.horizon, h.action_dim), generator=generator, device=tokens.device)
+        self.scheduler.set_timesteps(h.inference_steps)
+        for t in self.scheduler.timesteps:
+            eps = self.denoiser(x, t.expand(B).to(tokens.device), tokens)
+            x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
+        actions = self.action_norm.unnormalize(x)
+        # the chunk is aligned with the observation window: its first action belongs to the
+        # oldest observed step, so execution starts at the current one (index To - 1)
+        start = self.cfg.encoder.n_obs_steps - 1
+        return actions[:, start:start + h.n_action_steps]
+
+    def reset(self) -> None:
+        self._obs: deque = deque(maxlen=self.cfg.encoder.n_obs_steps)
+        self._actions: deque = deque()
+
+    @torch.no_grad()
+    def select_action(self, obs: dict, generator: torch.Generator | None = None) -> torch.Tensor:
+        """obs: one timestep, each value (1, ...) (prompt_id (1,)); returns (Da,)."""
+        self._obs.append(obs)
+        while len(self._obs) < self._obs.maxlen:  # the first frame stands in for the missing history
+            self._obs.appendleft(obs)
+        if not self._actions:
+            stacked = {k: torch.stack([o[k] for o in self._obs], dim=1) for k in obs if k != "prompt_id"}
+            stacked["prompt_id"] = obs["prompt_id"]
+            chunk = self.predict_action_chunk(stacked, generator)
+            self._actions.extend(chunk[0])
+        return self._actions.popleft()
+
+
+def config_for_variant(variant, encoder: dict | None = None, head: dict | None = None) -> PolicyConfig:
+    """The policy a variant asks for: its [inputs] switch the encoder's streams; sizes come
+    from the preset (passed as keyword dicts)."""
+    enc = EncoderConfig(**{**(encoder or {}), "use_rgb": variant.inputs.rgb, "use_depth": variant.inputs.depth,
+                           "use_grasp_prompt": variant.inputs.grasp_prompt})
+    hd = HeadConfig(**{**(head or {}), "d_model": enc.d_model})
+    return PolicyConfig(encoder=enc, head=hd)

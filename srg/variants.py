@@ -1,0 +1,115 @@
+"""Ablation variants: one TOML file per variant in ablations/, found without code changes.
+
+A variant says which inputs the policy sees, which augmentation its training batches get,
+which depth provider preprocesses its training data and which runs at evaluation, and which
+grasp prompt source it uses at training and evaluation. A file may name one parent with
+`extends = "dp"` and then changes fields, nothing more: tables are merged key by key over the
+parent's. Unknown keys, wrong types and unknown provider names are errors naming the file, the
+key and the valid choices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from srg.config import ConfigError, from_table, read_toml
+from srg.registry import Registry
+
+ABLATIONS_DIR = Path(__file__).resolve().parent.parent / "ablations"
+
+
+@dataclass(frozen=True)
+class Inputs:
+    rgb: bool = True
+    depth: bool = False
+    grasp_prompt: bool = False
+
+
+@dataclass(frozen=True)
+class Augmentation:
+    name: str = "none"  # srg.perception.AUGMENTATIONS
+
+
+@dataclass(frozen=True)
+class DepthChoice:
+    train: str = "oracle"  # preprocesses the training data: the teacher (the paper's ViT-B)
+    eval: str = "student"  # runs on the exposed image at evaluation (the paper's ViT-S)
+
+
+@dataclass(frozen=True)
+class GraspChoice:
+    train: str = "oracle"  # prompts of the training data: the demos' labels
+    eval: str = "learned"  # the detector run on the exposed image at evaluation
+    smooth: bool = False  # Kalman-smooth the prompt over each episode
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    display_name: str  # as in the paper's table: DP, +Depth, +AugFusion, +GraspPrompt, Ours
+    description: str = ""
+    extends: str = ""
+    inputs: Inputs = field(default_factory=Inputs)
+    augmentation: Augmentation = field(default_factory=Augmentation)
+    depth: DepthChoice = field(default_factory=DepthChoice)
+    grasp: GraspChoice = field(default_factory=GraspChoice)
+
+
+def _merge(parent: dict, child: dict) -> dict:
+    out = dict(parent)
+    for k, v in child.items():
+        out[k] = _merge(parent[k], v) if isinstance(v, dict) and isinstance(parent.get(k), dict) else v
+    return out
+
+
+def _resolved_table(path: Path, seen: tuple[str, ...] = ()) -> dict:
+    table = read_toml(path)
+    parent = table.get("extends", "")
+    if not isinstance(parent, str):
+        raise ConfigError(f"{path}: key 'extends' must be the name of one variant, got {parent!r}")
+    if parent:
+        if parent in seen + (path.stem,):
+            raise ConfigError(f"{path}: 'extends' makes a cycle: {' -> '.join(seen + (path.stem, parent))}")
+        parent_path = path.parent / f"{parent}.toml"
+        if not parent_path.exists():
+            valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.toml")))
+            raise ConfigError(f"{path}: extends unknown variant {parent!r}; variants: {valid}")
+        base = _resolved_table(parent_path, seen + (path.stem,))
+        base.pop("name", None)
+        base.pop("display_name", None)
+        base.pop("description", None)
+        table = _merge(base, table)
+    return table
+
+
+def load_variant(path: Path) -> Variant:
+    from srg.perception import AUGMENTATIONS, DEPTH_PROVIDERS, GRASP_DETECTORS
+
+    path = Path(path)
+    v = from_table(Variant, _resolved_table(path), str(path))
+    if v.name != path.stem:
+        raise ConfigError(f"{path}: name {v.name!r} must match the file name {path.stem!r}")
+    for key, value, registry in (("augmentation.name", v.augmentation.name, AUGMENTATIONS),
+                                 ("depth.train", v.depth.train, DEPTH_PROVIDERS),
+                                 ("depth.eval", v.depth.eval, DEPTH_PROVIDERS),
+                                 ("grasp.train", v.grasp.train, GRASP_DETECTORS),
+                                 ("grasp.eval", v.grasp.eval, GRASP_DETECTORS)):
+        if value not in registry:
+            raise ConfigError(f"{path}: {key} = {value!r} is not a {registry.kind}; "
+                              f"valid: {', '.join(registry.names())}")
+    if not (v.inputs.rgb or v.inputs.depth or v.inputs.grasp_prompt):
+        raise ConfigError(f"{path}: [inputs] turns every input off")
+    return v
+
+
+def variant_registry(directory: Path = ABLATIONS_DIR) -> Registry[Variant]:
+    """Every *.toml in `directory`, by file name, loaded on first use."""
+    reg: Registry[Variant] = Registry("variant")
+    for p in sorted(Path(directory).glob("*.toml")):
+        reg.register_lazy(p.stem, lambda p=p: load_variant(p))
+    return reg
+
+
+VARIANTS = variant_registry()
+PAPER_ORDER = ("dp", "depth", "augfusion", "graspprompt", "full")  # the order of the paper's table

@@ -1,0 +1,86 @@
+"""The policy's contract, over every variant in ablations/ (a new file is tested too)."""
+
+import pytest
+import torch
+
+from srg.policy.normalizer import RangeNormalizer
+from srg.policy.policy import DiffusionPolicy, config_for_variant
+from srg.variants import VARIANTS
+
+TINY_ENCODER = {"d_model": 32, "fpn_channels": 8, "n_heads": 2, "transformer_layers": 1}
+TINY_HEAD = {"layers": 1, "n_heads": 2}
+B, TO, H, W = 2, 2, 32, 32
+
+
+def batch(generator=None, H=H, W=W):
+    g = generator or torch.Generator().manual_seed(0)
+    r = lambda *s: torch.rand(*s, generator=g)
+    return {"front_rgb": r(B, TO, 3, H, W), "wrist_rgb": r(B, TO, 3, H, W),
+            "front_depth": r(B, TO, 1, H, W) + 0.5, "wrist_depth": r(B, TO, 1, H, W) + 0.2,
+            "grasp_prompt": r(B, TO, 8), "state": r(B, TO, 8), "prompt_id": torch.zeros(B, dtype=torch.long),
+            "action": r(B, 16, 8)}
+
+
+def tiny_policy(variant_name: str) -> DiffusionPolicy:
+    torch.manual_seed(0)
+    p = DiffusionPolicy(config_for_variant(VARIANTS.get(variant_name), TINY_ENCODER, TINY_HEAD))
+    b = batch()
+    p.action_norm.fit(b["action"])
+    p.state_norm.fit(b["state"])
+    return p
+
+
+@pytest.mark.parametrize("name", VARIANTS.names())
+def test_every_variant_builds_trains_a_step_and_returns_a_chunk(name):
+    p = tiny_policy(name)
+    v = VARIANTS.get(name)
+    assert hasattr(p.encoder, "depth") == v.inputs.depth and hasattr(p.encoder, "grasp") == v.inputs.grasp_prompt
+    opt = torch.optim.AdamW(p.parameters(), 1e-3)
+    loss, info = p(batch())
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    assert torch.isfinite(loss) and info["loss"] > 0
+    obs = {k: v for k, v in batch().items() if k != "action"}
+    chunk = p.predict_action_chunk(obs, torch.Generator().manual_seed(0))
+    assert chunk.shape == (B, 8, 8) and torch.isfinite(chunk).all()
+
+
+def test_loss_falls_when_overfitting_one_batch():
+    p = tiny_policy("full")
+    b = batch(H=16, W=16)
+    opt = torch.optim.AdamW(p.parameters(), 2e-3)
+    fixed = lambda: p(b, torch.Generator().manual_seed(1))[0].item()  # the same noise and timesteps
+    before = fixed()
+    for _ in range(25):
+        loss, _ = p(b, torch.Generator().manual_seed(1))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert fixed() < 0.6 * before
+
+
+def test_select_action_queues_a_chunk_and_resets():
+    p = tiny_policy("dp").eval()
+    one = {k: v[:1, 0] for k, v in batch().items() if k not in ("action", "prompt_id")}
+    one["prompt_id"] = torch.zeros(1, dtype=torch.long)
+    g = torch.Generator().manual_seed(0)
+    actions = [p.select_action(one, g) for _ in range(9)]
+    assert all(a.shape == (8,) for a in actions)
+    assert len(p._actions) == 7  # a second chunk was drawn at step 9
+    p.reset()
+    assert not p._actions and not p._obs
+
+
+def test_normalizer_round_trips_and_fits_to_unit_range():
+    g = torch.Generator().manual_seed(0)
+    data = torch.randn(100, 8, generator=g) * torch.arange(1, 9) + 3
+    data[:, 5] = 0.7  # a constant dimension
+    n = RangeNormalizer(8).fit(data)
+    y = n.normalize(data)
+    assert torch.allclose(y[:, [0, 1, 2, 3, 4, 6, 7]].min(0).values, -torch.ones(7), atol=1e-5)
+    assert torch.allclose(y[:, [0, 1, 2, 3, 4, 6, 7]].max(0).values, torch.ones(7), atol=1e-5)
+    assert torch.allclose(n.unnormalize(y), data, atol=1e-4)
+    m = RangeNormalizer(8)
+    m.load_state_dict(n.state_dict())
+    assert torch.allclose(m.normalize(data), y) and bool(m.fitted)
