@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -39,6 +40,10 @@ def _validate(args) -> None:
         SIMULATORS.get(args.sim)
     if getattr(args, "preset", None) is not None:
         args.preset_obj = PRESETS.get(args.preset)
+    if getattr(args, "variant", None) is not None:
+        from srg.variants import VARIANTS
+
+        VARIANTS.get(args.variant)
 
 
 def cmd_list(args) -> None:
@@ -146,6 +151,19 @@ def cmd_perception(args) -> None:
                        seed=args.seed, depth_provider=args.depth, detector=args.detector))
 
 
+def cmd_train(args) -> None:
+    import torch
+
+    from srg.train import train_policy
+    from srg.variants import VARIANTS
+
+    torch.set_num_threads(args.threads)
+    result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.preset_obj, seed=args.seed,
+                          out=args.out, resume=args.resume, demo_dir=args.demos)
+    if os.environ.get("RANK", "0") == "0":  # under torchrun, one JSON line from the first process
+        _emit(result)
+
+
 def cmd_bench(args) -> None:
     from srg.bench import bench_perception, bench_sim
     from srg.provenance import write_json_atomic
@@ -193,6 +211,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.set_defaults(func=cmd_perception)
 
+    p = sub.add_parser("train", help="train one variant's policy on the task's demos")
+    _add_common(p, out=True)
+    p.add_argument("--variant", default="full", help="a file in ablations/ (see `srg list`)")
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
+    p.add_argument("--threads", type=int, default=max(1, (os.cpu_count() or 1)), help="torch CPU threads")
+    p.set_defaults(func=cmd_train)
+
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
     p.add_argument("what", choices=["sim", "perception"])
     _add_common(p, task=False, sim=False, seed=False, out=True)
@@ -210,7 +236,7 @@ def main(argv=None) -> int:
     try:
         _validate(args)
         args.func(args)
-    except (UnknownNameError, SimUnavailableError, ValueError) as e:
+    except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError) as e:
         print(f"srg {args.command}: error: {e}", file=sys.stderr)
         return 2
     return 0

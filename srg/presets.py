@@ -43,12 +43,29 @@ class PerceptionSection:
 
 
 @dataclass(frozen=True)
+class PolicySection:
+    backbone: str  # torchvision resnet18 | resnet34
+    fpn_channels: int
+    d_model: int
+    encoder_layers: int  # the temporal transformer over the To observation steps
+    head_layers: int
+    n_heads: int
+    batch: int
+    steps: int  # training length is a fixed number of steps, as the paper trains for a fixed time
+    lr: float
+    warmup_steps: int
+    ema_decay: float
+    checkpoint_every: int
+
+
+@dataclass(frozen=True)
 class Preset:
     name: str
     description: str
     sim: SimSection
     data: DataSection
     perception: PerceptionSection
+    policy: PolicySection
 
     @property
     def image_size(self) -> tuple[int, int]:

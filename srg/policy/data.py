@@ -1,0 +1,105 @@
+"""Training windows for the policy, from recorded demonstrations.
+
+A sample at step t of an episode holds the To observations t-To+1..t (the first frame repeated
+before the episode starts) and the Tp actions from t-To+1 on (the last action repeated after
+the episode ends), as Diffusion Policy trains. Images are the raw renders at the nominal
+exposure (the paper's demos were recorded at one exposure; the sensor model is not applied in
+training). Depth comes from the variant's training provider (the teacher: the renderer's
+depth); grasp prompts from its training source (the demos' labels, converted to 6-DoF with
+the teacher depth), held over the frames where the target's box is hidden.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from srg.data.demos import load_demos
+from srg.perception.grasp import grasp_pose_from_box
+from srg.sim.scene import Intrinsics
+
+MIN_VISIBLE = 0.5
+
+
+def episode_prompts(ep: dict) -> np.ndarray:
+    """(T, 8) 6-DoF prompts of the target from the labels, forward- then backward-filled."""
+    H, W = ep["front_rgb"].shape[1:3]
+    fx, fy, cx, cy = ep["intrinsics"][0]
+    K = Intrinsics(fx, fy, cx, cy, W, H)
+    target = ep["object_names"].index(ep["target"])
+    T = len(ep["action"])
+    out = np.full((T, 8), np.nan, np.float32)
+    for t in range(T):
+        if ep["grasp_visible"][t, target] >= MIN_VISIBLE:
+            out[t] = grasp_pose_from_box(ep["grasp_boxes"][t, target], ep["front_depth"][t], K, ep["front_extrinsics"])
+    valid = np.flatnonzero(np.isfinite(out[:, 0]))
+    if len(valid) == 0:
+        return np.zeros((T, 8), np.float32)
+    for t in range(T):
+        before = valid[valid <= t]
+        out[t] = out[before[-1]] if len(before) else out[valid[0]]
+    return out
+
+
+class DemoWindows:
+    """Every (episode, step) window of a demo set's training episodes, in memory."""
+
+    def __init__(self, demo_dir: Path, n_obs_steps: int, horizon: int, train_fraction: float = 1.0,
+                 use_depth: bool = False, use_prompt: bool = False):
+        demos = load_demos(demo_dir)
+        if not demos.episodes:
+            raise FileNotFoundError(f"no demonstrations under {demo_dir}; record them with `srg demos`")
+        n = max(1, int(round(len(demos.episodes) * train_fraction)))
+        self.episodes = demos.episodes[:n]
+        self.To, self.Tp = n_obs_steps, horizon
+        self.use_depth, self.use_prompt = use_depth, use_prompt
+        self.prompts = sorted({ep["prompt"] for ep in self.episodes})
+        self.grasp_prompts = [episode_prompts(ep) for ep in self.episodes] if use_prompt else None
+        self.index = [(e, t) for e, ep in enumerate(self.episodes) for t in range(len(ep["action"]))]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def prompt_id(self, prompt: str) -> int:
+        """0 is reserved for prompts never seen in training."""
+        return self.prompts.index(prompt) + 1 if prompt in self.prompts else 0
+
+    def all_actions(self) -> torch.Tensor:
+        return torch.from_numpy(np.concatenate([ep["action"] for ep in self.episodes]))
+
+    def all_states(self) -> torch.Tensor:
+        return torch.from_numpy(np.concatenate([np.concatenate([ep["ee_pose"], ep["gripper"]], 1)
+                                                for ep in self.episodes]))
+
+    def batch(self, rows: np.ndarray) -> dict:
+        out = {k: [] for k in ("front_rgb", "wrist_rgb", "state", "action", "prompt_id")}
+        if self.use_depth:
+            out.update(front_depth=[], wrist_depth=[])
+        if self.use_prompt:
+            out["grasp_prompt"] = []
+        for r in rows:
+            e, t = self.index[r]
+            ep = self.episodes[e]
+            T = len(ep["action"])
+            obs_t = np.clip(np.arange(t - self.To + 1, t + 1), 0, T - 1)
+            act_t = np.clip(np.arange(t - self.To + 1, t - self.To + 1 + self.Tp), 0, T - 1)
+            for cam in ("front", "wrist"):
+                out[f"{cam}_rgb"].append(ep[f"{cam}_rgb"][obs_t])
+                if self.use_depth:
+                    out[f"{cam}_depth"].append(ep[f"{cam}_depth"][obs_t])
+            out["state"].append(np.concatenate([ep["ee_pose"][obs_t], ep["gripper"][obs_t]], 1))
+            out["action"].append(ep["action"][act_t])
+            out["prompt_id"].append(self.prompt_id(ep["prompt"]))
+            if self.use_prompt:
+                out["grasp_prompt"].append(self.grasp_prompts[e][obs_t])
+        b = {"prompt_id": torch.tensor(out.pop("prompt_id"), dtype=torch.long)}
+        for k, v in out.items():
+            x = torch.from_numpy(np.stack(v))
+            if k.endswith("_rgb"):
+                x = x.permute(0, 1, 4, 2, 3).float().div_(255)  # (B, To, 3, H, W)
+            elif k.endswith("_depth"):
+                x = x.unsqueeze(2)  # (B, To, 1, H, W)
+            b[k] = x.float()
+        return b

@@ -1,0 +1,186 @@
+"""`srg train`: one training loop for every variant.
+
+    srg train --task pickbig --sim mujoco --variant full --preset cpu [--resume]
+
+writes runs/<preset>/<sim>/<task>/<variant>/: `checkpoint.pt` (state dicts: model with its
+normalisers, EMA, optimiser, scheduler, random-number states, step), `config.json` (the
+resolved variant and preset, and provenance) and `train_log.csv` (step, loss, lr, samples/s).
+Checkpoints are written to a temporary file and renamed. `--resume` restores everything,
+random states included, so a resumed single-process run ends where an uninterrupted one with
+the same seed does. Under `torchrun --nproc_per_node=N -m srg train ...` each process takes
+1/N of the batch, gradients are averaged by DistributedDataParallel (NCCL on GPUs, gloo on
+CPUs) and the first process writes the log and checkpoints. A NaN loss stops the run with an error naming the step. Variants that use AugFusion (or
+AugMix) get it on the RGB of each batch.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from srg.perception import build_augmentation
+from srg.perception.train import EMA, save_checkpoint
+from srg.policy.data import DemoWindows
+from srg.policy.policy import DiffusionPolicy, config_for_variant
+from srg.provenance import provenance, write_json_atomic
+
+LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
+
+
+def run_dir(preset: str, sim: str, task: str, variant: str) -> Path:
+    return Path("runs") / preset / sim / task / variant
+
+
+def build_policy(variant, preset, n_prompts: int) -> DiffusionPolicy:
+    p = preset.policy
+    cfg = config_for_variant(
+        variant,
+        encoder={"backbone": p.backbone, "fpn_channels": p.fpn_channels, "d_model": p.d_model,
+                 "transformer_layers": p.encoder_layers, "n_heads": p.n_heads, "n_prompts": n_prompts},
+        head={"layers": p.head_layers, "n_heads": p.n_heads})
+    return DiffusionPolicy(cfg)
+
+
+def _rng_states(rng: np.random.Generator, gen: torch.Generator) -> dict:
+    return {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state(), "augment": gen.get_state()}
+
+
+def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path | None = None, resume: bool = False,
+                 demo_dir: Path | None = None, progress: bool = True, stop_after: int | None = None) -> dict:
+    """Train `variant` on the task's demos; `stop_after` ends the run early at that step (after
+    writing a checkpoint), which is how the resume test interrupts it."""
+    from tqdm import tqdm
+
+    p = preset.policy
+    out = Path(out or run_dir(preset.name, sim, task, variant.name))
+    demo_dir = Path(demo_dir or Path("data") / preset.name / sim / task / "demos")
+    rank, world = _distributed()
+    # every process draws its own samples and noise; the gradients are averaged by DDP
+    torch.manual_seed(seed + 1000 * rank)
+    rng = np.random.default_rng([seed, rank])
+    gen = torch.Generator().manual_seed(seed + 1 + 1000 * rank)
+    data = DemoWindows(demo_dir, n_obs_steps=2, horizon=16, use_depth=variant.inputs.depth,
+                       use_prompt=variant.inputs.grasp_prompt)
+    if variant.depth.train != "oracle" and variant.inputs.depth:
+        raise NotImplementedError(f"depth.train = {variant.depth.train!r}: only the oracle teacher is wired in")
+    policy = build_policy(variant, preset, n_prompts=len(data.prompts) + 1)
+    policy.action_norm.fit(data.all_actions())
+    policy.state_norm.fit(data.all_states())
+    augment = build_augmentation(variant.augmentation.name)
+    model = policy
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        model = DistributedDataParallel(policy)
+    batch_size = max(1, p.batch // world)
+    opt = torch.optim.AdamW(policy.parameters(), lr=p.lr, weight_decay=1e-6)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / p.warmup_steps) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / p.steps))))
+    ema = EMA(policy, p.ema_decay)
+    step = 0
+    ckpt = out / "checkpoint.pt"
+    if resume:
+        if not ckpt.exists():
+            raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
+        state = torch.load(ckpt, map_location="cpu", weights_only=True)
+        policy.load_state_dict(state["model"])
+        ema.model.load_state_dict(state["ema"])
+        ema.updates = state["ema_updates"]
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        rng.bit_generator.state = state["rng"]["numpy"]
+        torch.set_rng_state(state["rng"]["torch"])
+        gen.set_state(state["rng"]["augment"])
+        step = state["step"]
+    main = rank == 0  # only the first process writes
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
+              "policy": policy.cfg.to_dict(), "prompts": data.prompts, "demos": str(demo_dir), "seed": seed,
+              "world_size": world}
+    if main:
+        write_json_atomic(out / "config.json", {**config, "provenance": provenance(**config)})
+
+    def save(at_step: int) -> None:
+        if not main:
+            return
+        save_checkpoint(ckpt, {"model": policy.state_dict(), "ema": ema.model.state_dict(), "ema_updates": ema.updates,
+                               "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                               "rng": _rng_states(rng, gen), "step": at_step})
+
+    log_path = out / "train_log.csv" if main else Path(os.devnull)
+    mode = "a" if resume and log_path.exists() and main else "w"
+    last = p.steps if stop_after is None else min(p.steps, stop_after)
+    losses = []
+    with open(log_path, mode, newline="") as f:
+        log = csv.writer(f)
+        if mode == "w":
+            log.writerow(LOG_FIELDS)
+        bar = tqdm(range(step, last), desc=f"train {variant.name}", disable=not (progress and main), unit="step",
+                   initial=step, total=p.steps)
+        for step in bar:
+            t0 = time.perf_counter()
+            rows = rng.integers(0, len(data), batch_size)
+            batch = data.batch(rows)
+            for cam in ("front_rgb", "wrist_rgb"):
+                B, To = batch[cam].shape[:2]
+                batch[cam] = augment(batch[cam].flatten(0, 1), gen).reshape(B, To, *batch[cam].shape[2:])
+            model.train()
+            loss, info = model(batch)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"{variant.name}: loss is {loss.item()} at step {step}")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
+            opt.step()
+            sched.step()
+            ema.update(policy)
+            losses.append(loss.item())
+            log.writerow([step, f"{loss.item():.5f}", f"{sched.get_last_lr()[0]:.3g}",
+                          f"{batch_size * world / (time.perf_counter() - t0):.2f}"])
+            f.flush()
+            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
+            if (step + 1) % p.checkpoint_every == 0 or step + 1 == last:
+                save(step + 1)
+    if world > 1:
+        torch.distributed.barrier()
+        torch.distributed.destroy_process_group()
+    return {"task": task, "sim": sim, "variant": variant.name, "steps": last, "out": str(out), "world_size": world,
+            "final_loss": float(np.mean(losses[-20:])) if losses else None, "checkpoint": str(ckpt)}
+
+
+def _distributed() -> tuple[int, int]:
+    """(rank, world size): one process, or the torchrun group (NCCL on GPUs, gloo on CPUs)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 0, 1
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist.get_rank(), dist.get_world_size()
+
+
+def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
+    """A trained policy from its run folder's checkpoint and config.json (no pickled objects
+    beyond the state dicts and random states)."""
+    import json
+
+    from srg.policy.diffusion import HeadConfig
+    from srg.policy.encoder import EncoderConfig
+    from srg.policy.policy import PolicyConfig
+
+    checkpoint = Path(checkpoint)
+    cfg = json.loads((checkpoint.parent / "config.json").read_text())["policy"]
+    policy = DiffusionPolicy(PolicyConfig(EncoderConfig(**cfg["encoder"]), HeadConfig(**cfg["head"])))
+    state = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    policy.load_state_dict(state["ema"] if use_ema else state["model"])
+    return policy.eval()
+
+

@@ -1,0 +1,84 @@
+"""The policy's training loop: outputs, resume equivalence, NaN guard (smoke preset, 2 demos)."""
+
+import csv
+import json
+
+import pytest
+import torch
+
+from srg.data.demos import record_demos
+from srg.presets import PRESETS
+from srg.train import load_policy, train_policy
+from srg.variants import VARIANTS
+
+from conftest import SMALL_IMAGE
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    d = tmp_path_factory.mktemp("policy_demos")
+    record_demos("pickbig", "mujoco", 2, d, image_size=SMALL_IMAGE, progress=False)
+    return d
+
+
+def run(demos, out, variant="full", **kw):
+    return train_policy("pickbig", "mujoco", VARIANTS.get(variant), PRESETS.get("smoke"), seed=3, out=out,
+                        demo_dir=demos, progress=False, **kw)
+
+
+def test_training_writes_checkpoint_config_and_log(demos, tmp_path):
+    r = run(demos, tmp_path / "full")
+    assert r["steps"] == PRESETS.get("smoke").policy.steps
+    rows = list(csv.DictReader(open(tmp_path / "full" / "train_log.csv")))
+    assert [int(x["step"]) for x in rows] == list(range(r["steps"]))
+    cfg = json.loads((tmp_path / "full" / "config.json").read_text())
+    assert cfg["variant"]["name"] == "full" and cfg["provenance"]["git_commit"]
+    policy = load_policy(tmp_path / "full" / "checkpoint.pt")
+    assert policy.encoder.cfg.use_depth and policy.encoder.cfg.use_grasp_prompt
+
+
+def test_resume_matches_an_uninterrupted_run(demos, tmp_path):
+    run(demos, tmp_path / "straight")
+    run(demos, tmp_path / "resumed", stop_after=2)
+    run(demos, tmp_path / "resumed", resume=True)
+    a = torch.load(tmp_path / "straight" / "checkpoint.pt", weights_only=True)
+    b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)
+    assert a["step"] == b["step"]
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    rows = list(csv.DictReader(open(tmp_path / "resumed" / "train_log.csv")))
+    assert [int(x["step"]) for x in rows] == list(range(a["step"]))
+
+
+def test_nan_loss_stops_with_the_step(demos, tmp_path, monkeypatch):
+    from srg.policy.policy import DiffusionPolicy
+
+    def nan_forward(self, batch, generator=None):
+        return torch.tensor(float("nan"), requires_grad=True), {}
+
+    monkeypatch.setattr(DiffusionPolicy, "forward", nan_forward)
+    with pytest.raises(FloatingPointError, match="at step 0"):
+        run(demos, tmp_path / "nan", variant="dp")
+
+
+def test_resume_without_a_checkpoint_is_an_error(demos, tmp_path):
+    with pytest.raises(FileNotFoundError, match="--resume"):
+        run(demos, tmp_path / "none", variant="dp", resume=True)
+
+
+def test_two_process_gloo_ddp(demos, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29613",
+           "-m", "srg", "train", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp", "--preset", "smoke",
+           "--demos", str(demos), "--out", str(out), "--threads", "1"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    result = json.loads(p.stdout.strip().splitlines()[-1])
+    assert result["world_size"] == 2 and (out / "checkpoint.pt").exists()
+    rows = list(csv.DictReader(open(out / "train_log.csv")))
+    assert len(rows) == PRESETS.get("smoke").policy.steps
