@@ -162,3 +162,92 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
         result[f"{name}_ms_per_frame"] = round(_median_ms(fn, 20), 2)
     result["provenance"] = provenance(preset=preset.name, sim=sim, task=task)
     return result
+
+
+def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
+                 train_steps: int = 5, repeats: int = 15) -> dict:
+    """Per variant: training samples per second, and milliseconds per action chunk for the
+    whole inference pipeline at one control step (sensor model on both cameras, depth student,
+    grasp detector and 6-DoF conversion where the variant uses them, encoder over the To = 2
+    observations, DDIM steps). Perception runs on the current frames only: in a rollout the
+    previous step's results are kept in the observation history."""
+    from pathlib import Path
+
+    import torch
+
+    from srg.camera import expose
+    from srg.perception import build_augmentation, build_depth, build_detector
+    from srg.perception.grasp import grasp_pose_from_box
+    from srg.policy.data import DemoWindows
+    from srg.sim.scene import Intrinsics
+    from srg.train import build_policy
+    from srg.variants import PAPER_ORDER, VARIANTS
+
+    cores = _pin_to_one_core()
+    torch.set_num_threads(1)
+    demo_dir = Path("data") / preset.name / sim / task / "demos"
+    perception_dir = Path("runs") / preset.name / sim / task / "perception"
+    result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
+              "batch": preset.policy.batch, "inference_target_ms": 100.0, "variants": {}}
+    for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
+        v = VARIANTS.get(name)
+        data = DemoWindows(demo_dir, 2, 16, use_depth=v.inputs.depth, use_prompt=v.inputs.grasp_prompt)
+        policy = build_policy(v, preset, n_prompts=len(data.prompts) + 1)
+        policy.action_norm.fit(data.all_actions())
+        policy.state_norm.fit(data.all_states())
+        aug = build_augmentation(v.augmentation.name)
+        gen = torch.Generator().manual_seed(0)
+        opt = torch.optim.AdamW(policy.parameters(), lr=1e-4)
+        rng = np.random.default_rng(0)
+
+        def train_step():
+            b = data.batch(rng.integers(0, len(data), preset.policy.batch))
+            for cam in ("front_rgb", "wrist_rgb"):
+                B, To = b[cam].shape[:2]
+                b[cam] = aug(b[cam].flatten(0, 1), gen).reshape(B, To, *b[cam].shape[2:])
+            loss, _ = policy(b)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        train_step()
+        step_ms = _median_ms(train_step, train_steps)
+        policy.eval()
+        depth = build_depth(v.depth.eval, perception_dir) if v.inputs.depth or v.inputs.grasp_prompt else None
+        detector = build_detector(v.grasp.eval, perception_dir) if v.inputs.grasp_prompt else None
+        ep = data.episodes[0]
+        H, W = ep["front_rgb"].shape[1:3]
+        fx, fy, cx, cy = ep["intrinsics"][0]
+        K = Intrinsics(fx, fy, cx, cy, W, H)
+        to_t = lambda a: torch.from_numpy(a).permute(2, 0, 1).float().div(255)[None]
+
+        def infer():
+            sensor_rng = np.random.default_rng(1)
+            history = lambda x: torch.stack([x, x], dim=1)  # (1, To, ...): the previous step's is cached
+            obs = {"state": history(torch.from_numpy(np.concatenate([ep["ee_pose"][0], ep["gripper"][0]]))[None]),
+                   "prompt_id": torch.ones(1, dtype=torch.long)}
+            frames = {c: to_t(expose(ep[f"{c}_rgb"][0], 100, sensor_rng)) for c in ("front", "wrist")}
+            for c in ("front", "wrist"):
+                obs[f"{c}_rgb"] = history(frames[c])
+            if depth is not None:
+                est = {c: depth.estimate(frames[c], [c]) for c in ("front", "wrist")}
+                if v.inputs.depth:
+                    for c in ("front", "wrist"):
+                        obs[f"{c}_depth"] = history(est[c])
+            if detector is not None:
+                det = detector.detect(frames["front"], est["front"], 0)
+                box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
+                prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])
+                obs["grasp_prompt"] = history(torch.from_numpy(prompt).float()[None])
+            return policy.predict_action_chunk(obs)
+
+        chunk = infer()
+        result["variants"][name] = {
+            "train_samples_per_s": round(preset.policy.batch / (step_ms / 1000), 2),
+            "train_step_ms": round(step_ms, 1),
+            "inference_ms_per_chunk": round(_median_ms(infer, repeats), 1),  # median: this machine is noisy
+            "chunk_shape": list(chunk.shape),
+            "parameters_m": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),
+        }
+    result["provenance"] = provenance(preset=preset.name, sim=sim, task=task)
+    return result

@@ -174,8 +174,12 @@ def cmd_bench(args) -> None:
         SIMULATORS.get(s)
     if args.what == "sim":
         result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
-    else:
+    elif args.what == "perception":
         result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5))
+    else:
+        from srg.bench import bench_policy
+
+        result = bench_policy(args.preset_obj, sim=sims[0])
     write_json_atomic(args.out or Path("results") / "bench" / f"{args.what}.json", result)
     _emit(result)
 
@@ -220,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
-    p.add_argument("what", choices=["sim", "perception"])
+    p.add_argument("what", choices=["sim", "perception", "policy"])
     _add_common(p, task=False, sim=False, seed=False, out=True)
     p.add_argument("--sims", default="mujoco,pybullet")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")
