@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from srg.perception import build_augmentation
-from srg.perception.train import EMA, save_checkpoint
+from srg.perception.train import EMA, optimizer_step, save_checkpoint
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance, write_json_atomic
@@ -132,17 +132,9 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
                 B, To = batch[cam].shape[:2]
                 batch[cam] = augment(batch[cam].flatten(0, 1), gen).reshape(B, To, *batch[cam].shape[2:])
             model.train()
-            loss, info = model(batch)
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"{variant.name}: loss is {loss.item()} at step {step}")
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
-            opt.step()
-            sched.step()
-            ema.update(policy)
-            losses.append(loss.item())
-            log.writerow([step, f"{loss.item():.5f}", f"{sched.get_last_lr()[0]:.3g}",
+            loss, _ = model(batch)
+            losses.append(optimizer_step(loss, policy, opt, sched, ema, variant.name, step))
+            log.writerow([step, f"{losses[-1]:.5f}", f"{sched.get_last_lr()[0]:.3g}",
                           f"{batch_size * world / (time.perf_counter() - t0):.2f}"])
             f.flush()
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")

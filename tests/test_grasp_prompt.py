@@ -79,7 +79,8 @@ def test_oracle_detector_noise_and_dropout():
     assert np.allclose(det.boxes[:, :2], [90, 40]) and np.all(det.classes == 1) and det.detected.all()
     noisy = OracleDetector(noise_px=2.0, dropout=0.25, seed=0).detect(None, None, 0, labels=labels)
     assert 0.6 < noisy.detected.mean() < 0.9
-    assert 1.0 < np.nanstd(noisy.boxes[:, 0]) < 3.0
+    spread = np.nanstd(noisy.boxes[:, 0])
+    assert spread > 1.0 and spread < 3.0
     with pytest.raises(ValueError):
         OracleDetector().detect(None, None, 0)
 

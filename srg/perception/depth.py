@@ -23,6 +23,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from srg.perception.frames import CAMERAS
+from srg.perception.layers import conv_block, unet_features
 
 MIN_DEPTH, MAX_DEPTH = 0.02, 8.0  # the student's output range, metres
 
@@ -46,14 +47,6 @@ class OracleDepth:
 # ------------------------------------------------------------------------------- the student
 
 
-def _block(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
-    groups = lambda c: max(1, c // 8)
-    return nn.Sequential(
-        nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.GroupNorm(groups(cout), cout), nn.ReLU(inplace=True),
-        nn.Conv2d(cout, cout, 3, 1, 1, bias=False), nn.GroupNorm(groups(cout), cout), nn.ReLU(inplace=True),
-    )
-
-
 def input_planes(rgb: torch.Tensor, cameras: Sequence[str]) -> torch.Tensor:
     """RGB plus a one-hot camera plane per camera and the normalised pixel coordinates: the
     cameras are fixed to the robot, so where a pixel is says much about how far it looks."""
@@ -74,21 +67,14 @@ class DepthStudentNet(nn.Module):
     def __init__(self, width: int = 16):
         super().__init__()
         c = [width, width * 2, width * 4, width * 6, width * 8]
-        self.enc = nn.ModuleList([_block(3 + len(CAMERAS) + 2, c[0], 2)] +
-                                 [_block(c[i], c[i + 1], 2) for i in range(len(c) - 1)])
-        self.dec = nn.ModuleList([_block(c[i + 1] + c[i], c[i]) for i in reversed(range(len(c) - 1))])
+        self.enc = nn.ModuleList([conv_block(3 + len(CAMERAS) + 2, c[0], 2)] +
+                                 [conv_block(c[i], c[i + 1], 2) for i in range(len(c) - 1)])
+        self.dec = nn.ModuleList([conv_block(c[i + 1] + c[i], c[i]) for i in reversed(range(len(c) - 1))])
         self.head = nn.Conv2d(c[0], 1, 3, 1, 1)
 
     def forward(self, planes: torch.Tensor) -> torch.Tensor:
         H, W = planes.shape[-2:]
-        skips, x = [], planes
-        for enc in self.enc:
-            x = enc(x)
-            skips.append(x)
-        x = skips.pop()
-        for dec in self.dec:
-            skip = skips.pop()
-            x = dec(torch.cat([F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False), skip], 1))
+        x = unet_features(self.enc, self.dec, planes)
         log_depth = F.interpolate(self.head(x), size=(H, W), mode="bilinear", align_corners=False)
         return log_depth.clamp(torch.log(torch.tensor(MIN_DEPTH)), torch.log(torch.tensor(MAX_DEPTH)))
 

@@ -27,9 +27,9 @@ from typing import Protocol
 import numpy as np
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 from srg.geometry import matrix_to_quat
+from srg.perception.layers import conv_block, unet_features
 
 STRIDE = 4  # the learned detector's output grid, in input pixels
 SCORE_THRESHOLD = 0.3
@@ -175,12 +175,6 @@ class OracleDetector:
         return Detection(boxes, classes, scores)
 
 
-def _block(cin, cout, stride=1):
-    g = lambda c: max(1, c // 8)
-    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.GroupNorm(g(cout), cout), nn.ReLU(True),
-                         nn.Conv2d(cout, cout, 3, 1, 1, bias=False), nn.GroupNorm(g(cout), cout), nn.ReLU(True))
-
-
 def detector_inputs(rgb: torch.Tensor, depth: torch.Tensor | None) -> torch.Tensor:
     B, _, H, W = rgb.shape
     d = torch.zeros(B, 1, H, W, dtype=rgb.dtype, device=rgb.device) if depth is None else torch.log(depth.clamp_min(0.05))
@@ -196,22 +190,16 @@ class GraspNet(nn.Module):
     def __init__(self, n_classes: int, width: int = 16):
         super().__init__()
         c = [width, width * 2, width * 4, width * 6]
-        self.enc = nn.ModuleList([_block(6, c[0], 2), _block(c[0], c[1], 2), _block(c[1], c[2], 2), _block(c[2], c[3], 2)])
-        self.dec = nn.ModuleList([_block(c[3] + c[2], c[2]), _block(c[2] + c[1], c[1])])
+        self.enc = nn.ModuleList([conv_block(6, c[0], 2), conv_block(c[0], c[1], 2), conv_block(c[1], c[2], 2),
+                                  conv_block(c[2], c[3], 2)])
+        self.dec = nn.ModuleList([conv_block(c[3] + c[2], c[2]), conv_block(c[2] + c[1], c[1])])
         self.heat = nn.Conv2d(c[1], n_classes, 1)
         self.reg = nn.Conv2d(c[1], 6, 1)
         nn.init.constant_(self.heat.bias, -2.2)  # start from a low prior, as CenterNet does
         self.n_classes = n_classes
 
     def forward(self, x):
-        skips = []
-        for e in self.enc:
-            x = e(x)
-            skips.append(x)
-        x = skips.pop()
-        for d in self.dec:
-            s = skips.pop()
-            x = d(torch.cat([F.interpolate(x, size=s.shape[-2:], mode="bilinear", align_corners=False), s], 1))
+        x = unet_features(self.enc, self.dec, x)  # stops at stride 4: two decoder stages
         return self.heat(x), self.reg(x)
 
 

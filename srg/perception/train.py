@@ -64,6 +64,20 @@ class EMA:
                 e.copy_(p)
 
 
+def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: EMA, what: str, step: int) -> float:
+    """One update, shared by every training loop: stop on a non-finite loss (naming the step),
+    clip the gradient norm to 1, step the optimiser and the schedule, update the EMA."""
+    if not torch.isfinite(loss):
+        raise FloatingPointError(f"{what}: loss is {loss.item()} at step {step}")
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+    opt.step()
+    sched.step()
+    ema.update(model)
+    return loss.item()
+
+
 def save_checkpoint(path: Path, state: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -99,16 +113,7 @@ def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Ge
         bar = tqdm(range(steps), desc=f"train {name}", disable=not progress, unit="step")
         for step in bar:
             model.train()
-            loss = loss_fn(rng, gen)
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"{name}: loss is {loss.item()} at step {step}")
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-            opt.step()
-            sched.step()
-            ema.update(model)
-            losses.append(loss.item())
+            losses.append(optimizer_step(loss_fn(rng, gen), model, opt, sched, ema, name, step))
             if step % log_every == 0 or step == steps - 1:
                 recent = float(np.mean(losses[-log_every:]))
                 log.writerow([step, f"{recent:.5f}", f"{sched.get_last_lr()[0]:.3g}", f"{time.perf_counter() - t0:.1f}"])
