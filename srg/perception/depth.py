@@ -13,7 +13,6 @@ All take RGB batches (B, 3, H, W) float in [0, 1] and return metric depth (B, 1,
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Protocol, Sequence
@@ -95,11 +94,9 @@ class StudentDepth:
     name = "student"
 
     def __init__(self, checkpoint: Path, device: str = "cpu"):
-        checkpoint = Path(checkpoint)
-        if not checkpoint.exists():
-            raise FileNotFoundError(f"no depth student at {checkpoint}; train it with `srg perception train-depth`")
-        state = torch.load(checkpoint, map_location=device, weights_only=True)
-        config = json.loads((checkpoint.parent / "depth_student.json").read_text())
+        from srg.perception.train import load_checkpoint
+
+        state, config = load_checkpoint(checkpoint, "train-depth", device)
         self.net = DepthStudentNet(width=config["width"]).to(device).eval()
         self.net.load_state_dict(state["ema"] if "ema" in state else state["model"])
         self.device = device

@@ -19,7 +19,6 @@ filter.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -270,12 +269,10 @@ class LearnedDetector:
     name = "learned"
 
     def __init__(self, checkpoint: Path, device: str = "cpu"):
-        checkpoint = Path(checkpoint)
-        if not checkpoint.exists():
-            raise FileNotFoundError(f"no grasp detector at {checkpoint}; train it with `srg perception train-grasp`")
-        cfg = json.loads((checkpoint.parent / "grasp_detector.json").read_text())
+        from srg.perception.train import load_checkpoint
+
+        state, cfg = load_checkpoint(checkpoint, "train-grasp", device)
         self.net = GraspNet(cfg["n_classes"], cfg["width"]).to(device).eval()
-        state = torch.load(checkpoint, map_location=device, weights_only=True)
         self.net.load_state_dict(state["ema"])
         self.device = device
 

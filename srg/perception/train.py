@@ -78,6 +78,18 @@ def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: 
     return loss.item()
 
 
+def load_checkpoint(path: Path, command: str, device: str = "cpu") -> tuple[dict, dict]:
+    """A trained perception model's state dicts and the JSON config saved beside them; a
+    missing checkpoint is an error that says which command trains it."""
+    import json
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no {path.stem.replace('_', ' ')} at {path}; train it with `srg perception {command}`")
+    config = json.loads((path.parent / f"{path.stem}.json").read_text())
+    return torch.load(path, map_location=device, weights_only=True), config
+
+
 def save_checkpoint(path: Path, state: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
