@@ -145,6 +145,11 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
+def wrap_half_turn(a):
+    """Angles of something symmetric under a half turn (a parallel-jaw grasp) into [-pi/2, pi/2)."""
+    return (np.asarray(a) + np.pi / 2) % np.pi - np.pi / 2
+
+
 def project_points(intrinsics, world_T_cam, points) -> tuple[np.ndarray, np.ndarray]:
     """World points (N, 3) -> pixel coordinates (N, 2) (OpenCV, pixel centres at integers) and
     their depth along the optical axis (N,)."""

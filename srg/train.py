@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import math
 import os
 import time
 from pathlib import Path
@@ -26,7 +25,7 @@ import numpy as np
 import torch
 
 from srg.perception import build_augmentation
-from srg.perception.train import EMA, optimizer_step, save_checkpoint
+from srg.perception.train import EMA, optimizer_step, save_checkpoint, warmup_cosine
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance, write_json_atomic
@@ -81,8 +80,7 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         model = DistributedDataParallel(policy)
     batch_size = max(1, p.batch // world)
     opt = torch.optim.AdamW(policy.parameters(), lr=p.lr, weight_decay=1e-6)
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: min(1.0, (s + 1) / p.warmup_steps) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / p.steps))))
+    sched = warmup_cosine(opt, p.warmup_steps, p.steps)
     ema = EMA(policy, p.ema_decay)
     step = 0
     ckpt = out / "checkpoint.pt"

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from srg.geometry import project_points
+from srg.geometry import project_points, wrap_half_turn
 from srg.sim.base import SimBackend
 from srg.tasks.base import Task
 
@@ -27,8 +27,8 @@ def grasp_box(intrinsics, world_T_cam, position, closing_axis, width) -> np.ndar
     uv, _ = project_points(intrinsics, world_T_cam, pts)
     along = uv[1] - uv[2]
     theta = float(np.arctan2(along[1], along[0]))
-    theta = (theta + np.pi / 2) % np.pi - np.pi / 2
-    return np.array([uv[0, 0], uv[0, 1], np.linalg.norm(along), np.linalg.norm(uv[3] - uv[4]), theta])
+    return np.array([uv[0, 0], uv[0, 1], np.linalg.norm(along), np.linalg.norm(uv[3] - uv[4]),
+                     float(wrap_half_turn(theta))])
 
 
 def box_pixel_mask(box, height: int, width: int) -> np.ndarray:

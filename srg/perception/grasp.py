@@ -27,16 +27,11 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from srg.geometry import matrix_to_quat
+from srg.geometry import matrix_to_quat, wrap_half_turn
 from srg.perception.layers import conv_block, unet_features
 
 STRIDE = 4  # the learned detector's output grid, in input pixels
 SCORE_THRESHOLD = 0.3
-
-
-def wrap_half_turn(theta):
-    """Angles of a symmetric grasp (period pi) into [-pi/2, pi/2)."""
-    return (np.asarray(theta) + np.pi / 2) % np.pi - np.pi / 2
 
 
 @dataclass

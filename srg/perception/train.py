@@ -64,6 +64,13 @@ class EMA:
                 e.copy_(p)
 
 
+def warmup_cosine(opt, warmup_steps: int, steps: int):
+    """Linear warm-up, then cosine decay to zero at `steps`: the schedule of every loop here."""
+    warmup = max(1, warmup_steps)
+    return torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / steps))))
+
+
 def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: EMA, what: str, step: int) -> float:
     """One update, shared by every training loop: stop on a non-finite loss (naming the step),
     clip the gradient norm to 1, step the optimiser and the schedule, update the EMA."""
@@ -111,9 +118,7 @@ def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Ge
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
-    warmup = max(1, steps // 20)
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / steps))))
+    sched = warmup_cosine(opt, steps // 20, steps)
     ema = EMA(model, ema_decay)
     write_json_atomic(out_dir / f"{name}.json", {**config, "provenance": provenance(**config, seed=seed)})
     log_path = out_dir / f"{name}_train_log.csv"

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from srg.geometry import invert_transform, make_transform, quat_to_matrix, wrap_angle, yaw_quat
+from srg.geometry import invert_transform, make_transform, quat_to_matrix, wrap_angle, wrap_half_turn, yaw_quat
 from srg.sim.base import SimBackend
 from srg.sim.robot import FINGER_LINKS, HAND_LINK, panda_kinematics, top_down_quat
 from srg.sim.scene import BoxObject, SceneSpec, default_cameras
@@ -291,7 +291,7 @@ class ScriptedExpert:
         g = self.task.grasp(backend, self.object_name)
         grasp_pos = g.position + s.grasp_offset
         # the grasp is symmetric under a half turn: take the yaw nearest the current one
-        yaw = self.cmd_yaw + float((g.yaw + self.yaw_offset - self.cmd_yaw + np.pi / 2) % np.pi - np.pi / 2)
+        yaw = self.cmd_yaw + float(wrap_half_turn(g.yaw + self.yaw_offset - self.cmd_yaw))
         up = lambda h: np.array([0.0, 0.0, h])
         return {
             "wait": (self.cmd_pos, 0.0, 0.0, "approach"),
