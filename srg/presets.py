@@ -44,6 +44,8 @@ class PerceptionSection:
 
 @dataclass(frozen=True)
 class PolicySection:
+    image_height: int  # the encoder's input size; the cameras render at [sim] size and
+    image_width: int  # perception runs there, the policy sees an area-averaged copy
     backbone: str  # torchvision resnet18 | resnet34
     fpn_channels: int
     d_model: int

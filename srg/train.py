@@ -41,7 +41,7 @@ def build_policy(variant, preset, n_prompts: int) -> DiffusionPolicy:
     p = preset.policy
     cfg = config_for_variant(
         variant,
-        encoder={"backbone": p.backbone, "fpn_channels": p.fpn_channels, "d_model": p.d_model,
+        encoder={"image_size": (p.image_height, p.image_width), "backbone": p.backbone, "fpn_channels": p.fpn_channels, "d_model": p.d_model,
                  "transformer_layers": p.encoder_layers, "n_heads": p.n_heads, "n_prompts": n_prompts},
         head={"layers": p.head_layers, "n_heads": p.n_heads})
     return DiffusionPolicy(cfg)
@@ -66,7 +66,7 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     rng = np.random.default_rng([seed, rank])
     gen = torch.Generator().manual_seed(seed + 1 + 1000 * rank)
     data = DemoWindows(demo_dir, n_obs_steps=2, horizon=16, use_depth=variant.inputs.depth,
-                       use_prompt=variant.inputs.grasp_prompt)
+                       use_prompt=variant.inputs.grasp_prompt, image_size=(p.image_height, p.image_width))
     if variant.depth.train != "oracle" and variant.inputs.depth:
         raise NotImplementedError(f"depth.train = {variant.depth.train!r}: only the oracle teacher is wired in")
     policy = build_policy(variant, preset, n_prompts=len(data.prompts) + 1)
@@ -168,7 +168,8 @@ def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
 
     checkpoint = Path(checkpoint)
     cfg = json.loads((checkpoint.parent / "config.json").read_text())["policy"]
-    policy = DiffusionPolicy(PolicyConfig(EncoderConfig(**cfg["encoder"]), HeadConfig(**cfg["head"])))
+    enc = {**cfg["encoder"], "image_size": tuple(cfg["encoder"]["image_size"])}
+    policy = DiffusionPolicy(PolicyConfig(EncoderConfig(**enc), HeadConfig(**cfg["head"])))
     state = torch.load(checkpoint, map_location="cpu", weights_only=True)
     policy.load_state_dict(state["ema"] if use_ema else state["model"])
     return policy.eval()

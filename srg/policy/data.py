@@ -6,7 +6,8 @@ the episode ends), as Diffusion Policy trains. Images are the raw renders at the
 exposure (the paper's demos were recorded at one exposure; the sensor model is not applied in
 training). Depth comes from the variant's training provider (the teacher: the renderer's
 depth); grasp prompts from its training source (the demos' labels, converted to 6-DoF with
-the teacher depth), held over the frames where the target's box is hidden.
+the teacher depth), held over the frames where the target's box is hidden. Images and depth
+are brought to the policy's input size once, at load, with the encoder's own resize.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 
 from srg.data.demos import load_demos
 from srg.perception.grasp import grasp_pose_from_box
+from srg.policy.encoder import resize_to
 from srg.sim.scene import Intrinsics
 
 MIN_VISIBLE = 0.5
@@ -43,11 +45,23 @@ def episode_prompts(ep: dict) -> np.ndarray:
     return out
 
 
+def _resized(frames: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
+    """(T, H, W, 3) uint8 or (T, H, W) float depth at `size`, as the encoder would resize them."""
+    if size is None or tuple(frames.shape[1:3]) == tuple(size):
+        return frames
+    x = torch.from_numpy(frames).float()
+    x = x.permute(0, 3, 1, 2) if x.ndim == 4 else x.unsqueeze(1)
+    x = resize_to(x, size)
+    if frames.dtype == np.uint8:
+        return x.round_().clamp_(0, 255).byte().permute(0, 2, 3, 1).contiguous().numpy()
+    return x[:, 0].numpy().astype(frames.dtype)
+
+
 class DemoWindows:
     """Every (episode, step) window of a demo set's training episodes, in memory."""
 
     def __init__(self, demo_dir: Path, n_obs_steps: int, horizon: int, train_fraction: float = 1.0,
-                 use_depth: bool = False, use_prompt: bool = False):
+                 use_depth: bool = False, use_prompt: bool = False, image_size: tuple[int, int] | None = None):
         demos = load_demos(demo_dir)
         if not demos.episodes:
             raise FileNotFoundError(f"no demonstrations under {demo_dir}; record them with `srg demos`")
@@ -57,6 +71,9 @@ class DemoWindows:
         self.use_depth, self.use_prompt = use_depth, use_prompt
         self.prompts = sorted({ep["prompt"] for ep in self.episodes})
         self.grasp_prompts = [episode_prompts(ep) for ep in self.episodes] if use_prompt else None
+        # the prompts above are computed at full resolution; the encoder's inputs are resized
+        self.images = [{k: _resized(ep[k], image_size) for k in ("front_rgb", "wrist_rgb")
+                        + (("front_depth", "wrist_depth") if use_depth else ())} for ep in self.episodes]
         self.index = [(e, t) for e, ep in enumerate(self.episodes) for t in range(len(ep["action"]))]
 
     def __len__(self) -> int:
@@ -81,14 +98,14 @@ class DemoWindows:
             out["grasp_prompt"] = []
         for r in rows:
             e, t = self.index[r]
-            ep = self.episodes[e]
+            ep, images = self.episodes[e], self.images[e]
             T = len(ep["action"])
             obs_t = np.clip(np.arange(t - self.To + 1, t + 1), 0, T - 1)
             act_t = np.clip(np.arange(t - self.To + 1, t - self.To + 1 + self.Tp), 0, T - 1)
             for cam in ("front", "wrist"):
-                out[f"{cam}_rgb"].append(ep[f"{cam}_rgb"][obs_t])
+                out[f"{cam}_rgb"].append(images[f"{cam}_rgb"][obs_t])
                 if self.use_depth:
-                    out[f"{cam}_depth"].append(ep[f"{cam}_depth"][obs_t])
+                    out[f"{cam}_depth"].append(images[f"{cam}_depth"][obs_t])
             out["state"].append(np.concatenate([ep["ee_pose"][obs_t], ep["gripper"][obs_t]], 1))
             out["action"].append(ep["action"][act_t])
             out["prompt_id"].append(self.prompt_id(ep["prompt"]))

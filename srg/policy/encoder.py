@@ -9,6 +9,10 @@ gripper state, and a learned embedding of the task prompt. Everything is concate
 linearly projected to one token per timestep; a small transformer self-attends over the To
 timesteps.
 
+Images and depth maps are first brought to the policy's input size (`image_size`) by area
+averaging (`resize_to`), the one resize that both the training windows and a rollout use; the
+perception models keep the camera's full resolution.
+
 Shapes: images (B, To, 3, H, W) in [0, 1]; depth (B, To, 1, H, W) metres; grasp prompt and
 state (B, To, 8); prompt ids (B,). Output: tokens (B, To, d_model).
 """
@@ -20,6 +24,7 @@ from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 import torchvision
 from torchvision.ops import FeaturePyramidNetwork
 
@@ -35,6 +40,7 @@ class EncoderConfig:
     backbone: str = "resnet18"  # torchvision resnet18 | resnet34
     fpn_channels: int = 64
     d_model: int = 256
+    image_size: tuple[int, int] = (120, 160)  # (H, W) the encoder sees; inputs are resized to it
     n_obs_steps: int = 2  # To
     transformer_layers: int = 2
     n_heads: int = 4
@@ -43,6 +49,14 @@ class EncoderConfig:
     use_grasp_prompt: bool = False
     n_prompts: int = 16  # size of the task-prompt vocabulary (index 0: unknown prompt)
     weights: str | None = None  # torchvision weights name (e.g. "IMAGENET1K_V1") when a user has them
+
+
+def resize_to(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """(N, C, H, W) -> (N, C, *size) by area averaging (exact box filter for integer factors);
+    a no-op at the target size."""
+    if tuple(x.shape[-2:]) == tuple(size):
+        return x
+    return F.interpolate(x, size=tuple(size), mode="area")
 
 
 def _group_norm(channels: int) -> nn.GroupNorm:
@@ -116,10 +130,11 @@ class ObservationEncoder(nn.Module):
         B, To = obs["state"].shape[:2]
         parts = []
         flat = lambda x: x.reshape(B * To, *x.shape[2:])
+        image = lambda x: resize_to(flat(x), self.cfg.image_size)
         if self.cfg.use_rgb:
-            parts += [self.rgb[c](flat(obs[f"{c}_rgb"])) for c in CAMERAS]
+            parts += [self.rgb[c](image(obs[f"{c}_rgb"])) for c in CAMERAS]
         if self.cfg.use_depth:
-            parts += [self.depth[c](flat(obs[f"{c}_depth"])) for c in CAMERAS]
+            parts += [self.depth[c](image(obs[f"{c}_depth"])) for c in CAMERAS]
         if self.cfg.use_grasp_prompt:
             parts.append(self.grasp(flat(obs["grasp_prompt"])))
         parts.append(self.state(flat(obs["state"])))
