@@ -164,6 +164,13 @@ def cmd_train(args) -> None:
         _emit(result)
 
 
+def cmd_eval(args) -> None:
+    from srg.eval import parse_exposures, sweep
+
+    _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
+                trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh))
+
+
 def cmd_bench(args) -> None:
     from srg.bench import bench_perception, bench_sim
     from srg.provenance import write_json_atomic
@@ -223,6 +230,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=max(1, (os.cpu_count() or 1)), help="torch CPU threads")
     p.set_defaults(func=cmd_train)
 
+    p = sub.add_parser("eval", help="the exposure sweep of one trained model -> results/<preset>/<sim>/episodes.csv")
+    _add_common(p, seed=False, out=True)
+    p.add_argument("--variant", default="full", help="a file in ablations/ (see `srg list`)")
+    p.add_argument("--exposures", default=None, help="comma-separated ms (default: the ten of the paper)")
+    p.add_argument("--trials", type=int, default=None, help="episodes per exposure (default: the preset's)")
+    p.add_argument("--workers", type=int, default=None, help="spawn processes (default: the preset's)")
+    p.add_argument("--train-sim", default=None, help="evaluate the model trained in this simulator (cross-sim)")
+    p.add_argument("--fresh", action="store_true", help="replace this model's rows from another checkpoint")
+    p.set_defaults(func=cmd_eval)
+
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
     p.add_argument("what", choices=["sim", "perception", "policy"])
     _add_common(p, task=False, sim=False, seed=False, out=True)
@@ -233,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from srg.eval import EvalError
     from srg.registry import UnknownNameError
     from srg.sim.base import SimUnavailableError
 
@@ -240,7 +258,7 @@ def main(argv=None) -> int:
     try:
         _validate(args)
         args.func(args)
-    except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError) as e:
+    except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, EvalError) as e:
         print(f"srg {args.command}: error: {e}", file=sys.stderr)
         return 2
     return 0

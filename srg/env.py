@@ -83,6 +83,8 @@ class SrgEnv(gym.Env):
             seed = self._initial_seed
         super().reset(seed=seed)
         options = options or {}
+        if "exposure_ms" in options:  # a sweep reuses one env (one renderer) for every exposure
+            self.exposure_ms = None if options["exposure_ms"] is None else check_exposure(options["exposure_ms"])
         # An explicit seed names the episode (trial i of a sweep passes the same seed to every
         # variant and exposure); otherwise episodes follow the env's own generator.
         self.episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2 ** 31 - 1))

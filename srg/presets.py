@@ -61,6 +61,12 @@ class PolicySection:
 
 
 @dataclass(frozen=True)
+class EvalSection:
+    trials: int  # episodes per (task, variant, exposure) cell
+    workers: int  # spawn processes of the sweep, one simulator and renderer each
+
+
+@dataclass(frozen=True)
 class Preset:
     name: str
     description: str
@@ -68,6 +74,7 @@ class Preset:
     data: DataSection
     perception: PerceptionSection
     policy: PolicySection
+    eval: EvalSection
 
     @property
     def image_size(self) -> tuple[int, int]:

@@ -79,14 +79,22 @@ def grasp_pose_from_box(box, depth_map: np.ndarray, intrinsics, world_T_cam: np.
     fx, fy, cx, cy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
     z = sample_depth(depth_map, x, y, window)
     p = np.array([(x - cx) * z / fx, (y - cy) * z / fy, z])
+    if world_T_cam is not None:
+        p = world_T_cam[:3, :3] @ p + world_T_cam[:3, 3]
+    return np.concatenate([p, grasp_quaternion(theta, world_T_cam), [w * z / fx]])
+
+
+def grasp_quaternion(theta: float, world_T_cam: np.ndarray | None = None) -> np.ndarray:
+    """R = [x, y, z]: x the closing direction (cos theta, sin theta, 0) in the image plane, z
+    the optical axis; theta folded to [-pi/2, pi/2) so that theta and theta + pi are one grasp.
+    In the camera frame, or the base frame when `world_T_cam` is given."""
     theta = float(wrap_half_turn(theta))
     ax = np.array([np.cos(theta), np.sin(theta), 0.0])
     az = np.array([0.0, 0.0, 1.0])
     R = np.stack([ax, np.cross(az, ax), az], axis=1)
     if world_T_cam is not None:
         R = world_T_cam[:3, :3] @ R
-        p = world_T_cam[:3, :3] @ p + world_T_cam[:3, 3]
-    return np.concatenate([p, matrix_to_quat(R), [w * z / fx]])
+    return matrix_to_quat(R)
 
 
 # -------------------------------------------------------------------------------- smoothing

@@ -1,0 +1,307 @@
+"""`srg eval`: the exposure sweep of one trained model, one CSV row per episode.
+
+    srg eval --task pickbig --sim mujoco --variant full --preset cpu [--exposures 10,100]
+             [--trials 20] [--workers 2] [--train-sim pybullet] [--fresh] [--out FILE]
+
+Every (exposure, trial) cell is one episode. Trial i starts from the same scene (seed
+`trial_seed(i)`: placement and jitter) and the same sensor-noise stream for every variant and
+exposure, so variants are compared on paired episodes. The camera sensor model applies the
+exposure; the variant's evaluation depth provider and grasp detector see the exposed image, as
+the policy does (`PolicyRunner`, the one rollout loop for every variant).
+
+Rows go to results/<preset>/<sim>/episodes.csv (columns `EPISODE_FIELDS`), appended and flushed
+by the parent process the moment a worker reports an episode, so a sweep killed at any point
+keeps every written row and a rerun skips them. Rows of a different checkpoint (its hash) are
+never mixed in silently: the command stops and asks for `--fresh` (drop that model's old rows)
+or another `--out`. Workers are spawn processes (OpenGL contexts do not survive a fork), each
+with its own simulator, renderer and models on one torch thread, so a cell's row does not
+depend on how many workers ran the sweep.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from srg.camera import EXPOSURES_MS, check_exposure
+
+EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "preset", "exposure_ms", "trial", "seed", "placement",
+                  "tsr", "grasp_attempts", "grasp_successes", "steps", "sim_seconds", "wall_seconds",
+                  "end_reason", "checkpoint", "git_commit"]
+MODEL_KEYS = ("task", "sim", "train_sim", "variant", "preset")  # the rows of one evaluated model
+EVAL_SEED_BASE = 1_000_000  # far from the demo seeds (0, 1, ...), so no trial replays a training episode
+
+
+class EvalError(RuntimeError):
+    pass
+
+
+def trial_seed(trial: int) -> int:
+    return EVAL_SEED_BASE + int(trial)
+
+
+def episodes_path(preset: str, sim: str) -> Path:
+    return Path("results") / preset / sim / "episodes.csv"
+
+
+def checkpoint_hash(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+def parse_exposures(text: str | None) -> list[float]:
+    if not text:
+        return list(EXPOSURES_MS)
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise EvalError(f"--exposures takes comma-separated milliseconds (e.g. 10,100,170), got {text!r}") from None
+    return [check_exposure(v) for v in values]
+
+
+def _fmt_exposure(t: float) -> str:
+    return f"{t:g}"
+
+
+# ------------------------------------------------------------------------------ the rollout
+
+
+class PolicyRunner:
+    """A trained variant as it runs on the robot: each step's exposed frames go through the
+    variant's evaluation depth provider and grasp detector (6-DoF conversion, optional Kalman
+    smoothing) into the policy's observation; `act` returns the next action."""
+
+    def __init__(self, variant, policy, prompts: list[str], task, perception_dir: Path):
+        import torch
+
+        from srg.perception import build_depth, build_detector
+        from srg.perception.grasp import GraspPromptSmoother
+
+        self.torch = torch
+        self.variant, self.policy, self.task = variant, policy, task
+        self.prompts = prompts
+        uses = variant.inputs
+        self.depth = build_depth(variant.depth.eval, perception_dir) if uses.depth or uses.grasp_prompt else None
+        self.detector = build_detector(variant.grasp.eval, perception_dir) if uses.grasp_prompt else None
+        self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
+        self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
+        self.target_class = task.class_id(task.target)
+
+    def reset(self, seed: int) -> None:
+        self.policy.reset()
+        self.generator = self.torch.Generator().manual_seed(int(seed))
+        self.last_prompt = None
+        if self.smoother is not None:
+            self.smoother.reset()
+
+    def _prompt(self, env, rgb, depth_front) -> np.ndarray:
+        """The 6-DoF grasp prompt of this frame; the last one is held while the detector sees
+        nothing (as the training prompts are held over frames where the target is hidden)."""
+        from srg.geometry import wrap_half_turn
+        from srg.perception.grasp import grasp_pose_from_box, grasp_quaternion
+
+        labels = None
+        if self.needs_segmentation:
+            from srg.data.labels import grasp_labels
+
+            boxes, classes, _ = grasp_labels(self.task, env.backend, env.frames["front"].seg)
+            labels = np.concatenate([boxes, classes[:, None].astype(np.float32)], 1)[None]
+        det = self.detector.detect(rgb, depth_front, self.target_class, labels=labels)
+        K, world_T_cam = env.backend.camera_intrinsics("front"), env.backend.camera_pose("front")
+        measurement = None
+        if det.detected[0]:
+            try:
+                prompt = grasp_pose_from_box(det.boxes[0], depth_front[0, 0].numpy(), K, world_T_cam)
+                measurement = np.array([*prompt[:3], wrap_half_turn(det.boxes[0][4]), prompt[7]])
+            except ValueError:  # no valid depth under the box
+                measurement = None
+        if self.smoother is not None:
+            measurement = self.smoother.update(measurement)
+        if measurement is not None:
+            quat = grasp_quaternion(measurement[3], world_T_cam)
+            self.last_prompt = np.concatenate([measurement[:3], quat, measurement[4:5]]).astype(np.float32)
+        return self.last_prompt if self.last_prompt is not None else np.zeros(8, np.float32)
+
+    def act(self, obs: dict, env) -> np.ndarray:
+        torch = self.torch
+        image = lambda a: torch.from_numpy(a).permute(2, 0, 1).float().div_(255)[None]
+        rgb = {c: image(obs[f"{c}_rgb"]) for c in ("front", "wrist")}
+        o = {"state": torch.from_numpy(np.concatenate([obs["ee_pose"], obs["gripper"]]))[None].float(),
+             "prompt_id": torch.tensor([self.prompts.index(obs["task_prompt"]) + 1
+                                        if obs["task_prompt"] in self.prompts else 0])}
+        if self.variant.inputs.rgb:
+            o.update(front_rgb=rgb["front"], wrist_rgb=rgb["wrist"])
+        if self.depth is not None:
+            oracle = {c: torch.from_numpy(obs[f"{c}_depth"])[None, None] for c in ("front", "wrist")}
+            cams = ("front", "wrist") if self.variant.inputs.depth else ("front",)
+            est = {c: self.depth.estimate(rgb[c], [c], oracle=oracle[c]) for c in cams}
+            if self.variant.inputs.depth:
+                o.update(front_depth=est["front"], wrist_depth=est["wrist"])
+            if self.detector is not None:
+                o["grasp_prompt"] = torch.from_numpy(self._prompt(env, rgb["front"], est["front"]))[None]
+        return self.policy.select_action(o, self.generator).numpy()
+
+
+def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float) -> dict:
+    """One evaluation episode; returns its outcome fields (the row without the model's keys)."""
+    t0 = time.perf_counter()
+    obs, info = env.reset(seed=seed, options={"exposure_ms": exposure_ms})
+    runner.reset(seed * 1000 + int(round(exposure_ms)))
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(runner.act(obs, env))
+        done = terminated or truncated
+    return {"seed": seed, "placement": info["placement"], "tsr": info["tsr"],
+            "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
+            "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
+            "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"]}
+
+
+# ----------------------------------------------------------------------------- the workers
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Everything a worker needs to rebuild the model and its world (picklable for spawn)."""
+
+    task: str
+    sim: str
+    train_sim: str
+    variant: str
+    preset: str
+    checkpoint: str
+    image_size: tuple[int, int]
+
+
+_WORKER: dict = {}
+
+
+def _worker_init(spec: ModelSpec) -> None:
+    import torch
+
+    torch.set_num_threads(1)  # one core per worker; and a row must not depend on the thread count
+    from srg.env import make_env
+    from srg.tasks import TASKS
+    from srg.train import load_policy
+    from srg.variants import VARIANTS
+
+    ckpt = Path(spec.checkpoint)
+    config = json.loads((ckpt.parent / "config.json").read_text())
+    variant = VARIANTS.get(spec.variant)
+    runner = PolicyRunner(variant, load_policy(ckpt), config["prompts"], TASKS.get(spec.task),
+                          ckpt.parent.parent / "perception")
+    env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
+    _WORKER.update(env=env, runner=runner)
+
+
+def _worker_run(cell: tuple[float, int]) -> tuple[float, int, dict]:
+    exposure_ms, trial = cell
+    return exposure_ms, trial, run_episode(_WORKER["env"], _WORKER["runner"], trial_seed(trial), exposure_ms)
+
+
+# ------------------------------------------------------------------------------- the sweep
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of an episodes.csv. A last line cut short by a kill mid-write (no newline) is
+    dropped from the file: its episode was not recorded and runs again."""
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0:
+        return []
+    data = path.read_bytes()
+    if not data.endswith(b"\n"):
+        keep = data.rfind(b"\n") + 1
+        with open(path, "r+b") as f:
+            f.truncate(keep)
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames != EPISODE_FIELDS:
+            raise EvalError(f"{path}: columns {reader.fieldnames} are not the episode columns {EPISODE_FIELDS}; "
+                            "write to another --out")
+        return list(reader)
+
+
+def _drop_model_rows(path: Path, rows: list[dict], model: dict) -> list[dict]:
+    kept = [r for r in rows if any(r[k] != model[k] for k in MODEL_KEYS)]
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, EPISODE_FIELDS)
+        w.writeheader()
+        w.writerows(kept)
+    os.replace(tmp, path)
+    return kept
+
+
+def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
+          workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
+          progress: bool = True, runs_root: Path = Path("runs")) -> dict:
+    """Run every missing (exposure, trial) cell of one model; returns a summary."""
+    from tqdm import tqdm
+
+    from srg.provenance import git_commit
+    from srg.variants import VARIANTS
+
+    VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
+    train_sim = train_sim or sim
+    exposures = list(exposures or EXPOSURES_MS)
+    trials = int(trials if trials is not None else preset.eval.trials)
+    workers = max(1, int(workers if workers is not None else preset.eval.workers))
+    if trials < 1:
+        raise EvalError(f"--trials must be at least 1, got {trials}")
+    checkpoint = Path(runs_root) / preset.name / train_sim / task / variant / "checkpoint.pt"
+    if not checkpoint.exists():
+        raise EvalError(f"no trained model at {checkpoint}; train it with "
+                        f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name}`")
+    ckpt_hash = checkpoint_hash(checkpoint)
+    out = Path(out or episodes_path(preset.name, sim))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model = {"task": task, "sim": sim, "train_sim": train_sim, "variant": variant, "preset": preset.name}
+    rows = read_rows(out)
+    mine = [r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)]
+    stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
+    if stale and not fresh:
+        raise EvalError(f"{out} holds {len(mine)} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
+                        f"checkpoint {', '.join(sorted(stale))}, not the current {ckpt_hash}; rerun with --fresh to "
+                        "replace them, or write to another --out")
+    if stale:
+        rows = _drop_model_rows(out, rows, model)
+        mine = []
+    done = {(float(r["exposure_ms"]), int(r["trial"])) for r in mine}
+    cells = [(e, i) for i in range(trials) for e in exposures if (e, i) not in done]
+    summary = {**model, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
+               "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers}
+    if not cells:
+        return {**summary, "wall_seconds": 0.0}
+    spec = ModelSpec(task, sim, train_sim, variant, preset.name, str(checkpoint), preset.image_size)
+    commit = git_commit()
+    t0 = time.perf_counter()
+    successes = 0
+    write_header = not out.exists() or out.stat().st_size == 0
+    with open(out, "a", newline="") as f, mp.get_context("spawn").Pool(workers, _worker_init, (spec,)) as pool:
+        writer = csv.DictWriter(f, EPISODE_FIELDS)
+        if write_header:
+            writer.writeheader()
+            f.flush()
+        bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not progress)
+        for exposure_ms, trial, outcome in pool.imap_unordered(_worker_run, cells):
+            writer.writerow({**model, "exposure_ms": _fmt_exposure(exposure_ms), "trial": trial, **outcome,
+                             "checkpoint": ckpt_hash, "git_commit": commit})
+            f.flush()  # a row is on disk the moment its episode ends
+            summary["ran"] += 1
+            successes += int(outcome["tsr"])
+            bar.update()
+            bar.set_postfix(tsr=f"{successes / summary['ran']:.2f}")
+        bar.close()
+    return {**summary, "tsr_of_ran": round(successes / summary["ran"], 4),
+            "wall_seconds": round(time.perf_counter() - t0, 1)}

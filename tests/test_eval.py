@@ -1,0 +1,144 @@
+"""The exposure sweep: every variant rolls out, rows are the same for 1 and 2 workers, a killed
+sweep resumes with every row exactly once, a changed checkpoint is not mixed in silently."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from srg.data.demos import record_demos
+from srg.env import make_env
+from srg.eval import EPISODE_FIELDS, EvalError, PolicyRunner, parse_exposures, read_rows, run_episode, sweep
+from srg.perception.frames import load_frames
+from srg.perception.train import train_depth, train_grasp
+from srg.presets import PRESETS
+from srg.tasks import TASKS
+from srg.train import load_policy, train_policy
+from srg.variants import VARIANTS
+
+from conftest import SMALL_IMAGE
+
+SMOKE = PRESETS.get("smoke")
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    """runs/smoke/mujoco/pickbig/ with toy perception models and every variant trained 4 steps."""
+    root = tmp_path_factory.mktemp("eval")
+    demos = root / "demos"
+    record_demos("pickbig", "mujoco", 2, demos, image_size=SMALL_IMAGE, progress=False)
+    task_dir = root / "runs" / "smoke" / "mujoco" / "pickbig"
+    frames = load_frames(demos, "train", 0.5, every=3)
+    train_depth(frames, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
+    front = load_frames(demos, "train", 0.5, cameras=("front",), every=3)
+    train_grasp(front, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
+    for name in VARIANTS.names():
+        train_policy("pickbig", "mujoco", VARIANTS.get(name), SMOKE, out=task_dir / name, demo_dir=demos,
+                     progress=False)
+    return root
+
+
+def rows_without_wall_time(path):
+    return sorted(({k: v for k, v in r.items() if k != "wall_seconds"} for r in read_rows(path)),
+                  key=lambda r: (float(r["exposure_ms"]), int(r["trial"])))
+
+
+@pytest.mark.parametrize("variant", VARIANTS.names())
+def test_every_variant_rolls_out_an_episode(root, variant):
+    torch.set_num_threads(1)
+    ckpt = root / "runs" / "smoke" / "mujoco" / "pickbig" / variant / "checkpoint.pt"
+    import json
+
+    prompts = json.loads((ckpt.parent / "config.json").read_text())["prompts"]
+    task = TASKS.get("pickbig")
+    runner = PolicyRunner(VARIANTS.get(variant), load_policy(ckpt), prompts, task, ckpt.parent.parent / "perception")
+    env = make_env("pickbig", "mujoco", image_size=SMALL_IMAGE, record_segmentation=runner.needs_segmentation)
+    row = run_episode(env, runner, seed=1_000_003, exposure_ms=40)
+    env.close()
+    assert row["seed"] == 1_000_003 and row["tsr"] in (0, 1)
+    assert 1 <= row["steps"] <= task.max_steps
+    assert row["end_reason"] in ("success", "time_limit", "sim_unstable")
+    assert row["grasp_successes"] <= row["grasp_attempts"]
+
+
+def test_one_and_two_workers_write_the_same_rows(root, monkeypatch):
+    monkeypatch.chdir(root)
+    a = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=1, out=root / "w1.csv",
+              progress=False)
+    b = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=2, out=root / "w2.csv",
+              progress=False)
+    assert a["ran"] == b["ran"] == 4
+    one, two = rows_without_wall_time(root / "w1.csv"), rows_without_wall_time(root / "w2.csv")
+    assert one == two
+    assert list(one[0]) == [f for f in EPISODE_FIELDS if f != "wall_seconds"]
+    # trial i is the same scene at every exposure: paired episodes
+    by_trial = {}
+    for r in one:
+        by_trial.setdefault(r["trial"], set()).add((r["seed"], r["placement"]))
+    assert all(len(v) == 1 for v in by_trial.values())
+    again = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=1, out=root / "w1.csv",
+                  progress=False)
+    assert again["ran"] == 0 and again["already_done"] == 4
+    assert len(read_rows(root / "w1.csv")) == 4
+
+
+def test_a_killed_sweep_resumes_with_every_row_exactly_once(root):
+    out = root / "killed.csv"
+    cmd = [sys.executable, "-m", "srg", "eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp",
+           "--preset", "smoke", "--exposures", "10,60,100", "--trials", "2", "--workers", "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and (not out.exists() or len(read_rows(out)) < 2):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the parent and its worker, mid-sweep
+    proc.wait()
+    written = len(read_rows(out))
+    assert 2 <= written < 6
+    subprocess.run(cmd, cwd=root, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rows = read_rows(out)
+    cells = [(r["exposure_ms"], r["trial"]) for r in rows]
+    assert sorted(cells) == sorted((e, t) for e in ("10", "60", "100") for t in ("0", "1"))
+
+
+def test_rows_of_another_checkpoint_are_not_mixed_in(root, monkeypatch):
+    monkeypatch.chdir(root)
+    out = root / "stale.csv"
+    sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False)
+    rows = read_rows(out)
+    rows[0]["checkpoint"] = "0123456789abcdef"  # as if the model had been retrained since
+    with open(out, "w", newline="") as f:
+        w = csv.DictWriter(f, EPISODE_FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    with pytest.raises(EvalError, match="--fresh"):
+        sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False)
+    r = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, fresh=True,
+              progress=False)
+    assert r["ran"] == 1 and [x["checkpoint"] for x in read_rows(out)] == [r["checkpoint"]]
+
+
+def test_a_row_cut_short_by_a_kill_is_dropped(tmp_path):
+    path = tmp_path / "episodes.csv"
+    path.write_text(",".join(EPISODE_FIELDS) + "\n" + ",".join(["x"] * len(EPISODE_FIELDS)) + "\npickbig,muj")
+    assert len(read_rows(path)) == 1
+    assert path.read_text().endswith("\n")
+
+
+def test_bad_sweep_inputs_get_clear_errors(root, monkeypatch):
+    monkeypatch.chdir(root)
+    with pytest.raises(EvalError, match="comma-separated"):
+        parse_exposures("10;100")
+    with pytest.raises(ValueError, match="exposure must be"):
+        parse_exposures("0,100")
+    with pytest.raises(EvalError, match="srg train"):
+        sweep("pickbig", "pybullet", "dp", SMOKE, train_sim="pybullet", trials=1, progress=False)
+    from srg.registry import UnknownNameError
+
+    with pytest.raises(UnknownNameError):
+        sweep("pickbig", "mujoco", "nope", SMOKE, trials=1, progress=False)
