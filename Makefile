@@ -37,18 +37,28 @@ perception: demos
 		dir=runs/$(PRESET)/$$sim/$$task/perception; \
 		test -f $$dir/depth_student.pt || $(PY) -m srg perception train-depth --task $$task --sim $$sim --preset $(PRESET) || exit 1; \
 		test -f $$dir/grasp_detector.pt || $(PY) -m srg perception train-grasp --task $$task --sim $$sim --preset $(PRESET) || exit 1; \
-		$(PY) -m srg perception eval --kind depth --task $$task --sim $$sim --preset $(PRESET) > /dev/null || exit 1; \
-		$(PY) -m srg perception eval --kind grasp --task $$task --sim $$sim --preset $(PRESET) > /dev/null || exit 1; \
+		for kind in depth grasp; do res=results/$(PRESET)/$$sim/perception_$$kind.csv; \
+			test $$res -nt $$dir/grasp_detector.pt -a $$res -nt $$dir/depth_student.pt || \
+			$(PY) -m srg perception eval --kind $$kind --task $$task --sim $$sim --preset $(PRESET) > /dev/null || exit 1; \
+		done; \
 		done; done
 
-# Table 1 = demos -> perception models -> training -> exposure sweep -> report. The stages after
-# perception (policy, sweep, report) are not built yet; until they are, this target runs the
-# stages that exist and then stops with an error rather than print a table it did not compute.
+# Table 1 = demos -> perception models -> every variant trained on every task -> exposure sweep
+# -> report, per simulator of SIMS. Each stage skips what is done: a trained model is resumed
+# (a no-op when complete), the sweep skips episodes already in episodes.csv, the report is
+# recomputed from episodes.csv.
 table1: perception
-	@echo "make table1: demos and perception models are under data/$(PRESET)/ and runs/$(PRESET)/; the policy" >&2
-	@echo "training, exposure sweep and report stages are not implemented yet (see the open issues)," >&2
-	@echo "so there is no Table 1 to print." >&2
-	@exit 1
+	@for sim in $(SIMS); do \
+		for task in $$($(PY) -c "from srg.tasks import TASKS; print(' '.join(TASKS.names()))"); do \
+		for v in $$($(PY) -c "from srg.variants import VARIANTS; print(' '.join(VARIANTS.names()))"); do \
+			ckpt=runs/$(PRESET)/$$sim/$$task/$$v/checkpoint.pt; \
+			$(PY) -m srg train --task $$task --sim $$sim --variant $$v --preset $(PRESET) \
+				$$(test -f $$ckpt && echo --resume) > /dev/null || exit 1; \
+			$(PY) -m srg eval --task $$task --sim $$sim --variant $$v --preset $(PRESET) > /dev/null || exit 1; \
+		done; done; \
+		$(PY) -m srg report --preset $(PRESET) --sim $$sim > /dev/null || exit 1; \
+	done
+	@for sim in $(SIMS); do echo "Table 1 ($$sim, preset $(PRESET)): results/$(PRESET)/$$sim/table1.md"; done
 
 strips: $(STAMP)
 	@for sim in mujoco pybullet; do \
@@ -57,6 +67,8 @@ strips: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m srg bench sim --preset $(PRESET)
 	$(PY) -m srg bench perception --preset $(PRESET)
+	$(PY) -m srg bench policy --preset $(PRESET)
+	$(PY) -m srg bench eval --preset $(PRESET)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -251,3 +251,35 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         }
     result["provenance"] = provenance(preset=preset.name, sim=sim, task=task)
     return result
+
+
+def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int = 12) -> dict:
+    """Sweep throughput with one and with two spawn workers on the same cells (trials at the
+    nominal exposure of a trained model), episodes per minute after each worker's first
+    episode, and where an episode's time goes (from the one-worker run)."""
+    import tempfile
+    from pathlib import Path
+
+    from srg.eval import sweep
+
+    result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
+              "episodes": episodes, "target_two_over_one": 1.8, "workers": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for workers in (1, 2):
+            r = sweep(task, sim, variant, preset, exposures=[100.0], trials=episodes, workers=workers,
+                      out=Path(tmp) / f"workers{workers}.csv", progress=False)
+            rows = r.pop("seconds_by_part")
+            result["workers"][str(workers)] = {"episodes_per_minute": r["episodes_per_minute"],
+                                               "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"]}
+            if workers == 1:
+                from srg.eval import read_rows
+
+                episode_seconds = sum(float(x["wall_seconds"]) for x in read_rows(Path(tmp) / "workers1.csv"))
+                parts = {k: v / episode_seconds for k, v in rows.items()}
+                parts["other"] = max(0.0, 1.0 - sum(parts.values()))
+                result["share_of_episode_time"] = {k: round(v, 3) for k, v in parts.items()}
+                result["seconds_per_episode"] = round(episode_seconds / episodes, 3)
+    one, two = (result["workers"][w]["episodes_per_minute"] for w in ("1", "2"))
+    result["two_over_one"] = round(two / one, 2) if one and two else None
+    result["provenance"] = provenance(preset=preset.name, sim=sim, task=task, variant=variant)
+    return result

@@ -171,6 +171,14 @@ def cmd_eval(args) -> None:
                 trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh))
 
 
+def cmd_report(args) -> None:
+    from srg.report import report
+
+    result = report(args.preset, args.sim, episodes=args.episodes, preset_obj=args.preset_obj)
+    print(f"table: {result['table']}", file=sys.stderr)
+    _emit(result)
+
+
 def cmd_bench(args) -> None:
     from srg.bench import bench_perception, bench_sim
     from srg.provenance import write_json_atomic
@@ -183,10 +191,14 @@ def cmd_bench(args) -> None:
         result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
     elif args.what == "perception":
         result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5))
-    else:
+    elif args.what == "policy":
         from srg.bench import bench_policy
 
         result = bench_policy(args.preset_obj, sim=sims[0])
+    else:
+        from srg.bench import bench_eval
+
+        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, episodes=args.episodes)
     write_json_atomic(args.out or Path("results") / "bench" / f"{args.what}.json", result)
     _emit(result)
 
@@ -240,11 +252,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fresh", action="store_true", help="replace this model's rows from another checkpoint")
     p.set_defaults(func=cmd_eval)
 
+    p = sub.add_parser("report", help="Table 1, its comparison with the paper, plots and claims from episodes.csv")
+    _add_common(p, task=False, seed=False)
+    p.add_argument("--episodes", type=Path, default=None, help="default: results/<preset>/<sim>/episodes.csv")
+    p.set_defaults(func=cmd_report, task=None)
+
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
-    p.add_argument("what", choices=["sim", "perception", "policy"])
+    p.add_argument("what", choices=["sim", "perception", "policy", "eval"])
     _add_common(p, task=False, sim=False, seed=False, out=True)
     p.add_argument("--sims", default="mujoco,pybullet")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")
+    p.add_argument("--variant", default="full", help="`bench eval`: the trained model to sweep")
+    p.add_argument("--episodes", type=int, default=12, help="`bench eval`: episodes per worker count")
     p.set_defaults(func=cmd_bench, task=None, sim=None)
     return parser
 

@@ -97,6 +97,7 @@ class PolicyRunner:
         self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
         self.target_class = task.class_id(task.target)
+        self.timings = {"perception": 0.0, "policy": 0.0}  # wall seconds, for `srg bench eval`
 
     def reset(self, seed: int) -> None:
         self.policy.reset()
@@ -142,6 +143,7 @@ class PolicyRunner:
                                         if obs["task_prompt"] in self.prompts else 0])}
         if self.variant.inputs.rgb:
             o.update(front_rgb=rgb["front"], wrist_rgb=rgb["wrist"])
+        t0 = time.perf_counter()
         if self.depth is not None:
             oracle = {c: torch.from_numpy(obs[f"{c}_depth"])[None, None] for c in ("front", "wrist")}
             cams = ("front", "wrist") if self.variant.inputs.depth else ("front",)
@@ -150,12 +152,17 @@ class PolicyRunner:
                 o.update(front_depth=est["front"], wrist_depth=est["wrist"])
             if self.detector is not None:
                 o["grasp_prompt"] = torch.from_numpy(self._prompt(env, rgb["front"], est["front"]))[None]
-        return self.policy.select_action(o, self.generator).numpy()
+        t1 = time.perf_counter()
+        action = self.policy.select_action(o, self.generator).numpy()
+        self.timings["perception"] += t1 - t0
+        self.timings["policy"] += time.perf_counter() - t1
+        return action
 
 
 def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float) -> dict:
     """One evaluation episode; returns its outcome fields (the row without the model's keys)."""
     t0 = time.perf_counter()
+    before = {**env.timings, **runner.timings}
     obs, info = env.reset(seed=seed, options={"exposure_ms": exposure_ms})
     runner.reset(seed * 1000 + int(round(exposure_ms)))
     done = False
@@ -165,7 +172,8 @@ def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float) -> dic
     return {"seed": seed, "placement": info["placement"], "tsr": info["tsr"],
             "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
             "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
-            "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"]}
+            "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"],
+            "_timings": {k: v - before.get(k, 0.0) for k, v in {**env.timings, **runner.timings}.items()}}
 
 
 # ----------------------------------------------------------------------------- the workers
@@ -294,7 +302,12 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
             writer.writeheader()
             f.flush()
         bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not progress)
+        seconds_by_part: dict[str, float] = {}
+        arrivals = []
         for exposure_ms, trial, outcome in pool.imap_unordered(_worker_run, cells):
+            arrivals.append(time.perf_counter())
+            for k, v in outcome.pop("_timings").items():
+                seconds_by_part[k] = seconds_by_part.get(k, 0.0) + v
             writer.writerow({**model, "exposure_ms": _fmt_exposure(exposure_ms), "trial": trial, **outcome,
                              "checkpoint": ckpt_hash, "git_commit": commit})
             f.flush()  # a row is on disk the moment its episode ends
@@ -303,5 +316,9 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
             bar.update()
             bar.set_postfix(tsr=f"{successes / summary['ran']:.2f}")
         bar.close()
+    # throughput after each worker's first episode, i.e. without spawn start-up and model loading
+    steady = (len(arrivals) - workers) / (arrivals[-1] - arrivals[workers - 1]) * 60 if len(arrivals) > workers else None
     return {**summary, "tsr_of_ran": round(successes / summary["ran"], 4),
-            "wall_seconds": round(time.perf_counter() - t0, 1)}
+            "wall_seconds": round(time.perf_counter() - t0, 1),
+            "episodes_per_minute": None if steady is None else round(steady, 2),
+            "seconds_by_part": {k: round(v, 2) for k, v in sorted(seconds_by_part.items())}}

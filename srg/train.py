@@ -84,9 +84,13 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     ema = EMA(policy, p.ema_decay)
     step = 0
     ckpt = out / "checkpoint.pt"
+    config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
+              "policy": policy.cfg.to_dict(), "prompts": data.prompts, "demos": str(demo_dir), "seed": seed,
+              "world_size": world}
     if resume:
         if not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
+        _check_same_run(out, config)
         state = torch.load(ckpt, map_location="cpu", weights_only=True)
         policy.load_state_dict(state["model"])
         ema.model.load_state_dict(state["ema"])
@@ -99,9 +103,9 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         step = state["step"]
     main = rank == 0  # only the first process writes
     out.mkdir(parents=True, exist_ok=True)
-    config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
-              "policy": policy.cfg.to_dict(), "prompts": data.prompts, "demos": str(demo_dir), "seed": seed,
-              "world_size": world}
+    if resume and step >= p.steps:  # already complete: `make table1` reruns are no-ops
+        return {"task": task, "sim": sim, "variant": variant.name, "steps": step, "out": str(out),
+                    "world_size": world, "final_loss": None, "checkpoint": str(ckpt), "up_to_date": True}
     if main:
         write_json_atomic(out / "config.json", {**config, "provenance": provenance(**config)})
 
@@ -143,6 +147,25 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         torch.distributed.destroy_process_group()
     return {"task": task, "sim": sim, "variant": variant.name, "steps": last, "out": str(out), "world_size": world,
             "final_loss": float(np.mean(losses[-20:])) if losses else None, "checkpoint": str(ckpt)}
+
+
+RUN_IDENTITY = ("task", "sim", "variant", "policy", "seed")  # what makes two runs the same model
+
+
+def _check_same_run(out: Path, config: dict) -> None:
+    """--resume continues only the run it was started as: same task, sim, variant, policy
+    config, seed, and preset policy section."""
+    path = out / "config.json"
+    if not path.exists():
+        return
+    import json
+
+    saved = json.loads(path.read_text())
+    norm = lambda c: json.loads(json.dumps({k: c.get(k) for k in RUN_IDENTITY} | {"schedule": c["preset"]["policy"]}))
+    if norm(saved) != norm(config):
+        diff = sorted(k for k, v in norm(config).items() if norm(saved).get(k) != v)
+        raise ValueError(f"--resume: {out} holds a run with different {', '.join(diff)}; delete the folder to "
+                         "retrain, or train into another --out")
 
 
 def _distributed() -> tuple[int, int]:

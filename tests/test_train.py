@@ -61,6 +61,15 @@ def test_nan_loss_stops_with_the_step(demos, tmp_path, monkeypatch):
         run(demos, tmp_path / "nan", variant="dp")
 
 
+def test_resume_of_a_complete_run_is_a_no_op_and_another_config_is_refused(demos, tmp_path):
+    run(demos, tmp_path / "dp", variant="dp")
+    before = (tmp_path / "dp" / "checkpoint.pt").read_bytes()
+    again = run(demos, tmp_path / "dp", variant="dp", resume=True)
+    assert again["up_to_date"] and (tmp_path / "dp" / "checkpoint.pt").read_bytes() == before
+    with pytest.raises(ValueError, match="different policy, variant"):
+        run(demos, tmp_path / "dp", variant="full", resume=True)
+
+
 def test_resume_without_a_checkpoint_is_an_error(demos, tmp_path):
     with pytest.raises(FileNotFoundError, match="--resume"):
         run(demos, tmp_path / "none", variant="dp", resume=True)

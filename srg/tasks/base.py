@@ -82,6 +82,7 @@ class Task:
     """Base class of the pick tasks; subclasses set the class attributes below."""
 
     name: str
+    display_name: str  # as in the paper's tables: PickBig, PickCup, PickGoods
     prompt: str
     objects: tuple[BoxObject, ...]
     target: str  # the object to pick

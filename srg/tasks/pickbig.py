@@ -35,6 +35,7 @@ def _pair(name, big_xy, small_xy) -> Placement:
 
 class PickBig(Task):
     name = "pickbig"
+    display_name = "PickBig"
     prompt = "pick up the bigger block"
     objects = (
         BoxObject("big_block", BIG, mass=0.12, friction=1.0, rgba=BLOCK_RGBA),

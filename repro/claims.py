@@ -1,0 +1,138 @@
+"""The paper's claims about Table 1, each written as a check on the regenerated table.
+
+`srg report` runs every entry of `CLAIMS` on the cells of one (preset, simulator) and writes
+claims.md. A check returns (verdict, numbers): "holds" when the 95% interval supports the claim,
+"fails" when it contradicts it, "inconclusive" when the intervals overlap, "not evaluated" when
+the task or a variant has no complete results. Differences of rates use Newcombe's interval
+built from the Wilson intervals of the pooled counts. To add a claim, append a `Claim`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from srg.camera import EXPOSURES_MS
+from srg.report import Cell, Table, newcombe_difference
+
+NOT_EVALUATED = "not evaluated"
+EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
+MID_EXPOSURES = (60, 80, 100, 120)  # "mid-range exposures"
+ALL = "AVG"
+
+
+@dataclass(frozen=True)
+class Claim:
+    text: str  # the claim, as the paper makes it (section in brackets)
+    check: Callable[[Table], tuple[str, str]]
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.0f}"
+
+
+def _cell(table: Table, task: str, variant: str, metric: str, exposures) -> Cell | None:
+    if exposures == ALL:
+        return table.get(task, variant, metric, "AVG")
+    return table.pooled(task, variant, metric, exposures)
+
+
+def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) -> tuple[str, str, float | None]:
+    """Is variant a's rate above b's (by more than `by`)? On the AVG (or pooled exposures)."""
+    ca, cb = _cell(table, task, a, metric, exposures), _cell(table, task, b, metric, exposures)
+    if ca is None or cb is None:
+        return NOT_EVALUATED, f"{task}: no complete {metric} of {a if ca is None else b}", None
+    _, lo, hi = newcombe_difference(ca.k, ca.n, cb.k, cb.n)
+    d = ca.rate - cb.rate  # the AVG's own difference (the pooled one when every exposure has the same n)
+    verdict = "holds" if lo > by else "fails" if hi < by else "inconclusive"
+    return verdict, f"{task}: {a} {_pct(ca.rate)} vs {b} {_pct(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
+
+
+def _combine(results: list[tuple[str, str]]) -> tuple[str, str]:
+    """A claim over several tasks holds if it holds in each evaluated one; fails if it fails in any."""
+    evaluated = [r for r in results if r[0] != NOT_EVALUATED]
+    numbers = "; ".join(dict.fromkeys(r[1] for r in results))  # each distinct fact once
+    if not evaluated:
+        return NOT_EVALUATED, numbers
+    verdicts = {r[0] for r in evaluated}
+    verdict = "fails" if "fails" in verdicts else "inconclusive" if "inconclusive" in verdicts else "holds"
+    return verdict, numbers
+
+
+def full_is_best(metric: str) -> Callable[[Table], tuple[str, str]]:
+    def check(table: Table) -> tuple[str, str]:
+        results = []
+        for task in table.tasks:
+            others = [v for v in table.variants if v != "full"]
+            parts = [_greater(table, task, "full", v, metric)[:2] for v in others]
+            results.append(_combine(parts) if parts else (NOT_EVALUATED, f"{task}: no other variant"))
+        return _combine(results) if results else (NOT_EVALUATED, "no tasks")
+    return check
+
+
+def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", exposures=ALL):
+    """`variant` raises `task`'s rate over DP by about `claimed` (a fraction): holds if the
+    difference's interval excludes 0 and contains `claimed`, fails if it excludes `claimed`
+    (the effect is absent, reversed, or clearly of another size), else inconclusive."""
+
+    def check(table: Table) -> tuple[str, str]:
+        if task not in table.tasks:
+            return NOT_EVALUATED, f"{task} has no results here"
+        ca, cb = _cell(table, task, variant, metric, exposures), _cell(table, task, "dp", metric, exposures)
+        if ca is None or cb is None:
+            return NOT_EVALUATED, f"{task}: no complete {metric} of {variant if ca is None else 'dp'}"
+        _, lo, hi = newcombe_difference(ca.k, ca.n, cb.k, cb.n)
+        d = ca.rate - cb.rate
+        verdict = "holds" if lo > 0 and lo <= claimed <= hi else "fails" if not (lo <= claimed <= hi) else "inconclusive"
+        return verdict, (f"{task}: {variant} {_pct(ca.rate)} vs dp {_pct(cb.rate)}, Δ {100 * d:+.0f} "
+                         f"[{100 * lo:+.0f}, {100 * hi:+.0f}] (paper: {100 * claimed:+.0f})")
+    return check
+
+
+def dp_collapses_at_extremes(table: Table) -> tuple[str, str]:
+    """DP's TSR at 10 ms and at 170 ms is at most a third of its best exposure's."""
+    results = []
+    for task in table.tasks:
+        row = {t: table.get(task, "dp", "TSR", t) for t in EXPOSURES_MS}
+        if any(c is None for c in row.values()):
+            results.append((NOT_EVALUATED, f"{task}: DP's row is incomplete"))
+            continue
+        bound = max(c.rate for c in row.values()) / 3
+        parts = ["holds" if row[t].interval[1] <= bound else "fails" if row[t].interval[0] > bound else "inconclusive"
+                 for t in (10, 170)]
+        verdict = "fails" if "fails" in parts else "inconclusive" if "inconclusive" in parts else "holds"
+        results.append((verdict, f"{task}: DP best {_pct(3 * bound)}, a third {_pct(bound)}; "
+                                 f"10 ms {_pct(row[10].rate)}, 170 ms {_pct(row[170].rate)}"))
+    return _combine(results) if results else (NOT_EVALUATED, "no tasks")
+
+
+def full_beats_baselines_by(task: str, margin: float):
+    def check(table: Table) -> tuple[str, str]:
+        if task not in table.tasks:
+            return NOT_EVALUATED, f"{task} has no results here"
+        parts = [_greater(table, task, "full", v, m, by=margin)[:2]
+                 for m in ("TSR", "GSR") for v in ("dp", "depth", "augfusion", "graspprompt") if v in table.variants]
+        return _combine(parts) if parts else (NOT_EVALUATED, f"{task}: no baselines")
+    return check
+
+
+def full_holds_up_at_extremes(table: Table) -> tuple[str, str]:
+    results = [_greater(table, task, "full", "dp", "TSR", EXTREME_EXPOSURES)[:2] for task in table.tasks]
+    return _combine(results) if results else (NOT_EVALUATED, "no tasks")
+
+
+CLAIMS = [
+    Claim("The full model has the highest AVG TSR in every task (Sec. V-C, Table 1)", full_is_best("TSR")),
+    Claim("The full model has the highest AVG GSR in every task (Sec. VI)", full_is_best("GSR")),
+    Claim("Depth alone raises PickBig AVG TSR over DP by about 34 points (Sec. V-C)", raises_by("pickbig", "depth", 0.34)),
+    Claim("AugFusion raises PickCup TSR over DP by about 24 points at mid-range exposures (60–120 ms) (Sec. V-C)",
+          raises_by("pickcup", "augfusion", 0.24, exposures=MID_EXPOSURES)),
+    Claim("GraspPrompt raises PickBig AVG GSR over DP (\"enhances spatial precision\", Sec. V-C)",
+          lambda t: _greater(t, "pickbig", "graspprompt", "dp", "GSR")[:2] if "pickbig" in t.tasks
+          else (NOT_EVALUATED, "pickbig has no results here")),
+    Claim("DP falls to at most a third of its best TSR at 10 ms and at 170 ms (Sec. V-D)", dp_collapses_at_extremes),
+    Claim("The full model beats DP at the extreme exposures (10–40, 160–170 ms) in every task (Sec. V-D)",
+          full_holds_up_at_extremes),
+    Claim("In PickBig the full model beats all four baselines by over 14 points in AVG TSR and GSR (Sec. V-D)",
+          full_beats_baselines_by("pickbig", 0.14)),
+]

@@ -1,0 +1,366 @@
+"""`srg report`: Table 1, its comparison with the paper, plots and claim checks, computed from
+results/<preset>/<sim>/episodes.csv alone.
+
+    srg report --preset cpu --sim mujoco
+
+Cells (task, variant, metric, exposure): TSR = successful episodes / episodes; GSR = sum of
+successful grasps / sum of grasp attempts (the paper's formula); each with its count and a
+Wilson 95% interval. AVG is the mean of the ten exposures (missing unless all ten are there);
+its interval is the Wilson interval of the pooled counts (the same point when every exposure
+has the same n). A cell with no episodes is missing ("—"), never zero; so is a GSR with no
+attempt. Rows of models trained in another simulator (cross-sim) are left to their own report.
+
+Writes table1.md, table1.csv (the paper's layout, percent), table1_cells.csv (every cell with
+n and interval), table1.tex, table1_vs_paper.md, plots/<task>.png and claims.md, each to a
+temporary file renamed into place.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import io
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from srg.camera import EXPOSURES_MS
+from srg.eval import read_rows
+
+METRICS = ("TSR", "GSR")
+REPO = Path(__file__).resolve().parent.parent
+PAPER_TABLE = REPO / "repro" / "paper_table1.csv"
+CLAIMS_FILE = REPO / "repro" / "claims.py"
+Z95 = 1.959963984540054
+
+
+# ------------------------------------------------------------------------------ statistics
+
+
+def wilson(k: float, n: float, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of k successes in n trials (n > 0)."""
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def newcombe_difference(k1: float, n1: float, k2: float, n2: float) -> tuple[float, float, float]:
+    """p1 - p2 and Newcombe's hybrid score 95% interval for it (independent samples; the
+    sweep's paired trials make it conservative)."""
+    p1, p2 = k1 / n1, k2 / n2
+    l1, u1 = wilson(k1, n1)
+    l2, u2 = wilson(k2, n2)
+    d = p1 - p2
+    return d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2)
+
+
+@dataclass(frozen=True)
+class Cell:
+    k: float  # successes (episodes or grasps)
+    n: float  # trials (episodes or grasp attempts)
+    value: float | None = None  # overrides k / n (AVG: the mean of the ten exposures)
+
+    @property
+    def rate(self) -> float:
+        return self.value if self.value is not None else self.k / self.n
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson(self.k, self.n)
+
+
+class Table:
+    """Cells of one (preset, sim): `get(task, variant, metric, exposure)` -> Cell or None;
+    exposure "AVG" for the row mean."""
+
+    def __init__(self, rows: list[dict], preset: str, sim: str):
+        self.preset, self.sim = preset, sim
+        rows = [r for r in rows if r["preset"] == preset and r["sim"] == sim and r["train_sim"] == sim]
+        self.n_rows = len(rows)
+        counts: dict[tuple, list[float]] = {}
+        for r in rows:
+            key = (r["task"], r["variant"], float(r["exposure_ms"]))
+            c = counts.setdefault(key, [0, 0, 0, 0])
+            c[0] += int(r["tsr"])
+            c[1] += 1
+            c[2] += int(r["grasp_successes"])
+            c[3] += int(r["grasp_attempts"])
+        self.cells: dict[tuple, Cell] = {}
+        for (task, variant, t), (s, n, gs, ga) in counts.items():
+            self.cells[(task, variant, "TSR", t)] = Cell(s, n)
+            if ga > 0:
+                self.cells[(task, variant, "GSR", t)] = Cell(gs, ga)
+        self.tasks = sorted({k[0] for k in counts})
+        self.variants = sorted({k[1] for k in counts})
+        for task in self.tasks:
+            for variant in self.variants:
+                for metric in METRICS:
+                    row = [self.cells.get((task, variant, metric, float(t))) for t in EXPOSURES_MS]
+                    if all(c is not None for c in row):
+                        self.cells[(task, variant, metric, "AVG")] = Cell(
+                            sum(c.k for c in row), sum(c.n for c in row), value=sum(c.rate for c in row) / len(row))
+
+    def get(self, task: str, variant: str, metric: str, exposure) -> Cell | None:
+        return self.cells.get((task, variant, metric, exposure if exposure == "AVG" else float(exposure)))
+
+    def pooled(self, task: str, variant: str, metric: str, exposures) -> Cell | None:
+        """Counts pooled over several exposures (all must be present)."""
+        cells = [self.get(task, variant, metric, t) for t in exposures]
+        if any(c is None for c in cells):
+            return None
+        return Cell(sum(c.k for c in cells), sum(c.n for c in cells))
+
+
+# --------------------------------------------------------------------------------- layout
+
+
+def _names():
+    from srg.tasks import TASKS
+    from srg.variants import PAPER_ORDER, VARIANTS
+
+    def task_name(t):
+        return TASKS.get(t).display_name if t in TASKS else t
+
+    def variant_name(v):
+        return VARIANTS.get(v).display_name if v in VARIANTS else v
+
+    return task_name, variant_name, PAPER_ORDER
+
+
+def ordered_variants(table: Table) -> list[str]:
+    """The paper's five in its order, then any other variant with results, by name."""
+    _, _, paper = _names()
+    return [v for v in paper if v in table.variants] + [v for v in table.variants if v not in paper]
+
+
+COLUMNS = [f"{t:g}" for t in EXPOSURES_MS] + ["AVG"]
+
+
+def _pct(c: Cell | None, digits: int = 0) -> str:
+    return "—" if c is None else f"{100 * c.rate:.{digits}f}"
+
+
+def _write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _header(table: Table, preset_obj) -> str:
+    n = sorted({int(c.n) for (_, _, m, t), c in table.cells.items() if m == "TSR" and t != "AVG"})
+    n_text = f"{n[0]}" if len(n) == 1 else f"{n[0]}–{n[-1]}" if n else "0"
+    lines = [f"Preset `{table.preset}`, simulator `{table.sim}`: {preset_obj.description if preset_obj else ''}",
+             "",
+             f"{table.n_rows} episodes; n = {n_text} episodes per TSR cell. Values in %; AVG is the mean of the ten "
+             "exposures with the 95% Wilson interval of the pooled counts; — marks a cell with no episodes (or, "
+             "for GSR, no grasp attempt). Every cell's n and interval: `table1_cells.csv`."]
+    if table.preset == "smoke":
+        lines += ["", "**Smoke preset: these numbers mean nothing.** They prove that the pipeline runs end to end."]
+    return "\n".join(lines)
+
+
+def table_markdown(table: Table, preset_obj=None) -> str:
+    task_name, variant_name, _ = _names()
+    out = [f"# Table 1 — TSR and GSR across exposures ({table.sim})", "", _header(table, preset_obj), "",
+           "| Task | Model | Metric | " + " | ".join(f"{c} ms" if c != "AVG" else c for c in COLUMNS) + " |",
+           "|" + "---|" * (3 + len(COLUMNS))]
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            for m in METRICS:
+                cells = [_pct(table.get(task, v, m, t)) for t in EXPOSURES_MS]
+                avg = table.get(task, v, m, "AVG")
+                avg_text = "—" if avg is None else f"{100 * avg.rate:.0f} [{100 * avg.interval[0]:.0f}–{100 * avg.interval[1]:.0f}]"
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells) + f" | {avg_text} |")
+    return "\n".join(out) + "\n"
+
+
+def table_csv(table: Table) -> str:
+    task_name, variant_name, _ = _names()
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["task", "model", "metric"] + COLUMNS)
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            for m in METRICS:
+                w.writerow([task_name(task), variant_name(v), m]
+                           + [_pct(table.get(task, v, m, t), 1).replace("—", "") for t in list(EXPOSURES_MS) + ["AVG"]])
+    return buf.getvalue()
+
+
+def cells_csv(table: Table) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["task", "variant", "metric", "exposure_ms", "rate", "successes", "trials", "wilson_low", "wilson_high"])
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            for m in METRICS:
+                for t in list(EXPOSURES_MS) + ["AVG"]:
+                    c = table.get(task, v, m, t)
+                    if c is None:
+                        w.writerow([task, v, m, t if t == "AVG" else f"{t:g}", "", "", "", "", ""])
+                        continue
+                    lo, hi = c.interval
+                    w.writerow([task, v, m, t if t == "AVG" else f"{t:g}", f"{c.rate:.4f}", int(c.k), int(c.n),
+                                f"{lo:.4f}", f"{hi:.4f}"])
+    return buf.getvalue()
+
+
+def table_tex(table: Table, preset_obj=None) -> str:
+    task_name, variant_name, _ = _names()
+    variants = ordered_variants(table)
+    lines = [r"\begin{table*}[t]", r"\centering", r"\small",
+             r"\begin{tabular}{lll" + "r" * len(COLUMNS) + "}", r"\toprule",
+             r"Task & Model & Metric & " + " & ".join(COLUMNS) + r" \\", r"\midrule"]
+    for i, task in enumerate(table.tasks):
+        for j, v in enumerate(variants):
+            for k, m in enumerate(METRICS):
+                first = (r"\multirow{%d}{*}{%s}" % (2 * len(variants), task_name(task))) if j == 0 and k == 0 else ""
+                model = (r"\multirow{2}{*}{%s}" % variant_name(v).replace("+", r"+")) if k == 0 else ""
+                cells = [_pct(table.get(task, v, m, t)).replace("—", "--") for t in list(EXPOSURES_MS) + ["AVG"]]
+                lines.append(f"{first} & {model} & {m} & " + " & ".join(cells) + r" \\")
+        lines.append(r"\bottomrule" if i == len(table.tasks) - 1 else r"\midrule")
+    caption = (f"TSR and GSR (\\%) across exposure (ms), preset \\texttt{{{table.preset}}}, simulator "
+               f"\\texttt{{{table.sim}}}, regenerated from episodes.csv. AVG is the mean over the ten exposures.")
+    if table.preset == "smoke":
+        caption += " Smoke preset: the numbers mean nothing."
+    lines += [r"\end{tabular}", r"\caption{" + caption + "}", r"\end{table*}"]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------- paper
+
+
+def read_paper_table(path: Path = PAPER_TABLE) -> dict[tuple[str, str, str], dict[str, float]]:
+    """(task display name, model display name, metric) -> {column: percent}."""
+    with open(path, newline="") as f:
+        return {(r["task"], r["model"], r["metric"]): {c: float(r[c]) for c in COLUMNS} for r in csv.DictReader(f)}
+
+
+def vs_paper_markdown(table: Table, paper: dict) -> str:
+    task_name, variant_name, _ = _names()
+    out = [f"# Table 1 against the paper ({table.preset}, {table.sim})", "",
+           "Each cell: ours / paper (ours − paper), in %. The paper ran a real robot with 100–150 trials per "
+           "exposure; this is a simulated reproduction, so the comparison is of shapes and orderings, not of "
+           "exact values.", "",
+           "| Task | Model | Metric | " + " | ".join(COLUMNS) + " |", "|" + "---|" * (3 + len(COLUMNS))]
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            for m in METRICS:
+                ref = paper.get((task_name(task), variant_name(v), m))
+                cells = []
+                for col, t in zip(COLUMNS, list(EXPOSURES_MS) + ["AVG"]):
+                    c = table.get(task, v, m, t)
+                    ours = None if c is None else 100 * c.rate
+                    theirs = None if ref is None else ref[col]
+                    if ours is None and theirs is None:
+                        cells.append("—")
+                    elif theirs is None:
+                        cells.append(f"{ours:.0f} / —")
+                    elif ours is None:
+                        cells.append(f"— / {theirs:.0f}")
+                    else:
+                        cells.append(f"{ours:.0f} / {theirs:.0f} ({ours - theirs:+.0f})")
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+# ---------------------------------------------------------------------------------- plots
+
+
+def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    task_name, variant_name, _ = _names()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, m in zip(axes, METRICS):
+        for i, v in enumerate(ordered_variants(table)):
+            color = colors[i % len(colors)]
+            pts = [(t, table.get(task, v, m, t)) for t in EXPOSURES_MS]
+            pts = [(t, c) for t, c in pts if c is not None]
+            if pts:
+                xs = [t for t, _ in pts]
+                ax.plot(xs, [100 * c.rate for _, c in pts], "o-", color=color, label=variant_name(v), lw=1.8, ms=4)
+                ax.fill_between(xs, [100 * c.interval[0] for _, c in pts], [100 * c.interval[1] for _, c in pts],
+                                color=color, alpha=0.12, lw=0)
+            ref = paper.get((task_name(task), variant_name(v), m))
+            if ref is not None:
+                ax.plot(list(EXPOSURES_MS), [ref[f"{t:g}"] for t in EXPOSURES_MS], "--", color=color, lw=1, alpha=0.8)
+        ax.set_title(f"{task_name(task)} — {m} ({table.sim}, preset {table.preset})")
+        ax.set_xlabel("exposure (ms)")
+        ax.set_xticks(list(EXPOSURES_MS))
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("success rate (%)")
+    axes[1].plot([], [], "k--", lw=1, label="paper (dashed)")
+    axes[1].legend(loc="lower center", fontsize=8, ncol=2)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------------- claims
+
+
+def load_claims(path: Path = CLAIMS_FILE):
+    spec = importlib.util.spec_from_file_location("srg_repro_claims", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while the file runs
+    spec.loader.exec_module(module)
+    return module.CLAIMS
+
+
+def claims_markdown(table: Table, claims) -> str:
+    out = [f"# The paper's claims about Table 1, checked ({table.preset}, {table.sim})", "",
+           "Each claim is a check in `repro/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
+           "**fails** (the interval contradicts it), **inconclusive** (the intervals overlap), **not evaluated** "
+           "(its task or variants have no complete results here).", ""]
+    if table.preset == "smoke":
+        out += ["**Smoke preset: these verdicts mean nothing.**", ""]
+    out += ["| # | Claim (paper) | Verdict | Numbers |", "|---|---|---|---|"]
+    for i, claim in enumerate(claims, 1):
+        verdict, numbers = claim.check(table)
+        out.append(f"| {i} | {claim.text} | **{verdict}** | {numbers} |")
+    return "\n".join(out) + "\n"
+
+
+# ----------------------------------------------------------------------------------- main
+
+
+def report(preset: str, sim: str, results_root: Path = Path("results"), episodes: Path | None = None,
+           preset_obj=None) -> dict:
+    episodes = Path(episodes or Path(results_root) / preset / sim / "episodes.csv")
+    if not episodes.exists():
+        raise FileNotFoundError(f"no episodes at {episodes}; run `srg eval --preset {preset} --sim {sim}` first")
+    table = Table(read_rows(episodes), preset, sim)
+    if table.n_rows == 0:
+        raise FileNotFoundError(f"{episodes} has no rows for preset {preset!r} in {sim!r}")
+    out = episodes.parent
+    paper = read_paper_table()
+    _write(out / "table1.md", table_markdown(table, preset_obj))
+    _write(out / "table1.csv", table_csv(table))
+    _write(out / "table1_cells.csv", cells_csv(table))
+    _write(out / "table1.tex", table_tex(table, preset_obj))
+    _write(out / "table1_vs_paper.md", vs_paper_markdown(table, paper))
+    plots = []
+    for task in table.tasks:
+        plot_task(table, task, paper, out / "plots" / f"{task}.png")
+        plots.append(str(out / "plots" / f"{task}.png"))
+    claims = load_claims()
+    _write(out / "claims.md", claims_markdown(table, claims))
+    avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)
+           for m in METRICS if (c := table.get(task, v, m, "AVG")) is not None}
+    return {"preset": preset, "sim": sim, "episodes": table.n_rows, "table": str(out / "table1.md"),
+            "plots": plots, "claims": str(out / "claims.md"), "avg": avg,
+            "verdicts": [c.check(table)[0] for c in claims]}
