@@ -26,6 +26,7 @@ import json
 import multiprocessing as mp
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -255,9 +256,6 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
           progress: bool = True, runs_root: Path = Path("runs")) -> dict:
     """Run every missing (exposure, trial) cell of one model; returns a summary."""
-    from tqdm import tqdm
-
-    from srg.provenance import git_commit
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
@@ -271,10 +269,33 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     if not checkpoint.exists():
         raise EvalError(f"no trained model at {checkpoint}; train it with "
                         f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name}`")
-    ckpt_hash = checkpoint_hash(checkpoint)
     out = Path(out or episodes_path(preset.name, sim))
     out.parent.mkdir(parents=True, exist_ok=True)
     model = {"task": task, "sim": sim, "train_sim": train_sim, "variant": variant, "preset": preset.name}
+    with _exclusive(out):
+        return _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fresh, progress)
+
+
+@contextmanager
+def _exclusive(out: Path):
+    """One sweep writes an episodes.csv at a time (a second one would race on the rows)."""
+    import fcntl
+
+    with open(out.with_name(out.name + ".lock"), "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise EvalError(f"another sweep is writing {out}; wait for it or write to another --out") from None
+        yield
+
+
+def _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fresh, progress) -> dict:
+    from tqdm import tqdm
+
+    from srg.provenance import git_commit
+
+    task, sim, train_sim, variant = model["task"], model["sim"], model["train_sim"], model["variant"]
+    ckpt_hash = checkpoint_hash(checkpoint)
     rows = read_rows(out)
     mine = [r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)]
     stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
