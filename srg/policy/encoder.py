@@ -1,8 +1,11 @@
 """The observation encoder of the paper's method section.
 
 Per camera a ResNet (torchvision, BatchNorm replaced by GroupNorm so that EMA weights behave)
-with a Feature Pyramid Network over its four stages; each pyramid level is average-pooled and
-the levels concatenated, per camera, then across cameras. When the variant uses them: a depth
+with a Feature Pyramid Network over its four stages; each pyramid level is pooled twice, by
+its average (what is in view) and by a spatial softmax (where it is: each channel's expected
+image coordinates, as Diffusion Policy and robomimic pool their ResNets, because an average
+alone discards the positions a grasp needs), and the levels concatenated, per camera, then
+across cameras. When the variant uses them: a depth
 stream (each camera's depth map through its own small convolutional encoder) and the 6-DoF
 grasp prompt (x, y, z, qx, qy, qz, qw, width) through an MLP. Always: the end-effector pose and
 gripper state, and a learned embedding of the task prompt. Everything is concatenated and
@@ -63,8 +66,26 @@ def _group_norm(channels: int) -> nn.GroupNorm:
     return nn.GroupNorm(max(1, channels // 16), channels)
 
 
+class SpatialPool(nn.Module):
+    """(N, C, h, w) -> (N, 3C): the channel averages and each channel's softmax-weighted mean
+    (x, y) in [-1, 1], with a learned temperature."""
+
+    def __init__(self):
+        super().__init__()
+        self.log_temperature = nn.Parameter(torch.zeros(()))
+
+    def forward(self, f: torch.Tensor) -> torch.Tensor:
+        N, C, h, w = f.shape
+        weights = torch.softmax(f.flatten(2) / self.log_temperature.exp(), dim=2).view(N, C, h, w)
+        ys = torch.linspace(-1.0, 1.0, h, device=f.device, dtype=f.dtype)
+        xs = torch.linspace(-1.0, 1.0, w, device=f.device, dtype=f.dtype)
+        x = (weights.sum(dim=2) * xs).sum(dim=2)
+        y = (weights.sum(dim=3) * ys).sum(dim=2)
+        return torch.cat([f.mean(dim=(2, 3)), x, y], dim=1)
+
+
 class CameraEncoder(nn.Module):
-    """ResNet stages 1-4 -> FPN -> average-pooled levels, concatenated: (N, 4 * fpn_channels)."""
+    """ResNet stages 1-4 -> FPN -> each level spatially pooled, concatenated: (N, 12 * fpn_channels)."""
 
     def __init__(self, cfg: EncoderConfig):
         super().__init__()
@@ -74,9 +95,10 @@ class CameraEncoder(nn.Module):
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
         self.stages = nn.ModuleList([resnet.layer1, resnet.layer2, resnet.layer3, resnet.layer4])
         self.fpn = FeaturePyramidNetwork([64, 128, 256, 512], cfg.fpn_channels)
+        self.pools = nn.ModuleList([SpatialPool() for _ in range(4)])
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
-        self.out_dim = 4 * cfg.fpn_channels
+        self.out_dim = 4 * 3 * cfg.fpn_channels
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.stem((x - self.mean) / self.std)
@@ -84,23 +106,24 @@ class CameraEncoder(nn.Module):
         for i, stage in enumerate(self.stages):
             x = stage(x)
             feats[f"c{i + 2}"] = x
-        return torch.cat([f.mean(dim=(2, 3)) for f in self.fpn(feats).values()], dim=1)
+        return torch.cat([pool(f) for pool, f in zip(self.pools, self.fpn(feats).values())], dim=1)
 
 
 class DepthEncoder(nn.Module):
-    """Log-depth through a small strided CNN, pooled: (N, out_dim)."""
+    """Log-depth through a small strided CNN, spatially pooled: (N, 3 * channels)."""
 
-    def __init__(self, out_dim: int = 128):
+    def __init__(self, channels: int = 64):
         super().__init__()
         layers, c = [], 1
-        for cout in (16, 32, 64, out_dim):
+        for cout in (16, 32, 64, channels):
             layers += [nn.Conv2d(c, cout, 3, 2, 1, bias=False), _group_norm(cout), nn.ReLU(inplace=True)]
             c = cout
         self.net = nn.Sequential(*layers)
-        self.out_dim = out_dim
+        self.pool = SpatialPool()
+        self.out_dim = 3 * channels
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.log(depth.clamp(0.05, 10.0))).mean(dim=(2, 3))
+        return self.pool(self.net(torch.log(depth.clamp(0.05, 10.0))))
 
 
 class ObservationEncoder(nn.Module):
