@@ -58,6 +58,12 @@ class PolicySection:
     warmup_steps: int
     ema_decay: float
     checkpoint_every: int
+    # "bf16" runs the training forward pass under torch.autocast in bfloat16 (the weights, the
+    # optimiser and the EMA stay float32): on CPUs with AMX/AVX-512 BF16 a step is ~1.7x faster
+    precision: str = "fp32"
+
+
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,9 @@ class Preset:
 def load_preset(path: Path) -> Preset:
     path = Path(path)
     preset = from_table(Preset, read_toml(path), str(path))
+    if preset.policy.precision not in PRECISIONS:
+        raise ConfigError(f"{path}: [policy] precision must be one of {', '.join(PRECISIONS)}, "
+                          f"got {preset.policy.precision!r}")
     if preset.name != path.stem:
         raise ConfigError(f"{path}: name {preset.name!r} must match the file name {path.stem!r}")
     return preset

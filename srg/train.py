@@ -134,7 +134,8 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
                 B, To = batch[cam].shape[:2]
                 batch[cam] = augment(batch[cam].flatten(0, 1), gen).reshape(B, To, *batch[cam].shape[2:])
             model.train()
-            loss, _ = model(batch)
+            with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=p.precision == "bf16"):
+                loss, _ = model(batch)
             losses.append(optimizer_step(loss, policy, opt, sched, ema, variant.name, step))
             log.writerow([step, f"{losses[-1]:.5f}", f"{sched.get_last_lr()[0]:.3g}",
                           f"{batch_size * world / (time.perf_counter() - t0):.2f}"])

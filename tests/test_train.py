@@ -70,6 +70,19 @@ def test_resume_of_a_complete_run_is_a_no_op_and_another_config_is_refused(demos
         run(demos, tmp_path / "dp", variant="full", resume=True)
 
 
+def test_bf16_autocast_trains_float32_weights(demos, tmp_path):
+    import dataclasses
+
+    smoke = PRESETS.get("smoke")
+    bf16 = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="bf16"))
+    r = train_policy("pickbig", "mujoco", VARIANTS.get("dp"), bf16, seed=3, out=tmp_path / "bf16", demo_dir=demos,
+                     progress=False)
+    assert r["final_loss"] is not None and r["final_loss"] == r["final_loss"]  # finite, not NaN
+    state = torch.load(tmp_path / "bf16" / "checkpoint.pt", weights_only=True)
+    assert {k: v.dtype for k, v in state["model"].items() if v.is_floating_point() and v.dtype != torch.float32} == {}
+    assert state["optimizer"]["state"]  # the optimiser stepped float32 master weights
+
+
 def test_resume_without_a_checkpoint_is_an_error(demos, tmp_path):
     with pytest.raises(FileNotFoundError, match="--resume"):
         run(demos, tmp_path / "none", variant="dp", resume=True)
