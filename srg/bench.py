@@ -188,6 +188,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     demo_dir = Path("data") / preset.name / sim / task / "demos"
     perception_dir = Path("runs") / preset.name / sim / task / "perception"
     result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
+              "precision": preset.policy.precision,
               "batch": preset.policy.batch, "inference_target_ms": 100.0, "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
         v = VARIANTS.get(name)
@@ -197,6 +198,9 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         policy.state_norm.fit(data.all_states())
         aug = build_augmentation(v.augmentation.name)
         gen = torch.Generator().manual_seed(0)
+        # timed as `srg train` and `srg eval` run it: under the preset's precision
+        autocast = lambda: torch.autocast(device_type="cpu", dtype=torch.bfloat16,
+                                          enabled=preset.policy.precision == "bf16")
         opt = torch.optim.AdamW(policy.parameters(), lr=1e-4)
         rng = np.random.default_rng(0)
 
@@ -205,7 +209,8 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
             for cam in ("front_rgb", "wrist_rgb"):
                 B, To = b[cam].shape[:2]
                 b[cam] = aug(b[cam].flatten(0, 1), gen).reshape(B, To, *b[cam].shape[2:])
-            loss, _ = policy(b)
+            with autocast():
+                loss, _ = policy(b)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -239,7 +244,8 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
                 box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
                 prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])
                 obs["grasp_prompt"] = history(torch.from_numpy(prompt).float()[None])
-            return policy.predict_action_chunk(obs)
+            with autocast():
+                return policy.predict_action_chunk(obs)
 
         chunk = infer()
         result["variants"][name] = {

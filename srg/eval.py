@@ -83,7 +83,7 @@ class PolicyRunner:
     variant's evaluation depth provider and grasp detector (6-DoF conversion, optional Kalman
     smoothing) into the policy's observation; `act` returns the next action."""
 
-    def __init__(self, variant, policy, prompts: list[str], task, perception_dir: Path):
+    def __init__(self, variant, policy, prompts: list[str], task, perception_dir: Path, precision: str = "fp32"):
         import torch
 
         from srg.perception import build_depth, build_detector
@@ -99,6 +99,7 @@ class PolicyRunner:
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
         self.target_class = task.class_id(task.target)
         self.timings = {"perception": 0.0, "policy": 0.0}  # wall seconds, for `srg bench eval`
+        self.bf16 = precision == "bf16"  # the policy runs as it was trained (preset [policy] precision)
 
     def reset(self, seed: int) -> None:
         self.policy.reset()
@@ -154,7 +155,8 @@ class PolicyRunner:
             if self.detector is not None:
                 o["grasp_prompt"] = torch.from_numpy(self._prompt(env, rgb["front"], est["front"]))[None]
         t1 = time.perf_counter()
-        action = self.policy.select_action(o, self.generator).numpy()
+        with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=self.bf16):
+            action = self.policy.select_action(o, self.generator).float().numpy()
         self.timings["perception"] += t1 - t0
         self.timings["policy"] += time.perf_counter() - t1
         return action
@@ -209,7 +211,7 @@ def _worker_init(spec: ModelSpec) -> None:
     config = json.loads((ckpt.parent / "config.json").read_text())
     variant = VARIANTS.get(spec.variant)
     runner = PolicyRunner(variant, load_policy(ckpt), config["prompts"], TASKS.get(spec.task),
-                          ckpt.parent.parent / "perception")
+                          ckpt.parent.parent / "perception", precision=config["preset"]["policy"].get("precision", "fp32"))
     env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
     _WORKER.update(env=env, runner=runner)
 
