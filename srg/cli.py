@@ -165,8 +165,13 @@ def cmd_train(args) -> None:
 
 
 def cmd_eval(args) -> None:
-    from srg.eval import parse_exposures, sweep
+    from srg.eval import missing_cells, parse_exposures, sweep
 
+    if args.check:
+        missing = missing_cells(args.task, args.sim, args.variant, args.preset_obj, parse_exposures(args.exposures),
+                                args.trials, args.train_sim, args.out)
+        _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "missing_cells": len(missing)})
+        sys.exit(1 if missing else 0)
     _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
                 trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh))
 
@@ -250,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None, help="spawn processes (default: the preset's)")
     p.add_argument("--train-sim", default=None, help="evaluate the model trained in this simulator (cross-sim)")
     p.add_argument("--fresh", action="store_true", help="replace this model's rows from another checkpoint")
+    p.add_argument("--check", action="store_true",
+                   help="run nothing; exit 0 if every cell is already written, 1 if some are missing")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("report", help="Table 1, its comparison with the paper, plots and claims from episodes.csv")

@@ -254,6 +254,20 @@ def _drop_model_rows(path: Path, rows: list[dict], model: dict) -> list[dict]:
     return kept
 
 
+def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None,
+                  trials: int | None = None, train_sim: str | None = None, out: Path | None = None) -> list:
+    """The (exposure, trial) cells of one model that its episodes.csv does not hold yet. Lets
+    `make table1` skip training a model whose sweep is already written (a committed episodes.csv
+    carries a long run across machines that do not keep `runs/`)."""
+    train_sim = train_sim or sim
+    exposures = list(exposures or EXPOSURES_MS)
+    trials = int(trials if trials is not None else preset.eval.trials)
+    model = {"task": task, "sim": sim, "train_sim": train_sim, "variant": variant, "preset": preset.name}
+    rows = read_rows(Path(out or episodes_path(preset.name, sim)))
+    done = {(float(r["exposure_ms"]), int(r["trial"])) for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)}
+    return [(e, i) for i in range(trials) for e in exposures if (e, i) not in done]
+
+
 def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
           progress: bool = True, runs_root: Path = Path("runs")) -> dict:

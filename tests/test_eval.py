@@ -143,3 +143,25 @@ def test_bad_sweep_inputs_get_clear_errors(root, monkeypatch):
 
     with pytest.raises(UnknownNameError):
         sweep("pickbig", "mujoco", "nope", SMOKE, trials=1, progress=False)
+
+
+def test_missing_cells_and_check_say_what_a_model_still_needs(tmp_path):
+    out = tmp_path / "episodes.csv"
+    base = {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+                                              "preset": "smoke", "variant": "dp"}
+    with open(out, "w", newline="") as f:
+        w = csv.DictWriter(f, EPISODE_FIELDS)
+        w.writeheader()
+        w.writerow(base | {"exposure_ms": "10", "trial": "0"})
+        w.writerow(base | {"exposure_ms": "100", "trial": "1"})
+        w.writerow(base | {"variant": "full", "exposure_ms": "10", "trial": "1"})  # another model's row
+    from srg.eval import missing_cells
+
+    left = missing_cells("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, out=out)
+    assert left == [(100.0, 0), (10.0, 1)]
+    assert missing_cells("pickbig", "mujoco", "dp", SMOKE, exposures=[10], trials=1, out=out) == []
+    cli = [sys.executable, "-m", "srg", "eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp",
+           "--preset", "smoke", "--out", str(out), "--check"]
+    assert subprocess.run(cli + ["--exposures", "10", "--trials", "1"], capture_output=True).returncode == 0
+    r = subprocess.run(cli + ["--exposures", "10,100", "--trials", "2"], capture_output=True, text=True)
+    assert r.returncode == 1 and '"missing_cells": 2' in r.stdout
