@@ -118,6 +118,8 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
 
     log_path = out / "train_log.csv" if main else Path(os.devnull)
     mode = "a" if resume and log_path.exists() and main else "w"
+    if mode == "a":
+        _drop_log_rows_from(log_path, step)  # a run killed between checkpoints logged steps it redoes now
     last = p.steps if stop_after is None else min(p.steps, stop_after)
     losses = []
     with open(log_path, mode, newline="") as f:
@@ -148,6 +150,19 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         torch.distributed.destroy_process_group()
     return {"task": task, "sim": sim, "variant": variant.name, "steps": last, "out": str(out), "world_size": world,
             "final_loss": float(np.mean(losses[-20:])) if losses else None, "checkpoint": str(ckpt)}
+
+
+def _drop_log_rows_from(log_path: Path, step: int) -> None:
+    """Keep the header and the rows of steps before `step` (atomically)."""
+    with open(log_path, newline="") as f:
+        rows = list(csv.reader(f))
+    kept = [rows[0]] + [r for r in rows[1:] if len(r) == len(LOG_FIELDS) and r[0].isdigit() and int(r[0]) < step]
+    if len(kept) == len(rows):
+        return
+    tmp = log_path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        csv.writer(f).writerows(kept)
+    os.replace(tmp, log_path)
 
 
 RUN_IDENTITY = ("task", "sim", "variant", "policy", "seed")  # what makes two runs the same model

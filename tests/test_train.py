@@ -40,6 +40,8 @@ def test_training_writes_checkpoint_config_and_log(demos, tmp_path):
 def test_resume_matches_an_uninterrupted_run(demos, tmp_path):
     run(demos, tmp_path / "straight")
     run(demos, tmp_path / "resumed", stop_after=2)
+    with open(tmp_path / "resumed" / "train_log.csv", "a") as f:  # as if killed after logging a step
+        f.write("2,0.5,0.001,10.0\n")                              # past the checkpoint
     run(demos, tmp_path / "resumed", resume=True)
     a = torch.load(tmp_path / "straight" / "checkpoint.pt", weights_only=True)
     b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)
