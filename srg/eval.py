@@ -264,7 +264,12 @@ def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[flo
     trials = int(trials if trials is not None else preset.eval.trials)
     model = {"task": task, "sim": sim, "train_sim": train_sim, "variant": variant, "preset": preset.name}
     rows = read_rows(Path(out or episodes_path(preset.name, sim)))
-    done = {(float(r["exposure_ms"]), int(r["trial"])) for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)}
+    return _cells_left([r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)], exposures, trials)
+
+
+def _cells_left(model_rows: list[dict], exposures: list[float], trials: int) -> list:
+    """The (exposure, trial) cells, trial-major, that none of one model's rows holds."""
+    done = {(float(r["exposure_ms"]), int(r["trial"])) for r in model_rows}
     return [(e, i) for i in range(trials) for e in exposures if (e, i) not in done]
 
 
@@ -322,8 +327,7 @@ def _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fr
     if stale:
         rows = _drop_model_rows(out, rows, model)
         mine = []
-    done = {(float(r["exposure_ms"]), int(r["trial"])) for r in mine}
-    cells = [(e, i) for i in range(trials) for e in exposures if (e, i) not in done]
+    cells = _cells_left(mine, exposures, trials)
     summary = {**model, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
                "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers}
     if not cells:
