@@ -188,7 +188,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     demo_dir = Path("data") / preset.name / sim / task / "demos"
     perception_dir = Path("runs") / preset.name / sim / task / "perception"
     result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
-              "precision": preset.policy.precision,
+              "training_precision": preset.policy.precision, "inference_precision": "fp32",
               "batch": preset.policy.batch, "inference_target_ms": 100.0, "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
         v = VARIANTS.get(name)
@@ -198,7 +198,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         policy.state_norm.fit(data.all_states())
         aug = build_augmentation(v.augmentation.name)
         gen = torch.Generator().manual_seed(0)
-        # timed as `srg train` and `srg eval` run it: under the preset's precision
+        # timed as `srg train` runs it: under the preset's training precision
         autocast = lambda: torch.autocast(device_type="cpu", dtype=torch.bfloat16,
                                           enabled=preset.policy.precision == "bf16")
         opt = torch.optim.AdamW(policy.parameters(), lr=1e-4)
@@ -217,7 +217,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
 
         train_step()
         step_ms = _median_ms(train_step, train_steps)
-        policy.eval()
+        policy.freeze_for_inference()  # and as `srg eval` runs it: float32, the denoiser frozen
         depth = build_depth(v.depth.eval, perception_dir) if v.inputs.depth or v.inputs.grasp_prompt else None
         detector = build_detector(v.grasp.eval, perception_dir) if v.inputs.grasp_prompt else None
         ep = data.episodes[0]
@@ -244,8 +244,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
                 box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
                 prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])
                 obs["grasp_prompt"] = history(torch.from_numpy(prompt).float()[None])
-            with autocast():
-                return policy.predict_action_chunk(obs)
+            return policy.predict_action_chunk(obs)
 
         chunk = infer()
         result["variants"][name] = {

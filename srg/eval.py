@@ -83,14 +83,16 @@ class PolicyRunner:
     variant's evaluation depth provider and grasp detector (6-DoF conversion, optional Kalman
     smoothing) into the policy's observation; `act` returns the next action."""
 
-    def __init__(self, variant, policy, prompts: list[str], task, perception_dir: Path, precision: str = "fp32"):
+    def __init__(self, variant, policy, prompts: list[str], task, perception_dir: Path):
         import torch
 
         from srg.perception import build_depth, build_detector
         from srg.perception.grasp import GraspPromptSmoother
 
         self.torch = torch
-        self.variant, self.policy, self.task = variant, policy, task
+        # float32 with the frozen denoiser, whatever precision it trained in: bfloat16 autocast,
+        # faster for a training batch, is slower than float32 at a batch of one (`srg bench policy`)
+        self.variant, self.policy, self.task = variant, policy.freeze_for_inference(), task
         self.prompts = prompts
         uses = variant.inputs
         self.depth = build_depth(variant.depth.eval, perception_dir) if uses.depth or uses.grasp_prompt else None
@@ -99,7 +101,6 @@ class PolicyRunner:
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
         self.target_class = task.class_id(task.target)
         self.timings = {"perception": 0.0, "policy": 0.0}  # wall seconds, for `srg bench eval`
-        self.bf16 = precision == "bf16"  # the policy runs as it was trained (preset [policy] precision)
 
     def reset(self, seed: int) -> None:
         self.policy.reset()
@@ -155,8 +156,7 @@ class PolicyRunner:
             if self.detector is not None:
                 o["grasp_prompt"] = torch.from_numpy(self._prompt(env, rgb["front"], est["front"]))[None]
         t1 = time.perf_counter()
-        with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=self.bf16):
-            action = self.policy.select_action(o, self.generator).float().numpy()
+        action = self.policy.select_action(o, self.generator).numpy()
         self.timings["perception"] += t1 - t0
         self.timings["policy"] += time.perf_counter() - t1
         return action
@@ -211,7 +211,7 @@ def _worker_init(spec: ModelSpec) -> None:
     config = json.loads((ckpt.parent / "config.json").read_text())
     variant = VARIANTS.get(spec.variant)
     runner = PolicyRunner(variant, load_policy(ckpt), config["prompts"], TASKS.get(spec.task),
-                          ckpt.parent.parent / "perception", precision=config["preset"]["policy"].get("precision", "fp32"))
+                          ckpt.parent.parent / "perception")
     env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
     _WORKER.update(env=env, runner=runner)
 

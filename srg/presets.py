@@ -59,7 +59,8 @@ class PolicySection:
     ema_decay: float
     checkpoint_every: int
     # "bf16" runs the training forward pass under torch.autocast in bfloat16 (the weights, the
-    # optimiser and the EMA stay float32): on CPUs with AMX/AVX-512 BF16 a step is ~1.7x faster
+    # optimiser and the EMA stay float32): on CPUs with AMX/AVX-512 BF16 a step is ~1.7x faster.
+    # Training only: a rollout runs float32, which is faster at a batch of one.
     precision: str = "fp32"
 
 

@@ -48,16 +48,15 @@ def rows_without_wall_time(path):
                   key=lambda r: (float(r["exposure_ms"]), int(r["trial"])))
 
 
-@pytest.mark.parametrize("variant,precision", [(v, "fp32") for v in VARIANTS.names()] + [("full", "bf16")])
-def test_every_variant_rolls_out_an_episode(root, variant, precision):
+@pytest.mark.parametrize("variant", VARIANTS.names())
+def test_every_variant_rolls_out_an_episode(root, variant):
     torch.set_num_threads(1)
     ckpt = root / "runs" / "smoke" / "mujoco" / "pickbig" / variant / "checkpoint.pt"
     import json
 
     prompts = json.loads((ckpt.parent / "config.json").read_text())["prompts"]
     task = TASKS.get("pickbig")
-    runner = PolicyRunner(VARIANTS.get(variant), load_policy(ckpt), prompts, task, ckpt.parent.parent / "perception",
-                          precision=precision)
+    runner = PolicyRunner(VARIANTS.get(variant), load_policy(ckpt), prompts, task, ckpt.parent.parent / "perception")
     env = make_env("pickbig", "mujoco", image_size=SMALL_IMAGE, record_segmentation=runner.needs_segmentation)
     row = run_episode(env, runner, seed=1_000_003, exposure_ms=40)
     env.close()

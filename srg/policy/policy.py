@@ -8,10 +8,12 @@ Interface (after LeRobot's policies):
 - `select_action(obs) -> (Da,)`: for a rollout; keeps the observation history (To frames) and
   a queue of actions, and runs the denoiser once every Ta steps.
 - `reset()`: at the start of an episode.
+- `freeze_for_inference()`: before a rollout, once the weights are loaded (see there).
 """
 
 from __future__ import annotations
 
+import warnings
 from collections import deque
 from dataclasses import asdict, dataclass, field
 
@@ -45,6 +47,7 @@ class DiffusionPolicy(nn.Module):
         self.scheduler = make_scheduler(cfg.head)
         self.action_norm = RangeNormalizer(cfg.head.action_dim)
         self.state_norm = RangeNormalizer(STATE_DIM)
+        self._frozen_denoisers: dict | None = None  # see freeze_for_inference
         self.reset()
 
     # ---------------------------------------------------------------------------- training
@@ -65,6 +68,41 @@ class DiffusionPolicy(nn.Module):
         return loss, {"loss": float(loss.detach())}
 
     # --------------------------------------------------------------------------- inference
+    def freeze_for_inference(self) -> "DiffusionPolicy":
+        """Sample with the denoiser traced into a frozen TorchScript graph (one per input shape,
+        traced on first use). The denoiser runs 16 times a chunk on a batch of one, where
+        PyTorch's per-operator Python dispatch, not arithmetic, is the cost: on one CPU core the
+        frozen graph is ~6x faster with the same outputs. It holds a copy of the weights as they
+        are now, so call it after loading them; `train()` and `load_state_dict` drop it."""
+        self.eval()
+        self._frozen_denoisers = {}
+        return self
+
+    def train(self, mode: bool = True):
+        if mode:
+            self._frozen_denoisers = None
+        return super().train(mode)
+
+    def load_state_dict(self, *args, **kwargs):
+        self._frozen_denoisers = None
+        return super().load_state_dict(*args, **kwargs)
+
+    def _denoiser_for(self, x: torch.Tensor, t: torch.Tensor, tokens: torch.Tensor):
+        if self._frozen_denoisers is None:
+            return self.denoiser
+        key = (tuple(x.shape), tuple(tokens.shape), tokens.dtype, x.device, torch.is_autocast_enabled(x.device.type))
+        if key not in self._frozen_denoisers:
+            # TorchScript is deprecated in favour of torch.compile, which on CPU needs a C++
+            # toolchain and compiles for tens of seconds in every evaluation worker; tracing
+            # takes ~0.1 s. Silenced: the tracer's notes on shape-dependent Python code (the
+            # shapes are the key) and the deprecation notice.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                warnings.simplefilter("ignore", FutureWarning)
+                traced = torch.jit.trace(self.denoiser, (x, t, tokens), check_trace=False)
+                self._frozen_denoisers[key] = torch.jit.freeze(traced.eval())
+        return self._frozen_denoisers[key]
+
     @torch.no_grad()
     def predict_action_chunk(self, obs: dict, generator: torch.Generator | None = None) -> torch.Tensor:
         tokens = self._encode(obs)
@@ -73,7 +111,8 @@ class DiffusionPolicy(nn.Module):
         x = torch.randn((B, h.horizon, h.action_dim), generator=generator, device=tokens.device)
         self.scheduler.set_timesteps(h.inference_steps)
         for t in self.scheduler.timesteps:
-            eps = self.denoiser(x, t.expand(B).to(tokens.device), tokens)
+            t_batch = t.expand(B).to(tokens.device)
+            eps = self._denoiser_for(x, t_batch, tokens)(x, t_batch, tokens)
             x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
         actions = self.action_norm.unnormalize(x)
         # the chunk is aligned with the observation window: its first action belongs to the
