@@ -170,7 +170,8 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     whole inference pipeline at one control step (sensor model on both cameras, depth student,
     grasp detector and 6-DoF conversion where the variant uses them, encoder over the To = 2
     observations, DDIM steps). Perception runs on the current frames only: in a rollout the
-    previous step's results are kept in the observation history."""
+    previous step's results are kept in the observation history. Inference is timed on one core
+    (as an evaluation worker runs it) and on all of the process's cores."""
     from pathlib import Path
 
     import torch
@@ -183,11 +184,13 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     from srg.train import build_policy
     from srg.variants import PAPER_ORDER, VARIANTS
 
+    machine = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     cores = _pin_to_one_core()
     torch.set_num_threads(1)
     demo_dir = Path("data") / preset.name / sim / task / "demos"
     perception_dir = Path("runs") / preset.name / sim / task / "perception"
     result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
+              "all_cores": machine,
               "training_precision": preset.policy.precision, "inference_precision": "fp32",
               "batch": preset.policy.batch, "inference_target_ms": 100.0, "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
@@ -247,10 +250,22 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
             return policy.predict_action_chunk(obs)
 
         chunk = infer()
+        one_core_ms = _median_ms(infer, repeats)  # median: this machine is noisy
+        # an evaluation worker owns one core; a robot running one policy would give it them all
+        if len(machine) > 1:
+            os.sched_setaffinity(0, machine)
+            torch.set_num_threads(len(machine))
+            infer()
+            all_cores_ms = _median_ms(infer, repeats)
+            _pin_to_one_core()
+            torch.set_num_threads(1)
+        else:
+            all_cores_ms = one_core_ms
         result["variants"][name] = {
             "train_samples_per_s": round(preset.policy.batch / (step_ms / 1000), 2),
             "train_step_ms": round(step_ms, 1),
-            "inference_ms_per_chunk": round(_median_ms(infer, repeats), 1),  # median: this machine is noisy
+            "inference_ms_per_chunk": round(one_core_ms, 1),
+            "inference_ms_per_chunk_all_cores": round(all_cores_ms, 1),
             "chunk_shape": list(chunk.shape),
             "parameters_m": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),
         }

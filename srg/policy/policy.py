@@ -94,7 +94,7 @@ class DiffusionPolicy(nn.Module):
         if key not in self._frozen_denoisers:
             # TorchScript is deprecated in favour of torch.compile, which on CPU needs a C++
             # toolchain and compiles for tens of seconds in every evaluation worker; tracing
-            # takes ~0.1 s. Silenced: the tracer's notes on shape-dependent Python code (the
+            # takes ~0.3 s. Silenced: the tracer's notes on shape-dependent Python code (the
             # shapes are the key) and the deprecation notice.
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", torch.jit.TracerWarning)
