@@ -110,9 +110,10 @@ class DiffusionPolicy(nn.Module):
         h = self.cfg.head
         x = torch.randn((B, h.horizon, h.action_dim), generator=generator, device=tokens.device)
         self.scheduler.set_timesteps(h.inference_steps)
-        for t in self.scheduler.timesteps:
-            t_batch = t.expand(B).to(tokens.device)
-            eps = self._denoiser_for(x, t_batch, tokens)(x, t_batch, tokens)
+        timesteps = self.scheduler.timesteps
+        denoise = self._denoiser_for(x, timesteps[0].expand(B).to(tokens.device), tokens)  # shapes fixed over the loop
+        for t in timesteps:
+            eps = denoise(x, t.expand(B).to(tokens.device), tokens)
             x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
         actions = self.action_norm.unnormalize(x)
         # the chunk is aligned with the observation window: its first action belongs to the
