@@ -181,7 +181,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     from srg.perception.grasp import grasp_pose_from_box
     from srg.policy.data import DemoWindows
     from srg.sim.scene import Intrinsics
-    from srg.train import build_policy
+    from srg.train import augment_windows, build_policy
     from srg.variants import PAPER_ORDER, VARIANTS
 
     machine = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -209,9 +209,9 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
 
         def train_step():
             b = data.batch(rng.integers(0, len(data), preset.policy.batch))
-            for cam in ("front_rgb", "wrist_rgb"):
-                B, To = b[cam].shape[:2]
-                b[cam] = aug(b[cam].flatten(0, 1), gen).reshape(B, To, *b[cam].shape[2:])
+            if v.augmentation.name != "none":
+                for cam in ("front_rgb", "wrist_rgb"):
+                    b[cam] = augment_windows(aug, b[cam], v.augmentation.prob, gen)
             with autocast():
                 loss, _ = policy(b)
             opt.zero_grad()
@@ -223,6 +223,8 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         policy.freeze_for_inference()  # and as `srg eval` runs it: float32, the denoiser frozen
         depth = build_depth(v.depth.eval, perception_dir) if v.inputs.depth or v.inputs.grasp_prompt else None
         detector = build_detector(v.grasp.eval, perception_dir) if v.inputs.grasp_prompt else None
+        depth_cameras = policy.cfg.encoder.depth_cameras if v.inputs.depth else ()
+        prompt_camera = ("front",) if detector is not None and "front" not in depth_cameras else ()
         ep = data.episodes[0]
         H, W = ep["front_rgb"].shape[1:3]
         fx, fy, cx, cy = ep["intrinsics"][0]
@@ -237,11 +239,10 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
             frames = {c: to_t(expose(ep[f"{c}_rgb"][0], 100, sensor_rng)) for c in ("front", "wrist")}
             for c in ("front", "wrist"):
                 obs[f"{c}_rgb"] = history(frames[c])
-            if depth is not None:
-                est = {c: depth.estimate(frames[c], [c]) for c in ("front", "wrist")}
-                if v.inputs.depth:
-                    for c in ("front", "wrist"):
-                        obs[f"{c}_depth"] = history(est[c])
+            if depth is not None:  # as PolicyRunner: the depth stream's cameras, and front for a prompt
+                est = {c: depth.estimate(frames[c], [c]) for c in depth_cameras + prompt_camera}
+                for c in depth_cameras:
+                    obs[f"{c}_depth"] = history(est[c])
             if detector is not None:
                 det = detector.detect(frames["front"], est["front"], 0)
                 box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]

@@ -96,6 +96,8 @@ class PolicyRunner:
         self.prompts = prompts
         uses = variant.inputs
         self.depth = build_depth(variant.depth.eval, perception_dir) if uses.depth or uses.grasp_prompt else None
+        enc = self.policy.cfg.encoder
+        self.depth_cameras = tuple(enc.depth_cameras) if enc.use_depth else ()
         self.detector = build_detector(variant.grasp.eval, perception_dir) if uses.grasp_prompt else None
         self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
@@ -149,10 +151,11 @@ class PolicyRunner:
         t0 = time.perf_counter()
         if self.depth is not None:
             oracle = {c: torch.from_numpy(obs[f"{c}_depth"])[None, None] for c in ("front", "wrist")}
-            cams = ("front", "wrist") if self.variant.inputs.depth else ("front",)
+            # the cameras the policy's depth stream reads (its checkpoint says), and the front
+            # camera whenever a grasp prompt needs its depth
+            cams = tuple(dict.fromkeys(self.depth_cameras + (("front",) if self.detector is not None else ())))
             est = {c: self.depth.estimate(rgb[c], [c], oracle=oracle[c]) for c in cams}
-            if self.variant.inputs.depth:
-                o.update(front_depth=est["front"], wrist_depth=est["wrist"])
+            o.update({f"{c}_depth": est[c] for c in self.depth_cameras})
             if self.detector is not None:
                 o["grasp_prompt"] = torch.from_numpy(self._prompt(env, rgb["front"], est["front"]))[None]
         t1 = time.perf_counter()

@@ -9,8 +9,9 @@ Checkpoints are written to a temporary file and renamed. `--resume` restores eve
 random states included, so a resumed single-process run ends where an uninterrupted one with
 the same seed does. Under `torchrun --nproc_per_node=N -m srg train ...` each process takes
 1/N of the batch, gradients are averaged by DistributedDataParallel (NCCL on GPUs, gloo on
-CPUs) and the first process writes the log and checkpoints. A NaN loss stops the run with an error naming the step. Variants that use AugFusion (or
-AugMix) get it on the RGB of each batch.
+CPUs) and the first process writes the log and checkpoints. A NaN loss stops the run with an
+error naming the step. Variants that use AugFusion (or AugMix) get it on the RGB of a share
+(`[augmentation] prob`) of each batch's windows, one draw per window (`augment_windows`).
 """
 
 from __future__ import annotations
@@ -132,9 +133,9 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
             t0 = time.perf_counter()
             rows = rng.integers(0, len(data), batch_size)
             batch = data.batch(rows)
-            for cam in ("front_rgb", "wrist_rgb"):
-                B, To = batch[cam].shape[:2]
-                batch[cam] = augment(batch[cam].flatten(0, 1), gen).reshape(B, To, *batch[cam].shape[2:])
+            if variant.augmentation.name != "none":
+                for cam in ("front_rgb", "wrist_rgb"):
+                    batch[cam] = augment_windows(augment, batch[cam], variant.augmentation.prob, gen)
             model.train()
             with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=p.precision == "bf16"):
                 loss, _ = model(batch)
@@ -150,6 +151,27 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         torch.distributed.destroy_process_group()
     return {"task": task, "sim": sim, "variant": variant.name, "steps": last, "out": str(out), "world_size": world,
             "final_loss": float(np.mean(losses[-20:])) if losses else None, "checkpoint": str(ckpt)}
+
+
+def augment_windows(augment, frames: torch.Tensor, prob: float, gen: torch.Generator) -> torch.Tensor:
+    """(B, To, 3, H, W) -> the same shape: each window is augmented with probability `prob`,
+    all its To frames with one draw of the augmentation (the generator is rewound for each
+    frame). In a rollout the exposure and the lighting do not change between two consecutive
+    frames, and the policy reads the arm's motion from their difference; drawing per frame
+    would teach it that consecutive frames differ at random."""
+    B, To = frames.shape[:2]
+    chosen = torch.rand(B, generator=gen) < prob
+    if not bool(chosen.any()):
+        return frames
+    picked = frames[chosen]
+    start = gen.get_state()
+    augmented = []
+    for k in range(To):
+        gen.set_state(start)
+        augmented.append(augment(picked[:, k], gen))
+    out = frames.clone()
+    out[chosen] = torch.stack(augmented, dim=1)
+    return out
 
 
 def _drop_log_rows_from(log_path: Path, step: int) -> None:
@@ -208,6 +230,8 @@ def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
     checkpoint = Path(checkpoint)
     cfg = json.loads((checkpoint.parent / "config.json").read_text())["policy"]
     enc = {**cfg["encoder"], "image_size": tuple(cfg["encoder"]["image_size"])}
+    if "depth_cameras" in enc:
+        enc["depth_cameras"] = tuple(enc["depth_cameras"])
     policy = DiffusionPolicy(PolicyConfig(EncoderConfig(**enc), HeadConfig(**cfg["head"])))
     state = torch.load(checkpoint, map_location="cpu", weights_only=True)
     policy.load_state_dict(state["ema"] if use_ema else state["model"])

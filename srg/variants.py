@@ -23,12 +23,21 @@ ABLATIONS_DIR = Path(__file__).resolve().parent.parent / "ablations"
 class Inputs:
     rgb: bool = True
     depth: bool = False
+    # The depth stream reads the front camera only unless this is set. With the wrist camera's
+    # depth as well, +Depth at the cpu preset leaned on it as a clock (how far the hand is above
+    # the table says which phase of the grasp comes next): holding the wrist depth at its first
+    # frame during a rollout took it from 7/20 to 0/20, holding the front depth changed nothing,
+    # and it closed its fingers over empty table (results/cpu/mujoco/probes/README.md).
+    wrist_depth: bool = False
     grasp_prompt: bool = False
 
 
 @dataclass(frozen=True)
 class Augmentation:
     name: str = "none"  # srg.perception.AUGMENTATIONS
+    # Share of training windows augmented; the rest stay at the nominal exposure the demos were
+    # recorded at, so the policy still sees the images it meets at 100 ms.
+    prob: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -100,6 +109,10 @@ def load_variant(path: Path) -> Variant:
                               f"valid: {', '.join(registry.names())}")
     if not (v.inputs.rgb or v.inputs.depth or v.inputs.grasp_prompt):
         raise ConfigError(f"{path}: [inputs] turns every input off")
+    if v.inputs.wrist_depth and not v.inputs.depth:
+        raise ConfigError(f"{path}: inputs.wrist_depth = true needs inputs.depth = true")
+    if not 0.0 <= v.augmentation.prob <= 1.0:
+        raise ConfigError(f"{path}: augmentation.prob = {v.augmentation.prob!r} must lie in [0, 1]")
     return v
 
 

@@ -6,7 +6,8 @@ its average (what is in view) and by a spatial softmax (where it is: each channe
 image coordinates, as Diffusion Policy and robomimic pool their ResNets, because an average
 alone discards the positions a grasp needs), and the levels concatenated, per camera, then
 across cameras. When the variant uses them: a depth
-stream (each camera's depth map through its own small convolutional encoder) and the 6-DoF
+stream (the depth map of each camera in `depth_cameras` through its own small convolutional
+encoder) and the 6-DoF
 grasp prompt (x, y, z, qx, qy, qz, qw, width) through an MLP. Always: the end-effector pose and
 gripper state, and a learned embedding of the task prompt. Everything is concatenated and
 linearly projected to one token per timestep; a small transformer self-attends over the To
@@ -16,7 +17,8 @@ Images and depth maps are first brought to the policy's input size (`image_size`
 averaging (`resize_to`), the one resize that both the training windows and a rollout use; the
 perception models keep the camera's full resolution.
 
-Shapes: images (B, To, 3, H, W) in [0, 1]; depth (B, To, 1, H, W) metres; grasp prompt and
+Shapes: images (B, To, 3, H, W) in [0, 1]; depth (B, To, 1, H, W) metres (only the cameras in
+`depth_cameras` are read); grasp prompt and
 state (B, To, 8); prompt ids (B,). Output: tokens (B, To, d_model).
 """
 
@@ -49,6 +51,9 @@ class EncoderConfig:
     n_heads: int = 4
     use_rgb: bool = True
     use_depth: bool = False
+    # cameras whose depth maps the depth stream reads; variants choose (srg.variants.Inputs),
+    # and the default keeps checkpoints saved before the choice existed loading as they trained
+    depth_cameras: tuple[str, ...] = CAMERAS
     use_grasp_prompt: bool = False
     n_prompts: int = 16  # size of the task-prompt vocabulary (index 0: unknown prompt)
     weights: str | None = None  # torchvision weights name (e.g. "IMAGENET1K_V1") when a user has them
@@ -135,7 +140,10 @@ class ObservationEncoder(nn.Module):
             self.rgb = nn.ModuleDict({c: CameraEncoder(cfg) for c in CAMERAS})
             dims += sum(m.out_dim for m in self.rgb.values())
         if cfg.use_depth:
-            self.depth = nn.ModuleDict({c: DepthEncoder() for c in CAMERAS})
+            unknown = [c for c in cfg.depth_cameras if c not in CAMERAS]
+            if unknown or not cfg.depth_cameras:
+                raise ValueError(f"depth_cameras must be a non-empty subset of {CAMERAS}, got {cfg.depth_cameras!r}")
+            self.depth = nn.ModuleDict({c: DepthEncoder() for c in cfg.depth_cameras})
             dims += sum(m.out_dim for m in self.depth.values())
         if cfg.use_grasp_prompt:
             self.grasp = nn.Sequential(nn.Linear(PROMPT_DIM, 64), nn.Mish(), nn.Linear(64, 64))
@@ -157,7 +165,7 @@ class ObservationEncoder(nn.Module):
         if self.cfg.use_rgb:
             parts += [self.rgb[c](image(obs[f"{c}_rgb"])) for c in CAMERAS]
         if self.cfg.use_depth:
-            parts += [self.depth[c](image(obs[f"{c}_depth"])) for c in CAMERAS]
+            parts += [self.depth[c](image(obs[f"{c}_depth"])) for c in self.cfg.depth_cameras]
         if self.cfg.use_grasp_prompt:
             parts.append(self.grasp(flat(obs["grasp_prompt"])))
         parts.append(self.state(flat(obs["state"])))

@@ -142,7 +142,8 @@ class DiffusionPolicy(nn.Module):
 def config_for_variant(variant, encoder: dict | None = None, head: dict | None = None) -> PolicyConfig:
     """The policy a variant asks for: its [inputs] switch the encoder's streams; sizes come
     from the preset (passed as keyword dicts)."""
+    depth_cameras = ("front", "wrist") if variant.inputs.wrist_depth else ("front",)
     enc = EncoderConfig(**{**(encoder or {}), "use_rgb": variant.inputs.rgb, "use_depth": variant.inputs.depth,
-                           "use_grasp_prompt": variant.inputs.grasp_prompt})
+                           "depth_cameras": depth_cameras, "use_grasp_prompt": variant.inputs.grasp_prompt})
     hd = HeadConfig(**{**(head or {}), "d_model": enc.d_model})
     return PolicyConfig(encoder=enc, head=hd)
