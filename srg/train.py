@@ -199,11 +199,30 @@ def _check_same_run(out: Path, config: dict) -> None:
     import json
 
     saved = json.loads(path.read_text())
-    norm = lambda c: json.loads(json.dumps({k: c.get(k) for k in RUN_IDENTITY} | {"schedule": c["preset"]["policy"]}))
+    norm = lambda c: _run_identity(json.loads(json.dumps({k: c.get(k) for k in RUN_IDENTITY}
+                                                         | {"schedule": c["preset"]["policy"]})))
     if norm(saved) != norm(config):
         diff = sorted(k for k, v in norm(config).items() if norm(saved).get(k) != v)
         raise ValueError(f"--resume: {out} holds a run with different {', '.join(diff)}; delete the folder to "
                          "retrain, or train into another --out")
+
+
+def _run_identity(c: dict) -> dict:
+    """A run's identity with the fields that change nothing left out, so that a run saved
+    before a field existed still resumes: a run written before `augmentation.prob` augmented
+    every window (1.0), one written before `depth_cameras` read both cameras' depth; and an
+    augmentation probability without an augmentation, or depth cameras without a depth stream,
+    do not make two runs differ."""
+    variant, encoder = c["variant"], c["policy"]["encoder"]
+    variant["augmentation"].setdefault("prob", 1.0)
+    variant["inputs"].setdefault("wrist_depth", True)
+    encoder.setdefault("depth_cameras", ["front", "wrist"])
+    if variant["augmentation"]["name"] == "none":
+        variant["augmentation"].pop("prob")
+    if not variant["inputs"]["depth"]:
+        variant["inputs"].pop("wrist_depth")
+        encoder.pop("depth_cameras")
+    return c
 
 
 def _distributed() -> tuple[int, int]:

@@ -35,6 +35,8 @@ def test_every_variant_builds_trains_a_step_and_returns_a_chunk(name):
     p = tiny_policy(name)
     v = VARIANTS.get(name)
     assert hasattr(p.encoder, "depth") == v.inputs.depth and hasattr(p.encoder, "grasp") == v.inputs.grasp_prompt
+    if v.inputs.depth:  # the depth stream reads the cameras the variant names, and no other
+        assert set(p.encoder.depth) == ({"front", "wrist"} if v.inputs.wrist_depth else {"front"})
     opt = torch.optim.AdamW(p.parameters(), 1e-3)
     loss, info = p(batch())
     opt.zero_grad()
@@ -44,6 +46,19 @@ def test_every_variant_builds_trains_a_step_and_returns_a_chunk(name):
     obs = {k: v for k, v in batch().items() if k != "action"}
     chunk = p.predict_action_chunk(obs, torch.Generator().manual_seed(0))
     assert chunk.shape == (B, 8, 8) and torch.isfinite(chunk).all()
+
+
+def test_the_depth_stream_reads_only_its_cameras():
+    import dataclasses
+
+    v = VARIANTS.get("depth")
+    front = DiffusionPolicy(config_for_variant(v, TINY_ENCODER, TINY_HEAD)).eval()
+    both = DiffusionPolicy(config_for_variant(
+        dataclasses.replace(v, inputs=dataclasses.replace(v.inputs, wrist_depth=True)), TINY_ENCODER, TINY_HEAD)).eval()
+    b = batch()
+    changed = dict(b, wrist_depth=b["wrist_depth"] + 1.0)
+    assert torch.equal(front._encode(b), front._encode(changed))
+    assert not torch.equal(both._encode(b), both._encode(changed))
 
 
 def test_loss_falls_when_overfitting_one_batch():

@@ -106,3 +106,51 @@ def test_two_process_gloo_ddp(demos, tmp_path):
     assert result["world_size"] == 2 and (out / "checkpoint.pt").exists()
     rows = list(csv.DictReader(open(out / "train_log.csv")))
     assert len(rows) == PRESETS.get("smoke").policy.steps
+
+
+def test_augment_windows_draws_once_per_window_and_leaves_the_rest_alone():
+    from srg.perception import build_augmentation
+    from srg.train import augment_windows
+
+    frames = torch.rand(64, 2, 3, 12, 16)
+    augment = build_augmentation("augfusion")
+    out = augment_windows(augment, frames, 0.5, torch.Generator().manual_seed(0))
+    changed = (out != frames).flatten(1).any(1)
+    assert 10 < int(changed.sum()) < 54  # about half of the windows
+    assert torch.equal(out[~changed], frames[~changed])
+    # one draw per window: two identical frames stay identical after augmentation
+    same = frames[:, :1].expand(-1, 2, -1, -1, -1).contiguous()
+    out = augment_windows(augment, same, 1.0, torch.Generator().manual_seed(1))
+    assert torch.equal(out[:, 0], out[:, 1]) and not torch.equal(out, same)
+    again = augment_windows(augment, same, 1.0, torch.Generator().manual_seed(1))
+    assert torch.equal(out, again)
+    assert torch.equal(augment_windows(augment, frames, 0.0, torch.Generator().manual_seed(0)), frames)
+
+
+def _run_config(variant_name: str) -> dict:
+    import dataclasses
+
+    from srg.train import build_policy
+
+    v, preset = VARIANTS.get(variant_name), PRESETS.get("smoke")
+    return json.loads(json.dumps({"task": "pickbig", "sim": "mujoco", "variant": dataclasses.asdict(v),
+                                  "preset": dataclasses.asdict(preset), "seed": 0,
+                                  "policy": build_policy(v, preset, n_prompts=2).cfg.to_dict()}))
+
+
+def test_a_run_saved_before_the_depth_camera_and_augmentation_share_fields_resumes_only_if_the_same(tmp_path):
+    from srg.train import _check_same_run
+
+    def saved_without_new_fields(name):
+        old = _run_config(name)
+        old["variant"]["inputs"].pop("wrist_depth")
+        old["variant"]["augmentation"].pop("prob")
+        old["policy"]["encoder"].pop("depth_cameras")
+        (tmp_path / "config.json").write_text(json.dumps(old))
+
+    saved_without_new_fields("dp")  # neither field changes DP: it resumes
+    _check_same_run(tmp_path, _run_config("dp"))
+    for name in ("depth", "augfusion"):  # those read both depths / augmented every window
+        saved_without_new_fields(name)
+        with pytest.raises(ValueError, match="different .*variant"):
+            _check_same_run(tmp_path, _run_config(name))

@@ -23,6 +23,7 @@ def test_the_papers_five_variants():
     # extends changes only what the child says
     assert VARIANTS.get("depth").inputs.depth and VARIANTS.get("depth").augmentation == dp.augmentation
     assert VARIANTS.get("depth").depth.eval == "student" and VARIANTS.get("depth").depth.train == "oracle"
+    assert not full.inputs.wrist_depth and full.augmentation.prob == 0.5  # the defaults, and why: srg.variants
 
 
 @pytest.fixture
@@ -51,6 +52,8 @@ def test_a_new_file_is_picked_up(folder):
     ('[grasp]\neval = "graspnet"\n', r"mine.toml.*grasp.eval.*learned"),
     ("colour = 3\n", r"mine.toml.*colour"),
     ("[inputs]\nrgb = false\n", r"every input off"),
+    ("[inputs]\nwrist_depth = true\n", r"mine.toml.*wrist_depth.*needs inputs.depth"),
+    ('[augmentation]\nname = "augfusion"\nprob = 1.5\n', r"mine.toml.*augmentation.prob.*\[0, 1\]"),
 ])
 def test_malformed_variants_name_the_file_key_and_choices(folder, body, message):
     with pytest.raises(ConfigError, match=message):
