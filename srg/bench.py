@@ -177,6 +177,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     import torch
 
     from srg.camera import expose
+    from srg.eval import depth_cameras_for
     from srg.perception import build_augmentation, build_depth, build_detector
     from srg.perception.grasp import grasp_pose_from_box
     from srg.policy.data import DemoWindows
@@ -223,8 +224,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         policy.freeze_for_inference()  # and as `srg eval` runs it: float32, the denoiser frozen
         depth = build_depth(v.depth.eval, perception_dir) if v.inputs.depth or v.inputs.grasp_prompt else None
         detector = build_detector(v.grasp.eval, perception_dir) if v.inputs.grasp_prompt else None
-        depth_cameras = policy.cfg.encoder.depth_cameras if v.inputs.depth else ()
-        prompt_camera = ("front",) if detector is not None and "front" not in depth_cameras else ()
+        depth_cameras, estimated_cameras = depth_cameras_for(policy, v.inputs.grasp_prompt)
         ep = data.episodes[0]
         H, W = ep["front_rgb"].shape[1:3]
         fx, fy, cx, cy = ep["intrinsics"][0]
@@ -240,7 +240,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
             for c in ("front", "wrist"):
                 obs[f"{c}_rgb"] = history(frames[c])
             if depth is not None:  # as PolicyRunner: the depth stream's cameras, and front for a prompt
-                est = {c: depth.estimate(frames[c], [c]) for c in depth_cameras + prompt_camera}
+                est = {c: depth.estimate(frames[c], [c]) for c in estimated_cameras}
                 for c in depth_cameras:
                     obs[f"{c}_depth"] = history(est[c])
             if detector is not None:

@@ -78,6 +78,14 @@ def _fmt_exposure(t: float) -> str:
 # ------------------------------------------------------------------------------ the rollout
 
 
+def depth_cameras_for(policy, grasp_prompt: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(the cameras the policy's depth stream reads, as its checkpoint says; the cameras whose
+    depth must be estimated: those, and the front camera whenever a grasp prompt needs it)."""
+    enc = policy.cfg.encoder
+    stream = tuple(enc.depth_cameras) if enc.use_depth else ()
+    return stream, tuple(dict.fromkeys(stream + (("front",) if grasp_prompt else ())))
+
+
 class PolicyRunner:
     """A trained variant as it runs on the robot: each step's exposed frames go through the
     variant's evaluation depth provider and grasp detector (6-DoF conversion, optional Kalman
@@ -96,8 +104,7 @@ class PolicyRunner:
         self.prompts = prompts
         uses = variant.inputs
         self.depth = build_depth(variant.depth.eval, perception_dir) if uses.depth or uses.grasp_prompt else None
-        enc = self.policy.cfg.encoder
-        self.depth_cameras = tuple(enc.depth_cameras) if enc.use_depth else ()
+        self.depth_cameras, self.estimated_cameras = depth_cameras_for(self.policy, uses.grasp_prompt)
         self.detector = build_detector(variant.grasp.eval, perception_dir) if uses.grasp_prompt else None
         self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
@@ -150,11 +157,8 @@ class PolicyRunner:
             o.update(front_rgb=rgb["front"], wrist_rgb=rgb["wrist"])
         t0 = time.perf_counter()
         if self.depth is not None:
-            oracle = {c: torch.from_numpy(obs[f"{c}_depth"])[None, None] for c in ("front", "wrist")}
-            # the cameras the policy's depth stream reads (its checkpoint says), and the front
-            # camera whenever a grasp prompt needs its depth
-            cams = tuple(dict.fromkeys(self.depth_cameras + (("front",) if self.detector is not None else ())))
-            est = {c: self.depth.estimate(rgb[c], [c], oracle=oracle[c]) for c in cams}
+            est = {c: self.depth.estimate(rgb[c], [c], oracle=torch.from_numpy(obs[f"{c}_depth"])[None, None])
+                   for c in self.estimated_cameras}
             o.update({f"{c}_depth": est[c] for c in self.depth_cameras})
             if self.detector is not None:
                 o["grasp_prompt"] = torch.from_numpy(self._prompt(env, rgb["front"], est["front"]))[None]
