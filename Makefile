@@ -32,11 +32,14 @@ demos: $(STAMP)
 
 # Perception models for every task and simulator: train what is not trained yet, then measure
 # both across the ten exposures (results/$(PRESET)/<sim>/perception_{depth,grasp}.csv).
+# The two models are independent and each trains on one thread, so they train side by side.
 perception: demos
 	@for sim in $(SIMS); do for task in $$($(PY) -c "from srg.tasks import TASKS; print(' '.join(TASKS.names()))"); do \
-		dir=runs/$(PRESET)/$$sim/$$task/perception; \
-		test -f $$dir/depth_student.pt || $(PY) -m srg perception train-depth --task $$task --sim $$sim --preset $(PRESET) || exit 1; \
-		test -f $$dir/grasp_detector.pt || $(PY) -m srg perception train-grasp --task $$task --sim $$sim --preset $(PRESET) || exit 1; \
+		dir=runs/$(PRESET)/$$sim/$$task/perception; depth=; grasp=; \
+		test -f $$dir/depth_student.pt || { $(PY) -m srg perception train-depth --task $$task --sim $$sim --preset $(PRESET) & depth=$$!; }; \
+		test -f $$dir/grasp_detector.pt || { $(PY) -m srg perception train-grasp --task $$task --sim $$sim --preset $(PRESET) & grasp=$$!; }; \
+		test -z "$$depth" || wait $$depth || { echo "train-depth failed ($$sim $$task)"; kill $$grasp 2>/dev/null; exit 1; }; \
+		test -z "$$grasp" || wait $$grasp || { echo "train-grasp failed ($$sim $$task)"; exit 1; }; \
 		for kind in depth grasp; do res=results/$(PRESET)/$$sim/perception_$$kind.csv; \
 			test $$res -nt $$dir/grasp_detector.pt -a $$res -nt $$dir/depth_student.pt || \
 			$(PY) -m srg perception eval --kind $$kind --task $$task --sim $$sim --preset $(PRESET) > /dev/null || exit 1; \

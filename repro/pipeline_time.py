@@ -1,0 +1,85 @@
+"""How long each stage of `make table1` took, from the logs the stages already write.
+
+    python repro/pipeline_time.py --preset cpu --sim mujoco [--task pickbig] [--json]
+
+A `make table1 PRESET=cpu` run on a 2-core machine can span several sessions (every stage
+resumes), so one wall clock does not time it. This adds up what each stage logged of itself:
+
+- demos: the manifest's per-episode wall_seconds;
+- perception: the last `seconds` of each model's train log;
+- policy training: batch / samples_per_s summed over the steps kept in train_log.csv (a resumed
+  run drops the rows of redone steps, so their time is not counted twice, nor at all);
+- sweep: the episodes' wall_seconds in episodes.csv, divided by the preset's workers, since
+  that many episodes run at once.
+
+Stages that ran side by side on the two cores overlap in the elapsed time, and a stage slowed
+by a neighbour logs the slower time: the total is the run's length with its stages one after
+another, as measured, not a benchmark. Not counted: the perception evaluation, the report and
+the venv (minutes together).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+from srg.presets import PRESETS
+from srg.variants import VARIANTS
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def stage_seconds(preset: str, sim: str, task: str, root: Path = Path(".")) -> dict[str, float | None]:
+    """Seconds per stage; None where the stage has left no log (not run, or its files are gone)."""
+    out: dict[str, float | None] = {}
+    manifest = root / "data" / preset / sim / task / "demos" / "manifest.csv"
+    out["demos"] = sum(float(r["wall_seconds"]) for r in _rows(manifest)) if manifest.exists() else None
+    run = root / "runs" / preset / sim / task
+    for model in ("depth_student", "grasp_detector"):
+        log = run / "perception" / f"{model}_train_log.csv"
+        out[f"perception/{model}"] = float(_rows(log)[-1]["seconds"]) if log.exists() else None
+    for name in VARIANTS.names():
+        log, cfg = run / name / "train_log.csv", run / name / "config.json"
+        if log.exists() and cfg.exists():
+            batch = json.loads(cfg.read_text())["preset"]["policy"]["batch"]  # the batch it trained with
+            out[f"train/{name}"] = sum(batch / float(r["samples_per_s"]) for r in _rows(log))
+        else:
+            out[f"train/{name}"] = None
+    episodes = root / "results" / preset / sim / "episodes.csv"
+    workers = PRESETS.get(preset).eval.workers
+    rows = [r for r in _rows(episodes) if r["task"] == task] if episodes.exists() else []
+    for name in VARIANTS.names():
+        mine = [float(r["wall_seconds"]) for r in rows if r["variant"] == name and r["train_sim"] == sim]
+        out[f"sweep/{name}"] = sum(mine) / workers if mine else None
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="cpu")
+    ap.add_argument("--sim", default="mujoco")
+    ap.add_argument("--task", default="pickbig")
+    ap.add_argument("--json", action="store_true", help="one JSON object instead of a table")
+    args = ap.parse_args()
+    stages = stage_seconds(args.preset, args.sim, args.task)
+    total = sum(s for s in stages.values() if s is not None)
+    missing = [k for k, s in stages.items() if s is None]
+    if args.json:
+        print(json.dumps({"preset": args.preset, "sim": args.sim, "task": args.task, "seconds": stages,
+                          "total_seconds": round(total, 1), "stages_without_log": missing}))
+        return
+    print(f"| stage ({args.preset}, {args.sim}, {args.task}) | minutes |\n|---|---:|")
+    for k, s in stages.items():
+        print(f"| {k} | {'missing' if s is None else f'{s / 60:.1f}'} |")
+    print(f"| **total (stages one after another)** | **{total / 3600:.2f} h** |")
+    if missing:
+        print(f"\nNo log for: {', '.join(missing)}; the total leaves them out.")
+
+
+if __name__ == "__main__":
+    main()

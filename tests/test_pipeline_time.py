@@ -1,0 +1,52 @@
+"""repro/pipeline_time.py adds up the times the stages logged, and says which stages left none."""
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from srg.variants import VARIANTS
+
+SCRIPT = Path(__file__).resolve().parents[1] / "repro" / "pipeline_time.py"
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("pipeline_time", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _write(path: Path, header: list[str], rows: list[list]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def test_stage_seconds_from_hand_written_logs(tmp_path):
+    base = ("smoke", "mujoco", "pickbig")
+    _write(tmp_path / "data/smoke/mujoco/pickbig/demos/manifest.csv", ["episode", "wall_seconds"], [[0, 1.5], [1, 2.5]])
+    perception = tmp_path / "runs/smoke/mujoco/pickbig/perception"
+    _write(perception / "depth_student_train_log.csv", ["step", "loss", "lr", "seconds"], [[0, 1, 0, 3.0], [9, 1, 0, 60.0]])
+    dp = tmp_path / "runs/smoke/mujoco/pickbig/dp"
+    _write(dp / "train_log.csv", ["step", "loss", "lr", "samples_per_s"], [[0, 1, 0, 4.0], [1, 1, 0, 8.0]])
+    (dp / "config.json").write_text(json.dumps({"preset": {"policy": {"batch": 2}}}))
+    _write(tmp_path / "results/smoke/mujoco/episodes.csv", ["task", "variant", "train_sim", "wall_seconds"],
+           [["pickbig", "dp", "mujoco", 10.0], ["pickbig", "dp", "mujoco", 6.0],
+            ["pickbig", "dp", "pybullet", 100.0],  # a cross-sim row is another model's sweep
+            ["pickcup", "dp", "mujoco", 100.0]])   # and another task's
+
+    stages = _load().stage_seconds(*base, root=tmp_path)
+
+    assert stages["demos"] == pytest.approx(4.0)
+    assert stages["perception/depth_student"] == pytest.approx(60.0)
+    assert stages["perception/grasp_detector"] is None
+    assert stages["train/dp"] == pytest.approx(2 / 4 + 2 / 8)
+    assert stages["sweep/dp"] == pytest.approx(16.0 / 2)  # the smoke preset's two workers
+    for name in VARIANTS.names():
+        if name != "dp":
+            assert stages[f"train/{name}"] is None and stages[f"sweep/{name}"] is None
