@@ -279,7 +279,7 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     task_name, variant_name, _ = _names()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12.5, 4), sharey=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, m in zip(axes, METRICS):
         for i, v in enumerate(ordered_variants(table)):
@@ -296,12 +296,14 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
                 ax.plot(list(EXPOSURES_MS), [ref[f"{t:g}"] for t in EXPOSURES_MS], "--", color=color, lw=1, alpha=0.8)
         ax.set_title(f"{task_name(task)} — {m} ({table.sim}, preset {table.preset})")
         ax.set_xlabel("exposure (ms)")
-        ax.set_xticks(list(EXPOSURES_MS))
+        # 160 and 170 ms sit 10 ms apart on a 10-170 axis: rotated labels keep them apart
+        ax.set_xticks(list(EXPOSURES_MS), [f"{t:g}" for t in EXPOSURES_MS], rotation=45)
         ax.set_ylim(-3, 103)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("success rate (%)")
     axes[1].plot([], [], "k--", lw=1, label="paper (dashed)")
-    axes[1].legend(loc="lower center", fontsize=8, ncol=2)
+    # outside the axes, where it hides no curve
+    axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".tmp.png")
