@@ -16,17 +16,28 @@ PACKAGES = ("srg", "numpy", "torch", "torchvision", "mujoco", "pybullet", "openc
             "diffusers", "gymnasium", "filterpy", "rerun-sdk")
 
 
-@lru_cache(maxsize=1)
-def git_commit() -> str:
-    """The checkout's commit, with '+dirty' when tracked files differ from it."""
+# Outputs the harness itself writes into tracked files (episodes.csv grows during a sweep, a
+# report rewrites its tables): changing them does not change what produced a result.
+OUTPUT_DIRS = ("results",)
+
+
+def describe_checkout(root: Path) -> str:
+    """root's commit, with '+dirty' when tracked files outside OUTPUT_DIRS differ from it."""
     try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True,
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO_ROOT,
-                               capture_output=True, text=True, check=True).stdout.strip()
+        excluded = [f":(exclude){d}" for d in OUTPUT_DIRS]
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", *excluded],
+                               cwd=root, capture_output=True, text=True, check=True).stdout.strip()
         return sha + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+@lru_cache(maxsize=1)
+def git_commit() -> str:
+    """This checkout's commit ('+dirty' when its code or configs differ from it), once per process."""
+    return describe_checkout(REPO_ROOT)
 
 
 def package_versions() -> dict[str, str]:

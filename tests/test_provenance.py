@@ -1,0 +1,32 @@
+"""The commit a result records is dirty when code differs from it, not when the harness's own outputs do."""
+
+import subprocess
+
+from srg.provenance import describe_checkout
+
+
+def _git(root, *args):
+    subprocess.run(["git", "-c", "user.email=t@t", "-c", "user.name=t", *args], cwd=root, check=True,
+                   capture_output=True)
+
+
+def test_dirty_means_code_changed_not_results(tmp_path):
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "episodes.csv").write_text("a\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", ".")
+    _git(tmp_path, "commit", "-qm", "init")
+    clean = describe_checkout(tmp_path)
+    assert len(clean) == 40 and "+" not in clean
+
+    (tmp_path / "results" / "episodes.csv").write_text("a\nb\n")  # a sweep appended a row
+    (tmp_path / "untracked.txt").write_text("scratch\n")
+    assert describe_checkout(tmp_path) == clean
+
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert describe_checkout(tmp_path) == clean + "+dirty"
+
+
+def test_not_a_checkout(tmp_path):
+    assert describe_checkout(tmp_path) == "unknown"
