@@ -62,7 +62,7 @@ def test_every_variant_rolls_out_an_episode(root, variant):
     env.close()
     assert row["seed"] == 1_000_003 and row["tsr"] in (0, 1)
     assert 1 <= row["steps"] <= task.max_steps
-    assert row["end_reason"] in ("success", "time_limit", "sim_unstable")
+    assert row["end_reason"] in ("success", "time_limit", "object_lost", "sim_unstable")
     assert row["grasp_successes"] <= row["grasp_attempts"]
 
 

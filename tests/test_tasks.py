@@ -98,8 +98,10 @@ def test_a_grasp_about_the_wrong_axis_is_not_a_grasp_success(sim_name):
         env.close()
 
 
-@pytest.mark.parametrize("bad_position", [[5.0, 0.0, 0.03], [np.nan, 0.0, 0.03]], ids=["flew_away", "nan"])
-def test_diverged_physics_ends_the_episode_as_unstable_not_a_crash(sim_name, bad_position):
+@pytest.mark.parametrize("bad_position, reason", [([5.0, 0.0, 0.03], "object_lost"), ([0.5, 0.0, -0.7], "object_lost"),
+                                                  ([np.nan, 0.0, 0.03], "sim_unstable")],
+                         ids=["flew_away", "on_the_floor", "nan"])
+def test_a_lost_object_or_diverged_physics_ends_the_episode_not_a_crash(sim_name, bad_position, reason):
     env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
     try:
         env.reset(seed=0)
@@ -107,6 +109,6 @@ def test_diverged_physics_ends_the_episode_as_unstable_not_a_crash(sim_name, bad
         poses["small_block"] = (np.array(bad_position), poses["small_block"][1])
         env.backend.reset(HOME_Q, MAX_FINGER_WIDTH, poses)
         _, _, terminated, truncated, info = env.step(np.concatenate([[0.45, 0.0, 0.4], top_down_quat(0.0), [0.0]]))
-        assert terminated and not truncated and info["end_reason"] == "sim_unstable" and info["tsr"] == 0
+        assert terminated and not truncated and info["end_reason"] == reason and info["tsr"] == 0
     finally:
         env.close()

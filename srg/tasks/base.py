@@ -98,7 +98,7 @@ class Task:
     grasp_position_tolerance: float = 0.02  # TCP within this (horizontally) of the intended grasp
     grasp_axis_tolerance: float = np.radians(20)  # closing axis within this of the intended one
     slip_tolerance: float = 0.015  # the object may move this much in the hand during the lift
-    workspace_radius: float = 1.5  # an object beyond this from the base means the physics blew up
+    workspace_radius: float = 1.5  # an object beyond this from the base (or below the table) is lost
 
     @property
     def classes(self) -> tuple[str, ...]:
@@ -171,11 +171,14 @@ class EpisodeMonitor:
     def update(self, gripper_closed: bool) -> str | None:
         """Call once per control step after the physics; returns the end reason, if any."""
         b, task = self.backend, self.task
-        if not b.is_finite() or any(
-            not np.all(np.isfinite(p)) or np.linalg.norm(p[:2]) > task.workspace_radius or p[2] < -0.5
-            for p in (b.body_pose(o.name)[0] for o in task.objects)
-        ):
-            self.end_reason = "sim_unstable"
+        positions = [b.body_pose(o.name)[0] for o in task.objects]
+        if not b.is_finite() or not all(np.all(np.isfinite(p)) for p in positions):
+            self.end_reason = "sim_unstable"  # the physics diverged
+            return self.end_reason
+        if any(np.linalg.norm(p[:2]) > task.workspace_radius or p[2] < -0.5 for p in positions):
+            # Off the table or out of reach: knocked or thrown off by the arm (a policy's failure,
+            # seen in PyBullet rollouts), or flung by the contact solver; the state is still finite.
+            self.end_reason = "object_lost"
             return self.end_reason
 
         if gripper_closed and not self._closed:
