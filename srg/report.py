@@ -82,7 +82,10 @@ class Table:
         rows = [r for r in rows if r["preset"] == preset and r["sim"] == sim and r["train_sim"] == sim]
         self.n_rows = len(rows)
         counts: dict[tuple, list[float]] = {}
+        self.end_reasons: dict[tuple[str, str], dict[str, int]] = {}  # (task, variant) -> reason -> episodes
         for r in rows:
+            reasons = self.end_reasons.setdefault((r["task"], r["variant"]), {})
+            reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
             key = (r["task"], r["variant"], float(r["exposure_ms"]))
             c = counts.setdefault(key, [0, 0, 0, 0])
             c[0] += int(r["tsr"])
@@ -176,6 +179,26 @@ def table_markdown(table: Table, preset_obj=None) -> str:
                 avg = table.get(task, v, m, "AVG")
                 avg_text = "—" if avg is None else f"{100 * avg.rate:.0f} [{100 * avg.interval[0]:.0f}–{100 * avg.interval[1]:.0f}]"
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells) + f" | {avg_text} |")
+    return "\n".join(out) + "\n\n" + end_reasons_markdown(table)
+
+
+# How the episodes ended, in the order a reader asks: succeeded, ran out of time, lost an object
+# (knocked or thrown off the table), physics diverged; any other reason after them.
+END_REASONS = ("success", "time_limit", "object_lost", "sim_unstable")
+
+
+def end_reasons_markdown(table: Table) -> str:
+    task_name, variant_name, _ = _names()
+    seen = {reason for counts in table.end_reasons.values() for reason in counts}
+    reasons = [r for r in END_REASONS if r in seen] + sorted(seen - set(END_REASONS))
+    out = ["## How the episodes ended", "", "Episodes of each model over all its exposures, by end reason.", "",
+           "| Task | Model | episodes | " + " | ".join(reasons) + " |", "|" + "---|" * (3 + len(reasons))]
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            counts = table.end_reasons.get((task, v))
+            if counts:
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {sum(counts.values())} | "
+                           + " | ".join(str(counts.get(r, 0)) for r in reasons) + " |")
     return "\n".join(out) + "\n"
 
 

@@ -81,6 +81,8 @@ def test_report_writes_every_output(episodes, tmp_path):
     assert rows[("+Depth", "TSR")]["100"] == "0.0" and rows[("+Depth", "GSR")]["100"] == ""
     md = (d / "table1.md").read_text()
     assert "| PickBig | Ours | TSR | — |" in md and "95 [76–99]" in md
+    assert "| Task | Model | episodes | success | time_limit |" in md  # reasons that occurred, in reading order
+    assert "| PickBig | DP | 20 | 19 | 1 |" in md and "| PickBig | +Depth | 1 | 0 | 1 |" in md
     vs = (d / "table1_vs_paper.md").read_text()
     assert "50 / 9 (+41)" in vs  # DP TSR at 10 ms against the paper's 9
     claims = (d / "claims.md").read_text()
