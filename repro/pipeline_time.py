@@ -12,9 +12,10 @@ resumes), so one wall clock does not time it. This adds up what each stage logge
 - sweep: the episodes' wall_seconds in episodes.csv, divided by the preset's workers, since
   that many episodes run at once.
 
-Stages that ran side by side on the two cores overlap in the elapsed time, and a stage slowed
-by a neighbour logs the slower time: the total is the run's length with its stages one after
-another, as measured, not a benchmark. Not counted: the perception evaluation, the report and
+The total follows make table1's schedule: the two perception models side by side (the longer
+one counts), every other stage one after another. Stages that were run by hand side by side
+overlap in the elapsed time, and a stage slowed by a neighbour logs the slower time: the total
+is what the logs add up to, not a benchmark. Not counted: the perception evaluation, the report and
 the venv (minutes together).
 """
 
@@ -59,6 +60,13 @@ def stage_seconds(preset: str, sim: str, task: str, root: Path = Path(".")) -> d
     return out
 
 
+def scheduled_total(stages: dict[str, float | None]) -> float:
+    """Seconds in make table1's order: perception models in parallel, the rest in sequence."""
+    logged = {k: v for k, v in stages.items() if v is not None}
+    perception = [v for k, v in logged.items() if k.startswith("perception/")]
+    return max(perception, default=0.0) + sum(v for k, v in logged.items() if not k.startswith("perception/"))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="cpu")
@@ -67,7 +75,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     args = ap.parse_args()
     stages = stage_seconds(args.preset, args.sim, args.task)
-    total = sum(s for s in stages.values() if s is not None)
+    total = scheduled_total(stages)
     missing = [k for k, s in stages.items() if s is None]
     if args.json:
         print(json.dumps({"preset": args.preset, "sim": args.sim, "task": args.task, "seconds": stages,
@@ -76,7 +84,7 @@ def main() -> None:
     print(f"| stage ({args.preset}, {args.sim}, {args.task}) | minutes |\n|---|---:|")
     for k, s in stages.items():
         print(f"| {k} | {'missing' if s is None else f'{s / 60:.1f}'} |")
-    print(f"| **total (stages one after another)** | **{total / 3600:.2f} h** |")
+    print(f"| **total (make table1's schedule)** | **{total / 3600:.2f} h** |")
     if missing:
         print(f"\nNo log for: {', '.join(missing)}; the total leaves them out.")
 

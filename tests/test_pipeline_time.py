@@ -40,7 +40,8 @@ def test_stage_seconds_from_hand_written_logs(tmp_path):
             ["pickbig", "dp", "pybullet", 100.0],  # a cross-sim row is another model's sweep
             ["pickcup", "dp", "mujoco", 100.0]])   # and another task's
 
-    stages = _load().stage_seconds(*base, root=tmp_path)
+    module = _load()
+    stages = module.stage_seconds(*base, root=tmp_path)
 
     assert stages["demos"] == pytest.approx(4.0)
     assert stages["perception/depth_student"] == pytest.approx(60.0)
@@ -50,3 +51,9 @@ def test_stage_seconds_from_hand_written_logs(tmp_path):
     for name in VARIANTS.names():
         if name != "dp":
             assert stages[f"train/{name}"] is None and stages[f"sweep/{name}"] is None
+
+
+def test_total_counts_the_perception_models_once_they_train_side_by_side():
+    stages = {"demos": 10.0, "perception/depth_student": 60.0, "perception/grasp_detector": 40.0,
+              "train/dp": 100.0, "train/full": None, "sweep/dp": 5.0}
+    assert _load().scheduled_total(stages) == pytest.approx(10 + 60 + 100 + 5)
