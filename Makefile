@@ -48,14 +48,15 @@ perception: demos
 
 # Table 1 = demos -> perception models -> every variant trained on every task -> exposure sweep
 # -> report, per simulator of SIMS. Variants go in the paper's order (DP first), then the others,
-# so a run cut short has the baseline before its ablations. Each stage skips what is done: a trained model is resumed
-# (a no-op when complete), the sweep skips episodes already in episodes.csv, the report is
-# recomputed from episodes.csv. A model whose sweep is complete in episodes.csv is not trained
-# again, so a committed episodes.csv carries a run across machines that do not keep runs/.
+# so a run cut short has the baseline before its ablations. Each stage skips what is done: a
+# trained model is resumed (a no-op when complete), the sweep skips episodes already in
+# episodes.csv, the report is recomputed from episodes.csv. A model whose sweep is complete in
+# episodes.csv is not trained again, so a committed episodes.csv carries a run across machines
+# that do not keep runs/.
 table1: perception
 	@for sim in $(SIMS); do \
 		for task in $$($(PY) -c "from srg.tasks import TASKS; print(' '.join(TASKS.names()))"); do \
-		for v in $$($(PY) -c "from srg.variants import PAPER_ORDER as P, VARIANTS as V; print(' '.join([v for v in P if v in V.names()] + [v for v in V.names() if v not in P]))"); do \
+		for v in $$($(PY) -c "from srg.variants import VARIANTS, in_paper_order; print(' '.join(in_paper_order(VARIANTS.names())))"); do \
 			ckpt=runs/$(PRESET)/$$sim/$$task/$$v/checkpoint.pt; \
 			$(PY) -m srg eval --task $$task --sim $$sim --variant $$v --preset $(PRESET) --check > /dev/null \
 				&& echo "$$sim $$task $$v: sweep complete in episodes.csv" && continue; \

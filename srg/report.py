@@ -136,8 +136,9 @@ def _names():
 
 def ordered_variants(table: Table) -> list[str]:
     """The paper's five in its order, then any other variant with results, by name."""
-    _, _, paper = _names()
-    return [v for v in paper if v in table.variants] + [v for v in table.variants if v not in paper]
+    from srg.variants import in_paper_order
+
+    return in_paper_order(table.variants)
 
 
 COLUMNS = [f"{t:g}" for t in EXPOSURES_MS] + ["AVG"]
@@ -182,12 +183,9 @@ def table_markdown(table: Table, preset_obj=None) -> str:
     return "\n".join(out) + "\n\n" + end_reasons_markdown(table)
 
 
-# How the episodes ended, in the order a reader asks: succeeded, ran out of time, lost an object
-# (knocked or thrown off the table), physics diverged; any other reason after them.
-END_REASONS = ("success", "time_limit", "object_lost", "sim_unstable")
-
-
 def end_reasons_markdown(table: Table) -> str:
+    from srg.tasks.base import END_REASONS
+
     task_name, variant_name, _ = _names()
     seen = {reason for counts in table.end_reasons.values() for reason in counts}
     reasons = [r for r in END_REASONS if r in seen] + sorted(seen - set(END_REASONS))

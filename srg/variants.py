@@ -126,3 +126,9 @@ def variant_registry(directory: Path = ABLATIONS_DIR) -> Registry[Variant]:
 
 VARIANTS = variant_registry()
 PAPER_ORDER = ("dp", "depth", "augfusion", "graspprompt", "full")  # the order of the paper's table
+
+
+def in_paper_order(names) -> list[str]:
+    """The paper's five (those among `names`) in its order, then the others by name."""
+    names = set(names)
+    return [v for v in PAPER_ORDER if v in names] + sorted(names - set(PAPER_ORDER))

@@ -142,6 +142,11 @@ class _Attempt:
     done: bool = False
 
 
+# Every way an episode ends, in the order a reader asks: succeeded, ran out of time (set by the
+# env), lost an object (knocked or thrown off the table), the physics diverged.
+END_REASONS = ("success", "time_limit", "object_lost", "sim_unstable")
+
+
 class EpisodeMonitor:
     """Success, grasp attempts and grasp successes of one episode, from simulator state.
 
