@@ -4,7 +4,8 @@
 claims.md. A check returns (verdict, numbers): "holds" when the 95% interval supports the claim,
 "fails" when it contradicts it, "inconclusive" when the intervals overlap, "not evaluated" when
 the task or a variant has no complete results. Differences of rates use Newcombe's interval
-built from the Wilson intervals of the pooled counts. To add a claim, append a `Claim`.
+built from the two cells' Wilson intervals (for an AVG, the one the table shows: its mean
+with the effective sample size), so a difference is centred on the table's own numbers. To add a claim, append a `Claim`.
 """
 
 from __future__ import annotations
@@ -42,8 +43,8 @@ def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) ->
     ca, cb = _cell(table, task, a, metric, exposures), _cell(table, task, b, metric, exposures)
     if ca is None or cb is None:
         return NOT_EVALUATED, f"{task}: no complete {metric} of {a if ca is None else b}", None
-    _, lo, hi = newcombe_difference(ca.k, ca.n, cb.k, cb.n)
-    d = ca.rate - cb.rate  # the AVG's own difference (the pooled one when every exposure has the same n)
+    _, lo, hi = newcombe_difference(*ca.effective, *cb.effective)
+    d = ca.rate - cb.rate  # the table's own difference (newcombe's p1 - p2 up to rounding)
     verdict = "holds" if lo > by else "fails" if hi < by else "inconclusive"
     return verdict, f"{task}: {a} {_pct(ca.rate)} vs {b} {_pct(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
 
@@ -81,7 +82,7 @@ def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", expo
         ca, cb = _cell(table, task, variant, metric, exposures), _cell(table, task, "dp", metric, exposures)
         if ca is None or cb is None:
             return NOT_EVALUATED, f"{task}: no complete {metric} of {variant if ca is None else 'dp'}"
-        _, lo, hi = newcombe_difference(ca.k, ca.n, cb.k, cb.n)
+        _, lo, hi = newcombe_difference(*ca.effective, *cb.effective)
         d = ca.rate - cb.rate
         verdict = "holds" if lo > 0 and lo <= claimed <= hi else "fails" if not (lo <= claimed <= hi) else "inconclusive"
         return verdict, (f"{task}: {variant} {_pct(ca.rate)} vs dp {_pct(cb.rate)}, Δ {100 * d:+.0f} "

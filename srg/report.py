@@ -6,8 +6,12 @@ results/<preset>/<sim>/episodes.csv alone.
 Cells (task, variant, metric, exposure): TSR = successful episodes / episodes; GSR = sum of
 successful grasps / sum of grasp attempts (the paper's formula); each with its count and a
 Wilson 95% interval. AVG is the mean of the ten exposures (missing unless all ten are there);
-its interval is the Wilson interval of the pooled counts (the same point when every exposure
-has the same n). A cell with no episodes is missing ("—"), never zero; so is a GSR with no
+its interval is the Wilson interval of that mean with Kish's effective sample size
+n_eff = J² / Σ 1/n_i (J exposures, n_i episodes or attempts in each): the variance of a mean of
+J rates with equal weights, read as a sample size. With the same n in every exposure (TSR)
+n_eff is the pooled n and the interval is the pooled counts' Wilson interval; with unequal n
+(GSR: attempts vary) it stays centred on the AVG, which the pooled counts' interval need not
+contain. A cell with no episodes is missing ("—"), never zero; so is a GSR with no
 attempt. Rows of models trained in another simulator (cross-sim) are left to their own report.
 
 Writes table1.md, table1.csv (the paper's layout, percent), table1_cells.csv (every cell with
@@ -60,17 +64,31 @@ def newcombe_difference(k1: float, n1: float, k2: float, n2: float) -> tuple[flo
 
 @dataclass(frozen=True)
 class Cell:
-    k: float  # successes (episodes or grasps)
-    n: float  # trials (episodes or grasp attempts)
+    k: float  # successes (episodes or grasps), pooled over the exposures of an AVG
+    n: float  # trials (episodes or grasp attempts), likewise
     value: float | None = None  # overrides k / n (AVG: the mean of the ten exposures)
+    n_eff: float | None = None  # the sample size the interval uses, when it is not n (AVG)
+
+    @classmethod
+    def mean_of(cls, cells: list["Cell"]) -> "Cell":
+        """The equally weighted mean of several cells' rates (AVG), with Kish's effective
+        sample size for its interval."""
+        return cls(sum(c.k for c in cells), sum(c.n for c in cells), value=sum(c.rate for c in cells) / len(cells),
+                   n_eff=len(cells) ** 2 / sum(1 / c.n for c in cells))
 
     @property
     def rate(self) -> float:
         return self.value if self.value is not None else self.k / self.n
 
     @property
+    def effective(self) -> tuple[float, float]:
+        """(successes, trials) that the interval is computed from: rate × n_eff and n_eff."""
+        n = self.n if self.n_eff is None else self.n_eff
+        return self.rate * n, n
+
+    @property
     def interval(self) -> tuple[float, float]:
-        return wilson(self.k, self.n)
+        return wilson(*self.effective)
 
 
 class Table:
@@ -104,8 +122,7 @@ class Table:
                 for metric in METRICS:
                     row = [self.cells.get((task, variant, metric, float(t))) for t in EXPOSURES_MS]
                     if all(c is not None for c in row):
-                        self.cells[(task, variant, metric, "AVG")] = Cell(
-                            sum(c.k for c in row), sum(c.n for c in row), value=sum(c.rate for c in row) / len(row))
+                        self.cells[(task, variant, metric, "AVG")] = Cell.mean_of(row)
 
     def get(self, task: str, variant: str, metric: str, exposure) -> Cell | None:
         return self.cells.get((task, variant, metric, exposure if exposure == "AVG" else float(exposure)))
@@ -161,7 +178,8 @@ def _header(table: Table, preset_obj) -> str:
     lines = [f"Preset `{table.preset}`, simulator `{table.sim}`: {preset_obj.description if preset_obj else ''}",
              "",
              f"{table.n_rows} episodes; n = {n_text} episodes per TSR cell. Values in %; AVG is the mean of the ten "
-             "exposures with the 95% Wilson interval of the pooled counts; — marks a cell with no episodes (or, "
+             "exposures with its 95% Wilson interval at the effective sample size n_eff = 10² / Σ 1/n_i (the "
+             "pooled counts' interval when every exposure has the same n); — marks a cell with no episodes (or, "
              "for GSR, no grasp attempt). Every cell's n and interval: `table1_cells.csv`."]
     if table.preset == "smoke":
         lines += ["", "**Smoke preset: these numbers mean nothing.** They prove that the pipeline runs end to end."]
@@ -216,18 +234,19 @@ def table_csv(table: Table) -> str:
 def cells_csv(table: Table) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["task", "variant", "metric", "exposure_ms", "rate", "successes", "trials", "wilson_low", "wilson_high"])
+    w.writerow(["task", "variant", "metric", "exposure_ms", "rate", "successes", "trials", "wilson_low", "wilson_high",
+                "n_eff"])  # n_eff: the sample size of the interval (AVG: Kish's, else the trials)
     for task in table.tasks:
         for v in ordered_variants(table):
             for m in METRICS:
                 for t in list(EXPOSURES_MS) + ["AVG"]:
                     c = table.get(task, v, m, t)
                     if c is None:
-                        w.writerow([task, v, m, t if t == "AVG" else f"{t:g}", "", "", "", "", ""])
+                        w.writerow([task, v, m, t if t == "AVG" else f"{t:g}", "", "", "", "", "", ""])
                         continue
                     lo, hi = c.interval
                     w.writerow([task, v, m, t if t == "AVG" else f"{t:g}", f"{c.rate:.4f}", int(c.k), int(c.n),
-                                f"{lo:.4f}", f"{hi:.4f}"])
+                                f"{lo:.4f}", f"{hi:.4f}", f"{c.effective[1]:.2f}"])
     return buf.getvalue()
 
 

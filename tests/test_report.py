@@ -59,7 +59,15 @@ def test_cells_are_exact_and_missing_cells_stay_missing(episodes):
     avg = table.get("pickbig", "dp", "TSR", "AVG")
     assert avg.rate == pytest.approx(0.95) and (avg.k, avg.n) == (19, 20)
     assert avg.interval == pytest.approx((0.76387, 0.99112), abs=1e-5)
-    assert table.get("pickbig", "dp", "GSR", "AVG").rate == pytest.approx((1 / 3 + 9) / 10)
+    gsr = table.get("pickbig", "dp", "GSR", "AVG")
+    assert gsr.rate == pytest.approx((1 / 3 + 9) / 10) and (gsr.k, gsr.n) == (19, 21)
+    # Unequal attempts (3 at 10 ms, 2 elsewhere): n_eff = 10² / (1/3 + 9/2) = 20.6897, and the
+    # Wilson interval of 0.93333 at that n, by hand: centre (0.93333 + 1.96²/41.379) / 1.18567
+    # = 0.86548, half 1.96 · sqrt(0.0030074 + 0.0022435) / 1.18567 = 0.11978.
+    assert gsr.n_eff == pytest.approx(20.68966, abs=1e-5)
+    assert gsr.interval == pytest.approx((0.74569, 0.98526), abs=1e-4)
+    lo, hi = gsr.interval
+    assert lo <= gsr.rate <= hi  # the pooled counts' interval, wilson(19, 21), is centred elsewhere
     assert table.get("pickbig", "full", "TSR", 10) is None
     assert table.get("pickbig", "full", "TSR", "AVG") is None
     assert table.get("pickbig", "depth", "TSR", 100).rate == 0.0  # a measured zero is a zero

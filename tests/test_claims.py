@@ -1,0 +1,65 @@
+"""The claim checks of repro/claims.py on hand-built tables: each verdict where the numbers
+leave no doubt, and differences centred on the table's own AVG."""
+
+import pytest
+
+from srg.camera import EXPOSURES_MS
+from srg.report import Table, load_claims
+
+CLAIMS = load_claims()
+
+
+def rows(variant, successes_at, trials=20, attempts_at=None):
+    """`trials` episodes per exposure; successes_at(t) of them succeed, each with one grasp
+    attempt that succeeds, unless attempts_at(t) gives (attempts, grasp successes) per episode."""
+    out = []
+    for t in EXPOSURES_MS:
+        for i in range(trials):
+            ok = i < successes_at(t)
+            attempts, grasped = attempts_at(t, ok) if attempts_at else (1, int(ok))
+            out.append({"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco", "variant": variant,
+                        "preset": "cpu", "exposure_ms": f"{t:g}", "trial": i, "tsr": int(ok),
+                        "grasp_attempts": attempts, "grasp_successes": grasped,
+                        "end_reason": "success" if ok else "time_limit"})
+    return out
+
+
+def verdict(table, number):
+    return CLAIMS[number - 1].check(table)
+
+
+def test_full_best_holds_when_it_wins_everywhere_and_fails_when_it_loses():
+    table = Table(rows("full", lambda t: 20) + rows("dp", lambda t: 2), "cpu", "mujoco")
+    assert verdict(table, 1)[0] == "holds"
+    table = Table(rows("full", lambda t: 2) + rows("dp", lambda t: 20), "cpu", "mujoco")
+    assert verdict(table, 1)[0] == "fails"
+    table = Table(rows("full", lambda t: 10) + rows("dp", lambda t: 10), "cpu", "mujoco")
+    assert verdict(table, 1)[0] == "inconclusive"
+
+
+def test_dp_collapse_at_extremes():
+    collapsed = Table(rows("dp", lambda t: 0 if t in (10, 170) else 18), "cpu", "mujoco")
+    assert verdict(collapsed, 6)[0] == "holds"
+    flat = Table(rows("dp", lambda t: 18), "cpu", "mujoco")
+    assert verdict(flat, 6)[0] == "fails"
+
+
+def test_missing_variant_and_task_are_not_evaluated():
+    table = Table(rows("dp", lambda t: 10), "cpu", "mujoco")
+    assert verdict(table, 3)[0] == "not evaluated"  # no +Depth
+    assert verdict(table, 4)[0] == "not evaluated"  # no PickCup
+
+
+def test_avg_gsr_difference_is_the_tables_difference_inside_its_interval():
+    # Every episode succeeds; the full model grasps once, DP needs 1 + (t // 40) attempts with one
+    # success: attempts differ across exposures, so the AVG (a mean of rates) is not pooled GSR.
+    full = Table(rows("full", lambda t: 20) + rows("dp", lambda t: 20, attempts_at=lambda t, ok: (1 + t // 40, 1)),
+                 "cpu", "mujoco")
+    a, b = full.get("pickbig", "full", "GSR", "AVG"), full.get("pickbig", "dp", "GSR", "AVG")
+    assert b.rate != pytest.approx(b.k / b.n)
+    assert verdict(full, 5)[0] == "not evaluated"  # claim 5 is GraspPrompt against DP: no GraspPrompt here
+    verdict_2, text = verdict(full, 2)  # the full model's AVG GSR is the highest
+    assert verdict_2 == "holds"
+    assert f"Δ {100 * (a.rate - b.rate):+.0f}" in text
+    lo, hi = b.interval
+    assert lo <= b.rate <= hi
