@@ -48,22 +48,46 @@ perception: demos
 
 # Table 1 = demos -> perception models -> every variant trained on every task -> exposure sweep
 # -> report, per simulator of SIMS. Variants go in the paper's order (DP first), then the others,
-# so a run cut short has the baseline before its ablations. Each stage skips what is done: a
-# trained model is resumed (a no-op when complete), the sweep skips episodes already in
-# episodes.csv, the report is recomputed from episodes.csv. A model whose sweep is complete in
-# episodes.csv is not trained again, so a committed episodes.csv carries a run across machines
-# that do not keep runs/.
+# TRAIN_JOBS at a time (default one per core), each group swept as soon as it is trained, so a
+# run cut short has the baseline before its ablations. The trainings of a group run side by
+# side on CORES / TRAIN_JOBS threads each: torch's CPU training gets more from a core on one
+# thread than from two cores on two (two one-thread trainings side by side took ~65 min each
+# where one two-thread training took ~45 min alone), and a lone last one gets every core. Each
+# stage skips what is done: a trained model is resumed (a no-op when complete), the sweep skips
+# episodes already in episodes.csv, the report is recomputed from episodes.csv. A model whose
+# sweep is complete in episodes.csv is not trained again, so a committed episodes.csv carries a
+# run across machines that do not keep runs/. Each training writes its output to train.out
+# beside its checkpoint.
+CORES      := $(shell nproc 2>/dev/null || echo 1)
+TRAIN_JOBS ?= $(CORES)
+
 table1: perception
 	@for sim in $(SIMS); do \
 		for task in $$($(PY) -c "from srg.tasks import TASKS; print(' '.join(TASKS.names()))"); do \
+		todo=; \
 		for v in $$($(PY) -c "from srg.variants import VARIANTS, in_paper_order; print(' '.join(in_paper_order(VARIANTS.names())))"); do \
-			ckpt=runs/$(PRESET)/$$sim/$$task/$$v/checkpoint.pt; \
-			$(PY) -m srg eval --task $$task --sim $$sim --variant $$v --preset $(PRESET) --check > /dev/null \
-				&& echo "$$sim $$task $$v: sweep complete in episodes.csv" && continue; \
-			$(PY) -m srg train --task $$task --sim $$sim --variant $$v --preset $(PRESET) \
-				$$(test -f $$ckpt && echo --resume) > /dev/null || exit 1; \
-			$(PY) -m srg eval --task $$task --sim $$sim --variant $$v --preset $(PRESET) > /dev/null || exit 1; \
-		done; done; \
+			if $(PY) -m srg eval --task $$task --sim $$sim --variant $$v --preset $(PRESET) --check > /dev/null; then \
+				echo "$$sim $$task $$v: sweep complete in episodes.csv"; else todo="$$todo $$v"; fi; \
+		done; \
+		set -- $$todo; \
+		while [ $$# -gt 0 ]; do \
+			group=; size=0; \
+			while [ $$# -gt 0 ] && [ $$size -lt $(TRAIN_JOBS) ]; do group="$$group $$1"; size=$$((size + 1)); shift; done; \
+			threads=$$(( $(CORES) / size )); [ $$threads -ge 1 ] || threads=1; \
+			pids=; \
+			for v in $$group; do \
+				dir=runs/$(PRESET)/$$sim/$$task/$$v; mkdir -p $$dir; \
+				echo "$$sim $$task $$v: training on $$threads thread(s), log $$dir/train.out"; \
+				$(PY) -m srg train --task $$task --sim $$sim --variant $$v --preset $(PRESET) --threads $$threads \
+					$$(test -f $$dir/checkpoint.pt && echo --resume) > $$dir/train.out 2>&1 & pids="$$pids $$!"; \
+			done; \
+			for pid in $$pids; do wait $$pid || { echo "a training failed ($$sim $$task:$$group), see train.out"; kill $$pids 2>/dev/null; exit 1; }; done; \
+			for v in $$group; do \
+				echo "$$sim $$task $$v: sweeping"; \
+				$(PY) -m srg eval --task $$task --sim $$sim --variant $$v --preset $(PRESET) > /dev/null || exit 1; \
+			done; \
+		done; \
+		done; \
 		$(PY) -m srg report --preset $(PRESET) --sim $$sim > /dev/null || exit 1; \
 	done
 	@for sim in $(SIMS); do echo "Table 1 ($$sim, preset $(PRESET)): results/$(PRESET)/$$sim/table1.md"; done
