@@ -12,10 +12,12 @@ resumes), so one wall clock does not time it. This adds up what each stage logge
 - sweep: the episodes' wall_seconds in episodes.csv, divided by the preset's workers, since
   that many episodes run at once.
 
-The total follows make table1's schedule: the two perception models side by side (the longer
-one counts), every other stage one after another. Stages that were run by hand side by side
-overlap in the elapsed time, and a stage slowed by a neighbour logs the slower time: the total
-is what the logs add up to, not a benchmark. Not counted: the perception evaluation, the report and
+The total counts the two perception models side by side (the longer one counts) and every
+other stage one after another. make table1 trains TRAIN_JOBS variants side by side (one per
+core by default), and stages run by hand may overlap too: their elapsed time is less than the
+sum, and a stage slowed by a neighbour logs the slower time. The total is what the logs add up
+to, an upper bound on a run's elapsed time, not a benchmark; a single make invocation is timed
+by its own clock. Not counted: the perception evaluation, the report and
 the venv (minutes together).
 """
 
@@ -61,7 +63,7 @@ def stage_seconds(preset: str, sim: str, task: str, root: Path = Path(".")) -> d
 
 
 def scheduled_total(stages: dict[str, float | None]) -> float:
-    """Seconds in make table1's order: perception models in parallel, the rest in sequence."""
+    """Seconds with the perception models in parallel and the rest in sequence."""
     logged = {k: v for k, v in stages.items() if v is not None}
     perception = [v for k, v in logged.items() if k.startswith("perception/")]
     return max(perception, default=0.0) + sum(v for k, v in logged.items() if not k.startswith("perception/"))
@@ -84,7 +86,7 @@ def main() -> None:
     print(f"| stage ({args.preset}, {args.sim}, {args.task}) | minutes |\n|---|---:|")
     for k, s in stages.items():
         print(f"| {k} | {'missing' if s is None else f'{s / 60:.1f}'} |")
-    print(f"| **total (make table1's schedule)** | **{total / 3600:.2f} h** |")
+    print(f"| **total (stages one after another)** | **{total / 3600:.2f} h** |")
     if missing:
         print(f"\nNo log for: {', '.join(missing)}; the total leaves them out.")
 
