@@ -274,6 +274,102 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     return result
 
 
+def cpu_steal() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs since boot, from /proc/stat (None off Linux). Time a
+    hypervisor gave to other guests: on a shared host it slows every figure here, so the benches
+    that run long record the share of their own run."""
+    try:
+        fields = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    steal = fields[7] if len(fields) > 7 else 0
+    return steal, sum(fields[:8])
+
+
+def _steal_share(before, after) -> float | None:
+    if before is None or after is None or after[1] == before[1]:
+        return None
+    return round((after[0] - before[0]) / (after[1] - before[1]), 3)
+
+
+def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: int, threads: int, out: str,
+                  start, results) -> None:
+    """One spawn process: `srg train`'s loop for `steps` steps on `threads` torch threads, from
+    the moment every process of the group has its data loaded; its median step seconds."""
+    import csv
+    from pathlib import Path
+
+    import torch
+
+    from srg.presets import PRESETS
+    from srg.train import train_policy
+    from srg.variants import VARIANTS
+
+    torch.set_num_threads(threads)
+    preset = PRESETS.get(preset_name)
+    # a warm-up run loads the demos into the page cache and the allocator, then the group starts
+    # together so that the timed steps of side-by-side trainings overlap
+    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "warmup", progress=False, stop_after=2)
+    start.wait()
+    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "timed", progress=False, stop_after=steps)
+    with open(Path(out) / "timed" / "train_log.csv", newline="") as f:
+        rows = list(csv.DictReader(f))[2:]  # the first steps of a run are slower (allocations)
+    seconds = [preset.policy.batch / float(r["samples_per_s"]) for r in rows]
+    results.put(float(np.median(seconds)))
+
+
+def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", steps: int = 12,
+                rounds: int = 2) -> dict:
+    """Training throughput of the two ways `make table1` can use the machine's cores: one
+    training on all of them (torch threads = cores, TRAIN_JOBS=1) or one training per core side
+    by side on one thread each (the default, TRAIN_JOBS = cores). Each mode runs `srg train`'s
+    loop in spawn processes for `steps` steps on the preset's demos; a mode's figure is the sum of
+    its trainings' steps per second, the median over `rounds` (the modes alternate, so a drift in
+    the machine's speed reaches both), with the host's CPU steal during it."""
+    import multiprocessing as mp
+    import tempfile
+    from pathlib import Path
+
+    from srg.variants import VARIANTS
+
+    VARIANTS.get(variant)
+    demos = Path("data") / preset.name / sim / task / "demos"
+    if not (demos / "manifest.csv").exists():
+        raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
+                                f"--preset {preset.name}` first")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    modes = {"one_on_all_cores": (1, cores), "one_per_core": (cores, 1)}
+    ctx = mp.get_context("spawn")  # a forked torch (or GL context) is not safe to use
+    runs: dict[str, list[dict]] = {m: [] for m in modes}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(rounds):
+            for mode, (jobs, threads) in modes.items():
+                start, results = ctx.Barrier(jobs + 1), ctx.Queue()
+                procs = [ctx.Process(target=_train_worker, args=(preset.name, sim, task, variant, steps, threads,
+                                                                 f"{tmp}/{mode}{r}_{j}", start, results))
+                         for j in range(jobs)]
+                for p in procs:
+                    p.start()
+                start.wait()
+                before = cpu_steal()
+                step_seconds = [results.get() for _ in procs]
+                after = cpu_steal()
+                for p in procs:
+                    p.join()
+                    if p.exitcode != 0:
+                        raise RuntimeError(f"bench train: a {mode} training exited with {p.exitcode}")
+                runs[mode].append({"steps_per_s": round(sum(1 / s for s in step_seconds), 3),
+                                   "step_seconds": [round(s, 3) for s in step_seconds],
+                                   "cpu_steal": _steal_share(before, after)})
+    median = {m: float(np.median([x["steps_per_s"] for x in v])) for m, v in runs.items()}
+    return {"bench": "train", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
+            "cores": cores, "steps": steps, "rounds": rounds, "batch": preset.policy.batch,
+            "precision": preset.policy.precision,
+            "steps_per_s": {m: round(v, 3) for m, v in median.items()},
+            "one_per_core_over_one_on_all_cores": round(median["one_per_core"] / median["one_on_all_cores"], 3),
+            "runs": runs, "provenance": provenance(preset=preset.name, sim=sim, task=task)}
+
+
 def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int = 12) -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells (trials at the
     nominal exposure of a trained model), episodes per minute after each worker's first

@@ -200,6 +200,11 @@ def cmd_bench(args) -> None:
         from srg.bench import bench_policy
 
         result = bench_policy(args.preset_obj, sim=sims[0])
+    elif args.what == "train":
+        from srg.bench import bench_train
+
+        result = bench_train(args.preset_obj, sim=sims[0], variant=args.variant,
+                             steps=args.steps, rounds=args.repeats)
     else:
         from srg.bench import bench_eval
 
@@ -265,12 +270,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_report, task=None)
 
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
-    p.add_argument("what", choices=["sim", "perception", "policy", "eval"])
+    p.add_argument("what", choices=["sim", "perception", "policy", "train", "eval"])
     _add_common(p, task=False, sim=False, seed=False, out=True)
     p.add_argument("--sims", default="mujoco,pybullet")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")
-    p.add_argument("--variant", default="full", help="`bench eval`: the trained model to sweep")
+    p.add_argument("--variant", default="full", help="`bench eval`: the trained model to sweep; `bench train`: the variant trained")
     p.add_argument("--episodes", type=int, default=12, help="`bench eval`: episodes per worker count")
+    p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
     p.set_defaults(func=cmd_bench, task=None, sim=None)
     return parser
 

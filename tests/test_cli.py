@@ -61,3 +61,9 @@ def test_missing_egl_names_the_debian_packages(monkeypatch):
     b = MujocoBackend(TASKS.get("pickbig").scene(80, 60))
     with pytest.raises(SimUnavailableError, match="libegl1"):
         b.render("front")
+
+
+def test_bench_train_without_demos_says_how_to_record_them(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--sims", "pybullet"],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 2 and "srg demos --task pickbig --sim pybullet --preset smoke" in p.stderr
