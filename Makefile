@@ -51,9 +51,9 @@ perception: demos
 # TRAIN_JOBS at a time (default one per core), each group swept as soon as it is trained, so a
 # run cut short has the baseline before its ablations. The trainings of a group run side by
 # side on CORES / TRAIN_JOBS threads each: torch's CPU training gets more from a core on one
-# thread than from two cores on two (`srg bench train`: two one-thread trainings side by side
-# made 1.09x the steps per second of one two-thread training for DP, 1.37x for Ours, on this
-# 2-core machine), and a lone last one gets every core. Each
+# thread than from two cores on two (`srg bench train`, medians of 3 rounds on a 2-core
+# machine: two one-thread trainings side by side made 1.39x the steps per second of one
+# two-thread training for DP, 1.45x for Ours), and a lone last one gets every core. Each
 # stage skips what is done: a trained model is resumed (a no-op when complete), the sweep skips
 # episodes already in episodes.csv, the report is recomputed from episodes.csv. A model whose
 # sweep is complete in episodes.csv is not trained again, so a committed episodes.csv carries a
