@@ -5,7 +5,8 @@ results/<preset>/<sim>/episodes.csv alone.
 
 Cells (task, variant, metric, exposure): TSR = successful episodes / episodes; GSR = sum of
 successful grasps / sum of grasp attempts (the paper's formula); each with its count and a
-Wilson 95% interval. AVG is the mean of the ten exposures (missing unless all ten are there);
+Wilson 95% interval. GSR's interval counts its attempts as they come, in episodes: at the
+clustered effective sample size (`clustered_n_eff`), not as independent attempts. AVG is the mean of the ten exposures (missing unless all ten are there);
 its interval is the Wilson interval of that mean with Kish's effective sample size
 n_eff = J² / Σ 1/n_i (J exposures, n_i episodes or attempts in each): the variance of a mean of
 J rates with equal weights, read as a sample size. With the same n in every exposure (TSR)
@@ -62,19 +63,34 @@ def newcombe_difference(k1: float, n1: float, k2: float, n2: float) -> tuple[flo
     return d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2)
 
 
+def clustered_n_eff(k: float, n: float, sum_s2: float, sum_as: float, sum_a2: float) -> float:
+    """The effective number of grasp attempts behind a GSR of k successes in n attempts that
+    come in episodes (a_i attempts, s_i successes in episode i; the sums are Σ s_i², Σ a_i s_i,
+    Σ a_i²). Attempts of one episode are not independent: a policy that misses a grasp tends to
+    miss the re-grasp. The ratio's cluster-robust (linearisation) variance
+    v = Σ_i (s_i − R a_i)² / n², R = k / n, read as a sample size R(1 − R) / v: exactly n when
+    every episode makes one attempt, less when the attempts cluster; never more than n, and n
+    where v is 0 (R is 0 or 1, or every episode has the same rate)."""
+    R = k / n
+    v = (sum_s2 - 2 * R * sum_as + R * R * sum_a2) / (n * n)
+    if v <= 1e-12 or R <= 0 or R >= 1:
+        return float(n)
+    return min(float(n), R * (1 - R) / v)
+
+
 @dataclass(frozen=True)
 class Cell:
     k: float  # successes (episodes or grasps), pooled over the exposures of an AVG
     n: float  # trials (episodes or grasp attempts), likewise
     value: float | None = None  # overrides k / n (AVG: the mean of the ten exposures)
-    n_eff: float | None = None  # the sample size the interval uses, when it is not n (AVG)
+    n_eff: float | None = None  # the sample size the interval uses, when it is not n (GSR, AVG)
 
     @classmethod
     def mean_of(cls, cells: list["Cell"]) -> "Cell":
         """The equally weighted mean of several cells' rates (AVG), with Kish's effective
-        sample size for its interval."""
+        sample size J² / Σ 1/n_eff_i for its interval."""
         return cls(sum(c.k for c in cells), sum(c.n for c in cells), value=sum(c.rate for c in cells) / len(cells),
-                   n_eff=len(cells) ** 2 / sum(1 / c.n for c in cells))
+                   n_eff=len(cells) ** 2 / sum(1 / c.effective[1] for c in cells))
 
     @property
     def rate(self) -> float:
@@ -105,16 +121,21 @@ class Table:
             reasons = self.end_reasons.setdefault((r["task"], r["variant"]), {})
             reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
             key = (r["task"], r["variant"], float(r["exposure_ms"]))
-            c = counts.setdefault(key, [0, 0, 0, 0])
+            c = counts.setdefault(key, [0, 0, 0, 0, 0, 0, 0])
+            a, g = int(r["grasp_attempts"]), int(r["grasp_successes"])
             c[0] += int(r["tsr"])
             c[1] += 1
-            c[2] += int(r["grasp_successes"])
-            c[3] += int(r["grasp_attempts"])
+            c[2] += g
+            c[3] += a
+            c[4] += g * g  # the per-episode sums behind GSR's clustered sample size
+            c[5] += a * g
+            c[6] += a * a
+        self.grasp_sums = {key: c[2:] for key, c in counts.items()}  # (task, variant, t) -> [Σs, Σa, Σs², Σas, Σa²]
         self.cells: dict[tuple, Cell] = {}
-        for (task, variant, t), (s, n, gs, ga) in counts.items():
+        for (task, variant, t), (s, n, gs, ga, *_) in counts.items():
             self.cells[(task, variant, "TSR", t)] = Cell(s, n)
             if ga > 0:
-                self.cells[(task, variant, "GSR", t)] = Cell(gs, ga)
+                self.cells[(task, variant, "GSR", t)] = Cell(gs, ga, n_eff=clustered_n_eff(*self.grasp_sums[(task, variant, t)]))
         self.tasks = sorted({k[0] for k in counts})
         self.variants = sorted({k[1] for k in counts})
         for task in self.tasks:
@@ -128,10 +149,14 @@ class Table:
         return self.cells.get((task, variant, metric, exposure if exposure == "AVG" else float(exposure)))
 
     def pooled(self, task: str, variant: str, metric: str, exposures) -> Cell | None:
-        """Counts pooled over several exposures (all must be present)."""
+        """Counts pooled over several exposures (all must be present); a pooled GSR keeps its
+        episodes as clusters."""
         cells = [self.get(task, variant, metric, t) for t in exposures]
         if any(c is None for c in cells):
             return None
+        if metric == "GSR":
+            sums = [sum(x) for x in zip(*(self.grasp_sums[(task, variant, float(t))] for t in exposures))]
+            return Cell(sums[0], sums[1], n_eff=clustered_n_eff(*sums))
         return Cell(sum(c.k for c in cells), sum(c.n for c in cells))
 
 
@@ -179,7 +204,8 @@ def _header(table: Table, preset_obj) -> str:
              "",
              f"{table.n_rows} episodes; n = {n_text} episodes per TSR cell. Values in %; AVG is the mean of the ten "
              "exposures with its 95% Wilson interval at the effective sample size n_eff = 10² / Σ 1/n_i (the "
-             "pooled counts' interval when every exposure has the same n); — marks a cell with no episodes (or, "
+             "pooled counts' interval when every exposure has the same n); a GSR's interval treats the attempts of one "
+             "episode as one cluster (`clustered_n_eff`); — marks a cell with no episodes (or, "
              "for GSR, no grasp attempt). Every cell's n and interval: `table1_cells.csv`."]
     if table.preset == "smoke":
         lines += ["", "**Smoke preset: these numbers mean nothing.** They prove that the pipeline runs end to end."]

@@ -7,7 +7,7 @@ import pytest
 
 from srg.camera import EXPOSURES_MS
 from srg.eval import EPISODE_FIELDS
-from srg.report import Table, newcombe_difference, report, wilson
+from srg.report import Table, clustered_n_eff, newcombe_difference, report, wilson
 
 
 def row(variant, exposure, trial, tsr, attempts, successes, sim="mujoco", train_sim=None):
@@ -72,6 +72,20 @@ def test_cells_are_exact_and_missing_cells_stay_missing(episodes):
     assert table.get("pickbig", "full", "TSR", "AVG") is None
     assert table.get("pickbig", "depth", "TSR", 100).rate == 0.0  # a measured zero is a zero
     assert table.get("pickbig", "depth", "GSR", 100) is None  # no attempt: no GSR
+
+
+def test_gsr_counts_an_episodes_attempts_as_one_cluster():
+    # one attempt an episode: the attempts are the episodes, n_eff = n
+    assert clustered_n_eff(3, 5, 3, 3, 5) == pytest.approx(5)
+    # two episodes of 4 attempts, one missing all four and one grasping all four: R = 1/2,
+    # v = ((0 - 2)² + (4 - 2)²) / 8² = 1/8, n_eff = (1/4) / (1/8) = 2 (not 8)
+    assert clustered_n_eff(4, 8, 16, 16, 32) == pytest.approx(2)
+    rows = [row("dp", 100, 0, 0, 4, 0), row("dp", 100, 1, 1, 4, 4)]
+    cell = Table(rows, "cpu", "mujoco").get("pickbig", "dp", "GSR", 100)
+    assert (cell.rate, cell.k, cell.n, cell.n_eff) == (0.5, 4, 8, pytest.approx(2))
+    assert cell.interval == pytest.approx(wilson(1, 2))  # wider than wilson(4, 8)
+    # a rate of 0 or 1 has no spread to measure: the attempts count as they are
+    assert clustered_n_eff(0, 6, 0, 0, 18) == 6 and clustered_n_eff(6, 6, 18, 18, 18) == 6
 
 
 def test_report_writes_every_output(episodes, tmp_path):
