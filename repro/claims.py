@@ -4,8 +4,9 @@
 claims.md. A check returns (verdict, numbers): "holds" when the 95% interval supports the claim,
 "fails" when it contradicts it, "inconclusive" when the intervals overlap, "not evaluated" when
 the task or a variant has no complete results. Differences of rates use Newcombe's interval
-built from the two cells' Wilson intervals (for an AVG, the one the table shows: its mean
-with the effective sample size), so a difference is centred on the table's own numbers. To add a claim, append a `Claim`.
+built from the two cells' Wilson intervals as the table shows them (at each cell's effective
+sample size: an AVG's mean, a GSR's episodes as clusters), so a difference is centred on the
+table's own numbers. To add a claim, append a `Claim`.
 """
 
 from __future__ import annotations

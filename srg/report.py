@@ -5,14 +5,13 @@ results/<preset>/<sim>/episodes.csv alone.
 
 Cells (task, variant, metric, exposure): TSR = successful episodes / episodes; GSR = sum of
 successful grasps / sum of grasp attempts (the paper's formula); each with its count and a
-Wilson 95% interval. GSR's interval counts its attempts as they come, in episodes: at the
-clustered effective sample size (`clustered_n_eff`), not as independent attempts. AVG is the mean of the ten exposures (missing unless all ten are there);
-its interval is the Wilson interval of that mean with Kish's effective sample size
-n_eff = J² / Σ 1/n_i (J exposures, n_i episodes or attempts in each): the variance of a mean of
-J rates with equal weights, read as a sample size. With the same n in every exposure (TSR)
-n_eff is the pooled n and the interval is the pooled counts' Wilson interval; with unequal n
-(GSR: attempts vary) it stays centred on the AVG, which the pooled counts' interval need not
-contain. A cell with no episodes is missing ("—"), never zero; so is a GSR with no
+Wilson 95% interval at the cell's effective sample size: for TSR its episodes; for GSR its
+attempts as they come, in episodes (`clustered_n_eff`: an episode's attempts are one cluster,
+not independent draws). AVG is the mean of the ten exposures (missing unless all ten are
+there); its interval is the Wilson interval of that mean at Kish's effective sample size
+J² / Σ 1/n_i over the J exposures: the pooled counts' interval when every exposure has the
+same n (TSR), and centred on the AVG when they differ (GSR), where the pooled counts' interval
+need not contain it. A cell with no episodes is missing ("—"), never zero; so is a GSR with no
 attempt. Rows of models trained in another simulator (cross-sim) are left to their own report.
 
 Writes table1.md, table1.csv (the paper's layout, percent), table1_cells.csv (every cell with
@@ -28,7 +27,7 @@ import io
 import math
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from srg.camera import EXPOSURES_MS
@@ -107,6 +106,21 @@ class Cell:
         return wilson(*self.effective)
 
 
+@dataclass
+class _Counts:
+    """One (task, variant, exposure)'s episodes: successes, and the grasp sums that
+    `clustered_n_eff` takes (Σ s, Σ a, Σ s², Σ a s, Σ a² over episodes)."""
+    successes: int = 0
+    episodes: int = 0
+    grasps: list[int] = field(default_factory=lambda: [0] * 5)
+
+    def add(self, success: int, attempts: int, grasped: int) -> None:
+        self.successes += success
+        self.episodes += 1
+        for i, x in enumerate((grasped, attempts, grasped * grasped, attempts * grasped, attempts * attempts)):
+            self.grasps[i] += x
+
+
 class Table:
     """Cells of one (preset, sim): `get(task, variant, metric, exposure)` -> Cell or None;
     exposure "AVG" for the row mean."""
@@ -115,27 +129,19 @@ class Table:
         self.preset, self.sim = preset, sim
         rows = [r for r in rows if r["preset"] == preset and r["sim"] == sim and r["train_sim"] == sim]
         self.n_rows = len(rows)
-        counts: dict[tuple, list[float]] = {}
+        counts: dict[tuple, _Counts] = {}  # (task, variant, exposure) ->
         self.end_reasons: dict[tuple[str, str], dict[str, int]] = {}  # (task, variant) -> reason -> episodes
         for r in rows:
             reasons = self.end_reasons.setdefault((r["task"], r["variant"]), {})
             reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
             key = (r["task"], r["variant"], float(r["exposure_ms"]))
-            c = counts.setdefault(key, [0, 0, 0, 0, 0, 0, 0])
-            a, g = int(r["grasp_attempts"]), int(r["grasp_successes"])
-            c[0] += int(r["tsr"])
-            c[1] += 1
-            c[2] += g
-            c[3] += a
-            c[4] += g * g  # the per-episode sums behind GSR's clustered sample size
-            c[5] += a * g
-            c[6] += a * a
-        self.grasp_sums = {key: c[2:] for key, c in counts.items()}  # (task, variant, t) -> [Σs, Σa, Σs², Σas, Σa²]
+            counts.setdefault(key, _Counts()).add(int(r["tsr"]), int(r["grasp_attempts"]), int(r["grasp_successes"]))
+        self.grasps = {key: c.grasps for key, c in counts.items()}  # the per-episode sums, for pooled GSR
         self.cells: dict[tuple, Cell] = {}
-        for (task, variant, t), (s, n, gs, ga, *_) in counts.items():
-            self.cells[(task, variant, "TSR", t)] = Cell(s, n)
-            if ga > 0:
-                self.cells[(task, variant, "GSR", t)] = Cell(gs, ga, n_eff=clustered_n_eff(*self.grasp_sums[(task, variant, t)]))
+        for (task, variant, t), c in counts.items():
+            self.cells[(task, variant, "TSR", t)] = Cell(c.successes, c.episodes)
+            if c.grasps[1] > 0:
+                self.cells[(task, variant, "GSR", t)] = Cell(*c.grasps[:2], n_eff=clustered_n_eff(*c.grasps))
         self.tasks = sorted({k[0] for k in counts})
         self.variants = sorted({k[1] for k in counts})
         for task in self.tasks:
@@ -155,7 +161,7 @@ class Table:
         if any(c is None for c in cells):
             return None
         if metric == "GSR":
-            sums = [sum(x) for x in zip(*(self.grasp_sums[(task, variant, float(t))] for t in exposures))]
+            sums = [sum(x) for x in zip(*(self.grasps[(task, variant, float(t))] for t in exposures))]
             return Cell(sums[0], sums[1], n_eff=clustered_n_eff(*sums))
         return Cell(sum(c.k for c in cells), sum(c.n for c in cells))
 
@@ -261,7 +267,7 @@ def cells_csv(table: Table) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["task", "variant", "metric", "exposure_ms", "rate", "successes", "trials", "wilson_low", "wilson_high",
-                "n_eff"])  # n_eff: the sample size of the interval (AVG: Kish's, else the trials)
+                "n_eff"])  # n_eff: the sample size the interval is computed at
     for task in table.tasks:
         for v in ordered_variants(table):
             for m in METRICS:
