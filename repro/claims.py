@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from srg.camera import EXPOSURES_MS
-from srg.report import Cell, Table, newcombe_difference
+from srg.report import Cell, Table, difference
 
 NOT_EVALUATED = "not evaluated"
 EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
@@ -44,8 +44,7 @@ def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) ->
     ca, cb = _cell(table, task, a, metric, exposures), _cell(table, task, b, metric, exposures)
     if ca is None or cb is None:
         return NOT_EVALUATED, f"{task}: no complete {metric} of {a if ca is None else b}", None
-    _, lo, hi = newcombe_difference(*ca.effective, *cb.effective)
-    d = ca.rate - cb.rate  # the table's own difference (newcombe's p1 - p2 up to rounding)
+    d, lo, hi = difference(ca, cb)
     verdict = "holds" if lo > by else "fails" if hi < by else "inconclusive"
     return verdict, f"{task}: {a} {_pct(ca.rate)} vs {b} {_pct(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
 
@@ -83,8 +82,7 @@ def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", expo
         ca, cb = _cell(table, task, variant, metric, exposures), _cell(table, task, "dp", metric, exposures)
         if ca is None or cb is None:
             return NOT_EVALUATED, f"{task}: no complete {metric} of {variant if ca is None else 'dp'}"
-        _, lo, hi = newcombe_difference(*ca.effective, *cb.effective)
-        d = ca.rate - cb.rate
+        d, lo, hi = difference(ca, cb)
         verdict = "holds" if lo > 0 and lo <= claimed <= hi else "fails" if not (lo <= claimed <= hi) else "inconclusive"
         return verdict, (f"{task}: {variant} {_pct(ca.rate)} vs dp {_pct(cb.rate)}, Δ {100 * d:+.0f} "
                          f"[{100 * lo:+.0f}, {100 * hi:+.0f}] (paper: {100 * claimed:+.0f})")

@@ -121,6 +121,13 @@ class _Counts:
             self.grasps[i] += x
 
 
+def difference(a: Cell, b: Cell) -> tuple[float, float, float]:
+    """a's rate minus b's, and its Newcombe interval from the two intervals the table shows
+    (each cell at its effective sample size)."""
+    _, lo, hi = newcombe_difference(*a.effective, *b.effective)
+    return a.rate - b.rate, lo, hi  # the table's own difference, not newcombe's p1 - p2 re-rounded
+
+
 class Table:
     """Cells of one (preset, sim): `get(task, variant, metric, exposure)` -> Cell or None;
     exposure "AVG" for the row mean."""

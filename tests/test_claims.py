@@ -11,7 +11,8 @@ CLAIMS = load_claims()
 
 def rows(variant, successes_at, trials=20, attempts_at=None):
     """`trials` episodes per exposure; successes_at(t) of them succeed, each with one grasp
-    attempt that succeeds, unless attempts_at(t) gives (attempts, grasp successes) per episode."""
+    attempt that succeeds, unless attempts_at(t, succeeded) gives an episode's (attempts, grasp
+    successes)."""
     out = []
     for t in EXPOSURES_MS:
         for i in range(trials):
