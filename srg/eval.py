@@ -11,9 +11,10 @@ the policy does (`PolicyRunner`, the one rollout loop for every variant).
 
 Rows go to results/<preset>/<sim>/episodes.csv (columns `EPISODE_FIELDS`), appended and flushed
 by the parent process the moment a worker reports an episode, so a sweep killed at any point
-keeps every written row and a rerun skips them. Rows of a different checkpoint (its hash) are
-never mixed in silently: the command stops and asks for `--fresh` (drop that model's old rows)
-or another `--out`. Workers are spawn processes (OpenGL contexts do not survive a fork), each
+keeps every written row and a rerun skips them. Rows of a different model are never mixed in
+silently: a row's `checkpoint` is the hash of the policy checkpoint and of the perception weights
+the variant reads (`model_hash`), and when it changes the command stops and asks for `--fresh`
+(drop that model's old rows) or another `--out`. Workers are spawn processes (OpenGL contexts do not survive a fork), each
 with its own simulator, renderer and models on one torch thread, so a cell's row does not
 depend on how many workers ran the sweep.
 """
@@ -53,11 +54,28 @@ def episodes_path(preset: str, sim: str) -> Path:
     return Path("results") / preset / sim / "episodes.csv"
 
 
-def checkpoint_hash(path: Path) -> str:
+def perception_used(variant) -> tuple[str | None, str | None]:
+    """(depth provider, grasp detector) that an evaluated variant builds; None where it builds none.
+    A grasp prompt needs depth under its box even when the policy takes no depth stream."""
+    uses = variant.inputs
+    return (variant.depth.eval if uses.depth or uses.grasp_prompt else None,
+            variant.grasp.eval if uses.grasp_prompt else None)
+
+
+def model_hash(checkpoint: Path, variant, perception_dir: Path) -> str:
+    """sha256 (16 hex digits) of the policy checkpoint followed by the perception weights the
+    variant reads: a retrained depth student or detector changes the episodes as a retrained
+    policy does. A variant that reads none gets its checkpoint's own hash."""
+    from srg.perception import weights_files
+
     h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+    for path in [checkpoint, *weights_files(*perception_used(variant), perception_dir)]:
+        if not path.exists():
+            raise EvalError(f"{variant.name} reads {path}, which does not exist; train it first "
+                            "(`make perception` or `srg perception train-depth|train-grasp`)")
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
     return h.hexdigest()[:16]
 
 
@@ -103,9 +121,10 @@ class PolicyRunner:
         self.variant, self.policy, self.task = variant, policy.freeze_for_inference(), task
         self.prompts = prompts
         uses = variant.inputs
-        self.depth = build_depth(variant.depth.eval, perception_dir) if uses.depth or uses.grasp_prompt else None
+        depth, detector = perception_used(variant)
+        self.depth = build_depth(depth, perception_dir) if depth else None
         self.depth_cameras, self.estimated_cameras = depth_cameras_for(self.policy, uses.grasp_prompt)
-        self.detector = build_detector(variant.grasp.eval, perception_dir) if uses.grasp_prompt else None
+        self.detector = build_detector(detector, perception_dir) if detector else None
         self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
         self.target_class = task.class_id(task.target)
@@ -321,16 +340,18 @@ def _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fr
     from tqdm import tqdm
 
     from srg.provenance import git_commit
+    from srg.variants import VARIANTS
 
     task, sim, train_sim, variant = model["task"], model["sim"], model["train_sim"], model["variant"]
-    ckpt_hash = checkpoint_hash(checkpoint)
+    ckpt_hash = model_hash(checkpoint, VARIANTS.get(variant), checkpoint.parent.parent / "perception")
     rows = read_rows(out)
     mine = [r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)]
     stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
     if stale and not fresh:
         raise EvalError(f"{out} holds {len(mine)} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
-                        f"checkpoint {', '.join(sorted(stale))}, not the current {ckpt_hash}; rerun with --fresh to "
-                        "replace them, or write to another --out")
+                        f"model {', '.join(sorted(stale))}, not the current {ckpt_hash} (the hash of the policy checkpoint "
+                        "and the perception weights it reads); rerun with --fresh to replace them, or write to "
+                        "another --out")
     if stale:
         rows = _drop_model_rows(out, rows, model)
         mine = []

@@ -1,8 +1,11 @@
 """The exposure sweep: every variant rolls out, rows are the same for 1 and 2 workers, a killed
-sweep resumes with every row exactly once, a changed checkpoint is not mixed in silently."""
+sweep resumes with every row exactly once, a changed checkpoint or perception model is not mixed
+in silently."""
 
 import csv
+import hashlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -121,6 +124,28 @@ def test_rows_of_another_checkpoint_are_not_mixed_in(root, monkeypatch):
     r = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, fresh=True,
               progress=False)
     assert r["ran"] == 1 and [x["checkpoint"] for x in read_rows(out)] == [r["checkpoint"]]
+
+
+def test_a_retrained_detector_is_a_different_model(root, tmp_path, monkeypatch):
+    """The rows' model hash covers the perception weights a variant reads, and only those."""
+    monkeypatch.chdir(root)
+    src, runs = root / "runs" / "smoke" / "mujoco" / "pickbig", tmp_path / "runs"
+    task_dir = runs / "smoke" / "mujoco" / "pickbig"
+    for name in ("dp", "graspprompt", "perception"):
+        shutil.copytree(src / name, task_dir / name)
+    once = dict(exposures=[100], trials=1, workers=1, out=tmp_path / "episodes.csv", progress=False, runs_root=runs)
+    dp = sweep("pickbig", "mujoco", "dp", SMOKE, **once)
+    assert dp["checkpoint"] == hashlib.sha256((task_dir / "dp" / "checkpoint.pt").read_bytes()).hexdigest()[:16]
+    assert sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)["ran"] == 1
+    front = load_frames(root / "demos", "train", 0.5, cameras=("front",), every=3)
+    train_grasp(front, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, seed=1,
+                progress=False)
+    assert sweep("pickbig", "mujoco", "dp", SMOKE, **once)["already_done"] == 1  # DP reads no detector
+    with pytest.raises(EvalError, match="perception weights"):
+        sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
+    (task_dir / "perception" / "grasp_detector.pt").unlink()
+    with pytest.raises(EvalError, match="train it first"):
+        sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
 
 
 def test_a_row_cut_short_by_a_kill_is_dropped(tmp_path):

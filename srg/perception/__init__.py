@@ -14,6 +14,12 @@ AUGMENTATIONS: Registry = Registry("augmentation")
 DEPTH_PROVIDERS: Registry = Registry("depth provider")
 GRASP_DETECTORS: Registry = Registry("grasp detector")
 
+# The trained file each provider reads from a task's perception folder. A sweep hashes these with
+# the policy checkpoint (`srg.eval.model_hash`): a retrained depth student or detector makes
+# different episodes, so its rows must not join the old ones silently.
+DEPTH_WEIGHTS = {"student": "depth_student.pt"}
+DETECTOR_WEIGHTS = {"learned": "grasp_detector.pt", "yolo_obb": "yolo_obb.pt"}
+
 
 def _augmentations():
     from srg.perception import augfusion as A
@@ -32,7 +38,7 @@ def _depth_oracle(perception_dir: Path | None = None, device: str = "cpu", **_):
 def _depth_student(perception_dir: Path, device: str = "cpu", **_):
     from srg.perception.depth import StudentDepth
 
-    return StudentDepth(Path(perception_dir) / "depth_student.pt", device=device)
+    return StudentDepth(Path(perception_dir) / DEPTH_WEIGHTS["student"], device=device)
 
 
 def _depth_anything(perception_dir: Path | None = None, device: str = "cpu", model=None, input_size: int = 518, **_):
@@ -44,7 +50,7 @@ def _depth_anything(perception_dir: Path | None = None, device: str = "cpu", mod
 def _detector_learned(perception_dir: Path, device: str = "cpu", **_):
     from srg.perception.grasp import LearnedDetector
 
-    return LearnedDetector(Path(perception_dir) / "grasp_detector.pt", device=device)
+    return LearnedDetector(Path(perception_dir) / DETECTOR_WEIGHTS["learned"], device=device)
 
 
 def _detector_oracle(perception_dir: Path | None = None, device: str = "cpu", noise_px: float = 0.0,
@@ -58,7 +64,8 @@ def _detector_yolo(perception_dir: Path | None = None, device: str = "cpu", weig
     from srg.perception.grasp import YoloObbDetector
 
     if weights is None:
-        weights = Path(perception_dir) / "yolo_obb.pt" if perception_dir else Path("yolo_obb.pt")
+        name = DETECTOR_WEIGHTS["yolo_obb"]
+        weights = Path(perception_dir) / name if perception_dir else Path(name)
     return YoloObbDetector(weights, device=device)
 
 
@@ -81,3 +88,10 @@ def build_depth(name: str, perception_dir: Path | None = None, **kwargs):
 
 def build_detector(name: str, perception_dir: Path | None = None, **kwargs):
     return GRASP_DETECTORS.get(name)(perception_dir=perception_dir, **kwargs)
+
+
+def weights_files(depth: str | None, detector: str | None, perception_dir: Path) -> list[Path]:
+    """The files in `perception_dir` that this depth provider and grasp detector load (None: not
+    built). Oracles read none; Depth Anything reads its pretrained weights, named in the variant."""
+    names = [DEPTH_WEIGHTS.get(depth), DETECTOR_WEIGHTS.get(detector)]
+    return [Path(perception_dir) / n for n in names if n]
