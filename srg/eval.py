@@ -14,9 +14,9 @@ by the parent process the moment a worker reports an episode, so a sweep killed 
 keeps every written row and a rerun skips them. Rows of a different model are never mixed in
 silently: a row's `checkpoint` is the hash of the policy checkpoint and of the perception weights
 the variant reads (`model_hash`), and when it changes the command stops and asks for `--fresh`
-(drop that model's old rows) or another `--out`. Workers are spawn processes (OpenGL contexts do not survive a fork), each
-with its own simulator, renderer and models on one torch thread, so a cell's row does not
-depend on how many workers ran the sweep.
+(drop that model's old rows) or another `--out`. Workers are spawn processes (OpenGL contexts
+do not survive a fork), each with its own simulator, renderer and models on one torch thread,
+so a cell's row does not depend on how many workers ran the sweep.
 """
 
 from __future__ import annotations
@@ -349,9 +349,9 @@ def _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fr
     stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
     if stale and not fresh:
         raise EvalError(f"{out} holds {len(mine)} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
-                        f"model {', '.join(sorted(stale))}, not the current {ckpt_hash} (the hash of the policy checkpoint "
-                        "and the perception weights it reads); rerun with --fresh to replace them, or write to "
-                        "another --out")
+                        f"model {', '.join(sorted(stale))}, not the current {ckpt_hash} (the hash of the policy "
+                        "checkpoint and the perception weights it reads); rerun with --fresh to replace them, or "
+                        "write to another --out")
     if stale:
         rows = _drop_model_rows(out, rows, model)
         mine = []
