@@ -37,15 +37,21 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+def _exposures(what: str, progress: bool):
+    """The ten exposures, with a progress bar: each one is a pass over every held-out frame."""
+    from tqdm import tqdm
+    return tqdm(EXPOSURES_MS, desc=f"perception eval {what}", unit="exposure", disable=not progress)
+
+
 def _batches(n: int):
     for s in range(0, n, BATCH):
         yield np.arange(s, min(n, s + BATCH))
 
 
-def evaluate_depth(frames, provider, rng_seed: int) -> list[dict]:
+def evaluate_depth(frames, provider, rng_seed: int, progress: bool = True) -> list[dict]:
     rows = []
     depth = torch.from_numpy(frames.depth).unsqueeze(1)
-    for t in EXPOSURES_MS:
+    for t in _exposures("depth", progress):
         rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 1]))
         preds = torch.empty_like(depth)
         for idx in _batches(len(frames)):
@@ -60,7 +66,8 @@ def evaluate_depth(frames, provider, rng_seed: int) -> list[dict]:
     return rows
 
 
-def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed: int) -> list[dict]:
+def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed: int,
+                   progress: bool = True) -> list[dict]:
     """Per exposure: detection rate, centre error (px), 3-D centre error after the 6-DoF
     conversion and angle error, and the share of frames within 1 cm and 15 degrees. The 3-D
     reference is the label's box converted with the renderer's depth. The detector's own error
@@ -76,7 +83,7 @@ def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed
     oracle_depth = torch.from_numpy(frames.depth).unsqueeze(1)
     ref = np.array([grasp_pose_from_box(frames.boxes[i, target], frames.depth[i], K, T) for i in range(len(frames))])
     rows = []
-    for t in EXPOSURES_MS:
+    for t in _exposures("grasp", progress):
         rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 2]))
         px_err, mm_err, mm_err_oracle, ang_err, ok, ok_oracle, detected = [], [], [], [], [], [], []
         for idx in _batches(len(frames)):
@@ -112,18 +119,18 @@ def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed
 
 
 def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out_dir: Path, preset, sim: str, seed: int = 0,
-             depth_provider: str = "student", detector: str = "learned") -> dict:
+             depth_provider: str = "student", detector: str = "learned", progress: bool = True) -> dict:
     t0 = time.perf_counter()
     p = preset.perception
     provider = build_depth(depth_provider, perception_dir)
     if kind == "depth":
         frames = load_frames(demo_dir, "eval", p.train_fraction, every=p.eval_every)
-        rows = evaluate_depth(frames, provider, seed)
+        rows = evaluate_depth(frames, provider, seed, progress)
     else:
         frames = load_frames(demo_dir, "eval", p.train_fraction, cameras=("front",), every=p.eval_every)
         frames = frames.subset(np.flatnonzero(frames.visible[:, frames.target_index] >= MIN_VISIBLE))
         det = build_detector(detector, perception_dir, seed=seed)
-        rows = evaluate_grasp(frames, det, provider, int(frames.classes[frames.target_index]), seed)
+        rows = evaluate_grasp(frames, det, provider, int(frames.classes[frames.target_index]), seed, progress)
     common = {"sim": sim, "preset": preset.name, "depth_provider": depth_provider}
     if kind == "grasp":
         common["detector"] = detector
