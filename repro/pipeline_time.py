@@ -8,7 +8,10 @@ resumes), so one wall clock does not time it. This adds up what each stage logge
 - demos: the manifest's per-episode wall_seconds;
 - perception: the last `seconds` of each model's train log;
 - policy training: batch / samples_per_s summed over the steps kept in train_log.csv (a resumed
-  run drops the rows of redone steps, so their time is not counted twice, nor at all);
+  run drops the rows of redone steps, so their time is not counted twice, nor at all); a step
+  that took over PAUSED times the run's median was stopped, not computing (SIGSTOP while a
+  sweep had the cores, a suspended machine: 53 min in one step of PyBullet +GraspPrompt) and
+  counts as a median step;
 - sweep: the episodes' wall_seconds in episodes.csv, divided by the preset's workers, since
   that many episodes run at once.
 
@@ -26,10 +29,20 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import statistics
 from pathlib import Path
 
 from srg.presets import PRESETS
 from srg.variants import VARIANTS
+
+
+PAUSED = 20  # steps of one run differ by a few times at most (a neighbour, host steal), a pause by thousands
+
+
+def training_seconds(step_seconds: list[float]) -> float:
+    """The steps' time with each paused step (over PAUSED times the median) counted as a median one."""
+    median = statistics.median(step_seconds)
+    return sum(median if s > PAUSED * median else s for s in step_seconds)
 
 
 def _rows(path: Path) -> list[dict]:
@@ -50,7 +63,7 @@ def stage_seconds(preset: str, sim: str, task: str, root: Path = Path(".")) -> d
         log, cfg = run / name / "train_log.csv", run / name / "config.json"
         if log.exists() and cfg.exists():
             batch = json.loads(cfg.read_text())["preset"]["policy"]["batch"]  # the batch it trained with
-            out[f"train/{name}"] = sum(batch / float(r["samples_per_s"]) for r in _rows(log))
+            out[f"train/{name}"] = training_seconds([batch / float(r["samples_per_s"]) for r in _rows(log)])
         else:
             out[f"train/{name}"] = None
     episodes = root / "results" / preset / sim / "episodes.csv"

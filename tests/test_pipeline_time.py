@@ -57,3 +57,9 @@ def test_total_counts_the_perception_models_once_they_train_side_by_side():
     stages = {"demos": 10.0, "perception/depth_student": 60.0, "perception/grasp_detector": 40.0,
               "train/dp": 100.0, "train/full": None, "sweep/dp": 5.0}
     assert _load().scheduled_total(stages) == pytest.approx(10 + 60 + 100 + 5)
+
+
+def test_a_paused_step_counts_as_a_median_step():
+    # a training stopped (SIGSTOP) for an hour logs that hour as one step's time
+    steps = [1.0, 1.2, 0.9, 3600.0, 2.5]  # 2.5 s: a slow step beside a neighbour still counts
+    assert _load().training_seconds(steps) == pytest.approx(1.0 + 1.2 + 0.9 + 1.2 + 2.5)  # median 1.2
