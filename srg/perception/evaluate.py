@@ -37,10 +37,10 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def _exposures(what: str, progress: bool):
+def _exposures(what: str):
     """The ten exposures, with a progress bar: each one is a pass over every held-out frame."""
     from tqdm import tqdm
-    return tqdm(EXPOSURES_MS, desc=f"perception eval {what}", unit="exposure", disable=not progress)
+    return tqdm(EXPOSURES_MS, desc=f"perception eval {what}", unit="exposure")
 
 
 def _batches(n: int):
@@ -48,10 +48,10 @@ def _batches(n: int):
         yield np.arange(s, min(n, s + BATCH))
 
 
-def evaluate_depth(frames, provider, rng_seed: int, progress: bool = True) -> list[dict]:
+def evaluate_depth(frames, provider, rng_seed: int) -> list[dict]:
     rows = []
     depth = torch.from_numpy(frames.depth).unsqueeze(1)
-    for t in _exposures("depth", progress):
+    for t in _exposures("depth"):
         rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 1]))
         preds = torch.empty_like(depth)
         for idx in _batches(len(frames)):
@@ -66,8 +66,7 @@ def evaluate_depth(frames, provider, rng_seed: int, progress: bool = True) -> li
     return rows
 
 
-def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed: int,
-                   progress: bool = True) -> list[dict]:
+def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed: int) -> list[dict]:
     """Per exposure: detection rate, centre error (px), 3-D centre error after the 6-DoF
     conversion and angle error, and the share of frames within 1 cm and 15 degrees. The 3-D
     reference is the label's box converted with the renderer's depth. The detector's own error
@@ -83,7 +82,7 @@ def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed
     oracle_depth = torch.from_numpy(frames.depth).unsqueeze(1)
     ref = np.array([grasp_pose_from_box(frames.boxes[i, target], frames.depth[i], K, T) for i in range(len(frames))])
     rows = []
-    for t in _exposures("grasp", progress):
+    for t in _exposures("grasp"):
         rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 2]))
         px_err, mm_err, mm_err_oracle, ang_err, ok, ok_oracle, detected = [], [], [], [], [], [], []
         for idx in _batches(len(frames)):
@@ -119,18 +118,18 @@ def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed
 
 
 def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out_dir: Path, preset, sim: str, seed: int = 0,
-             depth_provider: str = "student", detector: str = "learned", progress: bool = True) -> dict:
+             depth_provider: str = "student", detector: str = "learned") -> dict:
     t0 = time.perf_counter()
     p = preset.perception
     provider = build_depth(depth_provider, perception_dir)
     if kind == "depth":
         frames = load_frames(demo_dir, "eval", p.train_fraction, every=p.eval_every)
-        rows = evaluate_depth(frames, provider, seed, progress)
+        rows = evaluate_depth(frames, provider, seed)
     else:
         frames = load_frames(demo_dir, "eval", p.train_fraction, cameras=("front",), every=p.eval_every)
         frames = frames.subset(np.flatnonzero(frames.visible[:, frames.target_index] >= MIN_VISIBLE))
         det = build_detector(detector, perception_dir, seed=seed)
-        rows = evaluate_grasp(frames, det, provider, int(frames.classes[frames.target_index]), seed, progress)
+        rows = evaluate_grasp(frames, det, provider, int(frames.classes[frames.target_index]), seed)
     common = {"sim": sim, "preset": preset.name, "depth_provider": depth_provider}
     if kind == "grasp":
         common["detector"] = detector
