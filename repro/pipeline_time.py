@@ -36,7 +36,7 @@ from srg.presets import PRESETS
 from srg.variants import VARIANTS
 
 
-PAUSED = 20  # steps of one run differ by a few times at most (a neighbour, host steal), a pause by thousands
+PAUSED = 20  # one run's steps differ by ~3x at most (a neighbour, host steal); its pauses ran 180-1800x
 
 
 def training_seconds(step_seconds: list[float]) -> float:
