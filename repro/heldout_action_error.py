@@ -22,7 +22,8 @@ import numpy as np
 import torch
 
 from srg.policy.data import DemoWindows
-from srg.train import load_policy, run_dir
+from srg.layout import Layout
+from srg.train import load_policy
 
 
 def action_errors(policy, windows: DemoWindows, n: int, seed: int, batch: int = 32) -> dict:
@@ -33,7 +34,7 @@ def action_errors(policy, windows: DemoWindows, n: int, seed: int, batch: int = 
     Ta = policy.cfg.head.n_action_steps
     pos, grip = [], []
     for i in range(0, len(rows), batch):
-        b = windows.batch(rows[i:i + batch])
+        b = windows.batch(rows[i:i + batch], policy.adapter())  # the checkpoint's streams and prompts
         expert = b.pop("action")[:, start:start + Ta]
         pred = policy.predict_action_chunk(b, gen)
         pos.append((pred[..., :3] - expert[..., :3]).norm(dim=-1).mean(dim=1))
@@ -54,19 +55,17 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    train_dir = Path("data") / args.preset / args.sim / args.task / "demos"
+    layout = Layout(args.preset)
+    train_dir = layout.demos(args.sim, args.task)
     for name in args.variants:
-        ckpt = run_dir(args.preset, args.sim, args.task, name) / "checkpoint.pt"
+        ckpt = layout.checkpoint(args.sim, args.task, name)
         policy = load_policy(ckpt).freeze_for_inference()
         enc = policy.cfg.encoder
         kw = dict(n_obs_steps=enc.n_obs_steps, horizon=policy.cfg.head.horizon, use_depth=enc.use_depth,
                   use_prompt=enc.use_grasp_prompt, image_size=enc.image_size)
-        prompts = json.loads((ckpt.parent / "config.json").read_text())["prompts"]
         out = {"variant": name}
         for label, d in (("train", train_dir), ("heldout", args.heldout)):
-            w = DemoWindows(d, **kw)
-            w.prompts = prompts  # the checkpoint's prompt vocabulary
-            out[label] = action_errors(policy, w, args.windows, seed=0)
+            out[label] = action_errors(policy, DemoWindows(d, **kw), args.windows, seed=0)
         print(json.dumps(out), flush=True)
 
 

@@ -48,7 +48,7 @@ def main() -> None:
     if args.depth_eval:
         variant = dataclasses.replace(variant, depth=dataclasses.replace(variant.depth, eval=args.depth_eval))
     exposure = None if args.exposure == "raw" else float(args.exposure)
-    runner = PolicyRunner(variant, load_policy(args.checkpoint), config["prompts"], TASKS.get(args.task),
+    runner = PolicyRunner(variant, load_policy(args.checkpoint), TASKS.get(args.task),
                           args.checkpoint.parent.parent / "perception")
     image_size = tuple(config["preset"]["sim"][k] for k in ("image_height", "image_width"))
     env = make_env(args.task, args.sim, image_size=image_size)

@@ -32,6 +32,7 @@ import json
 import statistics
 from pathlib import Path
 
+from srg.layout import Layout
 from srg.presets import PRESETS
 from srg.variants import VARIANTS
 
@@ -50,23 +51,24 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def stage_seconds(preset: str, sim: str, task: str, root: Path = Path(".")) -> dict[str, float | None]:
+def stage_seconds(preset: str, sim: str, task: str, root: Path | None = None) -> dict[str, float | None]:
     """Seconds per stage; None where the stage has left no log (not run, or its files are gone)."""
+    layout = Layout(preset, root) if root is not None else Layout(preset)
     out: dict[str, float | None] = {}
-    manifest = root / "data" / preset / sim / task / "demos" / "manifest.csv"
+    manifest = layout.demos(sim, task) / "manifest.csv"
     out["demos"] = sum(float(r["wall_seconds"]) for r in _rows(manifest)) if manifest.exists() else None
-    run = root / "runs" / preset / sim / task
     for model in ("depth_student", "grasp_detector"):
-        log = run / "perception" / f"{model}_train_log.csv"
+        log = layout.perception(sim, task) / f"{model}_train_log.csv"
         out[f"perception/{model}"] = float(_rows(log)[-1]["seconds"]) if log.exists() else None
     for name in VARIANTS.names():
-        log, cfg = run / name / "train_log.csv", run / name / "config.json"
+        run = layout.policy_run(sim, task, name)
+        log, cfg = run / "train_log.csv", run / "config.json"
         if log.exists() and cfg.exists():
             batch = json.loads(cfg.read_text())["preset"]["policy"]["batch"]  # the batch it trained with
             out[f"train/{name}"] = training_seconds([batch / float(r["samples_per_s"]) for r in _rows(log)])
         else:
             out[f"train/{name}"] = None
-    episodes = root / "results" / preset / sim / "episodes.csv"
+    episodes = layout.episodes(sim)
     workers = PRESETS.get(preset).eval.workers
     rows = [r for r in _rows(episodes) if r["task"] == task] if episodes.exists() else []
     for name in VARIANTS.names():

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
+from srg.layout import Layout
 from srg.provenance import provenance
 
 
@@ -32,7 +34,6 @@ def _median_ms(fn, n: int) -> float:
 
 def _measure_profile(sim: str, profile: str, image_size, episodes: int) -> dict:
     from srg.env import make_env
-    from srg.tasks import ScriptedExpert
 
     env = make_env("pickbig", sim, image_size=image_size, exposure_ms=100, render_profile=profile)
     try:
@@ -42,7 +43,7 @@ def _measure_profile(sim: str, profile: str, image_size, episodes: int) -> dict:
         for seed in range(episodes):
             env.reset(seed=seed)
             env.timings.clear() if seed == 0 else None
-            expert = ScriptedExpert(env.task, np.random.default_rng(seed))
+            expert = env.task.expert(np.random.default_rng(seed))
             expert.reset(env.backend)
             while True:
                 t = time.perf_counter()
@@ -105,11 +106,10 @@ def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> d
     return result
 
 
-def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats: int = 5) -> dict:
+def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats: int = 5,
+                     layout: Layout | None = None) -> dict:
     """AugFusion throughput on a batch of 64 at the preset's resolution and its share of a
     training step; the depth student's and the grasp detector's milliseconds per frame."""
-    from pathlib import Path
-
     import torch
     import torchvision
 
@@ -143,7 +143,7 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
         "augfusion_share_of_train_step": round(2 * aug_ms / step_ms, 3),  # both views are augmented
         "target_share": 0.20,
     }
-    perception_dir = Path("runs") / preset.name / sim / task / "perception"
+    perception_dir = (layout or Layout(preset.name)).perception(sim, task)
     frame = torch.rand(1, 3, H, W, generator=g)
     for name, build in (("depth_student", lambda: build_depth("student", perception_dir)),
                         ("grasp_detector", lambda: build_detector("learned", perception_dir))):
@@ -165,90 +165,65 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
 
 
 def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
-                 train_steps: int = 5, repeats: int = 15) -> dict:
-    """Per variant: training samples per second, and milliseconds per action chunk for the
-    whole inference pipeline at one control step (sensor model on both cameras, depth student,
-    grasp detector and 6-DoF conversion where the variant uses them, encoder over the To = 2
+                 train_steps: int = 5, repeats: int = 15, layout: Layout | None = None) -> dict:
+    """Per variant: training samples per second of `srg train`'s own step (`PolicyTraining.step`:
+    batch, augmentation, forward under the preset's precision, backward, clipping, optimiser,
+    EMA), and milliseconds per action chunk for the whole inference pipeline at one control
+    step (sensor model on both cameras, depth student, grasp detector and 6-DoF conversion
+    where the variant uses them, the observation adapter, encoder over the To = 2
     observations, DDIM steps). Perception runs on the current frames only: in a rollout the
     previous step's results are kept in the observation history. Inference is timed on one core
     (as an evaluation worker runs it) and on all of the process's cores."""
-    from pathlib import Path
-
     import torch
 
     from srg.camera import expose
     from srg.eval import depth_cameras_for
-    from srg.perception import build_augmentation, build_depth, build_detector
+    from srg.perception import build_depth, build_detector
     from srg.perception.grasp import grasp_pose_from_box
-    from srg.policy.data import DemoWindows
+    from srg.policy.observations import rgb_tensor
     from srg.sim.scene import Intrinsics
-    from srg.train import augment_windows, build_policy
+    from srg.train import setup_training
     from srg.variants import PAPER_ORDER, VARIANTS
 
+    layout = layout or Layout(preset.name)
     machine = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     cores = _pin_to_one_core()
     torch.set_num_threads(1)
-    demo_dir = Path("data") / preset.name / sim / task / "demos"
-    perception_dir = Path("runs") / preset.name / sim / task / "perception"
+    perception_dir = layout.perception(sim, task)
     result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
               "all_cores": machine,
               "training_precision": preset.policy.precision, "inference_precision": "fp32",
               "batch": preset.policy.batch, "inference_target_ms": 100.0, "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
         v = VARIANTS.get(name)
-        data = DemoWindows(demo_dir, 2, 16, use_depth=v.inputs.depth, use_prompt=v.inputs.grasp_prompt)
-        policy = build_policy(v, preset, n_prompts=len(data.prompts) + 1)
-        policy.action_norm.fit(data.all_actions())
-        policy.state_norm.fit(data.all_states())
-        aug = build_augmentation(v.augmentation.name)
-        gen = torch.Generator().manual_seed(0)
-        # timed as `srg train` runs it: under the preset's training precision
-        autocast = lambda: torch.autocast(device_type="cpu", dtype=torch.bfloat16,
-                                          enabled=preset.policy.precision == "bf16")
-        opt = torch.optim.AdamW(policy.parameters(), lr=1e-4)
-        rng = np.random.default_rng(0)
-
-        def train_step():
-            b = data.batch(rng.integers(0, len(data), preset.policy.batch))
-            if v.augmentation.name != "none":
-                for cam in ("front_rgb", "wrist_rgb"):
-                    b[cam] = augment_windows(aug, b[cam], v.augmentation.prob, gen)
-            with autocast():
-                loss, _ = policy(b)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-
-        train_step()
-        step_ms = _median_ms(train_step, train_steps)
-        policy.freeze_for_inference()  # and as `srg eval` runs it: float32, the denoiser frozen
+        run = setup_training(v, preset, layout.demos(sim, task))
+        run.step(0)
+        step_ms = _median_ms(lambda: run.step(0), train_steps)
+        policy = run.policy.freeze_for_inference()  # and as `srg eval` runs it: float32, the denoiser frozen
+        adapter = policy.adapter()
         depth = build_depth(v.depth.eval, perception_dir) if v.inputs.depth or v.inputs.grasp_prompt else None
         detector = build_detector(v.grasp.eval, perception_dir) if v.inputs.grasp_prompt else None
         depth_cameras, estimated_cameras = depth_cameras_for(policy, v.inputs.grasp_prompt)
-        ep = data.episodes[0]
+        ep = run.data.episodes[0]
         H, W = ep["front_rgb"].shape[1:3]
         fx, fy, cx, cy = ep["intrinsics"][0]
         K = Intrinsics(fx, fy, cx, cy, W, H)
-        to_t = lambda a: torch.from_numpy(a).permute(2, 0, 1).float().div(255)[None]
 
         def infer():
             sensor_rng = np.random.default_rng(1)
-            history = lambda x: torch.stack([x, x], dim=1)  # (1, To, ...): the previous step's is cached
-            obs = {"state": history(torch.from_numpy(np.concatenate([ep["ee_pose"][0], ep["gripper"][0]]))[None]),
-                   "prompt_id": torch.ones(1, dtype=torch.long)}
-            frames = {c: to_t(expose(ep[f"{c}_rgb"][0], 100, sensor_rng)) for c in ("front", "wrist")}
-            for c in ("front", "wrist"):
-                obs[f"{c}_rgb"] = history(frames[c])
+            frames = {c: rgb_tensor(expose(ep[f"{c}_rgb"][0], 100, sensor_rng))[None] for c in ("front", "wrist")}
+            est, prompt = {}, None
             if depth is not None:  # as PolicyRunner: the depth stream's cameras, and front for a prompt
                 est = {c: depth.estimate(frames[c], [c]) for c in estimated_cameras}
-                for c in depth_cameras:
-                    obs[f"{c}_depth"] = history(est[c])
             if detector is not None:
                 det = detector.detect(frames["front"], est["front"], 0)
                 box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
-                prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])
-                obs["grasp_prompt"] = history(torch.from_numpy(prompt).float()[None])
-            return policy.predict_action_chunk(obs)
+                prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])[None]
+            obs = adapter(rgb=frames, ee_pose=ep["ee_pose"][:1], gripper=ep["gripper"][:1], prompt=ep["prompt"],
+                          depth={c: est[c] for c in depth_cameras}, grasp_prompt=prompt)
+            # (1, To, ...): the previous step's observation is cached in a rollout
+            history = {k: torch.stack([x, x], dim=1) for k, x in obs.items() if k != "prompt_id"}
+            return policy.predict_action_chunk({**history, "prompt_id": obs["prompt_id"]})
 
         chunk = infer()
         one_core_ms = _median_ms(infer, repeats)  # median: this machine is noisy
@@ -293,12 +268,10 @@ def _steal_share(before, after) -> float | None:
 
 
 def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: int, threads: int, out: str,
-                  start, results) -> None:
+                  demos: str, start, results) -> None:
     """One spawn process: `srg train`'s loop for `steps` steps on `threads` torch threads, from
     the moment every process of the group has its data loaded; its median step seconds."""
     import csv
-    from pathlib import Path
-
     import torch
 
     from srg.presets import PRESETS
@@ -309,9 +282,11 @@ def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: in
     preset = PRESETS.get(preset_name)
     # a warm-up run loads the demos into the page cache and the allocator, then the group starts
     # together so that the timed steps of side-by-side trainings overlap
-    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "warmup", progress=False, stop_after=2)
+    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "warmup", demo_dir=Path(demos),
+                 progress=False, stop_after=2)
     start.wait()
-    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "timed", progress=False, stop_after=steps)
+    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "timed", demo_dir=Path(demos),
+                 progress=False, stop_after=steps)
     with open(Path(out) / "timed" / "train_log.csv", newline="") as f:
         rows = list(csv.DictReader(f))[2:]  # the first steps of a run are slower (allocations)
     seconds = [preset.policy.batch / float(r["samples_per_s"]) for r in rows]
@@ -319,7 +294,7 @@ def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: in
 
 
 def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", steps: int = 12,
-                rounds: int = 2) -> dict:
+                rounds: int = 2, layout: Layout | None = None) -> dict:
     """Training throughput of the two ways `make table1` can use the machine's cores: one
     training on all of them (torch threads = cores, TRAIN_JOBS=1) or one training per core side
     by side on one thread each (the default, TRAIN_JOBS = cores). Each mode runs `srg train`'s
@@ -328,12 +303,11 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
     the machine's speed reaches both), with the host's CPU steal during it."""
     import multiprocessing as mp
     import tempfile
-    from pathlib import Path
 
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)
-    demos = Path("data") / preset.name / sim / task / "demos"
+    demos = (layout or Layout(preset.name)).demos(sim, task)
     if not (demos / "manifest.csv").exists():
         raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
                                 f"--preset {preset.name}` first")
@@ -346,7 +320,7 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
             for mode, (jobs, threads) in modes.items():
                 start, results = ctx.Barrier(jobs + 1), ctx.Queue()
                 procs = [ctx.Process(target=_train_worker, args=(preset.name, sim, task, variant, steps, threads,
-                                                                 f"{tmp}/{mode}{r}_{j}", start, results))
+                                                                 f"{tmp}/{mode}{r}_{j}", str(demos), start, results))
                          for j in range(jobs)]
                 for p in procs:
                     p.start()
@@ -370,27 +344,26 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
             "runs": runs, "provenance": provenance(preset=preset.name, sim=sim, task=task)}
 
 
-def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int = 12) -> dict:
+def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int = 12,
+               layout: Layout | None = None) -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells (trials at the
     nominal exposure of a trained model), episodes per minute after each worker's first
     episode, and where an episode's time goes (from the one-worker run)."""
     import tempfile
-    from pathlib import Path
 
     from srg.eval import sweep
+    from srg.store import read_rows
 
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
               "episodes": episodes, "target_two_over_one": 1.8, "workers": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             r = sweep(task, sim, variant, preset, exposures=[100.0], trials=episodes, workers=workers,
-                      out=Path(tmp) / f"workers{workers}.csv", progress=False)
+                      out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout)
             rows = r.pop("seconds_by_part")
             result["workers"][str(workers)] = {"episodes_per_minute": r["episodes_per_minute"],
                                                "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"]}
             if workers == 1:
-                from srg.eval import read_rows
-
                 episode_seconds = sum(float(x["wall_seconds"]) for x in read_rows(Path(tmp) / "workers1.csv"))
                 parts = {k: v / episode_seconds for k, v in rows.items()}
                 parts["other"] = max(0.0, 1.0 - sum(parts.values()))

@@ -10,12 +10,16 @@ import sys
 import time
 from pathlib import Path
 
+from srg.layout import ROOT_ENV
+
 
 def _emit(obj) -> None:
     print(json.dumps(obj, sort_keys=True, default=str), flush=True)
 
 
 def _add_common(p, task=True, sim=True, preset=True, seed=True, out=False, out_required=False):
+    p.add_argument("--root", type=Path, default=None,
+                   help=f"where data/, runs/ and results/ live (default ${ROOT_ENV}, else the checkout)")
     if task:
         p.add_argument("--task", default="pickbig", help="task name (see `srg list`)")
     if sim:
@@ -30,6 +34,7 @@ def _add_common(p, task=True, sim=True, preset=True, seed=True, out=False, out_r
 
 def _validate(args) -> None:
     """Unknown names fail early with the list of valid ones."""
+    from srg.layout import Layout, set_root
     from srg.presets import PRESETS
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
@@ -38,8 +43,11 @@ def _validate(args) -> None:
         TASKS.get(args.task)
     if getattr(args, "sim", None) is not None:
         SIMULATORS.get(args.sim)
+    if getattr(args, "root", None) is not None:
+        set_root(args.root)  # for this process and the ones it starts
     if getattr(args, "preset", None) is not None:
         args.preset_obj = PRESETS.get(args.preset)
+        args.layout = Layout(args.preset)
     if getattr(args, "variant", None) is not None:
         from srg.variants import VARIANTS
 
@@ -66,8 +74,6 @@ def cmd_expert(args) -> None:
     from tqdm import tqdm
 
     from srg.env import make_env
-    from srg.tasks import ScriptedExpert
-
     from srg.provenance import provenance
 
     env = make_env(args.task, args.sim, image_size=args.preset_obj.image_size)
@@ -79,7 +85,7 @@ def cmd_expert(args) -> None:
         bar = tqdm(range(args.seed, args.seed + args.episodes), desc=f"expert {args.task}/{args.sim}", unit="ep")
         for seed in bar:
             env.reset(seed=seed)
-            expert = ScriptedExpert(env.task, np.random.default_rng(np.random.SeedSequence([seed, 31])))
+            expert = env.task.expert(np.random.default_rng(np.random.SeedSequence([seed, 31])))
             expert.reset(env.backend)
             while True:
                 _, _, terminated, truncated, info = env.step(expert.act(env.backend))
@@ -104,7 +110,7 @@ def cmd_demos(args) -> None:
     from srg.data.demos import record_demos
 
     episodes = args.episodes if args.episodes is not None else args.preset_obj.data.demos_per_task
-    out = args.out or Path("data") / args.preset / args.sim / args.task / "demos"
+    out = args.out or args.layout.demos(args.sim, args.task)
     _emit(record_demos(args.task, args.sim, episodes, out, image_size=args.preset_obj.image_size,
                        first_seed=args.seed))
 
@@ -112,15 +118,16 @@ def cmd_demos(args) -> None:
 def cmd_exposure_strip(args) -> None:
     from srg.strip import exposure_strip
 
-    _emit(exposure_strip(args.task, args.sim, args.out, image_size=args.preset_obj.image_size, seed=args.seed))
+    _emit(exposure_strip(args.task, args.sim, args.out or args.layout.strip(args.sim, args.task),
+                         image_size=args.preset_obj.image_size, seed=args.seed))
 
 
 def _demo_dir(args) -> Path:
-    return args.demos or Path("data") / args.preset / args.sim / args.task / "demos"
+    return args.demos or args.layout.demos(args.sim, args.task)
 
 
 def _perception_dir(args) -> Path:
-    return args.out or Path("runs") / args.preset / args.sim / args.task / "perception"
+    return args.out or args.layout.perception(args.sim, args.task)
 
 
 def cmd_perception(args) -> None:
@@ -146,7 +153,7 @@ def cmd_perception(args) -> None:
     else:
         from srg.perception.evaluate import evaluate
 
-        out = Path("results") / args.preset / args.sim
+        out = args.layout.perception_results(args.sim, args.task, args.kind)
         _emit(evaluate(args.kind, _demo_dir(args), _perception_dir(args), out, args.preset_obj, args.sim,
                        seed=args.seed, depth_provider=args.depth, detector=args.detector))
 
@@ -159,7 +166,7 @@ def cmd_train(args) -> None:
 
     torch.set_num_threads(args.threads)
     result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.preset_obj, seed=args.seed,
-                          out=args.out, resume=args.resume, demo_dir=args.demos)
+                          out=args.out, resume=args.resume, demo_dir=args.demos, layout=args.layout)
     if os.environ.get("RANK", "0") == "0":  # under torchrun, one JSON line from the first process
         _emit(result)
 
@@ -169,24 +176,25 @@ def cmd_eval(args) -> None:
 
     if args.check:
         missing = missing_cells(args.task, args.sim, args.variant, args.preset_obj, parse_exposures(args.exposures),
-                                args.trials, args.train_sim, args.out)
+                                args.trials, args.train_sim, args.out, layout=args.layout)
         _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "missing_cells": len(missing)})
         sys.exit(1 if missing else 0)
     _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
-                trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh))
+                trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh,
+                layout=args.layout))
 
 
 def cmd_report(args) -> None:
     from srg.report import report
 
-    result = report(args.preset, args.sim, episodes=args.episodes, preset_obj=args.preset_obj)
+    result = report(args.preset, args.sim, episodes=args.episodes, preset_obj=args.preset_obj, layout=args.layout)
     print(f"table: {result['table']}", file=sys.stderr)
     _emit(result)
 
 
 def cmd_bench(args) -> None:
     from srg.bench import bench_perception, bench_sim
-    from srg.provenance import write_json_atomic
+    from srg.files import write_json_atomic
     from srg.sim import SIMULATORS
 
     sims = [s.strip() for s in args.sims.split(",") if s.strip()]
@@ -195,22 +203,45 @@ def cmd_bench(args) -> None:
     if args.what == "sim":
         result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
     elif args.what == "perception":
-        result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5))
+        result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5), layout=args.layout)
     elif args.what == "policy":
         from srg.bench import bench_policy
 
-        result = bench_policy(args.preset_obj, sim=sims[0])
+        result = bench_policy(args.preset_obj, sim=sims[0], layout=args.layout)
     elif args.what == "train":
         from srg.bench import bench_train
 
         result = bench_train(args.preset_obj, sim=sims[0], variant=args.variant,
-                             steps=args.steps, rounds=args.repeats)
+                             steps=args.steps, rounds=args.repeats, layout=args.layout)
     else:
         from srg.bench import bench_eval
 
-        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, episodes=args.episodes)
-    write_json_atomic(args.out or Path("results") / "bench" / f"{args.what}.json", result)
+        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, episodes=args.episodes,
+                            layout=args.layout)
+    write_json_atomic(args.out or args.layout.bench(args.what), result)
     _emit(result)
+
+
+def _names(text: str | None, registry) -> list[str]:
+    """Comma- or space-separated names, each checked against `registry`; all of them if empty."""
+    names = [n for n in (text or "").replace(",", " ").split() if n]
+    for n in names:
+        registry.get(n)
+    return names or registry.names()
+
+
+def cmd_pipeline(args) -> None:
+    from srg.pipeline import run_pipeline
+    from srg.sim import SIMULATORS
+    from srg.tasks import TASKS
+    from srg.variants import VARIANTS
+
+    result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
+                          _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run)
+    _emit(result)
+    if result.get("failed"):
+        print(f"srg pipeline: failed: {', '.join(result['failed'])}; see the logs in {result['logs']}", file=sys.stderr)
+        sys.exit(1)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -231,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("exposure-strip", help="one scene from both cameras at all ten exposures")
-    _add_common(p, out=True, out_required=True)
+    _add_common(p, out=True)
     p.set_defaults(func=cmd_exposure_strip)
 
     p = sub.add_parser("perception", help="train and evaluate the depth student and the grasp detector")
@@ -269,6 +300,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=Path, default=None, help="default: results/<preset>/<sim>/episodes.csv")
     p.set_defaults(func=cmd_report, task=None)
 
+    p = sub.add_parser("pipeline", help="the stage graph behind `make table1|demos|perception|strips`")
+    p.add_argument("goal", choices=["table1", "demos", "perception", "strips"])
+    _add_common(p, task=False, sim=False, seed=False)
+    p.add_argument("--sims", default="mujoco", help="simulators, comma- or space-separated (default mujoco)")
+    p.add_argument("--tasks", default="", help="tasks (default: every registered task)")
+    p.add_argument("--variants", default="", help="variants (default: every file in ablations/)")
+    p.add_argument("--cores", type=int, default=None, help="cores the stages share (default: this machine's)")
+    p.add_argument("--dry-run", action="store_true", help="print what would run and what is done; run nothing")
+    p.set_defaults(func=cmd_pipeline, task=None, sim=None)
+
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
     p.add_argument("what", choices=["sim", "perception", "policy", "train", "eval"])
     _add_common(p, task=False, sim=False, seed=False, out=True)
@@ -282,15 +323,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from srg.eval import EvalError
+    from srg.config import ConfigError
+    from srg.pipeline import PipelineError
     from srg.registry import UnknownNameError
     from srg.sim.base import SimUnavailableError
+    from srg.store import StoreError
 
     args = build_parser().parse_args(argv)
     try:
         _validate(args)
         args.func(args)
-    except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, EvalError) as e:
+    except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, StoreError, ConfigError,
+            PipelineError) as e:
         print(f"srg {args.command}: error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -28,7 +28,7 @@ from srg.sim import make_backend
 from srg.sim.base import Frame
 from srg.sim.robot import (FINGER_MAX_SPEED, HAND_LINK, HOME_Q, MAX_FINGER_WIDTH, PoseController,
                            panda_kinematics, top_down_quat)
-from srg.tasks import TASKS, EpisodeMonitor
+from srg.tasks import TASKS
 
 WORKSPACE_LOW = np.array([0.20, -0.45, 0.005], dtype=np.float32)
 WORKSPACE_HIGH = np.array([0.85, 0.45, 0.60], dtype=np.float32)
@@ -89,12 +89,13 @@ class SrgEnv(gym.Env):
         # variant and exposure); otherwise episodes follow the env's own generator.
         self.episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2 ** 31 - 1))
         self.initial_state = self.task.initial_state(self.episode_seed, options.get("placement"))
+        self.prompt = self.task.prompt_for(self.initial_state)
         self.backend.reset(HOME_Q, MAX_FINGER_WIDTH, self.initial_state.object_poses)
         self.backend.step(SETTLE_STEPS)
         self.q_target = HOME_Q.copy()
         self.finger_target = MAX_FINGER_WIDTH
         self.quat_target = top_down_quat(-np.pi / 2)
-        self.monitor = EpisodeMonitor(self.task, self.backend)
+        self.monitor = self.task.monitor(self.backend)
         self.sensor_rng = np.random.default_rng(np.random.SeedSequence([self.episode_seed, 2]))
         self.steps = 0
         self._prev_wrist_pose = self.backend.camera_pose("wrist")
@@ -171,7 +172,7 @@ class SrgEnv(gym.Env):
             "front_depth": front.depth, "wrist_depth": wrist.depth,
             "ee_pose": np.concatenate([pos, quat]).astype(np.float32),
             "gripper": np.array([np.clip(fingers.sum(), 0.0, MAX_FINGER_WIDTH + 0.01)], dtype=np.float32),
-            "task_prompt": self.task.prompt,
+            "task_prompt": self.prompt,
         }
 
     def _info(self, end_reason) -> dict:

@@ -9,8 +9,9 @@ exposure, so variants are compared on paired episodes. The camera sensor model a
 exposure; the variant's evaluation depth provider and grasp detector see the exposed image, as
 the policy does (`PolicyRunner`, the one rollout loop for every variant).
 
-Rows go to results/<preset>/<sim>/episodes.csv (columns `EPISODE_FIELDS`), appended and flushed
-by the parent process the moment a worker reports an episode, so a sweep killed at any point
+Rows go to results/<preset>/<sim>/episodes.csv (`Layout.episodes`; columns
+`srg.store.EPISODE_FIELDS`), appended and flushed by the parent process the moment a worker
+reports an episode, so a sweep killed at any point
 keeps every written row and a rerun skips them. Rows of a different model are never mixed in
 silently: a row's `checkpoint` is the hash of the policy checkpoint and of the perception weights
 the variant reads (`model_hash`), and when it changes the command stops and asks for `--fresh`
@@ -21,62 +22,29 @@ so a cell's row does not depend on how many workers ran the sweep.
 
 from __future__ import annotations
 
-import csv
-import hashlib
-import json
 import multiprocessing as mp
-import os
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from srg.camera import EXPOSURES_MS, check_exposure
+from srg.layout import Layout
+from srg.policy.observations import rgb_tensor
+from srg.store import (StoreError, appender, cells_left, drop_model_rows, exclusive, format_exposure, model_hash,
+                       model_key, model_rows, read_rows)
+from srg.variants import perception_used
 
-EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "preset", "exposure_ms", "trial", "seed", "placement",
-                  "tsr", "grasp_attempts", "grasp_successes", "steps", "sim_seconds", "wall_seconds",
-                  "end_reason", "checkpoint", "git_commit"]
-MODEL_KEYS = ("task", "sim", "train_sim", "variant", "preset")  # the rows of one evaluated model
 EVAL_SEED_BASE = 1_000_000  # far from the demo seeds (0, 1, ...), so no trial replays a training episode
 
 
-class EvalError(RuntimeError):
+class EvalError(StoreError):
     pass
 
 
 def trial_seed(trial: int) -> int:
     return EVAL_SEED_BASE + int(trial)
-
-
-def episodes_path(preset: str, sim: str) -> Path:
-    return Path("results") / preset / sim / "episodes.csv"
-
-
-def perception_used(variant) -> tuple[str | None, str | None]:
-    """(depth provider, grasp detector) that an evaluated variant builds; None where it builds none.
-    A grasp prompt needs depth under its box even when the policy takes no depth stream."""
-    uses = variant.inputs
-    return (variant.depth.eval if uses.depth or uses.grasp_prompt else None,
-            variant.grasp.eval if uses.grasp_prompt else None)
-
-
-def model_hash(checkpoint: Path, variant, perception_dir: Path) -> str:
-    """sha256 (16 hex digits) of the policy checkpoint followed by the perception weights the
-    variant reads: a retrained depth student or detector changes the episodes as a retrained
-    policy does. A variant that reads none gets its checkpoint's own hash."""
-    from srg.perception import weights_files
-
-    h = hashlib.sha256()
-    for path in [checkpoint, *weights_files(*perception_used(variant), perception_dir)]:
-        if not path.exists():
-            raise EvalError(f"{variant.name} reads {path}, which does not exist; train it first "
-                            "(`make perception` or `srg perception train-depth|train-grasp`)")
-        with open(path, "rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                h.update(block)
-    return h.hexdigest()[:16]
 
 
 def parse_exposures(text: str | None) -> list[float]:
@@ -87,10 +55,6 @@ def parse_exposures(text: str | None) -> list[float]:
     except ValueError:
         raise EvalError(f"--exposures takes comma-separated milliseconds (e.g. 10,100,170), got {text!r}") from None
     return [check_exposure(v) for v in values]
-
-
-def _fmt_exposure(t: float) -> str:
-    return f"{t:g}"
 
 
 # ------------------------------------------------------------------------------ the rollout
@@ -109,7 +73,7 @@ class PolicyRunner:
     variant's evaluation depth provider and grasp detector (6-DoF conversion, optional Kalman
     smoothing) into the policy's observation; `act` returns the next action."""
 
-    def __init__(self, variant, policy, prompts: list[str], task, perception_dir: Path):
+    def __init__(self, variant, policy, task, perception_dir: Path):
         import torch
 
         from srg.perception import build_depth, build_detector
@@ -119,7 +83,7 @@ class PolicyRunner:
         # float32 with the frozen denoiser, whatever precision it trained in: bfloat16 autocast,
         # faster for a training batch, is slower than float32 at a batch of one (`srg bench policy`)
         self.variant, self.policy, self.task = variant, policy.freeze_for_inference(), task
-        self.prompts = prompts
+        self.adapter = policy.adapter()
         uses = variant.inputs
         depth, detector = perception_used(variant)
         self.depth = build_depth(depth, perception_dir) if depth else None
@@ -167,21 +131,18 @@ class PolicyRunner:
 
     def act(self, obs: dict, env) -> np.ndarray:
         torch = self.torch
-        image = lambda a: torch.from_numpy(a).permute(2, 0, 1).float().div_(255)[None]
-        rgb = {c: image(obs[f"{c}_rgb"]) for c in ("front", "wrist")}
-        o = {"state": torch.from_numpy(np.concatenate([obs["ee_pose"], obs["gripper"]]))[None].float(),
-             "prompt_id": torch.tensor([self.prompts.index(obs["task_prompt"]) + 1
-                                        if obs["task_prompt"] in self.prompts else 0])}
-        if self.variant.inputs.rgb:
-            o.update(front_rgb=rgb["front"], wrist_rgb=rgb["wrist"])
+        rgb = {c: rgb_tensor(obs[f"{c}_rgb"])[None] for c in ("front", "wrist")}
+        depth, grasp_prompt = {}, None
         t0 = time.perf_counter()
         if self.depth is not None:
             est = {c: self.depth.estimate(rgb[c], [c], oracle=torch.from_numpy(obs[f"{c}_depth"])[None, None])
                    for c in self.estimated_cameras}
-            o.update({f"{c}_depth": est[c] for c in self.depth_cameras})
+            depth = {c: est[c] for c in self.depth_cameras}
             if self.detector is not None:
-                o["grasp_prompt"] = torch.from_numpy(self._prompt(env, rgb["front"], est["front"]))[None]
+                grasp_prompt = self._prompt(env, rgb["front"], est["front"])[None]
         t1 = time.perf_counter()
+        o = self.adapter(rgb=rgb, ee_pose=obs["ee_pose"][None], gripper=obs["gripper"][None],
+                         prompt=obs["task_prompt"], depth=depth, grasp_prompt=grasp_prompt)
         action = self.policy.select_action(o, self.generator).numpy()
         self.timings["perception"] += t1 - t0
         self.timings["policy"] += time.perf_counter() - t1
@@ -218,6 +179,7 @@ class ModelSpec:
     variant: str
     preset: str
     checkpoint: str
+    perception_dir: str
     image_size: tuple[int, int]
 
 
@@ -233,11 +195,8 @@ def _worker_init(spec: ModelSpec) -> None:
     from srg.train import load_policy
     from srg.variants import VARIANTS
 
-    ckpt = Path(spec.checkpoint)
-    config = json.loads((ckpt.parent / "config.json").read_text())
-    variant = VARIANTS.get(spec.variant)
-    runner = PolicyRunner(variant, load_policy(ckpt), config["prompts"], TASKS.get(spec.task),
-                          ckpt.parent.parent / "perception")
+    runner = PolicyRunner(VARIANTS.get(spec.variant), load_policy(Path(spec.checkpoint)), TASKS.get(spec.task),
+                          Path(spec.perception_dir))
     env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
     _WORKER.update(env=env, runner=runner)
 
@@ -250,102 +209,52 @@ def _worker_run(cell: tuple[float, int]) -> tuple[float, int, dict]:
 # ------------------------------------------------------------------------------- the sweep
 
 
-def read_rows(path: Path) -> list[dict]:
-    """The rows of an episodes.csv. A last line cut short by a kill mid-write (no newline) is
-    dropped from the file: its episode was not recorded and runs again."""
-    path = Path(path)
-    if not path.exists() or path.stat().st_size == 0:
-        return []
-    data = path.read_bytes()
-    if not data.endswith(b"\n"):
-        keep = data.rfind(b"\n") + 1
-        with open(path, "r+b") as f:
-            f.truncate(keep)
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        if reader.fieldnames != EPISODE_FIELDS:
-            raise EvalError(f"{path}: columns {reader.fieldnames} are not the episode columns {EPISODE_FIELDS}; "
-                            "write to another --out")
-        return list(reader)
-
-
-def _drop_model_rows(path: Path, rows: list[dict], model: dict) -> list[dict]:
-    kept = [r for r in rows if any(r[k] != model[k] for k in MODEL_KEYS)]
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, EPISODE_FIELDS)
-        w.writeheader()
-        w.writerows(kept)
-    os.replace(tmp, path)
-    return kept
-
-
 def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None,
-                  trials: int | None = None, train_sim: str | None = None, out: Path | None = None) -> list:
-    """The (exposure, trial) cells of one model that its episodes.csv does not hold yet. Lets
-    `make table1` skip training a model whose sweep is already written (a committed episodes.csv
-    carries a long run across machines that do not keep `runs/`)."""
-    train_sim = train_sim or sim
+                  trials: int | None = None, train_sim: str | None = None, out: Path | None = None,
+                  layout: Layout | None = None) -> list:
+    """The (exposure, trial) cells of one model that its episodes.csv does not hold yet."""
+    layout = layout or Layout(preset.name)
     exposures = list(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
-    model = {"task": task, "sim": sim, "train_sim": train_sim, "variant": variant, "preset": preset.name}
-    rows = read_rows(Path(out or episodes_path(preset.name, sim)))
-    return _cells_left([r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)], exposures, trials)
-
-
-def _cells_left(model_rows: list[dict], exposures: list[float], trials: int) -> list:
-    """The (exposure, trial) cells, trial-major, that none of one model's rows holds."""
-    done = {(float(r["exposure_ms"]), int(r["trial"])) for r in model_rows}
-    return [(e, i) for i in range(trials) for e in exposures if (e, i) not in done]
+    model = model_key(task, sim, variant, preset.name, train_sim)
+    return cells_left(model_rows(read_rows(Path(out or layout.episodes(sim))), model), exposures, trials)
 
 
 def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
-          progress: bool = True, runs_root: Path = Path("runs")) -> dict:
+          progress: bool = True, layout: Layout | None = None) -> dict:
     """Run every missing (exposure, trial) cell of one model; returns a summary."""
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
+    layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
     exposures = list(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
     workers = max(1, int(workers if workers is not None else preset.eval.workers))
     if trials < 1:
         raise EvalError(f"--trials must be at least 1, got {trials}")
-    checkpoint = Path(runs_root) / preset.name / train_sim / task / variant / "checkpoint.pt"
+    checkpoint = layout.checkpoint(train_sim, task, variant)
     if not checkpoint.exists():
         raise EvalError(f"no trained model at {checkpoint}; train it with "
                         f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name}`")
-    out = Path(out or episodes_path(preset.name, sim))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    model = {"task": task, "sim": sim, "train_sim": train_sim, "variant": variant, "preset": preset.name}
-    with _exclusive(out):
-        return _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fresh, progress)
+    out = Path(out or layout.episodes(sim))
+    model = model_key(task, sim, variant, preset.name, train_sim)
+    with exclusive(out):
+        return _sweep_locked(out, model, checkpoint, layout.perception(train_sim, task), exposures, trials, workers,
+                             preset, fresh, progress)
 
 
-@contextmanager
-def _exclusive(out: Path):
-    """One sweep writes an episodes.csv at a time (a second one would race on the rows)."""
-    import fcntl
-
-    with open(out.with_name(out.name + ".lock"), "w") as lock:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise EvalError(f"another sweep is writing {out}; wait for it or write to another --out") from None
-        yield
-
-
-def _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fresh, progress) -> dict:
+def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress) -> dict:
     from tqdm import tqdm
 
     from srg.provenance import git_commit
     from srg.variants import VARIANTS
 
     task, sim, train_sim, variant = model["task"], model["sim"], model["train_sim"], model["variant"]
-    ckpt_hash = model_hash(checkpoint, VARIANTS.get(variant), checkpoint.parent.parent / "perception")
+    ckpt_hash = model_hash(checkpoint, VARIANTS.get(variant), perception_dir)
     rows = read_rows(out)
-    mine = [r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)]
+    mine = model_rows(rows, model)
     stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
     if stale and not fresh:
         raise EvalError(f"{out} holds {len(mine)} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
@@ -353,23 +262,19 @@ def _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fr
                         "checkpoint and the perception weights it reads); rerun with --fresh to replace them, or "
                         "write to another --out")
     if stale:
-        rows = _drop_model_rows(out, rows, model)
+        rows = drop_model_rows(out, rows, model)
         mine = []
-    cells = _cells_left(mine, exposures, trials)
+    cells = cells_left(mine, exposures, trials)
     summary = {**model, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
                "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers}
     if not cells:
         return {**summary, "wall_seconds": 0.0}
-    spec = ModelSpec(task, sim, train_sim, variant, preset.name, str(checkpoint), preset.image_size)
+    spec = ModelSpec(task, sim, train_sim, variant, preset.name, str(checkpoint), str(perception_dir),
+                     preset.image_size)
     commit = git_commit()
     t0 = time.perf_counter()
     successes = 0
-    write_header = not out.exists() or out.stat().st_size == 0
-    with open(out, "a", newline="") as f, mp.get_context("spawn").Pool(workers, _worker_init, (spec,)) as pool:
-        writer = csv.DictWriter(f, EPISODE_FIELDS)
-        if write_header:
-            writer.writeheader()
-            f.flush()
+    with appender(out) as append, mp.get_context("spawn").Pool(workers, _worker_init, (spec,)) as pool:
         bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not progress)
         seconds_by_part: dict[str, float] = {}
         arrivals = []
@@ -377,9 +282,8 @@ def _sweep_locked(out, model, checkpoint, exposures, trials, workers, preset, fr
             arrivals.append(time.perf_counter())
             for k, v in outcome.pop("_timings").items():
                 seconds_by_part[k] = seconds_by_part.get(k, 0.0) + v
-            writer.writerow({**model, "exposure_ms": _fmt_exposure(exposure_ms), "trial": trial, **outcome,
-                             "checkpoint": ckpt_hash, "git_commit": commit})
-            f.flush()  # a row is on disk the moment its episode ends
+            append({**model, "exposure_ms": format_exposure(exposure_ms), "trial": trial, **outcome,
+                    "checkpoint": ckpt_hash, "git_commit": commit})
             summary["ran"] += 1
             successes += int(outcome["tsr"])
             bar.update()

@@ -22,21 +22,18 @@ temporary file renamed into place.
 from __future__ import annotations
 
 import csv
-import importlib.util
 import io
 import math
-import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from srg.camera import EXPOSURES_MS
-from srg.eval import read_rows
+from srg.files import atomic_path, write_text_atomic
+from srg.layout import SOURCE_ROOT, Layout
+from srg.store import read_rows
 
 METRICS = ("TSR", "GSR")
-REPO = Path(__file__).resolve().parent.parent
-PAPER_TABLE = REPO / "repro" / "paper_table1.csv"
-CLAIMS_FILE = REPO / "repro" / "claims.py"
+PAPER_TABLE = SOURCE_ROOT / "repro" / "paper_table1.csv"
 Z95 = 1.959963984540054
 
 
@@ -203,11 +200,7 @@ def _pct(c: Cell | None, digits: int = 0) -> str:
     return "—" if c is None else f"{100 * c.rate:.{digits}f}"
 
 
-def _write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+_write = write_text_atomic
 
 
 def _header(table: Table, preset_obj) -> str:
@@ -241,7 +234,7 @@ def table_markdown(table: Table, preset_obj=None) -> str:
 
 
 def end_reasons_markdown(table: Table) -> str:
-    from srg.tasks.base import END_REASONS
+    from srg.tasks import END_REASONS
 
     task_name, variant_name, _ = _names()
     seen = {reason for counts in table.end_reasons.values() for reason in counts}
@@ -384,27 +377,17 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
     # outside the axes, where it hides no curve
     axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------------- claims
 
 
-def load_claims(path: Path = CLAIMS_FILE):
-    spec = importlib.util.spec_from_file_location("srg_repro_claims", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up while the file runs
-    spec.loader.exec_module(module)
-    return module.CLAIMS
-
-
 def claims_markdown(table: Table, claims) -> str:
     out = [f"# The paper's claims about Table 1, checked ({table.preset}, {table.sim})", "",
-           "Each claim is a check in `repro/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
+           "Each claim is a check in `srg/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
            "**fails** (the interval contradicts it), **inconclusive** (the intervals overlap), **not evaluated** "
            "(its task or variants have no complete results here).", ""]
     if table.preset == "smoke":
@@ -419,9 +402,11 @@ def claims_markdown(table: Table, claims) -> str:
 # ----------------------------------------------------------------------------------- main
 
 
-def report(preset: str, sim: str, results_root: Path = Path("results"), episodes: Path | None = None,
-           preset_obj=None) -> dict:
-    episodes = Path(episodes or Path(results_root) / preset / sim / "episodes.csv")
+def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None, layout: Layout | None = None) -> dict:
+    from srg.claims import CLAIMS
+
+    layout = layout or Layout(preset)
+    episodes = Path(episodes or layout.episodes(sim))
     if not episodes.exists():
         raise FileNotFoundError(f"no episodes at {episodes}; run `srg eval --preset {preset} --sim {sim}` first")
     table = Table(read_rows(episodes), preset, sim)
@@ -438,7 +423,7 @@ def report(preset: str, sim: str, results_root: Path = Path("results"), episodes
     for task in table.tasks:
         plot_task(table, task, paper, out / "plots" / f"{task}.png")
         plots.append(str(out / "plots" / f"{task}.png"))
-    claims = load_claims()
+    claims = CLAIMS
     _write(out / "claims.md", claims_markdown(table, claims))
     avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)
            for m in METRICS if (c := table.get(task, v, m, "AVG")) is not None}

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from srg.camera import EXPOSURES_MS, expose
+from srg.files import atomic_path
 
 LABEL_HEIGHT = 18
 
@@ -17,12 +18,11 @@ def exposure_strip(task: str, sim: str, out: Path, image_size=(120, 160), seed: 
     """Run the expert `expert_steps` steps into episode `seed` (the gripper on its way down, so
     the wrist camera moves and blurs), then expose that one frame pair at every exposure."""
     from srg.env import make_env
-    from srg.tasks import ScriptedExpert
 
     env = make_env(task, sim, image_size=image_size)
     try:
         env.reset(seed=seed)
-        expert = ScriptedExpert(env.task, np.random.default_rng(seed))
+        expert = env.task.expert(np.random.default_rng(seed))
         expert.reset(env.backend)
         for _ in range(expert_steps):
             env.step(expert.act(env.backend))
@@ -43,10 +43,8 @@ def exposure_strip(task: str, sim: str, out: Path, image_size=(120, 160), seed: 
         columns.append(np.full((columns[-1].shape[0], 2 * scale, 3), 255, np.uint8))
     strip = np.concatenate(columns[:-1], axis=1)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
-    if not cv2.imwrite(str(tmp), strip[..., ::-1]):
-        raise OSError(f"could not write {out}")
-    tmp.replace(out)
+    with atomic_path(out) as tmp:
+        if not cv2.imwrite(str(tmp), strip[..., ::-1]):
+            raise OSError(f"could not write {out}")
     return {"out": str(out), "task": task, "sim": sim, "seed": seed, "exposures_ms": list(EXPOSURES_MS),
             "wrist_motion_px": [round(v, 2) for v in motion], "size": [int(strip.shape[1]), int(strip.shape[0])]}

@@ -2,9 +2,11 @@
 
     srg train --task pickbig --sim mujoco --variant full --preset cpu [--resume]
 
-writes runs/<preset>/<sim>/<task>/<variant>/: `checkpoint.pt` (state dicts: model with its
-normalisers, EMA, optimiser, scheduler, random-number states, step), `config.json` (the
-resolved variant and preset, and provenance) and `train_log.csv` (step, loss, lr, samples/s).
+writes the run folder (`Layout.policy_run`, runs/<preset>/<sim>/<task>/<variant>/):
+`checkpoint.pt` (state dicts: model with its normalisers, EMA, optimiser, scheduler,
+random-number states, step; and the policy's config and prompt vocabulary, so `load_policy`
+needs nothing else), `progress.json` (the checkpointed step), `config.json` (the resolved
+variant and preset, and provenance) and `train_log.csv` (step, loss, lr, samples/s).
 Checkpoints are written to a temporary file and renamed. `--resume` restores everything,
 random states included, so a resumed single-process run ends where an uninterrupted one with
 the same seed does. Under `torchrun --nproc_per_node=N -m srg train ...` each process takes
@@ -20,22 +22,22 @@ import csv
 import dataclasses
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from srg.files import atomic_open, write_json_atomic
+from srg.layout import Layout
 from srg.perception import build_augmentation
-from srg.perception.train import EMA, optimizer_step, save_checkpoint, warmup_cosine
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
-from srg.provenance import provenance, write_json_atomic
+from srg.provenance import provenance
+from srg.training import EMA, optimizer_step, save_checkpoint, warmup_cosine
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
-
-
-def run_dir(preset: str, sim: str, task: str, variant: str) -> Path:
-    return Path("runs") / preset / sim / task / variant
+PROGRESS_FILE = "progress.json"  # the step of the last checkpoint, readable without loading it
 
 
 def build_policy(variant, preset, n_prompts: int) -> DiffusionPolicy:
@@ -52,16 +54,61 @@ def _rng_states(rng: np.random.Generator, gen: torch.Generator) -> dict:
     return {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state(), "augment": gen.get_state()}
 
 
-def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path | None = None, resume: bool = False,
-                 demo_dir: Path | None = None, progress: bool = True, stop_after: int | None = None) -> dict:
-    """Train `variant` on the task's demos; `stop_after` ends the run early at that step (after
-    writing a checkpoint), which is how the resume test interrupts it."""
-    from tqdm import tqdm
+@dataclass
+class PolicyTraining:
+    """What one training run steps: the demo windows, the policy (wrapped in DDP under
+    torchrun), its optimiser, schedule and EMA, and the random streams of sampling and
+    augmentation. `srg train` and `srg bench` step it the same way (`step`)."""
 
+    variant: object
+    preset: object
+    data: DemoWindows
+    policy: DiffusionPolicy
+    model: torch.nn.Module
+    augment: object
+    opt: torch.optim.Optimizer
+    sched: object
+    ema: EMA
+    rng: np.random.Generator
+    gen: torch.Generator
+    batch_size: int
+    world: int
+
+    def step(self, step: int) -> float:
+        """One optimiser step on a fresh batch; returns its loss."""
+        batch = self.data.batch(self.rng.integers(0, len(self.data), self.batch_size), self.policy.adapter())
+        aug = self.variant.augmentation
+        if aug.name != "none":
+            for cam in ("front_rgb", "wrist_rgb"):
+                if cam in batch:
+                    batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
+        self.model.train()
+        with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=self.preset.policy.precision == "bf16"):
+            loss, _ = self.model(batch)
+        return optimizer_step(loss, self.policy, self.opt, self.sched, self.ema, self.variant.name, step)
+
+    def state(self, at_step: int) -> dict:
+        """The checkpoint: every state dict and random state, and what inference needs (the
+        policy's config and its prompt vocabulary) so that `load_policy` needs nothing else."""
+        return {"model": self.policy.state_dict(), "ema": self.ema.model.state_dict(), "ema_updates": self.ema.updates,
+                "optimizer": self.opt.state_dict(), "scheduler": self.sched.state_dict(),
+                "rng": _rng_states(self.rng, self.gen), "step": at_step,
+                "policy_config": self.policy.cfg.to_dict(), "prompts": list(self.policy.prompts)}
+
+    def restore(self, state: dict) -> int:
+        self.policy.load_state_dict(state["model"])
+        self.ema.model.load_state_dict(state["ema"])
+        self.ema.updates = state["ema_updates"]
+        self.opt.load_state_dict(state["optimizer"])
+        self.sched.load_state_dict(state["scheduler"])
+        self.rng.bit_generator.state = state["rng"]["numpy"]
+        torch.set_rng_state(state["rng"]["torch"])
+        self.gen.set_state(state["rng"]["augment"])
+        return int(state["step"])
+
+
+def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0, world: int = 1) -> PolicyTraining:
     p = preset.policy
-    out = Path(out or run_dir(preset.name, sim, task, variant.name))
-    demo_dir = Path(demo_dir or Path("data") / preset.name / sim / task / "demos")
-    rank, world = _distributed()
     # every process draws its own samples and noise; the gradients are averaged by DDP
     torch.manual_seed(seed + 1000 * rank)
     rng = np.random.default_rng([seed, rank])
@@ -71,6 +118,7 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     if variant.depth.train != "oracle" and variant.inputs.depth:
         raise NotImplementedError(f"depth.train = {variant.depth.train!r}: only the oracle teacher is wired in")
     policy = build_policy(variant, preset, n_prompts=len(data.prompts) + 1)
+    policy.prompts = tuple(data.prompts)
     policy.action_norm.fit(data.all_actions())
     policy.state_norm.fit(data.all_states())
     augment = build_augmentation(variant.augmentation.name)
@@ -79,29 +127,36 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         from torch.nn.parallel import DistributedDataParallel
 
         model = DistributedDataParallel(policy)
-    batch_size = max(1, p.batch // world)
     opt = torch.optim.AdamW(policy.parameters(), lr=p.lr, weight_decay=1e-6)
     sched = warmup_cosine(opt, p.warmup_steps, p.steps)
     ema = EMA(policy, p.ema_decay)
+    return PolicyTraining(variant, preset, data, policy, model, augment, opt, sched, ema, rng, gen,
+                          batch_size=max(1, p.batch // world), world=world)
+
+
+def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path | None = None, resume: bool = False,
+                 demo_dir: Path | None = None, progress: bool = True, stop_after: int | None = None,
+                 layout: Layout | None = None) -> dict:
+    """Train `variant` on the task's demos; `stop_after` ends the run early at that step (after
+    writing a checkpoint), which is how the resume test interrupts it."""
+    from tqdm import tqdm
+
+    p = preset.policy
+    layout = layout or Layout(preset.name)
+    out = Path(out or layout.policy_run(sim, task, variant.name))
+    demo_dir = Path(demo_dir or layout.demos(sim, task))
+    rank, world = _distributed()
+    run = setup_training(variant, preset, demo_dir, seed, rank, world)
     step = 0
     ckpt = out / "checkpoint.pt"
     config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
-              "policy": policy.cfg.to_dict(), "prompts": data.prompts, "demos": str(demo_dir), "seed": seed,
+              "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": str(demo_dir), "seed": seed,
               "world_size": world}
     if resume:
         if not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
         _check_same_run(out, config)
-        state = torch.load(ckpt, map_location="cpu", weights_only=True)
-        policy.load_state_dict(state["model"])
-        ema.model.load_state_dict(state["ema"])
-        ema.updates = state["ema_updates"]
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-        rng.bit_generator.state = state["rng"]["numpy"]
-        torch.set_rng_state(state["rng"]["torch"])
-        gen.set_state(state["rng"]["augment"])
-        step = state["step"]
+        step = run.restore(torch.load(ckpt, map_location="cpu", weights_only=True))
     main = rank == 0  # only the first process writes
     out.mkdir(parents=True, exist_ok=True)
     if resume and step >= p.steps:  # already complete: `make table1` reruns are no-ops
@@ -111,11 +166,9 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         write_json_atomic(out / "config.json", {**config, "provenance": provenance(**config)})
 
     def save(at_step: int) -> None:
-        if not main:
-            return
-        save_checkpoint(ckpt, {"model": policy.state_dict(), "ema": ema.model.state_dict(), "ema_updates": ema.updates,
-                               "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                               "rng": _rng_states(rng, gen), "step": at_step})
+        if main:
+            save_checkpoint(ckpt, run.state(at_step))
+            write_json_atomic(out / PROGRESS_FILE, {"step": at_step, "steps": p.steps})
 
     log_path = out / "train_log.csv" if main else Path(os.devnull)
     mode = "a" if resume and log_path.exists() and main else "w"
@@ -131,17 +184,9 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
                    initial=step, total=p.steps)
         for step in bar:
             t0 = time.perf_counter()
-            rows = rng.integers(0, len(data), batch_size)
-            batch = data.batch(rows)
-            if variant.augmentation.name != "none":
-                for cam in ("front_rgb", "wrist_rgb"):
-                    batch[cam] = augment_windows(augment, batch[cam], variant.augmentation.prob, gen)
-            model.train()
-            with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=p.precision == "bf16"):
-                loss, _ = model(batch)
-            losses.append(optimizer_step(loss, policy, opt, sched, ema, variant.name, step))
-            log.writerow([step, f"{losses[-1]:.5f}", f"{sched.get_last_lr()[0]:.3g}",
-                          f"{batch_size * world / (time.perf_counter() - t0):.2f}"])
+            losses.append(run.step(step))
+            log.writerow([step, f"{losses[-1]:.5f}", f"{run.sched.get_last_lr()[0]:.3g}",
+                          f"{run.batch_size * world / (time.perf_counter() - t0):.2f}"])
             f.flush()
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
             if (step + 1) % p.checkpoint_every == 0 or step + 1 == last:
@@ -151,6 +196,20 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         torch.distributed.destroy_process_group()
     return {"task": task, "sim": sim, "variant": variant.name, "steps": last, "out": str(out), "world_size": world,
             "final_loss": float(np.mean(losses[-20:])) if losses else None, "checkpoint": str(ckpt)}
+
+
+def trained_steps(run_dir: Path) -> int:
+    """How many steps the run in `run_dir` has checkpointed (0 without a checkpoint)."""
+    import json
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "checkpoint.pt").exists():
+        return 0
+    progress = run_dir / PROGRESS_FILE
+    if progress.exists():
+        return int(json.loads(progress.read_text())["step"])
+    state = torch.load(run_dir / "checkpoint.pt", map_location="cpu", weights_only=True, mmap=True)
+    return int(state["step"])
 
 
 def augment_windows(augment, frames: torch.Tensor, prob: float, gen: torch.Generator) -> torch.Tensor:
@@ -181,10 +240,8 @@ def _drop_log_rows_from(log_path: Path, step: int) -> None:
     kept = [rows[0]] + [r for r in rows[1:] if len(r) == len(LOG_FIELDS) and r[0].isdigit() and int(r[0]) < step]
     if len(kept) == len(rows):
         return
-    tmp = log_path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_open(log_path, newline="") as f:
         csv.writer(f).writerows(kept)
-    os.replace(tmp, log_path)
 
 
 RUN_IDENTITY = ("task", "sim", "variant", "policy", "seed")  # what makes two runs the same model
@@ -238,8 +295,10 @@ def _distributed() -> tuple[int, int]:
 
 
 def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
-    """A trained policy from its run folder's checkpoint and config.json (no pickled objects
-    beyond the state dicts and random states)."""
+    """A trained policy, ready for `freeze_for_inference`, from its checkpoint alone: the
+    weights (EMA by default) with their normalisers, the policy's config and its prompt
+    vocabulary (`policy.prompts`, `policy.adapter()`). Checkpoints written before they carried
+    the last two read them from the config.json beside them."""
     import json
 
     from srg.policy.diffusion import HeadConfig
@@ -247,13 +306,16 @@ def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
     from srg.policy.policy import PolicyConfig
 
     checkpoint = Path(checkpoint)
-    cfg = json.loads((checkpoint.parent / "config.json").read_text())["policy"]
+    state = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    if "policy_config" in state:
+        cfg, prompts = state["policy_config"], state["prompts"]
+    else:
+        saved = json.loads((checkpoint.parent / "config.json").read_text())
+        cfg, prompts = saved["policy"], saved["prompts"]
     enc = {**cfg["encoder"], "image_size": tuple(cfg["encoder"]["image_size"])}
     if "depth_cameras" in enc:
         enc["depth_cameras"] = tuple(enc["depth_cameras"])
     policy = DiffusionPolicy(PolicyConfig(EncoderConfig(**enc), HeadConfig(**cfg["head"])))
-    state = torch.load(checkpoint, map_location="cpu", weights_only=True)
     policy.load_state_dict(state["ema"] if use_ema else state["model"])
+    policy.prompts = tuple(prompts)
     return policy.eval()
-
-

@@ -132,3 +132,11 @@ def in_paper_order(names) -> list[str]:
     """The paper's five (those among `names`) in its order, then the others by name."""
     names = set(names)
     return [v for v in PAPER_ORDER if v in names] + sorted(names - set(PAPER_ORDER))
+
+
+def perception_used(variant) -> tuple[str | None, str | None]:
+    """(depth provider, grasp detector) that an evaluated variant builds; None where it builds none.
+    A grasp prompt needs depth under its box even when the policy takes no depth stream."""
+    uses = variant.inputs
+    return (variant.depth.eval if uses.depth or uses.grasp_prompt else None,
+            variant.grasp.eval if uses.grasp_prompt else None)

@@ -37,10 +37,9 @@ def reset_to(backend, task, seed, q=HOME_Q, settle=100):
 
 
 def run_expert(env, seed, expert_cls=None, **expert_kwargs):
-    from srg.tasks import ScriptedExpert
-
     env.reset(seed=seed)
-    expert = (expert_cls or ScriptedExpert)(env.task, np.random.default_rng(seed), **expert_kwargs)
+    rng = np.random.default_rng(seed)
+    expert = expert_cls(env.task, rng, **expert_kwargs) if expert_cls else env.task.expert(rng, **expert_kwargs)
     expert.reset(env.backend)
     while True:
         _, _, terminated, truncated, info = env.step(expert.act(env.backend))

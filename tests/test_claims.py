@@ -1,12 +1,11 @@
-"""The claim checks of repro/claims.py on hand-built tables: each verdict where the numbers
+"""The claim checks of srg/claims.py on hand-built tables: each verdict where the numbers
 leave no doubt, and differences centred on the table's own AVG."""
 
 import pytest
 
 from srg.camera import EXPOSURES_MS
-from srg.report import Table, load_claims
-
-CLAIMS = load_claims()
+from srg.claims import CLAIMS
+from srg.report import Table
 
 
 def rows(variant, successes_at, trials=20, attempts_at=None):

@@ -64,6 +64,7 @@ def test_missing_egl_names_the_debian_packages(monkeypatch):
 
 
 def test_bench_train_without_demos_says_how_to_record_them(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--sims", "pybullet"],
+    p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--sims", "pybullet",
+                        "--root", str(tmp_path)],
                        capture_output=True, text=True, cwd=tmp_path)
     assert p.returncode == 2 and "srg demos --task pickbig --sim pybullet --preset smoke" in p.stderr

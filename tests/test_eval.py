@@ -16,10 +16,12 @@ import torch
 
 from srg.data.demos import record_demos
 from srg.env import make_env
-from srg.eval import EPISODE_FIELDS, EvalError, PolicyRunner, parse_exposures, read_rows, run_episode, sweep
+from srg.eval import EvalError, PolicyRunner, parse_exposures, run_episode, sweep
+from srg.layout import Layout
 from srg.perception.frames import load_frames
 from srg.perception.train import train_depth, train_grasp
 from srg.presets import PRESETS
+from srg.store import EPISODE_FIELDS, StoreError, read_rows
 from srg.tasks import TASKS
 from srg.train import load_policy, train_policy
 from srg.variants import VARIANTS
@@ -55,11 +57,8 @@ def rows_without_wall_time(path):
 def test_every_variant_rolls_out_an_episode(root, variant):
     torch.set_num_threads(1)
     ckpt = root / "runs" / "smoke" / "mujoco" / "pickbig" / variant / "checkpoint.pt"
-    import json
-
-    prompts = json.loads((ckpt.parent / "config.json").read_text())["prompts"]
     task = TASKS.get("pickbig")
-    runner = PolicyRunner(VARIANTS.get(variant), load_policy(ckpt), prompts, task, ckpt.parent.parent / "perception")
+    runner = PolicyRunner(VARIANTS.get(variant), load_policy(ckpt), task, ckpt.parent.parent / "perception")
     env = make_env("pickbig", "mujoco", image_size=SMALL_IMAGE, record_segmentation=runner.needs_segmentation)
     row = run_episode(env, runner, seed=1_000_003, exposure_ms=40)
     env.close()
@@ -69,12 +68,11 @@ def test_every_variant_rolls_out_an_episode(root, variant):
     assert row["grasp_successes"] <= row["grasp_attempts"]
 
 
-def test_one_and_two_workers_write_the_same_rows(root, monkeypatch):
-    monkeypatch.chdir(root)
+def test_one_and_two_workers_write_the_same_rows(root):
     a = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=1, out=root / "w1.csv",
-              progress=False)
+              progress=False, layout=Layout("smoke", root))
     b = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=2, out=root / "w2.csv",
-              progress=False)
+              progress=False, layout=Layout("smoke", root))
     assert a["ran"] == b["ran"] == 4
     one, two = rows_without_wall_time(root / "w1.csv"), rows_without_wall_time(root / "w2.csv")
     assert one == two
@@ -85,7 +83,7 @@ def test_one_and_two_workers_write_the_same_rows(root, monkeypatch):
         by_trial.setdefault(r["trial"], set()).add((r["seed"], r["placement"]))
     assert all(len(v) == 1 for v in by_trial.values())
     again = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=1, out=root / "w1.csv",
-                  progress=False)
+                  progress=False, layout=Layout("smoke", root))
     assert again["ran"] == 0 and again["already_done"] == 4
     assert len(read_rows(root / "w1.csv")) == 4
 
@@ -93,7 +91,8 @@ def test_one_and_two_workers_write_the_same_rows(root, monkeypatch):
 def test_a_killed_sweep_resumes_with_every_row_exactly_once(root):
     out = root / "killed.csv"
     cmd = [sys.executable, "-m", "srg", "eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp",
-           "--preset", "smoke", "--exposures", "10,60,100", "--trials", "2", "--workers", "1", "--out", str(out)]
+           "--preset", "smoke", "--exposures", "10,60,100", "--trials", "2", "--workers", "1", "--out", str(out),
+           "--root", str(root)]
     proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     deadline = time.time() + 240
@@ -109,10 +108,10 @@ def test_a_killed_sweep_resumes_with_every_row_exactly_once(root):
     assert sorted(cells) == sorted((e, t) for e in ("10", "60", "100") for t in ("0", "1"))
 
 
-def test_rows_of_another_checkpoint_are_not_mixed_in(root, monkeypatch):
-    monkeypatch.chdir(root)
-    out = root / "stale.csv"
-    sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False)
+def test_rows_of_another_checkpoint_are_not_mixed_in(root):
+    out, layout = root / "stale.csv", Layout("smoke", root)
+    sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False,
+          layout=layout)
     rows = read_rows(out)
     rows[0]["checkpoint"] = "0123456789abcdef"  # as if the model had been retrained since
     with open(out, "w", newline="") as f:
@@ -120,20 +119,21 @@ def test_rows_of_another_checkpoint_are_not_mixed_in(root, monkeypatch):
         w.writeheader()
         w.writerows(rows)
     with pytest.raises(EvalError, match="--fresh"):
-        sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False)
+        sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False,
+              layout=layout)
     r = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, fresh=True,
-              progress=False)
+              progress=False, layout=layout)
     assert r["ran"] == 1 and [x["checkpoint"] for x in read_rows(out)] == [r["checkpoint"]]
 
 
-def test_a_retrained_detector_is_a_different_model(root, tmp_path, monkeypatch):
+def test_a_retrained_detector_is_a_different_model(root, tmp_path):
     """The rows' model hash covers the perception weights a variant reads, and only those."""
-    monkeypatch.chdir(root)
     src, runs = root / "runs" / "smoke" / "mujoco" / "pickbig", tmp_path / "runs"
     task_dir = runs / "smoke" / "mujoco" / "pickbig"
     for name in ("dp", "graspprompt", "perception"):
         shutil.copytree(src / name, task_dir / name)
-    once = dict(exposures=[100], trials=1, workers=1, out=tmp_path / "episodes.csv", progress=False, runs_root=runs)
+    once = dict(exposures=[100], trials=1, workers=1, out=tmp_path / "episodes.csv", progress=False,
+                layout=Layout("smoke", tmp_path))
     dp = sweep("pickbig", "mujoco", "dp", SMOKE, **once)
     assert dp["checkpoint"] == hashlib.sha256((task_dir / "dp" / "checkpoint.pt").read_bytes()).hexdigest()[:16]
     assert sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)["ran"] == 1
@@ -144,7 +144,7 @@ def test_a_retrained_detector_is_a_different_model(root, tmp_path, monkeypatch):
     with pytest.raises(EvalError, match="perception weights"):
         sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
     (task_dir / "perception" / "grasp_detector.pt").unlink()
-    with pytest.raises(EvalError, match="train it first"):
+    with pytest.raises(StoreError, match="train it first"):
         sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
 
 
@@ -155,18 +155,18 @@ def test_a_row_cut_short_by_a_kill_is_dropped(tmp_path):
     assert path.read_text().endswith("\n")
 
 
-def test_bad_sweep_inputs_get_clear_errors(root, monkeypatch):
-    monkeypatch.chdir(root)
+def test_bad_sweep_inputs_get_clear_errors(root):
     with pytest.raises(EvalError, match="comma-separated"):
         parse_exposures("10;100")
     with pytest.raises(ValueError, match="exposure must be"):
         parse_exposures("0,100")
     with pytest.raises(EvalError, match="srg train"):
-        sweep("pickbig", "pybullet", "dp", SMOKE, train_sim="pybullet", trials=1, progress=False)
+        sweep("pickbig", "pybullet", "dp", SMOKE, train_sim="pybullet", trials=1, progress=False,
+              layout=Layout("smoke", root))
     from srg.registry import UnknownNameError
 
     with pytest.raises(UnknownNameError):
-        sweep("pickbig", "mujoco", "nope", SMOKE, trials=1, progress=False)
+        sweep("pickbig", "mujoco", "nope", SMOKE, trials=1, progress=False, layout=Layout("smoke", root))
 
 
 def test_missing_cells_and_check_say_what_a_model_still_needs(tmp_path):

@@ -42,7 +42,8 @@ def test_training_writes_checkpoints_configs_and_logs(trained):
 @pytest.mark.parametrize("kind", ["depth", "grasp"])
 def test_eval_writes_a_row_per_exposure(trained, kind):
     root, demos, *_ = trained
-    out = evaluate(kind, demos, root / "perception", root / "results", PRESETS.get("smoke"), "mujoco")
+    out = evaluate(kind, demos, root / "perception", root / "results" / f"perception_{kind}.csv",
+                   PRESETS.get("smoke"), "mujoco")
     rows = list(csv.DictReader(open(root / "results" / f"perception_{kind}.csv")))
     exposures = sorted({int(r["exposure_ms"]) for r in rows})
     assert exposures == list(EXPOSURES_MS) and len(out["rows"]) == len(rows)

@@ -6,7 +6,8 @@ import csv
 import pytest
 
 from srg.camera import EXPOSURES_MS
-from srg.eval import EPISODE_FIELDS
+from srg.layout import Layout
+from srg.store import EPISODE_FIELDS
 from srg.report import Table, clustered_n_eff, newcombe_difference, report, wilson
 
 
@@ -89,7 +90,7 @@ def test_gsr_counts_an_episodes_attempts_as_one_cluster():
 
 
 def test_report_writes_every_output(episodes, tmp_path):
-    out = report("cpu", "mujoco", results_root=tmp_path / "results")
+    out = report("cpu", "mujoco", layout=Layout("cpu", tmp_path))
     d = episodes.parent
     for name in ("table1.md", "table1.csv", "table1_cells.csv", "table1.tex", "table1_vs_paper.md", "claims.md",
                  "plots/pickbig.png"):
@@ -114,4 +115,4 @@ def test_report_writes_every_output(episodes, tmp_path):
 
 def test_report_without_episodes_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="srg eval"):
-        report("cpu", "mujoco", results_root=tmp_path)
+        report("cpu", "mujoco", layout=Layout("cpu", tmp_path / "elsewhere"))

@@ -4,7 +4,7 @@ import pytest
 import srg
 from srg.sim.robot import HOME_Q, MAX_FINGER_WIDTH, top_down_quat
 from srg.tasks import TASKS
-from srg.tasks.base import world_grasp
+from srg.tasks.grasps import world_grasp
 
 from conftest import SMALL_IMAGE, run_expert
 

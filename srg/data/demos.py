@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from srg.data.labels import grasp_labels
-from srg.provenance import provenance, write_json_atomic
+from srg.files import atomic_open, write_json_atomic
+from srg.provenance import provenance
 
 DEPTH_SCALE = 1e-4  # metres per stored uint16 unit: 0.1 mm resolution up to 6.5 m
 MANIFEST = "manifest.csv"
@@ -82,7 +83,7 @@ def record_episode(env, expert, seed: int) -> dict:
     arrays.update(
         grasp_classes=classes, object_names=np.array([o.name for o in task.objects]), target=np.array(task.target),
         task=np.array(env.task_name), sim=np.array(env.sim_name), seed=np.array(info["seed"]),
-        placement=np.array(info["placement"]), prompt=np.array(task.prompt),
+        placement=np.array(info["placement"]), prompt=np.array(env.prompt),
         intrinsics=np.array([[k.fx, k.fy, k.cx, k.cy] for k in intr], np.float64),
         front_extrinsics=backend.camera_pose("front"), tsr=np.array(info["tsr"]),
         grasp_attempts=np.array(info["grasp_attempts"]), grasp_successes=np.array(info["grasp_successes"]),
@@ -92,13 +93,8 @@ def record_episode(env, expert, seed: int) -> dict:
 
 
 def save_episode(path: Path, arrays: dict) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
+    with atomic_open(path, "wb") as f:
         np.savez_compressed(f, **{k: v for k, v in arrays.items() if not k.startswith("_")})
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def load_episode(path: Path) -> dict:
@@ -161,7 +157,6 @@ def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(
     from tqdm import tqdm
 
     from srg.env import make_env
-    from srg.tasks import ScriptedExpert
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -182,7 +177,7 @@ def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(
             for i in tqdm(todo, desc=f"demos {task}/{sim}", disable=not progress, unit="ep"):
                 seed = first_seed + i
                 t0 = time.perf_counter()
-                expert = ScriptedExpert(env.task, np.random.default_rng(np.random.SeedSequence([seed, 31])))
+                expert = env.task.expert(np.random.default_rng(np.random.SeedSequence([seed, 31])))
                 arrays = record_episode(env, expert, seed)
                 info = arrays["_info"]
                 save_episode(out_dir / episode_filename(i), arrays)

@@ -14,7 +14,7 @@ import numpy as np
 
 from srg.geometry import project_points, wrap_half_turn
 from srg.sim.base import SimBackend
-from srg.tasks.base import Task
+from srg.tasks.task import Task
 
 FINGER_PAD_WIDTH = 0.02  # metres across the closing axis; the Panda's pads are ~2 cm wide
 

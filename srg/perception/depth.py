@@ -94,7 +94,7 @@ class StudentDepth:
     name = "student"
 
     def __init__(self, checkpoint: Path, device: str = "cpu"):
-        from srg.perception.train import load_checkpoint
+        from srg.training import load_checkpoint
 
         state, config = load_checkpoint(checkpoint, "train-depth", device)
         self.net = DepthStudentNet(width=config["width"]).to(device).eval()

@@ -1,11 +1,12 @@
 """`srg perception eval`: the depth provider and the grasp detector on held-out demo frames at
-each of the ten exposures. Rows go to results/<preset>/<sim>/perception_{depth,grasp}.csv
-(written whole to a temporary file and renamed); the command prints them as JSON."""
+each of the ten exposures. Rows go to results/<preset>/<sim>/<task>/perception_{depth,grasp}.csv
+(`Layout.perception_results`, written whole to a temporary file and renamed), with a JSON beside
+it holding the rows, their provenance and the hash of the weights measured (`weights_hash`),
+by which the pipeline knows whether they still describe the models on disk."""
 
 from __future__ import annotations
 
 import csv
-import os
 import time
 from pathlib import Path
 
@@ -18,7 +19,8 @@ from srg.perception.depth import MAX_DEPTH, depth_metrics
 from srg.perception.frames import CAMERAS, load_frames
 from srg.perception.grasp import grasp_pose_from_box, wrap_half_turn
 from srg.perception.train import exposed_batch
-from srg.provenance import provenance, write_json_atomic
+from srg.files import atomic_open, write_json_atomic
+from srg.provenance import provenance
 from srg.sim.scene import Intrinsics
 
 BATCH = 64
@@ -28,13 +30,10 @@ MIN_VISIBLE = 0.5  # grasp frames count only where at least half the target's gr
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_open(path, newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, path)
 
 
 def _exposures(what: str):
@@ -117,7 +116,19 @@ def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed
     return rows
 
 
-def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out_dir: Path, preset, sim: str, seed: int = 0,
+def weights_hash(kind: str, perception_dir: Path, depth_provider: str = "student", detector: str = "learned") -> str:
+    """sha256 (16 hex digits) of the trained weights one `kind` of evaluation reads."""
+    import hashlib
+
+    from srg.perception import weights_files
+
+    h = hashlib.sha256()
+    for path in weights_files(depth_provider, detector if kind == "grasp" else None, perception_dir):
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out: Path, preset, sim: str, seed: int = 0,
              depth_provider: str = "student", detector: str = "learned") -> dict:
     t0 = time.perf_counter()
     p = preset.perception
@@ -134,9 +145,11 @@ def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out_dir: Path, pre
     if kind == "grasp":
         common["detector"] = detector
     rows = [{**common, **r} for r in rows]
-    path = Path(out_dir) / f"perception_{kind}.csv"
+    path = Path(out)
     _write_csv(path, rows)
-    write_json_atomic(path.with_suffix(".json"), {"rows": rows, "provenance": provenance(
-        kind=kind, sim=sim, preset=preset.name, demos=str(demo_dir), perception_dir=str(perception_dir),
-        seed=seed, depth_provider=depth_provider, detector=detector, eval_episodes_from=p.train_fraction)})
+    write_json_atomic(path.with_suffix(".json"), {
+        "rows": rows, "weights_hash": weights_hash(kind, perception_dir, depth_provider, detector),
+        "provenance": provenance(kind=kind, sim=sim, preset=preset.name, demos=str(demo_dir),
+                                 perception_dir=str(perception_dir), seed=seed, depth_provider=depth_provider,
+                                 detector=detector, eval_episodes_from=p.train_fraction)})
     return {"kind": kind, "out": str(path), "rows": rows, "wall_seconds": round(time.perf_counter() - t0, 1)}

@@ -9,10 +9,7 @@ provenance; `train_log.csv` gets a row every `log_every` steps, flushed.
 
 from __future__ import annotations
 
-import copy
 import csv
-import math
-import os
 import time
 from pathlib import Path
 from typing import Callable
@@ -23,7 +20,9 @@ import torch
 from srg.camera import expose
 from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
-from srg.provenance import provenance, write_json_atomic
+from srg.files import write_json_atomic
+from srg.provenance import provenance
+from srg.training import EMA, optimizer_step, save_checkpoint, warmup_cosine
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)
 
@@ -40,69 +39,6 @@ def exposed_batch(frames: FrameSet, idx: np.ndarray, rng: np.random.Generator, e
         motion = tuple(frames.motion_px[i]) if frames.camera[i] == CAMERAS.index("wrist") else None
         out[j] = expose(frames.rgb[i], float(t), rng, motion_px=motion)
     return torch.from_numpy(out).permute(0, 3, 1, 2).float().div_(255)
-
-
-class EMA:
-    """Exponential moving average of the weights, with the usual warm-up of the decay
-    ((1 + n) / (10 + n)) so that short runs are not dominated by the initial weights."""
-
-    def __init__(self, model: torch.nn.Module, decay: float):
-        self.decay = decay
-        self.updates = 0
-        self.model = copy.deepcopy(model).eval()
-        for p in self.model.parameters():
-            p.requires_grad_(False)
-
-    @torch.no_grad()
-    def update(self, model: torch.nn.Module) -> None:
-        self.updates += 1
-        decay = min(self.decay, (1 + self.updates) / (10 + self.updates))
-        for e, p in zip(self.model.state_dict().values(), model.state_dict().values()):
-            if e.dtype.is_floating_point:
-                e.mul_(decay).add_(p.detach(), alpha=1 - decay)
-            else:
-                e.copy_(p)
-
-
-def warmup_cosine(opt, warmup_steps: int, steps: int):
-    """Linear warm-up, then cosine decay to zero at `steps`: the schedule of every loop here."""
-    warmup = max(1, warmup_steps)
-    return torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / steps))))
-
-
-def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: EMA, what: str, step: int) -> float:
-    """One update, shared by every training loop: stop on a non-finite loss (naming the step),
-    clip the gradient norm to 1, step the optimiser and the schedule, update the EMA."""
-    if not torch.isfinite(loss):
-        raise FloatingPointError(f"{what}: loss is {loss.item()} at step {step}")
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-    opt.step()
-    sched.step()
-    ema.update(model)
-    return loss.item()
-
-
-def load_checkpoint(path: Path, command: str, device: str = "cpu") -> tuple[dict, dict]:
-    """A trained perception model's state dicts and the JSON config saved beside them; a
-    missing checkpoint is an error that says which command trains it."""
-    import json
-
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no {path.stem.replace('_', ' ')} at {path}; train it with `srg perception {command}`")
-    config = json.loads((path.parent / f"{path.stem}.json").read_text())
-    return torch.load(path, map_location=device, weights_only=True), config
-
-
-def save_checkpoint(path: Path, state: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
 
 
 def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Generator], torch.Tensor], *,

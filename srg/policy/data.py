@@ -20,6 +20,7 @@ import torch
 from srg.data.demos import load_demos
 from srg.perception.grasp import grasp_pose_from_box
 from srg.policy.encoder import resize_to
+from srg.policy.observations import ObservationAdapter
 from srg.sim.scene import Intrinsics
 
 MIN_VISIBLE = 0.5
@@ -79,10 +80,6 @@ class DemoWindows:
     def __len__(self) -> int:
         return len(self.index)
 
-    def prompt_id(self, prompt: str) -> int:
-        """0 is reserved for prompts never seen in training."""
-        return self.prompts.index(prompt) + 1 if prompt in self.prompts else 0
-
     def all_actions(self) -> torch.Tensor:
         return torch.from_numpy(np.concatenate([ep["action"] for ep in self.episodes]))
 
@@ -90,33 +87,31 @@ class DemoWindows:
         return torch.from_numpy(np.concatenate([np.concatenate([ep["ee_pose"], ep["gripper"]], 1)
                                                 for ep in self.episodes]))
 
-    def batch(self, rows: np.ndarray) -> dict:
-        out = {k: [] for k in ("front_rgb", "wrist_rgb", "state", "action", "prompt_id")}
-        if self.use_depth:
-            out.update(front_depth=[], wrist_depth=[])
-        if self.use_prompt:
-            out["grasp_prompt"] = []
+    def batch(self, rows: np.ndarray, adapter: ObservationAdapter) -> dict:
+        """The windows at `rows` as the policy reads them (`adapter`), with their "action"
+        (B, Tp, Da)."""
+        cams = ("front", "wrist")
+        rgb, depth = {c: [] for c in cams}, {c: [] for c in adapter.depth_cameras}
+        ee_pose, gripper, actions, prompts, grasp_prompts = [], [], [], [], []
         for r in rows:
             e, t = self.index[r]
             ep, images = self.episodes[e], self.images[e]
             T = len(ep["action"])
             obs_t = np.clip(np.arange(t - self.To + 1, t + 1), 0, T - 1)
             act_t = np.clip(np.arange(t - self.To + 1, t - self.To + 1 + self.Tp), 0, T - 1)
-            for cam in ("front", "wrist"):
-                out[f"{cam}_rgb"].append(images[f"{cam}_rgb"][obs_t])
-                if self.use_depth:
-                    out[f"{cam}_depth"].append(images[f"{cam}_depth"][obs_t])
-            out["state"].append(np.concatenate([ep["ee_pose"][obs_t], ep["gripper"][obs_t]], 1))
-            out["action"].append(ep["action"][act_t])
-            out["prompt_id"].append(self.prompt_id(ep["prompt"]))
-            if self.use_prompt:
-                out["grasp_prompt"].append(self.grasp_prompts[e][obs_t])
-        b = {"prompt_id": torch.tensor(out.pop("prompt_id"), dtype=torch.long)}
-        for k, v in out.items():
-            x = torch.from_numpy(np.stack(v))
-            if k.endswith("_rgb"):
-                x = x.permute(0, 1, 4, 2, 3).float().div_(255)  # (B, To, 3, H, W)
-            elif k.endswith("_depth"):
-                x = x.unsqueeze(2)  # (B, To, 1, H, W)
-            b[k] = x.float()
-        return b
+            for c in cams:
+                rgb[c].append(images[f"{c}_rgb"][obs_t])
+            for c in adapter.depth_cameras:
+                depth[c].append(images[f"{c}_depth"][obs_t])
+            ee_pose.append(ep["ee_pose"][obs_t])
+            gripper.append(ep["gripper"][obs_t])
+            actions.append(ep["action"][act_t])
+            prompts.append(ep["prompt"])
+            if adapter.grasp_prompt:
+                grasp_prompts.append(self.grasp_prompts[e][obs_t])
+        batch = adapter(rgb={c: np.stack(v) for c, v in rgb.items()}, ee_pose=np.stack(ee_pose),
+                        gripper=np.stack(gripper), prompt=prompts,
+                        depth={c: np.stack(v) for c, v in depth.items()},
+                        grasp_prompt=np.stack(grasp_prompts) if adapter.grasp_prompt else None)
+        batch["action"] = torch.from_numpy(np.stack(actions)).float()
+        return batch

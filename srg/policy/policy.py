@@ -23,6 +23,7 @@ import torch.nn as nn
 from srg.policy.diffusion import HeadConfig, TransformerDenoiser, make_scheduler
 from srg.policy.encoder import STATE_DIM, EncoderConfig, ObservationEncoder
 from srg.policy.normalizer import RangeNormalizer
+from srg.policy.observations import ObservationAdapter
 
 OBS_KEYS = ("front_rgb", "wrist_rgb", "front_depth", "wrist_depth", "grasp_prompt", "state")
 
@@ -48,7 +49,14 @@ class DiffusionPolicy(nn.Module):
         self.action_norm = RangeNormalizer(cfg.head.action_dim)
         self.state_norm = RangeNormalizer(STATE_DIM)
         self._frozen_denoisers: dict | None = None  # see freeze_for_inference
+        # the task prompts of the training demos (id = index + 1; 0 is a prompt never seen),
+        # saved in the checkpoint with the config so that inference needs nothing else
+        self.prompts: tuple[str, ...] = ()
         self.reset()
+
+    def adapter(self) -> ObservationAdapter:
+        """What this policy reads from an observation, and how (srg/policy/observations.py)."""
+        return ObservationAdapter.for_policy(self.cfg.encoder, self.prompts)
 
     # ---------------------------------------------------------------------------- training
     def _encode(self, obs: dict) -> torch.Tensor:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from srg.sim.scene import BoxObject
-from srg.tasks.base import GraspAnnotation, Placement, Task
+from srg.tasks.grasps import GraspAnnotation
+from srg.tasks.task import Placement, Task, register_task
 
 BLOCK_RGBA = (0.80, 0.22, 0.12, 1.0)
 BIG = (0.050, 0.070, 0.055)  # short side, long side, height (m); 5 cm fits the 8 cm gripper
@@ -33,6 +34,7 @@ def _pair(name, big_xy, small_xy) -> Placement:
     return Placement(name=name, xy={"big_block": big_xy, "small_block": small_xy})
 
 
+@register_task
 class PickBig(Task):
     name = "pickbig"
     display_name = "PickBig"

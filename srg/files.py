@@ -1,0 +1,52 @@
+"""Writing a file so that a reader never sees half of it: everything the harness writes whole
+(checkpoints, tables, JSON, episode files, plots) goes to a temporary file beside the target,
+is flushed to disk, and is renamed over the target in one step. A run killed mid-write leaves
+the old file (or none) and a temporary file that the next write replaces."""
+
+from __future__ import annotations
+
+import json
+import os
+from contextlib import contextmanager
+from pathlib import Path
+
+
+def temporary_path(path: Path) -> Path:
+    """Where `path` is written before the rename: hidden, beside it, keeping its suffix (some
+    writers, matplotlib's among them, pick the format from the suffix)."""
+    path = Path(path)
+    return path.with_name(f".{path.stem}.tmp{path.suffix}")
+
+
+@contextmanager
+def atomic_path(path: Path):
+    """Yields the temporary path to write to; renames it over `path` when the block succeeds
+    and removes it when the block raises."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_path(path)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def atomic_open(path: Path, mode: str = "w", **kwargs):
+    """`open` for writing a whole file atomically (mode "w" or "wb")."""
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_open writes whole files (mode 'w' or 'wb'), got {mode!r}")
+    with atomic_path(path) as tmp, open(tmp, mode, **kwargs) as f:
+        yield f
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    with atomic_open(path) as f:
+        f.write(text)
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")

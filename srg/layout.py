@@ -1,0 +1,89 @@
+"""Every path of a run, named in one place.
+
+    layout = Layout("cpu")                     # under the default root
+    layout.demos("mujoco", "pickbig")          # <root>/data/cpu/mujoco/pickbig/demos
+    layout.perception("mujoco", "pickbig")     # <root>/runs/cpu/mujoco/pickbig/perception
+    layout.policy_run("mujoco", "pickbig", "full")           # <root>/runs/cpu/mujoco/pickbig/full
+    layout.policy_run("mujoco", "pickbig", "full", seed=1)   # .../full/seed-1
+    layout.episodes("mujoco")                  # <root>/results/cpu/mujoco/episodes.csv
+    layout.perception_results("mujoco", "pickbig", "depth")  # .../results/cpu/mujoco/pickbig/perception_depth.csv
+
+The root holds `data/` and `runs/` (working files, not in git) and `results/` (what the harness
+reports, committed). It is `--root` or `$SRG_ROOT` when given; otherwise the checkout the code
+runs from (so a command works from any directory), or the working directory for an installed
+package. What belongs to the code rather than to a run (presets, ablations, the paper's
+table, the claims) is found beside the source, whatever the root.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT_ENV = "SRG_ROOT"
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def default_root() -> Path:
+    if os.environ.get(ROOT_ENV):
+        return Path(os.environ[ROOT_ENV]).expanduser().resolve()
+    if (SOURCE_ROOT / "pyproject.toml").exists() and (SOURCE_ROOT / "srg").is_dir():
+        return SOURCE_ROOT
+    return Path.cwd().resolve()
+
+
+def set_root(root: Path) -> Path:
+    """Make `root` the default for this process and every process it starts."""
+    root = Path(root).expanduser().resolve()
+    os.environ[ROOT_ENV] = str(root)
+    return root
+
+
+@dataclass(frozen=True)
+class Layout:
+    preset: str
+    root: Path = field(default_factory=default_root)
+
+    def __post_init__(self):
+        object.__setattr__(self, "root", Path(self.root))
+
+    # ------------------------------------------------------------------- working files
+    def demos(self, sim: str, task: str) -> Path:
+        return self.root / "data" / self.preset / sim / task / "demos"
+
+    def task_runs(self, sim: str, task: str) -> Path:
+        return self.root / "runs" / self.preset / sim / task
+
+    def perception(self, sim: str, task: str) -> Path:
+        """The depth student and the grasp detector of one task in one simulator."""
+        return self.task_runs(sim, task) / "perception"
+
+    def policy_run(self, sim: str, task: str, variant: str, seed: int | None = None) -> Path:
+        """One trained policy: checkpoint.pt, config.json, train_log.csv. Training seed None is
+        the single run of a variant; seed N a run of several."""
+        run = self.task_runs(sim, task) / variant
+        return run if seed is None else run / f"seed-{int(seed)}"
+
+    def checkpoint(self, sim: str, task: str, variant: str, seed: int | None = None) -> Path:
+        return self.policy_run(sim, task, variant, seed) / "checkpoint.pt"
+
+    def pipeline_logs(self) -> Path:
+        return self.root / "runs" / self.preset / "pipeline"
+
+    # ------------------------------------------------------------------------- results
+    def results(self, sim: str) -> Path:
+        """The report of one simulator: table1.*, plots/, claims.md and episodes.csv."""
+        return self.root / "results" / self.preset / sim
+
+    def episodes(self, sim: str) -> Path:
+        return self.results(sim) / "episodes.csv"
+
+    def perception_results(self, sim: str, task: str, kind: str) -> Path:
+        return self.results(sim) / task / f"perception_{kind}.csv"
+
+    def bench(self, what: str) -> Path:
+        return self.root / "results" / "bench" / f"{what}.json"
+
+    def strip(self, sim: str, task: str) -> Path:
+        return self.root / "results" / "exposure_strips" / f"{task}_{sim}.png"
