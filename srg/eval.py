@@ -32,8 +32,8 @@ import numpy as np
 from srg.camera import EXPOSURES_MS, check_exposure
 from srg.layout import Layout
 from srg.policy.observations import rgb_tensor
-from srg.store import (StoreError, appender, cells_left, drop_model_rows, exclusive, format_exposure, model_hash,
-                       model_key, model_rows, read_rows)
+from srg.store import (StoreError, appender, cells_left, drop_model_rows, format_exposure, model_hash, model_key,
+                       model_lock, model_rows, read_rows)
 from srg.variants import perception_used
 
 EVAL_SEED_BASE = 1_000_000  # far from the demo seeds (0, 1, ...), so no trial replays a training episode
@@ -240,7 +240,7 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
                         f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name}`")
     out = Path(out or layout.episodes(sim))
     model = model_key(task, sim, variant, preset.name, train_sim)
-    with exclusive(out):
+    with model_lock(out, model):
         return _sweep_locked(out, model, checkpoint, layout.perception(train_sim, task), exposures, trials, workers,
                              preset, fresh, progress)
 
@@ -262,7 +262,7 @@ def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, wor
                         "checkpoint and the perception weights it reads); rerun with --fresh to replace them, or "
                         "write to another --out")
     if stale:
-        rows = drop_model_rows(out, rows, model)
+        rows = drop_model_rows(out, model)
         mine = []
     cells = cells_left(mine, exposures, trials)
     summary = {**model, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,

@@ -1,7 +1,9 @@
 """The episodes store: results/<preset>/<sim>/episodes.csv, one row per evaluated episode.
 
-Rows are appended and flushed one at a time by the one process that holds the file's lock, so
-a sweep killed at any point keeps every row it wrote and a rerun skips them. A model's rows are
+Rows are appended one at a time, each under the file's lock and flushed before it is released,
+so a sweep killed at any point keeps every row it wrote and a rerun skips them, and the sweeps of
+different models can write one file at the same time; one model is swept by one process at a
+time (`model_lock`). A model's rows are
 those whose `MODEL_KEYS` match; each row carries the hash of the model that made it
 (`model_hash`: the policy checkpoint and the perception weights the variant reads), so rows of
 a retrained model are never mixed in silently. The report, the sweep and `repro/` read rows
@@ -13,6 +15,7 @@ from __future__ import annotations
 import csv
 import fcntl
 import hashlib
+import os
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -36,17 +39,37 @@ def format_exposure(exposure_ms: float) -> str:
     return f"{exposure_ms:g}"
 
 
+@contextmanager
+def _file_lock(path: Path):
+    """The episodes file's own lock, held for each append, rewrite and repair (blocking: each
+    holds it for the time one row takes to write)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """A last line cut short by a kill mid-write (no newline) is dropped from the file: its
+    episode was not recorded and runs again."""
+    with _file_lock(path):
+        data = path.read_bytes()
+        if data and not data.endswith(b"\n"):
+            with open(path, "r+b") as f:
+                f.truncate(data.rfind(b"\n") + 1)
+
+
 def read_rows(path: Path) -> list[dict]:
-    """The rows of an episodes.csv. A last line cut short by a kill mid-write (no newline) is
-    dropped from the file: its episode was not recorded and runs again."""
+    """The rows of an episodes.csv (a torn last line repaired first, see `_drop_torn_tail`)."""
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         return []
-    data = path.read_bytes()
-    if not data.endswith(b"\n"):
-        keep = data.rfind(b"\n") + 1
-        with open(path, "r+b") as f:
-            f.truncate(keep)
+    with open(path, "rb") as f:
+        f.seek(-1, os.SEEK_END)
+        torn = f.read(1) != b"\n"
+    if torn:
+        _drop_torn_tail(path)
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         if reader.fieldnames != EPISODE_FIELDS:
@@ -59,13 +82,16 @@ def model_rows(rows: list[dict], model: dict) -> list[dict]:
     return [r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)]
 
 
-def drop_model_rows(path: Path, rows: list[dict], model: dict) -> list[dict]:
-    """Rewrite `path` without `model`'s rows (atomically); returns the rows kept."""
-    kept = [r for r in rows if any(r[k] != model[k] for k in MODEL_KEYS)]
-    with atomic_open(path, newline="") as f:
-        w = csv.DictWriter(f, EPISODE_FIELDS)
-        w.writeheader()
-        w.writerows(kept)
+def drop_model_rows(path: Path, model: dict) -> list[dict]:
+    """Rewrite `path` without `model`'s rows (atomically, under the file's lock, so rows that
+    other sweeps append meanwhile are kept); returns the rows kept."""
+    path = Path(path)
+    with _file_lock(path):
+        kept = [r for r in read_rows(path) if any(r[k] != model[k] for k in MODEL_KEYS)]
+        with atomic_open(path, newline="") as f:
+            w = csv.DictWriter(f, EPISODE_FIELDS)
+            w.writeheader()
+            w.writerows(kept)
     return kept
 
 
@@ -94,31 +120,34 @@ def model_hash(checkpoint: Path, variant, perception_dir: Path) -> str:
 
 
 @contextmanager
-def exclusive(path: Path):
-    """One writer of an episodes.csv at a time (a second one would race on the rows)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_name(path.name + ".lock"), "w") as lock:
+def model_lock(path: Path, model: dict):
+    """One sweep of a model into one episodes file at a time (a second would run its cells
+    again). The lock files live in a hidden folder beside the file."""
+    path = Path(path).resolve()
+    folder = path.parent / f".{path.name}.locks"
+    folder.mkdir(parents=True, exist_ok=True)
+    name = "_".join(model[k] for k in MODEL_KEYS)
+    with open(folder / f"{name}.lock", "w") as lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise StoreError(f"another sweep is writing {path}; wait for it or write to another --out") from None
+            raise StoreError(f"another sweep of {name} is writing {path}; wait for it or write to another "
+                             "--out") from None
         yield
 
 
 @contextmanager
 def appender(path: Path):
-    """Yields `append(row)`, which writes one row and flushes it; call under `exclusive`."""
+    """Yields `append(row)`, which adds one row to `path` under its lock and flushes it (the
+    file is opened for each row, so a rewrite by `drop_model_rows` is never written past)."""
     path = Path(path)
-    write_header = not path.exists() or path.stat().st_size == 0
-    with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, EPISODE_FIELDS)
-        if write_header:
-            writer.writeheader()
-            f.flush()
 
-        def append(row: dict) -> None:
+    def append(row: dict) -> None:
+        with _file_lock(path), open(path, "a", newline="") as f:
+            writer = csv.DictWriter(f, EPISODE_FIELDS)
+            if f.tell() == 0:
+                writer.writeheader()
             writer.writerow(row)
             f.flush()  # a row is on disk the moment its episode ends
 
-        yield append
+    yield append

@@ -1,0 +1,462 @@
+"""`srg pipeline`: the reproduction as a graph of stages, run on a pool sized to the machine.
+
+    srg pipeline table1 --preset cpu --sims mujoco,pybullet [--tasks ...] [--variants ...]
+    srg pipeline demos | perception | strips ...
+    srg pipeline table1 --dry-run          # what would run, and what is already done
+
+Stages (per simulator and task): demos -> perception models (depth student, grasp detector) ->
+their evaluation across the exposures; demos -> train(variant) -> sweep(variant), a sweep also
+waiting for the perception models its variant reads; every sweep of a simulator -> its report.
+Each stage is one `srg` command in its own process, with its output in a log of its own
+(`Layout.pipeline_logs()`), and knows whether its outputs are complete (`done`) from the same
+evidence the commands use: the demos' manifest, the checkpoint's step, the episodes' cells and
+their model hash. Only stages whose outputs are incomplete run, with what they need: a sweep
+complete in a committed episodes.csv is skipped without recording demos or training anything
+for it. A stage that fails stops the stages that depend on it and nothing else.
+
+Scheduling: a stage asks for a range of cores (a training one thread to all of them, a sweep
+one worker to the preset's workers). Ready stages start in priority order (sweeps first, so a
+trained model is measured before anything else; then perception, trainings in the paper's
+order, perception evaluation) and each gets as many cores as the ready stages after it leave
+free, so two trainings run side by side on one thread each (`srg bench train`: more steps per
+second than one training on both cores) and a lone training gets every core. A sweep starts
+as soon as its model is trained, beside the trainings still running. Every command resumes
+what it finds (`srg train --resume`, the sweep's written cells, the recorded demos), so a
+killed pipeline, run again, continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+from srg.layout import Layout
+
+# What starts first among stages that are ready at the same time (lower first).
+PRIORITY = {"sweep": 0, "perception": 1, "train": 2, "perception-eval": 3, "demos": 4, "strip": 5, "report": 6}
+
+
+@dataclass
+class Stage:
+    name: str  # "train mujoco/pickbig/dp": kind, then what it is for
+    kind: str  # a key of PRIORITY
+    command: Callable[[int], list[str]]  # argv, given the cores granted; built when the stage starts
+    deps: tuple[str, ...] = ()
+    done: Callable[[], bool] = lambda: False  # its outputs are complete; never done: it always runs
+    cores: tuple[int, int] = (1, 1)  # the fewest and the most it can use
+    progress: Callable[[], tuple[int, int]] | None = None  # (units done, units in all), for the ETA
+    order: int = 0  # among stages of one kind (the paper's variant order)
+
+    @property
+    def slug(self) -> str:
+        return self.name.replace(" ", "_").replace("/", "-")
+
+
+class PipelineError(RuntimeError):
+    pass
+
+
+@dataclass
+class _Running:
+    stage: Stage
+    process: subprocess.Popen
+    cores: int
+    started: float
+    log: object
+    start_units: int | None = None
+
+
+@dataclass
+class RunResult:
+    ran: list[str] = field(default_factory=list)
+    skipped_done: list[str] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)
+    not_run: list[str] = field(default_factory=list)  # dependants of a failed stage
+    seconds: dict[str, float] = field(default_factory=dict)
+    wall_seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {"ran": self.ran, "skipped_done": self.skipped_done, "failed": self.failed,
+                "not_run": self.not_run, "seconds": {k: round(v, 1) for k, v in self.seconds.items()},
+                "wall_seconds": round(self.wall_seconds, 1)}
+
+
+# ----------------------------------------------------------------------------- scheduling
+
+
+def plan(stages: Sequence[Stage], targets: Sequence[str]) -> tuple[list[Stage], list[str]]:
+    """(the stages that must run for `targets`, in dependency order; the names of those found
+    done). A stage that is done is not run and its inputs are not visited."""
+    by_name = {s.name: s for s in stages}
+    for s in stages:
+        unknown = [d for d in s.deps if d not in by_name]
+        if unknown:
+            raise PipelineError(f"stage {s.name!r} depends on unknown stage(s) {unknown}")
+    needed: dict[str, Stage] = {}
+    done: list[str] = []
+    seen: set[str] = set()
+    visiting: list[str] = []
+
+    def visit(name: str) -> None:
+        if name in visiting:
+            raise PipelineError(f"stages depend on each other in a cycle: {' -> '.join(visiting + [name])}")
+        if name in seen:
+            return
+        seen.add(name)
+        stage = by_name[name]
+        if stage.done():
+            done.append(name)
+            return
+        visiting.append(name)
+        for d in stage.deps:
+            visit(d)
+        visiting.pop()
+        needed[name] = stage
+
+    for t in targets:
+        if t not in by_name:
+            raise PipelineError(f"unknown target stage {t!r}")
+        visit(t)
+    return list(needed.values()), done
+
+
+def grant_cores(ready: Sequence[Stage], free: int, idle: bool) -> list[tuple[Stage, int]]:
+    """Which of the ready stages (in priority order) start now, on how many cores each: each
+    gets what the stages after it leave free, within its range. When nothing runs (`idle`) the
+    first one starts even on fewer cores than it asks for."""
+    out = []
+    for i, s in enumerate(ready):
+        lo, hi = s.cores
+        after = sum(r.cores[0] for r in ready[i + 1:])
+        n = min(hi, max(lo, free - after))
+        if n > free:
+            if idle and not out and free >= 1:
+                n = free
+            else:
+                continue
+        if n < 1:
+            break
+        out.append((s, n))
+        free -= n
+    return out
+
+
+def _fmt_seconds(s: float | None) -> str:
+    if s is None:
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+class Scheduler:
+    """Runs a plan's stages as processes, at most `cores` cores at a time."""
+
+    def __init__(self, stages: Sequence[Stage], cores: int, log_dir: Path, poll_seconds: float = 0.2,
+                 show_progress: bool = True, status_seconds: float = 2.0):
+        self.stages = list(stages)
+        self.cores = max(1, int(cores))
+        self.log_dir = Path(log_dir)
+        self.poll = poll_seconds
+        self.show_progress = show_progress
+        self.status_seconds = status_seconds
+
+    def run(self, targets: Sequence[str]) -> RunResult:
+        from tqdm import tqdm
+
+        t0 = time.perf_counter()
+        todo, done = plan(self.stages, targets)
+        result = RunResult(skipped_done=done)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self._event_log = open(self.log_dir / "pipeline.log", "a", buffering=1)
+        self._event("plan", f"{len(todo)} to run, {len(done)} done: {', '.join(done) or '-'}")
+        pending = {s.name: s for s in todo}
+        finished: set[str] = set(done)
+        running: dict[str, _Running] = {}
+        bar = tqdm(total=len(todo), desc="pipeline", unit="stage", disable=not self.show_progress,
+                   bar_format="{desc} {n_fmt}/{total_fmt} stages {elapsed} | {postfix}", file=sys.stderr)
+        last_status = 0.0
+        try:
+            while pending or running:
+                for name, r in list(running.items()):
+                    code = r.process.poll()
+                    if code is None:
+                        continue
+                    r.log.close()
+                    seconds = time.perf_counter() - r.started
+                    result.seconds[name] = seconds
+                    del running[name]
+                    bar.update()
+                    if code == 0:
+                        finished.add(name)
+                        result.ran.append(name)
+                        self._event("done", f"{name} ({_fmt_seconds(seconds)})")
+                    else:
+                        result.failed.append(name)
+                        self._event("failed", f"{name} exit {code}; log {self._log_path(r.stage)}")
+                        for blocked in self._dependants(name, pending):
+                            result.not_run.append(blocked)
+                            del pending[blocked]
+                            bar.update()
+                            self._event("not run", f"{blocked} (needs {name})")
+                ready = sorted((s for s in pending.values() if all(d in finished for d in s.deps)),
+                               key=lambda s: (PRIORITY.get(s.kind, 99), s.order, s.name))
+                free = self.cores - sum(r.cores for r in running.values())
+                for stage, n in grant_cores(ready, free, idle=not running):
+                    running[stage.name] = self._start(stage, n)
+                    del pending[stage.name]
+                if pending and not running and not ready:  # cannot happen in a graph plan() accepted
+                    raise PipelineError(f"stages wait on each other: {sorted(pending)}")
+                if time.perf_counter() - last_status >= self.status_seconds:
+                    bar.set_postfix_str(self._status(running, pending), refresh=True)
+                    last_status = time.perf_counter()
+                time.sleep(self.poll)
+        except BaseException:
+            for r in running.values():
+                r.process.terminate()
+            for r in running.values():
+                try:
+                    r.process.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    r.process.kill()
+                self._event("stopped", r.stage.name)
+            raise
+        finally:
+            bar.close()
+            result.wall_seconds = time.perf_counter() - t0
+            self._event("end", json.dumps(result.to_dict()))
+            self._event_log.close()
+        return result
+
+    # ----------------------------------------------------------------------------- helpers
+    def _log_path(self, stage: Stage) -> Path:
+        return self.log_dir / f"{stage.slug}.log"
+
+    def _event(self, what: str, text: str) -> None:
+        self._event_log.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {what:8s} {text}\n")
+
+    def _start(self, stage: Stage, cores: int) -> _Running:
+        argv = stage.command(cores)
+        log = open(self._log_path(stage), "a", buffering=1)
+        log.write(f"\n# {time.strftime('%Y-%m-%dT%H:%M:%S')} {' '.join(argv)}\n")
+        self._event("start", f"{stage.name} on {cores} core(s): {' '.join(argv)}")
+        process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        units = stage.progress()[0] if stage.progress else None
+        return _Running(stage, process, cores, time.perf_counter(), log, units)
+
+    def _dependants(self, failed: str, pending: dict[str, Stage]) -> list[str]:
+        out, frontier = [], {failed}
+        while frontier:
+            nxt = {n for n, s in pending.items() if n not in out and set(s.deps) & frontier}
+            out += sorted(nxt)
+            frontier = nxt
+        return out
+
+    def _status(self, running: dict[str, _Running], pending: dict) -> str:
+        parts = []
+        for name, r in running.items():
+            eta = None
+            text = f"{name} [{r.cores}c {_fmt_seconds(time.perf_counter() - r.started)}"
+            if r.stage.progress is not None:
+                try:
+                    now, total = r.stage.progress()
+                except (OSError, ValueError, KeyError):
+                    now, total = None, None
+                if now is not None and total:
+                    gained, elapsed = now - (r.start_units or 0), time.perf_counter() - r.started
+                    if gained > 0:
+                        eta = (total - now) * elapsed / gained
+                    text += f" {now}/{total} ETA {_fmt_seconds(eta)}"
+            parts.append(text + "]")
+        return "; ".join(parts) + (f"; {len(pending)} waiting" if pending else "")
+
+
+# ----------------------------------------------------------------------------- the graph
+
+
+def _srg(*args: str) -> list[str]:
+    return [sys.executable, "-m", "srg", *args]
+
+
+def _demos_done(layout: Layout, sim: str, task: str, episodes: int) -> Callable[[], bool]:
+    def done() -> bool:
+        from srg.data.demos import read_manifest
+
+        folder = layout.demos(sim, task)
+        rows = read_manifest(folder)
+        return len({int(r["episode"]) for r in rows}) >= episodes and all((folder / r["file"]).exists() for r in rows)
+    return done
+
+
+def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str) -> Callable[[], bool]:
+    """The results file exists and describes the weights on disk: the hash it recorded matches
+    them, or (a file written before it recorded one) it is newer than them. Without the weights
+    the committed results are taken as they are."""
+    def done() -> bool:
+        from srg.perception import weights_files
+        from srg.perception.evaluate import weights_hash
+
+        csv_path = layout.perception_results(sim, task, kind)
+        if not csv_path.exists():
+            return False
+        weights = weights_files("student", "learned" if kind == "grasp" else None, layout.perception(sim, task))
+        if not all(w.exists() for w in weights):
+            return True
+        meta = json.loads(csv_path.with_suffix(".json").read_text()) if csv_path.with_suffix(".json").exists() else {}
+        if "weights_hash" in meta:
+            return meta["weights_hash"] == weights_hash(kind, layout.perception(sim, task))
+        return all(csv_path.stat().st_mtime > w.stat().st_mtime for w in weights)
+    return done
+
+
+def _train_progress(layout: Layout, sim: str, task: str, variant: str, steps: int):
+    def progress() -> tuple[int, int]:
+        import csv
+
+        log = layout.policy_run(sim, task, variant) / "train_log.csv"
+        if not log.exists():
+            return 0, steps
+        with open(log, newline="") as f:
+            rows = list(csv.reader(f))
+        return (int(rows[-1][0]) + 1 if len(rows) > 1 and rows[-1] and rows[-1][0].isdigit() else 0), steps
+    return progress
+
+
+def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str):
+    """(done, progress) of one model's sweep: done when every cell is written and, where the
+    model is on disk, its rows carry its hash."""
+    from srg.camera import EXPOSURES_MS
+
+    cells = len(EXPOSURES_MS) * preset.eval.trials
+
+    def rows():
+        from srg.store import model_key, model_rows, read_rows
+
+        return model_rows(read_rows(layout.episodes(sim)), model_key(task, sim, variant, preset.name))
+
+    def done() -> bool:
+        from srg.store import StoreError, cells_left, model_hash
+        from srg.variants import VARIANTS
+
+        mine = rows()
+        if cells_left(mine, list(EXPOSURES_MS), preset.eval.trials):
+            return False
+        checkpoint = layout.checkpoint(sim, task, variant)
+        if not checkpoint.exists():
+            return True  # committed rows of a model this machine does not have
+        try:
+            current = model_hash(checkpoint, VARIANTS.get(variant), layout.perception(sim, task))
+        except StoreError:  # a perception model it reads is not on disk: the rows stand
+            return True
+        return {r["checkpoint"] for r in mine} == {current}
+
+    def progress() -> tuple[int, int]:
+        return min(len(rows()), cells), cells
+
+    return done, progress
+
+
+def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str], layout: Layout,
+                  cores: int) -> tuple[list[Stage], dict[str, list[str]]]:
+    """Every stage of Table 1 for these simulators, tasks and variants, and the targets of each
+    make goal (`table1`, `demos`, `perception`)."""
+    from srg.perception import DEPTH_WEIGHTS, DETECTOR_WEIGHTS
+    from srg.variants import VARIANTS, in_paper_order, perception_used
+
+    p = preset.name
+    root = ["--root", str(layout.root)]
+    stages: list[Stage] = []
+    targets: dict[str, list[str]] = {"table1": [], "demos": [], "perception": []}
+    for sim in sims:
+        sweeps = []
+        for task in tasks:
+            at = ["--task", task, "--sim", sim, "--preset", p, *root]
+            where = f"{sim}/{task}"
+            demos = f"demos {where}"
+            stages.append(Stage(demos, "demos", lambda n, at=at: _srg("demos", *at), done=_demos_done(
+                layout, sim, task, preset.data.demos_per_task)))
+            targets["demos"].append(demos)
+            perception = {}
+            for kind, weights, action in (("depth", DEPTH_WEIGHTS["student"], "train-depth"),
+                                          ("grasp", DETECTOR_WEIGHTS["learned"], "train-grasp")):
+                name = f"perception {where}/{kind}"
+                path = layout.perception(sim, task) / weights
+                stages.append(Stage(name, "perception",
+                                    lambda n, at=at, action=action: _srg("perception", action, *at, "--threads", str(n)),
+                                    deps=(demos,), done=lambda path=path: path.exists(), cores=(1, cores)))
+                perception[kind] = name
+            for kind, deps in (("depth", (perception["depth"],)), ("grasp", (perception["depth"], perception["grasp"]))):
+                name = f"perception-eval {where}/{kind}"
+                stages.append(Stage(name, "perception-eval",
+                                    lambda n, at=at, kind=kind: _srg("perception", "eval", "--kind", kind, *at,
+                                                                     "--threads", str(n)),
+                                    deps=deps, done=_perception_eval_done(layout, sim, task, kind), cores=(1, cores)))
+                targets["perception"].append(name)
+                targets["table1"].append(name)
+            for order, v in enumerate(in_paper_order(variants)):
+                run = layout.policy_run(sim, task, v)
+                train = f"train {where}/{v}"
+
+                def train_cmd(n, at=at, v=v, run=run):
+                    resume = ["--resume"] if (run / "checkpoint.pt").exists() else []
+                    return _srg("train", *at, "--variant", v, "--threads", str(n), *resume)
+
+                def trained(run=run) -> bool:
+                    from srg.train import trained_steps
+
+                    return trained_steps(run) >= preset.policy.steps
+
+                stages.append(Stage(train, "train", train_cmd, deps=(demos,), done=trained, cores=(1, cores),
+                                    progress=_train_progress(layout, sim, task, v, preset.policy.steps), order=order))
+                depth, detector = perception_used(VARIANTS.get(v))
+                reads = tuple(perception[k] for k, used in (("depth", depth == "student"),
+                                                            ("grasp", detector == "learned")) if used)
+                done, progress = _sweep_state(layout, preset, sim, task, v)
+                sweep = f"sweep {where}/{v}"
+                stages.append(Stage(sweep, "sweep",
+                                    lambda n, at=at, v=v: _srg("eval", *at, "--variant", v, "--workers", str(n)),
+                                    deps=(train, *reads), done=done, cores=(1, max(1, preset.eval.workers)),
+                                    progress=progress, order=order))
+                sweeps.append(sweep)
+        report = f"report {sim}"
+        stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", "--preset", p, "--sim", sim, *root),
+                            deps=tuple(sweeps)))
+        targets["table1"].append(report)
+    return stages, targets
+
+
+def strip_stages(preset, sims: Sequence[str], tasks: Sequence[str], layout: Layout) -> list[Stage]:
+    return [Stage(f"strip {sim}/{task}", "strip",
+                  lambda n, sim=sim, task=task: _srg("exposure-strip", "--task", task, "--sim", sim, "--preset",
+                                                     preset.name, "--root", str(layout.root),
+                                                     "--out", str(layout.strip(sim, task))))
+            for sim in sims for task in tasks]
+
+
+GOALS = ("table1", "demos", "perception", "strips")
+
+
+def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
+                 layout: Layout, cores: int | None = None, dry_run: bool = False, progress: bool = True) -> dict:
+    if goal not in GOALS:
+        raise PipelineError(f"unknown goal {goal!r}; goals: {', '.join(GOALS)}")
+    if not cores:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if goal == "strips":
+        stages = strip_stages(preset, sims, tasks, layout)
+        targets = [s.name for s in stages]
+    else:
+        stages, goals = table1_stages(preset, sims, tasks, variants, layout, cores)
+        targets = goals[goal]
+    if dry_run:
+        todo, done = plan(stages, targets)
+        return {"goal": goal, "preset": preset.name, "cores": cores, "would_run": [s.name for s in todo],
+                "done": done}
+    result = Scheduler(stages, cores, layout.pipeline_logs(), show_progress=progress).run(targets)
+    return {"goal": goal, "preset": preset.name, "sims": list(sims), "tasks": list(tasks),
+            "variants": list(variants), "cores": cores, "logs": str(layout.pipeline_logs()), **result.to_dict()}

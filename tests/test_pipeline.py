@@ -1,0 +1,205 @@
+"""The pipeline's scheduler on fake stages (order, parallelism, a failure stopping its dependants
+only, resuming after a kill) and the Table 1 graph's plan (what is done is skipped, with its
+inputs)."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from srg.camera import EXPOSURES_MS
+from srg.layout import Layout
+from srg.pipeline import PipelineError, Scheduler, Stage, grant_cores, plan, table1_stages
+from srg.presets import PRESETS
+from srg.sim import SIMULATORS
+from srg.store import EPISODE_FIELDS
+from srg.tasks import TASKS
+from srg.variants import VARIANTS
+
+SMOKE = PRESETS.get("smoke")
+
+
+def fake(tmp: Path, name: str, deps=(), seconds=0.0, fail=False, kind="train", cores=(1, 1)) -> Stage:
+    """A stage that records when it ran in tmp/<name>.json and is done once that file exists."""
+    out = tmp / f"{name}.json"
+    code = textwrap.dedent(f"""
+        import json, sys, time
+        t0 = time.time()
+        with open({str(tmp / 'starts.log')!r}, "a") as f:
+            f.write({name!r} + "\\n")
+        time.sleep({seconds})
+        if {fail}:
+            sys.exit(3)
+        json.dump({{"start": t0, "end": time.time(), "cores": int(sys.argv[1])}}, open({str(out)!r}, "w"))
+    """)
+    return Stage(name, kind, lambda n: [sys.executable, "-c", code, str(n)], deps=tuple(deps),
+                 done=out.exists, cores=cores)
+
+
+def times(tmp: Path, name: str) -> dict:
+    return json.loads((tmp / f"{name}.json").read_text())
+
+
+def starts(tmp: Path) -> list[str]:
+    path = tmp / "starts.log"
+    return path.read_text().split() if path.exists() else []
+
+
+def run(stages, targets, tmp, cores=2):
+    return Scheduler(stages, cores, tmp / "logs", poll_seconds=0.02, show_progress=False).run(targets)
+
+
+def test_stages_run_after_what_they_need(tmp_path):
+    stages = [fake(tmp_path, "c", deps=["b"]), fake(tmp_path, "b", deps=["a"]), fake(tmp_path, "a")]
+    result = run(stages, ["c"], tmp_path)
+    assert result.ran == ["a", "b", "c"] and not result.failed
+    assert times(tmp_path, "a")["end"] <= times(tmp_path, "b")["start"] <= times(tmp_path, "b")["end"] \
+        <= times(tmp_path, "c")["start"]
+    assert (tmp_path / "logs" / "pipeline.log").read_text().count(" start ") == 3
+
+
+def test_independent_stages_share_the_cores(tmp_path):
+    stages = [fake(tmp_path, "a", seconds=1.0), fake(tmp_path, "b", seconds=1.0)]
+    run(stages, ["a", "b"], tmp_path, cores=2)
+    a, b = times(tmp_path, "a"), times(tmp_path, "b")
+    assert max(a["start"], b["start"]) < min(a["end"], b["end"])  # they overlapped
+    one = tmp_path / "one"
+    one.mkdir()
+    stages = [fake(one, "a", seconds=0.5), fake(one, "b", seconds=0.5)]
+    run(stages, ["a", "b"], one, cores=1)
+    a, b = times(one, "a"), times(one, "b")
+    assert min(a["end"], b["end"]) <= max(a["start"], b["start"])  # one core: one after the other
+
+
+def test_a_lone_stage_gets_every_core_and_side_by_side_stages_one_each(tmp_path):
+    elastic = (1, 4)
+    run([fake(tmp_path, "alone", cores=elastic)], ["alone"], tmp_path, cores=4)
+    assert times(tmp_path, "alone")["cores"] == 4
+    pair = [fake(tmp_path, "x", cores=elastic, seconds=0.3), fake(tmp_path, "y", cores=elastic, seconds=0.3)]
+    run(pair, ["x", "y"], tmp_path, cores=2)
+    assert times(tmp_path, "x")["cores"] == times(tmp_path, "y")["cores"] == 1
+
+
+def test_grant_cores_leaves_room_for_the_stages_after():
+    s = lambda name, lo, hi: Stage(name, "train", lambda n: [], cores=(lo, hi))
+    assert [(x.name, n) for x, n in grant_cores([s("a", 1, 2)], 2, idle=True)] == [("a", 2)]
+    assert [(x.name, n) for x, n in grant_cores([s("a", 1, 2), s("b", 1, 2), s("c", 1, 2)], 2, idle=True)] == \
+        [("a", 1), ("b", 1)]
+    assert grant_cores([s("a", 2, 2)], 1, idle=False) == []  # waits for a second core
+    assert [n for _, n in grant_cores([s("a", 2, 2)], 1, idle=True)] == [1]  # nothing else could free one
+
+
+def test_a_failed_stage_stops_its_dependants_only(tmp_path):
+    stages = [fake(tmp_path, "bad", fail=True), fake(tmp_path, "child", deps=["bad"]),
+              fake(tmp_path, "grandchild", deps=["child"]), fake(tmp_path, "other", seconds=0.2),
+              fake(tmp_path, "after_other", deps=["other"])]
+    result = run(stages, ["grandchild", "after_other"], tmp_path)
+    assert result.failed == ["bad"]
+    assert sorted(result.not_run) == ["child", "grandchild"]
+    assert sorted(result.ran) == ["after_other", "other"]
+    assert "child" not in starts(tmp_path)
+    assert "exit 3" in (tmp_path / "logs" / "pipeline.log").read_text()
+
+
+def test_done_stages_are_skipped_with_their_inputs(tmp_path):
+    stages = [fake(tmp_path, "a"), fake(tmp_path, "b", deps=["a"]), fake(tmp_path, "c", deps=["b"])]
+    (tmp_path / "b.json").write_text("{}")  # b's outputs exist: a is not needed for c
+    todo, done = plan(stages, ["c"])
+    assert [s.name for s in todo] == ["c"] and done == ["b"]
+    assert run(stages, ["c"], tmp_path).ran == ["c"]
+    assert starts(tmp_path) == ["c"]
+
+
+def test_bad_graphs_are_errors(tmp_path):
+    with pytest.raises(PipelineError, match="unknown stage"):
+        plan([fake(tmp_path, "a", deps=["nope"])], ["a"])
+    with pytest.raises(PipelineError, match="cycle"):
+        plan([fake(tmp_path, "a", deps=["b"]), fake(tmp_path, "b", deps=["a"])], ["a"])
+
+
+PIPELINE_SCRIPT = """
+import sys
+sys.path.insert(0, {tests!r})
+from pathlib import Path
+from test_pipeline import fake, run
+tmp = Path({tmp!r})
+stages = [fake(tmp, "first", seconds=0.2), fake(tmp, "slow", deps=["first"], seconds=30),
+          fake(tmp, "last", deps=["slow"])]
+run(stages, ["last"], tmp, cores=1)
+"""
+
+
+def test_a_killed_pipeline_resumes_where_it_stopped(tmp_path):
+    script = PIPELINE_SCRIPT.format(tests=str(Path(__file__).parent), tmp=str(tmp_path))
+    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and "slow" not in starts(tmp_path):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the pipeline and the stage it runs
+    proc.wait(timeout=10)
+    assert starts(tmp_path) == ["first", "slow"] and not (tmp_path / "slow.json").exists()
+    stages = [fake(tmp_path, "first"), fake(tmp_path, "slow", deps=["first"]), fake(tmp_path, "last", deps=["slow"])]
+    result = run(stages, ["last"], tmp_path, cores=1)
+    assert result.ran == ["slow", "last"] and result.skipped_done == ["first"]
+    assert starts(tmp_path) == ["first", "slow", "slow", "last"]
+
+
+# ------------------------------------------------------------------------ the Table 1 graph
+
+
+def _write_complete_results(layout: Layout, sim: str) -> None:
+    path = layout.episodes(sim)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, EPISODE_FIELDS)
+        w.writeheader()
+        for task in TASKS.names():
+            for v in VARIANTS.names():
+                for t in EXPOSURES_MS:
+                    for trial in range(SMOKE.eval.trials):
+                        w.writerow({k: "0" for k in EPISODE_FIELDS} | {
+                            "task": task, "sim": sim, "train_sim": sim, "variant": v, "preset": "smoke",
+                            "exposure_ms": f"{t:g}", "trial": trial, "checkpoint": "committed"})
+            for kind in ("depth", "grasp"):
+                out = layout.perception_results(sim, task, kind)
+                out.parent.mkdir(parents=True, exist_ok=True)
+                out.write_text("exposure_ms\n100\n")
+
+
+def test_complete_committed_results_leave_only_the_report_to_run(tmp_path):
+    layout = Layout("smoke", tmp_path)
+    sims = SIMULATORS.names()
+    stages, targets = table1_stages(SMOKE, sims, TASKS.names(), VARIANTS.names(), layout, cores=2)
+    todo, _ = plan(stages, targets["table1"])
+    kinds = {s.kind for s in todo}
+    assert {"demos", "perception", "train", "sweep", "report"} <= kinds  # nothing is there yet
+    for sim in sims:
+        _write_complete_results(layout, sim)
+    todo, done = plan(stages, targets["table1"])
+    assert sorted(s.name for s in todo) == sorted(f"report {sim}" for sim in sims)
+    assert not any(name.startswith(("demos", "train", "perception ")) for name in done)
+
+
+def test_a_missing_cell_trains_and_sweeps_that_model_alone(tmp_path):
+    layout = Layout("smoke", tmp_path)
+    sim, task, variant = SIMULATORS.names()[0], TASKS.names()[0], VARIANTS.names()[0]
+    _write_complete_results(layout, sim)
+    path = layout.episodes(sim)
+    rows = list(csv.DictReader(open(path)))
+    gone = next(r for r in rows if (r["task"], r["variant"]) == (task, variant))
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, EPISODE_FIELDS)
+        w.writeheader()
+        w.writerows(r for r in rows if r is not gone)
+    stages, targets = table1_stages(SMOKE, [sim], TASKS.names(), VARIANTS.names(), layout, cores=2)
+    todo = {s.name for s in plan(stages, targets["table1"])[0]}
+    where = f"{sim}/{task}"
+    assert {f"sweep {where}/{variant}", f"train {where}/{variant}", f"demos {where}", f"report {sim}"} <= todo
+    assert not any(n.startswith(("train", "sweep")) and not n.endswith(f"{where}/{variant}") for n in todo)

@@ -1,0 +1,53 @@
+"""The episodes store: sweeps of different models append to one file at once without losing or
+mixing a row; one model is swept by one process at a time; a rewrite keeps others' rows."""
+
+import subprocess
+import sys
+
+import pytest
+
+from srg.store import (EPISODE_FIELDS, StoreError, appender, drop_model_rows, model_key, model_lock, model_rows,
+                       read_rows)
+
+APPEND = """
+import sys
+from srg.store import EPISODE_FIELDS, appender
+variant, n, path = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+with appender(path) as append:
+    for i in range(n):
+        append({f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+               "variant": variant, "preset": "smoke", "trial": i, "exposure_ms": "100"})
+"""
+
+
+def test_concurrent_appends_of_two_models_keep_every_row(tmp_path):
+    path = tmp_path / "episodes.csv"
+    procs = [subprocess.Popen([sys.executable, "-c", APPEND, v, "300", str(path)]) for v in ("dp", "full")]
+    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    rows = read_rows(path)
+    assert len(rows) == 600 and path.read_text().count("task,sim,") == 1  # one header
+    for v in ("dp", "full"):
+        mine = model_rows(rows, model_key("pickbig", "mujoco", v, "smoke"))
+        assert sorted(int(r["trial"]) for r in mine) == list(range(300))
+
+
+def test_one_model_is_swept_by_one_process_at_a_time(tmp_path):
+    path = tmp_path / "episodes.csv"
+    dp, full = model_key("pickbig", "mujoco", "dp", "smoke"), model_key("pickbig", "mujoco", "full", "smoke")
+    with model_lock(path, dp):
+        with pytest.raises(StoreError, match="another sweep of pickbig_mujoco_mujoco_dp_smoke"):
+            with model_lock(tmp_path / "." / "episodes.csv", dp):  # the same file by another path
+                pass
+        with model_lock(path, full):  # another model may write beside it
+            pass
+
+
+def test_dropping_a_model_keeps_the_other_models_rows(tmp_path):
+    path = tmp_path / "episodes.csv"
+    base = {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+                                              "preset": "smoke", "exposure_ms": "100"}
+    with appender(path) as append:
+        for v in ("dp", "full", "dp"):
+            append(base | {"variant": v})
+    kept = drop_model_rows(path, model_key("pickbig", "mujoco", "dp", "smoke"))
+    assert [r["variant"] for r in kept] == ["full"] and [r["variant"] for r in read_rows(path)] == ["full"]
