@@ -8,13 +8,16 @@ PRESET   ?= cpu
 SIMS     ?= mujoco
 TASKS    ?=
 VARIANTS ?=
+CORES    ?=
 
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
 # The stages, their order, what is already done and how the cores are shared are `srg pipeline`'s
-# (srg/pipeline.py); each target names a goal. TASKS and VARIANTS empty: every registered one.
-PIPELINE = $(PY) -m srg pipeline --preset $(PRESET) --sims "$(SIMS)" --tasks "$(TASKS)" --variants "$(VARIANTS)"
+# (srg/pipeline.py); each target names a goal. TASKS and VARIANTS empty: every registered one;
+# CORES empty: this machine's.
+PIPELINE = $(PY) -m srg pipeline --preset $(PRESET) --sims "$(SIMS)" --tasks "$(TASKS)" --variants "$(VARIANTS)" \
+	$(if $(CORES),--cores $(CORES))
 
 .PHONY: venv test table1 demos perception strips bench clean-venv
 

@@ -175,6 +175,7 @@ class Scheduler:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self._event_log = open(self.log_dir / "pipeline.log", "a", buffering=1)
         self._event("plan", f"{len(todo)} to run, {len(done)} done: {', '.join(done) or '-'}")
+        self._took: dict[str, list[float]] = {}  # seconds of the finished stages, by kind, for the ETA
         pending = {s.name: s for s in todo}
         finished: set[str] = set(done)
         running: dict[str, _Running] = {}
@@ -190,6 +191,7 @@ class Scheduler:
                     r.log.close()
                     seconds = time.perf_counter() - r.started
                     result.seconds[name] = seconds
+                    self._took.setdefault(r.stage.kind, []).append(seconds)
                     del running[name]
                     bar.update()
                     if code == 0:
@@ -257,23 +259,41 @@ class Scheduler:
             frontier = nxt
         return out
 
+    def _typical(self, kind: str) -> float | None:
+        took = self._took.get(kind)
+        return sum(took) / len(took) if took else None
+
     def _status(self, running: dict[str, _Running], pending: dict) -> str:
-        parts = []
+        """The running stages with their progress and ETA, and the whole run's ETA: the running
+        stages' remaining time and the waiting ones' at what finished stages of their kind took,
+        shared over the cores ("+" when some stage's time cannot be guessed yet)."""
+        parts, core_seconds, unknown = [], 0.0, False
         for name, r in running.items():
-            eta = None
-            text = f"{name} [{r.cores}c {_fmt_seconds(time.perf_counter() - r.started)}"
+            elapsed = time.perf_counter() - r.started
+            eta, text = None, f"{name} [{r.cores}c {_fmt_seconds(elapsed)}"
             if r.stage.progress is not None:
                 try:
                     now, total = r.stage.progress()
                 except (OSError, ValueError, KeyError):
                     now, total = None, None
                 if now is not None and total:
-                    gained, elapsed = now - (r.start_units or 0), time.perf_counter() - r.started
+                    gained = now - (r.start_units or 0)
                     if gained > 0:
                         eta = (total - now) * elapsed / gained
                     text += f" {now}/{total} ETA {_fmt_seconds(eta)}"
+            if eta is None and self._typical(r.stage.kind) is not None:
+                eta = max(0.0, self._typical(r.stage.kind) - elapsed)
+            unknown |= eta is None
+            core_seconds += (eta or 0.0) * r.cores
             parts.append(text + "]")
-        return "; ".join(parts) + (f"; {len(pending)} waiting" if pending else "")
+        for stage in pending.values():
+            typical = self._typical(stage.kind)
+            unknown |= typical is None
+            core_seconds += typical or 0.0
+        if pending:
+            parts.append(f"{len(pending)} waiting")
+        parts.append(f"run ETA {_fmt_seconds(core_seconds / self.cores)}{'+' if unknown else ''}")
+        return "; ".join(parts)
 
 
 # ----------------------------------------------------------------------------- the graph

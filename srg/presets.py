@@ -12,9 +12,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from srg.config import ConfigError, from_table, read_toml
+from srg.layout import SOURCE_ROOT
 from srg.registry import Registry
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "repro" / "presets"
+PRESET_DIR = SOURCE_ROOT / "repro" / "presets"
 
 
 @dataclass(frozen=True)

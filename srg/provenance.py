@@ -10,7 +10,9 @@ from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from srg.layout import SOURCE_ROOT
+
+REPO_ROOT = SOURCE_ROOT
 PACKAGES = ("srg", "numpy", "torch", "torchvision", "mujoco", "pybullet", "opencv-python-headless",
             "diffusers", "gymnasium", "filterpy", "rerun-sdk")
 

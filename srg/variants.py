@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from srg.config import ConfigError, from_table, read_toml
+from srg.layout import SOURCE_ROOT
 from srg.registry import Registry
 
-ABLATIONS_DIR = Path(__file__).resolve().parent.parent / "ablations"
+ABLATIONS_DIR = SOURCE_ROOT / "ablations"
 
 
 @dataclass(frozen=True)

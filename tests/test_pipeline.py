@@ -203,3 +203,18 @@ def test_a_missing_cell_trains_and_sweeps_that_model_alone(tmp_path):
     where = f"{sim}/{task}"
     assert {f"sweep {where}/{variant}", f"train {where}/{variant}", f"demos {where}", f"report {sim}"} <= todo
     assert not any(n.startswith(("train", "sweep")) and not n.endswith(f"{where}/{variant}") for n in todo)
+
+
+def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
+    stage = fake(tmp_path, "train_x", seconds=0.0)
+    stage.progress = lambda: (30, 100)
+    sched = Scheduler([stage], 2, tmp_path / "logs", show_progress=False)
+    sched._took = {"train": [60.0]}  # one training finished in a minute
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    from srg.pipeline import _Running
+
+    running = {"train_x": _Running(stage, proc, 1, time.perf_counter() - 30.0, None, start_units=0)}
+    line = sched._status(running, {"waiting": fake(tmp_path, "w")})
+    assert "train_x [1c 0m30s 30/100 ETA 1m10s]" in line  # 30 units in 30 s, 70 to go
+    assert "1 waiting" in line and line.endswith("run ETA 1m05s")  # (70 s + 60 s) over 2 cores

@@ -29,7 +29,7 @@ from srg.geometry import matrix_to_quat, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from srg.sim.assets import panda_asset_urdf
 from srg.sim.base import Frame, SimUnavailableError, check_render_profile
 from srg.sim.robot import ARM_JOINTS, FINGER_FORCE, FINGER_JOINTS, ROBOT_LINKS, panda_urdf_path
-from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, SceneSpec
+from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, BoxObject, SceneSpec, object_parameters
 
 log = logging.getLogger(__name__)
 # MuJoCo appends its warnings (an unstable state, say) to MUJOCO_LOG.TXT in the working
@@ -103,7 +103,8 @@ class MujocoBackend:
             if b in robot_bodies:
                 self._geom_seg[g] = SEG_ROBOT
         for o in scene.objects:
-            self._geom_seg[m.body_geomadr[self._body_id[o.name]]] = scene.seg_id(o.name)
+            b = self._body_id[o.name]
+            self._geom_seg[m.body_geomadr[b]:m.body_geomadr[b] + m.body_geomnum[b]] = scene.seg_id(o.name)
         self._renderer = None
 
     # ----------------------------------------------------------------------------- building
@@ -189,9 +190,19 @@ class MujocoBackend:
         for o in s.objects:
             body = world.add_body(name=o.name, pos=[0, 0, 1.0])
             body.add_freejoint(name=f"{o.name}_free")
-            body.add_geom(name=f"{o.name}_geom", type=mujoco.mjtGeom.mjGEOM_BOX,
-                          size=[v / 2 for v in o.size], mass=o.mass, condim=4,
-                          friction=[o.friction, 0.01, 0.0001], material=material(o.name, o.rgba))
+            if isinstance(o, BoxObject):
+                body.add_geom(name=f"{o.name}_geom", type=mujoco.mjtGeom.mjGEOM_BOX,
+                              size=[v / 2 for v in o.size], mass=o.mass, condim=4,
+                              friction=[o.friction, 0.01, 0.0001], material=material(o.name, o.rgba))
+                continue
+            for i, (part, mass) in enumerate(zip(o.parts, o.part_masses())):
+                box = part.shape == "box"
+                body.add_geom(name=f"{o.name}_geom{i}",
+                              type=mujoco.mjtGeom.mjGEOM_BOX if box else mujoco.mjtGeom.mjGEOM_CYLINDER,
+                              size=[v / 2 for v in part.size] if box else [part.size[0], part.size[1] / 2, 0],
+                              pos=list(part.pos), quat=list(quat_xyzw_to_wxyz(np.asarray(part.quat))), mass=mass,
+                              condim=4, friction=[o.friction, 0.01, 0.0001],
+                              material=material(f"{o.name}_{i}", part.rgba or o.rgba))
         for c in s.cameras:
             parent = world if c.mount == "world" else spec.body(c.mount)
             R = c.mount_T_cam[:3, :3] @ CV_TO_MJ
@@ -273,8 +284,7 @@ class MujocoBackend:
             "finger_force": FINGER_FORCE, "gravity_compensation": True,
             "render_profile": self.render_profile,
             "shadow_map_size": int(self.model.vis.quality.shadowsize),
-            "objects": {o.name: {"mass": o.mass, "friction": o.friction, "size": list(o.size)}
-                        for o in self.scene.objects},
+            "objects": {o.name: object_parameters(o) for o in self.scene.objects},
         }
 
     # -------------------------------------------------------------------------- rendering

@@ -16,11 +16,11 @@ except ImportError as e:  # pragma: no cover - the dependency is in pyproject.to
 
     raise SimUnavailableError("PyBullet is not installed: pip install pybullet") from e
 
-from srg.geometry import invert_transform, make_transform
+from srg.geometry import invert_transform, make_transform, quat_to_matrix
 from srg.sim.assets import panda_asset_urdf
 from srg.sim.base import Frame, check_render_profile
 from srg.sim.robot import ARM_JOINTS, FINGER_FORCE, FINGER_JOINTS, panda_urdf_path
-from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, SceneSpec
+from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, BoxObject, CompoundObject, SceneSpec, object_parameters
 
 ARM_EFFORT = np.array([87, 87, 87, 87, 12, 12, 12], dtype=float)
 POSITION_GAIN = 0.3  # PyBullet's motor gains are per-step error fractions, not N/m
@@ -80,12 +80,19 @@ class PybulletBackend:
         self.floor = self._static_box([6, 6, 0.05], [0, 0, scene.floor_z - 0.05], scene.floor_rgba)
         pb.changeDynamics(self.table, -1, lateralFriction=1.0, physicsClientId=c)
         self._objects = {}
+        # PyBullet places a body by its centre of mass; an object's frame is this far from it
+        # (in the body's frame): zero for a box, the parts' centre of mass for a compound
+        self._com = {}
         for o in scene.objects:
-            half = [v / 2 for v in o.size]
-            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
-            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=list(o.rgba),
-                                       specularColor=[0.1] * 3, physicsClientId=c)
-            uid = pb.createMultiBody(o.mass, col, vis, basePosition=[0, 0, 1], physicsClientId=c)
+            if isinstance(o, BoxObject):
+                half = [v / 2 for v in o.size]
+                col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+                vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=list(o.rgba),
+                                           specularColor=[0.1] * 3, physicsClientId=c)
+                uid = pb.createMultiBody(o.mass, col, vis, basePosition=[0, 0, 1], physicsClientId=c)
+                self._com[o.name] = np.zeros(3)
+            else:
+                uid, self._com[o.name] = self._compound_body(o)
             pb.changeDynamics(uid, -1, lateralFriction=o.friction, spinningFriction=0.001,
                               rollingFriction=0.0, physicsClientId=c)
             self._objects[o.name] = uid
@@ -97,6 +104,29 @@ class PybulletBackend:
             self._seg_lut[uid + 1] = scene.seg_id(name)
         self._projection = {cam.name: _projection_matrix(cam) for cam in scene.cameras}
         self._sim_time = 0.0
+
+    def _compound_body(self, o: CompoundObject) -> tuple[int, np.ndarray]:
+        """One multibody of box and cylinder shapes around the parts' centre of mass (their
+        masses by volume, as MuJoCo's geoms are), and that centre in the object's frame."""
+        c = self.client
+        parts = o.parts
+        kind = [pb.GEOM_BOX if p.shape == "box" else pb.GEOM_CYLINDER for p in parts]
+        half = [[v / 2 for v in p.size] if p.shape == "box" else [0, 0, 0] for p in parts]
+        radii = [p.size[0] if p.shape == "cylinder" else 0 for p in parts]
+        lengths = [p.size[1] if p.shape == "cylinder" else 0 for p in parts]
+        masses = np.array(o.part_masses())
+        com = (masses[:, None] * np.array([p.pos for p in parts])).sum(0) / masses.sum()
+        positions = [list(np.asarray(p.pos) - com) for p in parts]
+        quats = [list(p.quat) for p in parts]
+        col = pb.createCollisionShapeArray(shapeTypes=kind, halfExtents=half, radii=radii, lengths=lengths,
+                                           collisionFramePositions=positions,
+                                           collisionFrameOrientations=quats, physicsClientId=c)
+        vis = pb.createVisualShapeArray(shapeTypes=kind, halfExtents=half, radii=radii, lengths=lengths,
+                                        rgbaColors=[list(p.rgba or o.rgba) for p in parts],
+                                        visualFramePositions=positions, visualFrameOrientations=quats,
+                                        physicsClientId=c)
+        uid = pb.createMultiBody(o.mass, col, vis, basePosition=[0, 0, 1], physicsClientId=c)
+        return uid, com
 
     def _static_box(self, half, pos, rgba) -> int:
         c = self.client
@@ -115,7 +145,8 @@ class PybulletBackend:
             pb.resetJointState(self.robot, j, finger_width / 2, 0.0, physicsClientId=c)
         for name, (pos, quat) in object_poses.items():
             uid = self._objects[name]
-            pb.resetBasePositionAndOrientation(uid, list(pos), list(quat), physicsClientId=c)
+            base = np.asarray(pos) + quat_to_matrix(quat) @ self._com[name]
+            pb.resetBasePositionAndOrientation(uid, list(base), list(quat), physicsClientId=c)
             pb.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0], physicsClientId=c)
         self.set_joint_targets(np.asarray(arm_q), finger_width)
         self._sim_time = 0.0
@@ -149,6 +180,7 @@ class PybulletBackend:
         c = self.client
         if name in self._objects:
             pos, quat = pb.getBasePositionAndOrientation(self._objects[name], physicsClientId=c)
+            pos = np.asarray(pos) - quat_to_matrix(quat) @ self._com[name]
         else:
             link = self._link_index[name]
             if link == -1:
@@ -200,8 +232,7 @@ class PybulletBackend:
             "position_gain": POSITION_GAIN, "velocity_gain": VELOCITY_GAIN,
             "arm_effort": ARM_EFFORT.tolist(), "finger_force": FINGER_FORCE, "renderer": "TinyRenderer",
             "render_profile": self.render_profile,
-            "objects": {o.name: {"mass": o.mass, "friction": o.friction, "size": list(o.size)}
-                        for o in self.scene.objects},
+            "objects": {o.name: object_parameters(o) for o in self.scene.objects},
         }
 
     # -------------------------------------------------------------------------- rendering

@@ -80,6 +80,82 @@ class BoxObject:
     friction: float  # Coulomb coefficient against the table and the fingers
     rgba: tuple[float, float, float, float]
 
+    @property
+    def rest_height(self) -> float:
+        """Height of the object's origin above the table when it stands upright on it."""
+        return self.size[2] / 2
+
+
+PART_SHAPES = ("box", "cylinder")
+
+
+@dataclass(frozen=True)
+class Part:
+    """One primitive of a compound object, in the object's frame. A cylinder's axis is the
+    part's z axis."""
+
+    shape: str  # "box" | "cylinder"
+    size: tuple[float, ...]  # box: full extents (x, y, z); cylinder: (radius, height)
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quat: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)  # x, y, z, w
+    rgba: tuple[float, float, float, float] | None = None  # the object's colour when None
+
+    def __post_init__(self):
+        if self.shape not in PART_SHAPES:
+            raise ValueError(f"part shape must be one of {', '.join(PART_SHAPES)}, got {self.shape!r}")
+        if len(self.size) != (3 if self.shape == "box" else 2) or min(self.size) <= 0:
+            raise ValueError(f"a {self.shape} part's size is {'(x, y, z)' if self.shape == 'box' else '(radius, height)'}"
+                             f" in metres, all positive; got {self.size!r}")
+
+    @property
+    def volume(self) -> float:
+        if self.shape == "box":
+            return float(np.prod(self.size))
+        r, h = self.size
+        return float(np.pi * r * r * h)
+
+    def corners(self) -> np.ndarray:
+        """(8, 3) corners of the part's bounding box in the object's frame."""
+        from srg.geometry import quat_to_matrix
+
+        if self.shape == "box":
+            half = np.asarray(self.size, float) / 2
+        else:
+            half = np.array([self.size[0], self.size[0], self.size[1] / 2])
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        return np.asarray(self.pos) + (signs * half) @ quat_to_matrix(self.quat).T
+
+
+@dataclass(frozen=True)
+class CompoundObject:
+    """A rigid object made of boxes and cylinders, which both engines simulate alike (no concave
+    mesh collision, which one engine handles and the other does not). Its mass is spread over
+    the parts by volume."""
+
+    name: str
+    parts: tuple[Part, ...]
+    mass: float
+    friction: float
+    rgba: tuple[float, float, float, float]
+
+    def __post_init__(self):
+        if not self.parts:
+            raise ValueError(f"compound object {self.name!r} has no parts")
+
+    @property
+    def size(self) -> tuple[float, float, float]:
+        """Full extents of the bounding box, in the object's frame."""
+        pts = np.concatenate([p.corners() for p in self.parts])
+        return tuple(float(v) for v in pts.max(0) - pts.min(0))
+
+    @property
+    def rest_height(self) -> float:
+        return float(-np.concatenate([p.corners() for p in self.parts])[:, 2].min())
+
+    def part_masses(self) -> list[float]:
+        volumes = np.array([p.volume for p in self.parts])
+        return [float(v) for v in self.mass * volumes / volumes.sum()]
+
 
 @dataclass(frozen=True)
 class Lighting:
@@ -105,7 +181,7 @@ class PhysicsSpec:
 
 @dataclass(frozen=True)
 class SceneSpec:
-    objects: tuple[BoxObject, ...]
+    objects: tuple[BoxObject | CompoundObject, ...]
     cameras: tuple[CameraSpec, ...]
     lighting: Lighting = Lighting()
     physics: PhysicsSpec = PhysicsSpec()
@@ -124,3 +200,12 @@ class SceneSpec:
     def seg_id(self, object_name: str) -> int:
         names = [o.name for o in self.objects]
         return FIRST_OBJECT_SEG_ID + names.index(object_name)
+
+
+def object_parameters(o: BoxObject | CompoundObject) -> dict:
+    """What a result records of an object (the backends' `physics_parameters`)."""
+    out = {"mass": o.mass, "friction": o.friction, "size": list(o.size)}
+    if isinstance(o, CompoundObject):
+        out["parts"] = [{"shape": p.shape, "size": list(p.size), "pos": list(p.pos), "quat": list(p.quat)}
+                        for p in o.parts]
+    return out

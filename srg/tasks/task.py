@@ -22,7 +22,7 @@ import numpy as np
 from srg.geometry import yaw_quat
 from srg.registry import Registry
 from srg.sim.base import SimBackend
-from srg.sim.scene import BoxObject, SceneSpec, default_cameras
+from srg.sim.scene import BoxObject, CompoundObject, SceneSpec, default_cameras
 from srg.tasks.expert import ScriptedExpert
 from srg.tasks.grasps import GraspAnnotation, WorldGrasp, world_grasp
 from srg.tasks.monitor import EpisodeMonitor
@@ -50,7 +50,7 @@ class Task:
     name: str
     display_name: str  # as in the paper's tables: PickBig, PickCup, PickGoods
     prompt: str
-    objects: tuple[BoxObject, ...]
+    objects: tuple[BoxObject | CompoundObject, ...]  # any shape both engines load alike
     target: str  # the object to pick
     grasps: dict[str, GraspAnnotation]
     placements: tuple[Placement, ...]
@@ -70,7 +70,7 @@ class Task:
     def scene(self, width: int, height: int) -> SceneSpec:
         return SceneSpec(objects=self.objects, cameras=default_cameras(width, height))
 
-    def object(self, name: str) -> BoxObject:
+    def object(self, name: str) -> BoxObject | CompoundObject:
         return next(o for o in self.objects if o.name == name)
 
     def initial_state(self, seed: int, placement: int | None = None) -> InitialState:
@@ -82,7 +82,7 @@ class Task:
         for o in self.objects:
             x, y = np.asarray(p.xy[o.name]) + rng.uniform(-self.jitter_xy, self.jitter_xy, 2)
             yaw = p.yaw.get(o.name, 0.0) + rng.uniform(-self.jitter_yaw, self.jitter_yaw)
-            poses[o.name] = (np.array([x, y, o.size[2] / 2]), yaw_quat(yaw))
+            poses[o.name] = (np.array([x, y, o.rest_height]), yaw_quat(yaw))
         return InitialState(seed=int(seed), placement=p.name, object_poses=poses)
 
     def prompt_for(self, state: InitialState) -> str:
