@@ -41,8 +41,9 @@ def _validate(args) -> None:
 
     if getattr(args, "task", None) is not None:
         TASKS.get(args.task)
-    if getattr(args, "sim", None) is not None:
-        SIMULATORS.get(args.sim)
+    for name in ("sim", "train_sim"):
+        if getattr(args, name, None) is not None:
+            SIMULATORS.get(getattr(args, name))
     if getattr(args, "root", None) is not None:
         set_root(args.root)  # for this process and the ones it starts
     if getattr(args, "preset", None) is not None:
@@ -166,22 +167,24 @@ def cmd_train(args) -> None:
 
     torch.set_num_threads(args.threads)
     result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.preset_obj, seed=args.seed,
-                          out=args.out, resume=args.resume, demo_dir=args.demos, layout=args.layout)
+                          out=args.out, resume=args.resume, demo_dir=args.demos, layout=args.layout, fresh=args.fresh)
     if os.environ.get("RANK", "0") == "0":  # under torchrun, one JSON line from the first process
         _emit(result)
 
 
 def cmd_eval(args) -> None:
-    from srg.eval import missing_cells, parse_exposures, sweep
+    from srg.eval import missing_cells, parse_exposures, stale_rows, sweep
 
     if args.check:
         missing = missing_cells(args.task, args.sim, args.variant, args.preset_obj, parse_exposures(args.exposures),
                                 args.trials, args.train_sim, args.out, layout=args.layout)
-        _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "missing_cells": len(missing)})
-        sys.exit(1 if missing else 0)
+        stale = stale_rows(args.task, args.sim, args.variant, args.preset_obj, args.train_sim, args.out, args.layout)
+        _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "missing_cells": len(missing),
+               "rows_of_another_model": stale})
+        sys.exit(1 if missing or stale else 0)
     _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
                 trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh,
-                layout=args.layout))
+                layout=args.layout, repair=args.repair, allow_partial=args.allow_partial))
 
 
 def cmd_report(args) -> None:
@@ -279,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p, out=True)
     p.add_argument("--variant", default="full", help="a file in ablations/ (see `srg list`)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--fresh", action="store_true", help="start the run folder's training again from step 0")
     p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
     p.add_argument("--threads", type=int, default=max(1, (os.cpu_count() or 1)), help="torch CPU threads")
     p.set_defaults(func=cmd_train)
@@ -292,7 +296,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train-sim", default=None, help="evaluate the model trained in this simulator (cross-sim)")
     p.add_argument("--fresh", action="store_true", help="replace this model's rows from another checkpoint")
     p.add_argument("--check", action="store_true",
-                   help="run nothing; exit 0 if every cell is already written, 1 if some are missing")
+                   help="run nothing; exit 0 if every cell is written by the model on disk, 1 if not")
+    p.add_argument("--repair", action="store_true",
+                   help="drop rows of episodes.csv that do not parse (a backup of the file is kept beside it)")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="sweep a checkpoint short of its preset's steps (its rows' checkpoint reads <hash>+partial<step>)")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("report", help="Table 1, its comparison with the paper, plots and claims from episodes.csv")
@@ -324,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from srg.config import ConfigError
+    from srg.data.demos import DemoLoadError
     from srg.pipeline import PipelineError
     from srg.registry import UnknownNameError
     from srg.sim.base import SimUnavailableError
@@ -334,7 +343,7 @@ def main(argv=None) -> int:
         _validate(args)
         args.func(args)
     except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, StoreError, ConfigError,
-            PipelineError) as e:
+            PipelineError, DemoLoadError) as e:
         print(f"srg {args.command}: error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -2,6 +2,7 @@
 
     srg eval --task pickbig --sim mujoco --variant full --preset cpu [--exposures 10,100]
              [--trials 20] [--workers 2] [--train-sim pybullet] [--fresh] [--out FILE]
+             [--check] [--repair] [--allow-partial]
 
 Every (exposure, trial) cell is one episode. Trial i starts from the same scene (seed
 `trial_seed(i)`: placement and jitter) and the same sensor-noise stream for every variant and
@@ -18,6 +19,15 @@ the variant reads (`model_hash`), and when it changes the command stops and asks
 (drop that model's old rows) or another `--out`. Workers are spawn processes (OpenGL contexts
 do not survive a fork), each with its own simulator, renderer and models on one torch thread,
 so a cell's row does not depend on how many workers ran the sweep.
+
+What can go wrong stops with a named error, never a wait without end: the model (policy and the
+perception weights it reads) is loaded once in the parent before any worker starts; a worker
+that dies (killed from outside, out of memory) is replaced and its episodes run again, a bounded
+number of times (`run_cells`); a checkpoint short of its preset's steps is swept only with
+`--allow-partial`, its rows' `checkpoint` then reading `<hash>+partial<step>`; a file with rows
+that do not parse is appended to only after `--repair` (which keeps a backup). Exposures are
+cells in their canonical form (`srg.store.canonical_exposure`): repeated or near-equal values
+are one cell.
 """
 
 from __future__ import annotations
@@ -31,9 +41,10 @@ import numpy as np
 
 from srg.camera import EXPOSURES_MS, check_exposure
 from srg.layout import Layout
+from srg.sim import SIMULATORS
 from srg.policy.observations import rgb_tensor
-from srg.store import (StoreError, appender, cells_left, drop_model_rows, format_exposure, model_hash, model_key,
-                       model_lock, model_rows, read_rows)
+from srg.store import (StoreError, appender, canonical_exposure, cells_left, drop_model_rows, format_exposure,
+                       model_hash, model_key, model_lock, model_rows, prepare_for_append, read_rows)
 from srg.variants import perception_used
 
 EVAL_SEED_BASE = 1_000_000  # far from the demo seeds (0, 1, ...), so no trial replays a training episode
@@ -54,7 +65,13 @@ def parse_exposures(text: str | None) -> list[float]:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise EvalError(f"--exposures takes comma-separated milliseconds (e.g. 10,100,170), got {text!r}") from None
-    return [check_exposure(v) for v in values]
+    return canonical_exposures(values)
+
+
+def canonical_exposures(values) -> list[float]:
+    """Each exposure checked and in its canonical form (`srg.store.canonical_exposure`), each
+    once, in the order given: repeated or near-equal values are one cell."""
+    return list(dict.fromkeys(canonical_exposure(check_exposure(v)) for v in values))
 
 
 # ------------------------------------------------------------------------------ the rollout
@@ -186,17 +203,37 @@ class ModelSpec:
 _WORKER: dict = {}
 
 
+def build_runner(spec: ModelSpec) -> PolicyRunner:
+    """The model of a sweep as a worker runs it: the policy and the perception models it reads."""
+    from srg.tasks import TASKS
+    from srg.train import load_policy
+    from srg.variants import VARIANTS
+
+    return PolicyRunner(VARIANTS.get(spec.variant), load_policy(Path(spec.checkpoint)), TASKS.get(spec.task),
+                        Path(spec.perception_dir))
+
+
+def check_model(spec: ModelSpec) -> None:
+    """Load the model once in the parent before any worker starts, so that a file that cannot be
+    read is one error naming it, not a pool of workers failing to start."""
+    import torch
+
+    threads = torch.get_num_threads()
+    try:
+        build_runner(spec)
+    except (OSError, ValueError, KeyError, RuntimeError) as e:
+        raise EvalError(f"cannot load the model of {spec.variant} ({spec.task}, trained on {spec.train_sim}): {e}") from e
+    finally:
+        torch.set_num_threads(threads)
+
+
 def _worker_init(spec: ModelSpec) -> None:
     import torch
 
     torch.set_num_threads(1)  # one core per worker; and a row must not depend on the thread count
     from srg.env import make_env
-    from srg.tasks import TASKS
-    from srg.train import load_policy
-    from srg.variants import VARIANTS
 
-    runner = PolicyRunner(VARIANTS.get(spec.variant), load_policy(Path(spec.checkpoint)), TASKS.get(spec.task),
-                          Path(spec.perception_dir))
+    runner = build_runner(spec)
     env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
     _WORKER.update(env=env, runner=runner)
 
@@ -206,7 +243,60 @@ def _worker_run(cell: tuple[float, int]) -> tuple[float, int, dict]:
     return exposure_ms, trial, run_episode(_WORKER["env"], _WORKER["runner"], trial_seed(trial), exposure_ms)
 
 
-# ------------------------------------------------------------------------------- the sweep
+MAX_POOL_RESTARTS = 3  # a worker killed from outside (the OOM killer): its episodes run again
+MAX_CELL_FAILURES = 2  # an episode that raises in its worker is tried this often, then the sweep stops
+
+
+def run_cells(spec: ModelSpec, cells: list, workers: int, on_outcome) -> None:
+    """Run every cell in spawn workers, calling `on_outcome(exposure_ms, trial, outcome)` in
+    this process as each episode ends. A worker that dies takes the pool with it: the cells not
+    yet reported are queued again on a new pool, at most MAX_POOL_RESTARTS times; an episode
+    that raises is tried MAX_CELL_FAILURES times. Then the sweep stops with an EvalError that
+    names what failed; every reported episode has been handed to `on_outcome` by then."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    left = list(cells)
+    failures: dict[tuple, int] = {}
+    restarts = 0
+    ctx = mp.get_context("spawn")
+    while left:
+        pool = ProcessPoolExecutor(min(workers, len(left)), mp_context=ctx, initializer=_worker_init, initargs=(spec,))
+        broken = None
+        try:
+            # a worker holds at most two cells (one running, one queued), so a dying worker loses little
+            queue, running = list(left), {}
+            while queue or running:
+                while queue and len(running) < 2 * workers:
+                    cell = queue.pop(0)
+                    running[pool.submit(_worker_run, cell)] = cell
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    cell = running.pop(future)
+                    try:
+                        exposure_ms, trial, outcome = future.result()
+                    except BrokenProcessPool as e:
+                        broken = e
+                        continue
+                    except Exception as e:  # the episode raised in its worker
+                        failures[cell] = failures.get(cell, 0) + 1
+                        if failures[cell] >= MAX_CELL_FAILURES:
+                            raise EvalError(f"the episode at {cell[0]:g} ms, trial {cell[1]} failed "
+                                            f"{failures[cell]} times: {type(e).__name__}: {e}") from e
+                        queue.append(cell)
+                        continue
+                    left.remove(cell)
+                    on_outcome(exposure_ms, trial, outcome)
+                if broken is not None:
+                    break
+        finally:
+            pool.shutdown(wait=broken is None, cancel_futures=True)
+        if broken is not None:
+            restarts += 1
+            if restarts > MAX_POOL_RESTARTS:
+                raise EvalError(f"sweep workers died {restarts} times (killed from outside, or out of memory: "
+                                f"{broken}); {len(cells) - len(left)} of {len(cells)} episodes are written, "
+                                "a rerun continues from there")
 
 
 def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None,
@@ -214,22 +304,43 @@ def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[flo
                   layout: Layout | None = None) -> list:
     """The (exposure, trial) cells of one model that its episodes.csv does not hold yet."""
     layout = layout or Layout(preset.name)
-    exposures = list(exposures or EXPOSURES_MS)
+    exposures = canonical_exposures(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
     model = model_key(task, sim, variant, preset.name, train_sim)
     return cells_left(model_rows(read_rows(Path(out or layout.episodes(sim))), model), exposures, trials)
 
 
+def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None = None, out: Path | None = None,
+               layout: Layout | None = None) -> int:
+    """How many of the model's rows were made by another model than the one on disk (0 when it
+    is not on disk: committed rows stand as they are)."""
+    from srg.variants import VARIANTS
+
+    layout = layout or Layout(preset.name)
+    train_sim = train_sim or sim
+    checkpoint = layout.checkpoint(train_sim, task, variant)
+    mine = model_rows(read_rows(Path(out or layout.episodes(sim))), model_key(task, sim, variant, preset.name, train_sim))
+    if not checkpoint.exists() or not mine:
+        return 0
+    try:
+        current = model_hash(checkpoint, VARIANTS.get(variant), layout.perception(train_sim, task))
+    except StoreError:  # a perception model it reads is not on disk
+        return 0
+    return sum(r["checkpoint"].split("+")[0] != current for r in mine)
+
+
 def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
-          progress: bool = True, layout: Layout | None = None) -> dict:
+          progress: bool = True, layout: Layout | None = None, repair: bool = False,
+          allow_partial: bool = False) -> dict:
     """Run every missing (exposure, trial) cell of one model; returns a summary."""
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
     layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
-    exposures = list(exposures or EXPOSURES_MS)
+    SIMULATORS.get(train_sim)
+    exposures = canonical_exposures(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
     workers = max(1, int(workers if workers is not None else preset.eval.workers))
     if trials < 1:
@@ -238,27 +349,37 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     if not checkpoint.exists():
         raise EvalError(f"no trained model at {checkpoint}; train it with "
                         f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name}`")
+    from srg.train import trained_steps
+
+    steps = trained_steps(checkpoint.parent)
+    partial = steps < preset.policy.steps
+    if partial and not allow_partial:
+        raise EvalError(f"{checkpoint} is trained {steps} of its preset's {preset.policy.steps} steps; finish it with "
+                        f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name} "
+                        "--resume`, or sweep it as it is with --allow-partial (its rows are marked)")
     out = Path(out or layout.episodes(sim))
     model = model_key(task, sim, variant, preset.name, train_sim)
     with model_lock(out, model):
         return _sweep_locked(out, model, checkpoint, layout.perception(train_sim, task), exposures, trials, workers,
-                             preset, fresh, progress)
+                             preset, fresh, progress, repair, f"+partial{steps}" if partial else "")
 
 
-def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress) -> dict:
+def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress,
+                  repair, mark) -> dict:
     from tqdm import tqdm
 
     from srg.provenance import git_commit
     from srg.variants import VARIANTS
 
     task, sim, train_sim, variant = model["task"], model["sim"], model["train_sim"], model["variant"]
-    ckpt_hash = model_hash(checkpoint, VARIANTS.get(variant), perception_dir)
-    rows = read_rows(out)
+    # a partial checkpoint's rows say so: "<hash>+partial<step>"
+    ckpt_hash = model_hash(checkpoint, VARIANTS.get(variant), perception_dir) + mark
+    rows = prepare_for_append(out, repair).rows
     mine = model_rows(rows, model)
     stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
     if stale and not fresh:
         raise EvalError(f"{out} holds {len(mine)} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
-                        f"model {', '.join(sorted(stale))}, not the current {ckpt_hash} (the hash of the policy "
+                        f"model {', '.join(sorted(str(h) for h in stale))}, not the current {ckpt_hash} (the hash of the policy "
                         "checkpoint and the perception weights it reads); rerun with --fresh to replace them, or "
                         "write to another --out")
     if stale:
@@ -274,11 +395,13 @@ def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, wor
     commit = git_commit()
     t0 = time.perf_counter()
     successes = 0
-    with appender(out) as append, mp.get_context("spawn").Pool(workers, _worker_init, (spec,)) as pool:
-        bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not progress)
-        seconds_by_part: dict[str, float] = {}
-        arrivals = []
-        for exposure_ms, trial, outcome in pool.imap_unordered(_worker_run, cells):
+    check_model(spec)
+    bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not progress)
+    seconds_by_part: dict[str, float] = {}
+    arrivals = []
+    with appender(out) as append:
+        def record(exposure_ms, trial, outcome):
+            nonlocal successes
             arrivals.append(time.perf_counter())
             for k, v in outcome.pop("_timings").items():
                 seconds_by_part[k] = seconds_by_part.get(k, 0.0) + v
@@ -288,7 +411,11 @@ def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, wor
             successes += int(outcome["tsr"])
             bar.update()
             bar.set_postfix(tsr=f"{successes / summary['ran']:.2f}")
-        bar.close()
+
+        try:
+            run_cells(spec, cells, workers, record)
+        finally:
+            bar.close()
     # throughput after each worker's first episode, i.e. without spawn start-up and model loading
     steady = (len(arrivals) - workers) / (arrivals[-1] - arrivals[workers - 1]) * 60 if len(arrivals) > workers else None
     return {**summary, "tsr_of_ran": round(successes / summary["ran"], 4),

@@ -7,15 +7,40 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 from contextlib import contextmanager
 from pathlib import Path
 
 
 def temporary_path(path: Path) -> Path:
-    """Where `path` is written before the rename: hidden, beside it, keeping its suffix (some
-    writers, matplotlib's among them, pick the format from the suffix)."""
+    """Where `path` is written before the rename: hidden, beside it, unique to this writer (two
+    writers of one file never share one), keeping its suffix (some writers, matplotlib's among
+    them, pick the format from the suffix)."""
     path = Path(path)
-    return path.with_name(f".{path.stem}.tmp{path.suffix}")
+    return path.with_name(f".{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Delete the temporary files of `path` left by writers that were killed mid-write (their
+    process is gone); returns them."""
+    path = Path(path)
+    removed = []
+    for tmp in path.parent.glob(f".{path.stem}.*.tmp{path.suffix}"):
+        pid = tmp.name[len(path.stem) + 2:].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 @contextmanager
@@ -24,6 +49,7 @@ def atomic_path(path: Path):
     and removes it when the block raises."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(path)
     tmp = temporary_path(path)
     try:
         yield tmp

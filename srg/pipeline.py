@@ -327,7 +327,11 @@ def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str) -> Cal
         weights = weights_files("student", "learned" if kind == "grasp" else None, layout.perception(sim, task))
         if not all(w.exists() for w in weights):
             return True
-        meta = json.loads(csv_path.with_suffix(".json").read_text()) if csv_path.with_suffix(".json").exists() else {}
+        meta_path = csv_path.with_suffix(".json")
+        try:
+            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+        except ValueError as e:
+            raise PipelineError(f"{meta_path}: not readable JSON ({e}); run `srg perception eval` again") from None
         if "weights_hash" in meta:
             return meta["weights_hash"] == weights_hash(kind, layout.perception(sim, task))
         return all(csv_path.stat().st_mtime > w.stat().st_mtime for w in weights)

@@ -30,7 +30,7 @@ from pathlib import Path
 from srg.camera import EXPOSURES_MS
 from srg.files import atomic_path, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
-from srg.store import read_rows
+from srg.store import StoreError, duplicate_cells, read_rows
 
 METRICS = ("TSR", "GSR")
 PAPER_TABLE = SOURCE_ROOT / "repro" / "paper_table1.csv"
@@ -409,7 +409,14 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
     episodes = Path(episodes or layout.episodes(sim))
     if not episodes.exists():
         raise FileNotFoundError(f"no episodes at {episodes}; run `srg eval --preset {preset} --sim {sim}` first")
-    table = Table(read_rows(episodes), preset, sim)
+    rows = read_rows(episodes)
+    duplicates = duplicate_cells(rows)
+    if duplicates:
+        shown = "; ".join(f"{'/'.join(map(str, k[:5]))} at {k[5]:g} ms, trial {k[6]}: {n} rows"
+                          for k, n in list(duplicates.items())[:10])
+        raise StoreError(f"{episodes}: {len(duplicates)} cell(s) hold more than one row ({shown}); a table needs "
+                         "one row per cell")
+    table = Table(rows, preset, sim)
     if table.n_rows == 0:
         raise FileNotFoundError(f"{episodes} has no rows for preset {preset!r} in {sim!r}")
     out = episodes.parent

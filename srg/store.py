@@ -15,8 +15,12 @@ from __future__ import annotations
 import csv
 import fcntl
 import hashlib
+import io
 import os
+import shutil
+import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from srg.files import atomic_open
@@ -35,47 +39,134 @@ def model_key(task: str, sim: str, variant: str, preset: str, train_sim: str | N
     return {"task": task, "sim": sim, "train_sim": train_sim or sim, "variant": variant, "preset": preset}
 
 
+# Fields that must parse, and how: a row that does not is reported with its line number.
+NUMERIC_FIELDS = {"exposure_ms": float, "trial": int, "seed": int, "tsr": int, "grasp_attempts": int,
+                  "grasp_successes": int, "steps": int, "sim_seconds": float, "wall_seconds": float}
+
+
+def canonical_exposure(exposure_ms: float) -> float:
+    """An exposure as a cell's key: milliseconds to the microsecond, so 100 and 100.0000001 are one
+    cell and the value written is the value compared."""
+    return round(float(exposure_ms), 3)
+
+
 def format_exposure(exposure_ms: float) -> str:
-    return f"{exposure_ms:g}"
+    return f"{canonical_exposure(exposure_ms):.3f}".rstrip("0").rstrip(".")
+
+
+@dataclass
+class EpisodesFile:
+    """What an episodes file holds, read without changing a byte of it."""
+
+    path: Path
+    rows: list[dict]
+    bad_lines: list[tuple[int, str]]  # (line number, why) of rows that do not parse
+    torn_tail: bool  # the last line has no newline: a kill mid-write; its episode runs again
+
+    def check(self) -> "EpisodesFile":
+        """Raise a StoreError listing the rows that do not parse, if any."""
+        if self.bad_lines:
+            shown = "; ".join(f"line {n}: {why}" for n, why in self.bad_lines[:10])
+            more = f" (and {len(self.bad_lines) - 10} more)" if len(self.bad_lines) > 10 else ""
+            raise StoreError(f"{self.path}: {len(self.bad_lines)} row(s) do not parse: {shown}{more}; "
+                             "`srg eval ... --repair` drops them (keeping a backup beside the file)")
+        return self
+
+
+def _parse_problem(row: dict) -> str | None:
+    if None in row or any(v is None for v in row.values()):  # DictReader's marks of a short or long row
+        given = sum(v is not None for k, v in row.items() if k is not None) + len(row.get(None) or [])
+        return f"{given} fields where {len(EPISODE_FIELDS)} belong"
+    for field, kind in NUMERIC_FIELDS.items():
+        try:
+            kind(row[field])
+        except ValueError:
+            return f"{field} = {row[field]!r} is not a number"
+    return None
+
+
+def read_episodes(path: Path) -> EpisodesFile:
+    """Read an episodes file; never writes. A file whose header is not the episode columns is
+    an error naming it (nothing is read or changed); a torn last line is left out."""
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0:
+        return EpisodesFile(path, [], [], False)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise StoreError(f"{path}: not an episodes file (not UTF-8 text: {e})") from None
+    torn = not text.endswith("\n")
+    if torn:
+        text = text[:text.rfind("\n") + 1]
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        if reader.fieldnames != EPISODE_FIELDS:
+            raise StoreError(f"{path}: not an episodes file: its columns {reader.fieldnames} are not "
+                             f"{EPISODE_FIELDS}; write to another --out")
+        rows, bad = [], []
+        for row in reader:
+            problem = _parse_problem(row)
+            if problem:
+                bad.append((reader.line_num, problem))
+            else:
+                rows.append(row)
+    except csv.Error as e:
+        raise StoreError(f"{path}: not readable as CSV ({e})") from None
+    return EpisodesFile(path, rows, bad, torn)
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of an episodes file, for readers: never writes; rows that do not parse are an
+    error listing their lines."""
+    return read_episodes(path).check().rows
 
 
 @contextmanager
 def _file_lock(path: Path):
-    """The episodes file's own lock, held for each append, rewrite and repair (blocking: each
-    holds it for the time one row takes to write)."""
-    path = Path(path)
+    """The episodes file's own lock (keyed by the resolved file, whatever path names it), held
+    for each append, rewrite and repair (blocking: each holds it for the time one row takes)."""
+    path = Path(path).resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path.with_name(path.name + ".lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         yield
 
 
-def _drop_torn_tail(path: Path) -> None:
-    """A last line cut short by a kill mid-write (no newline) is dropped from the file: its
-    episode was not recorded and runs again."""
+def prepare_for_append(path: Path, repair: bool = False) -> EpisodesFile:
+    """What a writer does before it appends, under the file's lock: validate the header (a
+    foreign file is an error and stays untouched), drop a torn last line, and refuse rows that
+    do not parse unless `repair`, which drops them and keeps the file as it was in
+    `<name>.bak-<time>` beside it."""
+    path = Path(path)
     with _file_lock(path):
-        data = path.read_bytes()
-        if data and not data.endswith(b"\n"):
+        found = read_episodes(path)
+        if found.bad_lines and not repair:
+            found.check()
+        if found.bad_lines:
+            backup = path.with_name(f"{path.name}.bak-{time.strftime('%Y%m%dT%H%M%S')}")
+            shutil.copy2(path, backup)
+            _rewrite(path, found.rows)
+        elif found.torn_tail:
+            data = path.read_bytes()
             with open(path, "r+b") as f:
                 f.truncate(data.rfind(b"\n") + 1)
+        return EpisodesFile(path, found.rows, [], False)
 
 
-def read_rows(path: Path) -> list[dict]:
-    """The rows of an episodes.csv (a torn last line repaired first, see `_drop_torn_tail`)."""
-    path = Path(path)
-    if not path.exists() or path.stat().st_size == 0:
-        return []
-    with open(path, "rb") as f:
-        f.seek(-1, os.SEEK_END)
-        torn = f.read(1) != b"\n"
-    if torn:
-        _drop_torn_tail(path)
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        if reader.fieldnames != EPISODE_FIELDS:
-            raise StoreError(f"{path}: columns {reader.fieldnames} are not the episode columns {EPISODE_FIELDS}; "
-                             "write to another --out")
-        return list(reader)
+def _rewrite(path: Path, rows: list[dict]) -> None:
+    with atomic_open(path, newline="") as f:
+        w = csv.DictWriter(f, EPISODE_FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def duplicate_cells(rows: list[dict]) -> dict[tuple, int]:
+    """Cells (model keys, exposure, trial) that more than one row holds, with their counts."""
+    counts: dict[tuple, int] = {}
+    for r in rows:
+        key = (*(r[k] for k in MODEL_KEYS), canonical_exposure(float(r["exposure_ms"])), int(r["trial"]))
+        counts[key] = counts.get(key, 0) + 1
+    return {k: n for k, n in counts.items() if n > 1}
 
 
 def model_rows(rows: list[dict], model: dict) -> list[dict]:
@@ -88,17 +179,14 @@ def drop_model_rows(path: Path, model: dict) -> list[dict]:
     path = Path(path)
     with _file_lock(path):
         kept = [r for r in read_rows(path) if any(r[k] != model[k] for k in MODEL_KEYS)]
-        with atomic_open(path, newline="") as f:
-            w = csv.DictWriter(f, EPISODE_FIELDS)
-            w.writeheader()
-            w.writerows(kept)
+        _rewrite(path, kept)
     return kept
 
 
 def cells_left(rows_of_model: list[dict], exposures: list[float], trials: int) -> list[tuple[float, int]]:
     """The (exposure, trial) cells, trial-major, that none of one model's rows holds."""
-    done = {(float(r["exposure_ms"]), int(r["trial"])) for r in rows_of_model}
-    return [(e, i) for i in range(trials) for e in exposures if (e, i) not in done]
+    done = {(canonical_exposure(float(r["exposure_ms"])), int(r["trial"])) for r in rows_of_model}
+    return [(e, i) for i in range(trials) for e in exposures if (canonical_exposure(e), i) not in done]
 
 
 def model_hash(checkpoint: Path, variant, perception_dir: Path) -> str:
@@ -143,11 +231,19 @@ def appender(path: Path):
     path = Path(path)
 
     def append(row: dict) -> None:
-        with _file_lock(path), open(path, "a", newline="") as f:
-            writer = csv.DictWriter(f, EPISODE_FIELDS)
+        line = io.StringIO(newline="")
+        writer = csv.DictWriter(line, EPISODE_FIELDS)
+        with _file_lock(path), open(path, "a+b") as f:
+            f.seek(0, os.SEEK_END)
             if f.tell() == 0:
                 writer.writeheader()
+            else:  # a writer killed mid-row (another model's sweep) left a torn line: drop it
+                f.seek(-1, os.SEEK_END)
+                if f.read(1) != b"\n":
+                    f.seek(0)
+                    f.truncate(f.read().rfind(b"\n") + 1)
             writer.writerow(row)
+            f.write(line.getvalue().encode())
             f.flush()  # a row is on disk the moment its episode ends
 
     yield append

@@ -7,7 +7,9 @@ writes the run folder (`Layout.policy_run`, runs/<preset>/<sim>/<task>/<variant>
 random-number states, step; and the policy's config and prompt vocabulary, so `load_policy`
 needs nothing else), `progress.json` (the checkpointed step), `config.json` (the resolved
 variant and preset, and provenance) and `train_log.csv` (step, loss, lr, samples/s).
-Checkpoints are written to a temporary file and renamed. `--resume` restores everything,
+Checkpoints are written to a temporary file and renamed. A folder that holds a run is continued
+with `--resume` or started again with `--fresh`, never trained over silently, and one training
+writes a folder at a time (a lock). `--resume` restores everything,
 random states included, so a resumed single-process run ends where an uninterrupted one with
 the same seed does. Under `torchrun --nproc_per_node=N -m srg train ...` each process takes
 1/N of the batch, gradients are averaged by DistributedDataParallel (NCCL on GPUs, gloo on
@@ -34,7 +36,7 @@ from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
-from srg.training import EMA, optimizer_step, save_checkpoint, warmup_cosine
+from srg.training import EMA, CheckpointError, optimizer_step, read_config, read_state, save_checkpoint, warmup_cosine
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
 PROGRESS_FILE = "progress.json"  # the step of the last checkpoint, readable without loading it
@@ -134,11 +136,30 @@ def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0
                           batch_size=max(1, p.batch // world), world=world)
 
 
+RUN_FILES = ("checkpoint.pt", PROGRESS_FILE, "config.json", "train_log.csv")
+
+
+def lock_run(out: Path):
+    """Hold the run folder for this process (released when the returned file is closed or the
+    process ends); a second training into the same folder is an error."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    lock = open(out / ".training.lock", "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        raise ValueError(f"another training is writing {out}; wait for it, or train into another --out") from None
+    return lock
+
+
 def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path | None = None, resume: bool = False,
                  demo_dir: Path | None = None, progress: bool = True, stop_after: int | None = None,
-                 layout: Layout | None = None) -> dict:
+                 layout: Layout | None = None, fresh: bool = False) -> dict:
     """Train `variant` on the task's demos; `stop_after` ends the run early at that step (after
-    writing a checkpoint), which is how the resume test interrupts it."""
+    writing a checkpoint), which is how the resume test interrupts it. A folder that holds a
+    run is continued with `resume` or started again with `fresh`, never overwritten silently."""
     from tqdm import tqdm
 
     p = preset.policy
@@ -146,9 +167,18 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     out = Path(out or layout.policy_run(sim, task, variant.name))
     demo_dir = Path(demo_dir or layout.demos(sim, task))
     rank, world = _distributed()
+    ckpt = out / "checkpoint.pt"
+    if resume and fresh:
+        raise ValueError("--resume continues a run and --fresh starts it again: pass one")
+    lock = lock_run(out) if rank == 0 else None  # held until the run returns
+    if ckpt.exists() and not (resume or fresh):
+        raise ValueError(f"{out} holds a run trained {trained_steps(out)} of {p.steps} steps; --resume continues it, "
+                         "--fresh starts it again (its checkpoint and log are replaced)")
+    if fresh and rank == 0:
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
     run = setup_training(variant, preset, demo_dir, seed, rank, world)
     step = 0
-    ckpt = out / "checkpoint.pt"
     config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
               "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": str(demo_dir), "seed": seed,
               "world_size": world}
@@ -156,10 +186,12 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         if not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
         _check_same_run(out, config)
-        step = run.restore(torch.load(ckpt, map_location="cpu", weights_only=True))
+        step = run.restore(read_state(ckpt))
     main = rank == 0  # only the first process writes
     out.mkdir(parents=True, exist_ok=True)
     if resume and step >= p.steps:  # already complete: `make table1` reruns are no-ops
+        if lock:
+            lock.close()
         return {"task": task, "sim": sim, "variant": variant.name, "steps": step, "out": str(out),
                     "world_size": world, "final_loss": None, "checkpoint": str(ckpt), "up_to_date": True}
     if main:
@@ -194,6 +226,8 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     if world > 1:
         torch.distributed.barrier()
         torch.distributed.destroy_process_group()
+    if lock:
+        lock.close()
     return {"task": task, "sim": sim, "variant": variant.name, "steps": last, "out": str(out), "world_size": world,
             "final_loss": float(np.mean(losses[-20:])) if losses else None, "checkpoint": str(ckpt)}
 
@@ -208,8 +242,7 @@ def trained_steps(run_dir: Path) -> int:
     progress = run_dir / PROGRESS_FILE
     if progress.exists():
         return int(json.loads(progress.read_text())["step"])
-    state = torch.load(run_dir / "checkpoint.pt", map_location="cpu", weights_only=True, mmap=True)
-    return int(state["step"])
+    return int(read_state(run_dir / "checkpoint.pt", mmap=True)["step"])
 
 
 def augment_windows(augment, frames: torch.Tensor, prob: float, gen: torch.Generator) -> torch.Tensor:
@@ -299,23 +332,25 @@ def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
     weights (EMA by default) with their normalisers, the policy's config and its prompt
     vocabulary (`policy.prompts`, `policy.adapter()`). Checkpoints written before they carried
     the last two read them from the config.json beside them."""
-    import json
-
     from srg.policy.diffusion import HeadConfig
     from srg.policy.encoder import EncoderConfig
     from srg.policy.policy import PolicyConfig
 
     checkpoint = Path(checkpoint)
-    state = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    state = read_state(checkpoint)
     if "policy_config" in state:
         cfg, prompts = state["policy_config"], state["prompts"]
     else:
-        saved = json.loads((checkpoint.parent / "config.json").read_text())
+        saved = read_config(checkpoint.parent / "config.json")
         cfg, prompts = saved["policy"], saved["prompts"]
-    enc = {**cfg["encoder"], "image_size": tuple(cfg["encoder"]["image_size"])}
-    if "depth_cameras" in enc:
-        enc["depth_cameras"] = tuple(enc["depth_cameras"])
-    policy = DiffusionPolicy(PolicyConfig(EncoderConfig(**enc), HeadConfig(**cfg["head"])))
-    policy.load_state_dict(state["ema"] if use_ema else state["model"])
+    try:
+        enc = {**cfg["encoder"], "image_size": tuple(cfg["encoder"]["image_size"])}
+        if "depth_cameras" in enc:
+            enc["depth_cameras"] = tuple(enc["depth_cameras"])
+        policy = DiffusionPolicy(PolicyConfig(EncoderConfig(**enc), HeadConfig(**cfg["head"])))
+        policy.load_state_dict(state["ema"] if use_ema else state["model"])
+    except (KeyError, TypeError, RuntimeError) as e:
+        raise CheckpointError(f"{checkpoint}: its weights do not fit the policy its config describes "
+                              f"({type(e).__name__}: {str(e)[:300]}); train it again") from e
     policy.prompts = tuple(prompts)
     return policy.eval()

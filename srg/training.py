@@ -56,16 +56,43 @@ def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: 
     return loss.item()
 
 
-def load_checkpoint(path: Path, command: str, device: str = "cpu") -> tuple[dict, dict]:
-    """A trained perception model's state dicts and the JSON config saved beside them; a
-    missing checkpoint is an error that says which command trains it."""
+class CheckpointError(ValueError):
+    """A checkpoint (or the config saved beside it) that cannot be read; the message names it."""
+
+
+def read_state(path: Path, device: str = "cpu", mmap: bool = False) -> dict:
+    """The state dicts in a checkpoint file; CheckpointError, naming the file, if it cannot be
+    read (cut short by a kill, another format, not a checkpoint)."""
+    path = Path(path)
+    try:
+        return torch.load(path, map_location=device, weights_only=True, mmap=mmap)
+    except FileNotFoundError:
+        raise
+    except Exception as e:  # torch raises RuntimeError, EOFError, UnpicklingError, ... for a damaged file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e}); "
+                              "train it again") from e
+
+
+def read_config(path: Path) -> dict:
+    """A JSON config saved beside a checkpoint; CheckpointError naming it if missing or damaged."""
     import json
 
     path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: missing (a checkpoint's config is saved beside it); train it again") from None
+    except (OSError, ValueError) as e:
+        raise CheckpointError(f"{path}: not readable JSON ({e}); train it again") from e
+
+
+def load_checkpoint(path: Path, command: str, device: str = "cpu") -> tuple[dict, dict]:
+    """A trained perception model's state dicts and the JSON config saved beside them; a
+    missing checkpoint is an error that says which command trains it."""
+    path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no {path.stem.replace('_', ' ')} at {path}; train it with `srg perception {command}`")
-    config = json.loads((path.parent / f"{path.stem}.json").read_text())
-    return torch.load(path, map_location=device, weights_only=True), config
+    return read_state(path, device), read_config(path.parent / f"{path.stem}.json")
 
 
 def save_checkpoint(path: Path, state: dict) -> None:

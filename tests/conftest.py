@@ -45,3 +45,28 @@ def run_expert(env, seed, expert_cls=None, **expert_kwargs):
         _, _, terminated, truncated, info = env.step(expert.act(env.backend))
         if terminated or truncated:
             return info
+
+
+@pytest.fixture(scope="session")
+def smoke_models(tmp_path_factory):
+    """A root with runs/smoke/mujoco/pickbig/: toy perception models and every variant trained
+    at the smoke preset on two demos (in demos/). Tests that change files copy what they change."""
+    from srg.data.demos import record_demos
+    from srg.perception.frames import load_frames
+    from srg.perception.train import train_depth, train_grasp
+    from srg.presets import PRESETS
+    from srg.train import train_policy
+    from srg.variants import VARIANTS
+
+    root = tmp_path_factory.mktemp("smoke_models")
+    demos = root / "demos"
+    record_demos("pickbig", "mujoco", 2, demos, image_size=SMALL_IMAGE, progress=False)
+    task_dir = root / "runs" / "smoke" / "mujoco" / "pickbig"
+    frames = load_frames(demos, "train", 0.5, every=3)
+    train_depth(frames, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
+    front = load_frames(demos, "train", 0.5, cameras=("front",), every=3)
+    train_grasp(front, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
+    for name in VARIANTS.names():
+        train_policy("pickbig", "mujoco", VARIANTS.get(name), PRESETS.get("smoke"), out=task_dir / name,
+                     demo_dir=demos, progress=False)
+    return root

@@ -6,7 +6,7 @@ import pytest
 
 
 def srg(*args, check=True):
-    p = subprocess.run([sys.executable, "-m", "srg", *args], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-m", "srg", *args], capture_output=True, text=True, timeout=300)
     if check and p.returncode != 0:
         raise AssertionError(p.stderr)
     return p
@@ -66,5 +66,5 @@ def test_missing_egl_names_the_debian_packages(monkeypatch):
 def test_bench_train_without_demos_says_how_to_record_them(tmp_path):
     p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--sims", "pybullet",
                         "--root", str(tmp_path)],
-                       capture_output=True, text=True, cwd=tmp_path)
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert p.returncode == 2 and "srg demos --task pickbig --sim pybullet --preset smoke" in p.stderr

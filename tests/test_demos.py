@@ -68,10 +68,10 @@ def test_truncated_or_corrupt_episode_names_the_file_and_others_load(demo_dirs, 
     bad.write_bytes(data[: len(data) // 2])
     with pytest.raises(DemoLoadError, match="episode_000001.npz"):
         load_episode(bad)
-    ds = load_demos(d)
+    ds = load_demos(d, strict=False)
     assert len(ds.episodes) == 1 and len(ds.errors) == 1 and "episode_000001.npz" in str(ds.errors[0])
-    with pytest.raises(DemoLoadError):
-        load_demos(d, strict=True)
+    with pytest.raises(DemoLoadError, match="1 demo episode.*episode_000001.npz.*srg demos"):
+        load_demos(d)  # what training and perception load: all of it, or an error
     bad.write_bytes(b"not a zip file at all")
     with pytest.raises(DemoLoadError, match="episode_000001.npz"):
         load_episode(bad)

@@ -14,16 +14,15 @@ import time
 import pytest
 import torch
 
-from srg.data.demos import record_demos
 from srg.env import make_env
 from srg.eval import EvalError, PolicyRunner, parse_exposures, run_episode, sweep
 from srg.layout import Layout
 from srg.perception.frames import load_frames
-from srg.perception.train import train_depth, train_grasp
+from srg.perception.train import train_grasp
 from srg.presets import PRESETS
 from srg.store import EPISODE_FIELDS, StoreError, read_rows
 from srg.tasks import TASKS
-from srg.train import load_policy, train_policy
+from srg.train import load_policy
 from srg.variants import VARIANTS
 
 from conftest import SMALL_IMAGE
@@ -32,20 +31,8 @@ SMOKE = PRESETS.get("smoke")
 
 
 @pytest.fixture(scope="module")
-def root(tmp_path_factory):
-    """runs/smoke/mujoco/pickbig/ with toy perception models and every variant trained 4 steps."""
-    root = tmp_path_factory.mktemp("eval")
-    demos = root / "demos"
-    record_demos("pickbig", "mujoco", 2, demos, image_size=SMALL_IMAGE, progress=False)
-    task_dir = root / "runs" / "smoke" / "mujoco" / "pickbig"
-    frames = load_frames(demos, "train", 0.5, every=3)
-    train_depth(frames, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
-    front = load_frames(demos, "train", 0.5, cameras=("front",), every=3)
-    train_grasp(front, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
-    for name in VARIANTS.names():
-        train_policy("pickbig", "mujoco", VARIANTS.get(name), SMOKE, out=task_dir / name, demo_dir=demos,
-                     progress=False)
-    return root
+def root(smoke_models):
+    return smoke_models
 
 
 def rows_without_wall_time(path):
@@ -99,10 +86,10 @@ def test_a_killed_sweep_resumes_with_every_row_exactly_once(root):
     while time.time() < deadline and (not out.exists() or len(read_rows(out)) < 2):
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)  # the parent and its worker, mid-sweep
-    proc.wait()
+    proc.wait(timeout=60)
     written = len(read_rows(out))
     assert 2 <= written < 6
-    subprocess.run(cmd, cwd=root, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, cwd=root, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=300)
     rows = read_rows(out)
     cells = [(r["exposure_ms"], r["trial"]) for r in rows]
     assert sorted(cells) == sorted((e, t) for e in ("10", "60", "100") for t in ("0", "1"))
@@ -148,13 +135,6 @@ def test_a_retrained_detector_is_a_different_model(root, tmp_path):
         sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
 
 
-def test_a_row_cut_short_by_a_kill_is_dropped(tmp_path):
-    path = tmp_path / "episodes.csv"
-    path.write_text(",".join(EPISODE_FIELDS) + "\n" + ",".join(["x"] * len(EPISODE_FIELDS)) + "\npickbig,muj")
-    assert len(read_rows(path)) == 1
-    assert path.read_text().endswith("\n")
-
-
 def test_bad_sweep_inputs_get_clear_errors(root):
     with pytest.raises(EvalError, match="comma-separated"):
         parse_exposures("10;100")
@@ -186,6 +166,7 @@ def test_missing_cells_and_check_say_what_a_model_still_needs(tmp_path):
     assert missing_cells("pickbig", "mujoco", "dp", SMOKE, exposures=[10], trials=1, out=out) == []
     cli = [sys.executable, "-m", "srg", "eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp",
            "--preset", "smoke", "--out", str(out), "--check"]
-    assert subprocess.run(cli + ["--exposures", "10", "--trials", "1"], capture_output=True).returncode == 0
-    r = subprocess.run(cli + ["--exposures", "10,100", "--trials", "2"], capture_output=True, text=True)
+    assert subprocess.run(cli + ["--exposures", "10", "--trials", "1"], capture_output=True, timeout=120).returncode == 0
+    r = subprocess.run(cli + ["--exposures", "10,100", "--trials", "2"], capture_output=True, text=True,
+                       timeout=120)
     assert r.returncode == 1 and '"missing_cells": 2' in r.stdout

@@ -211,7 +211,7 @@ def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
     sched = Scheduler([stage], 2, tmp_path / "logs", show_progress=False)
     sched._took = {"train": [60.0]}  # one training finished in a minute
     proc = subprocess.Popen([sys.executable, "-c", "pass"])
-    proc.wait()
+    proc.wait(timeout=10)
     from srg.pipeline import _Running
 
     running = {"train_x": _Running(stage, proc, 1, time.perf_counter() - 30.0, None, start_units=0)}

@@ -6,7 +6,7 @@ from srg.provenance import describe_checkout
 
 
 def _git(root, *args):
-    subprocess.run(["git", "-c", "user.email=t@t", "-c", "user.name=t", *args], cwd=root, check=True,
+    subprocess.run(["git", "-c", "user.email=t@t", "-c", "user.name=t", *args], cwd=root, check=True, timeout=60,
                    capture_output=True)
 
 

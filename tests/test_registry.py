@@ -36,5 +36,5 @@ def test_lazy_entries_do_not_import_engines():
 
     code = ("import sys; from srg.sim import SIMULATORS; from srg.tasks import TASKS; SIMULATORS.names(); "
             "TASKS.get('pickbig'); print('mujoco' in sys.modules, 'pybullet' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120).stdout
     assert out.split() == ["False", "False"]

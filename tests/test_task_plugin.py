@@ -52,7 +52,8 @@ root, task = Path(sys.argv[1]), "throwaway_lift_cube"
 smoke, layout = PRESETS.get("smoke"), Layout("smoke", root)
 demos = record_demos(task, "mujoco", 1, layout.demos("mujoco", task), image_size=(60, 80), progress=False)
 trained = train_policy(task, "mujoco", VARIANTS.get("dp"), smoke, layout=layout, progress=False, stop_after=1)
-swept = sweep(task, "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, layout=layout, progress=False)
+swept = sweep(task, "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, layout=layout, progress=False,
+              allow_partial=True)
 rows = read_rows(layout.episodes("mujoco"))
 z = load_demos(layout.demos("mujoco", task)).episodes[0]["object_poses"][:, 0, 2]
 print(json.dumps({"tasks": TASKS.names(), "demos": demos, "trained": trained, "swept": swept, "rows": rows,

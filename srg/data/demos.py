@@ -124,8 +124,15 @@ def read_manifest(out_dir: Path) -> list[dict]:
     path = Path(out_dir) / MANIFEST
     if not path.exists():
         return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            rows = list(reader)
+    except (csv.Error, UnicodeDecodeError) as e:
+        raise DemoLoadError(f"{path}: not a readable manifest ({e})") from None
+    if rows and reader.fieldnames != MANIFEST_FIELDS:
+        raise DemoLoadError(f"{path}: columns {reader.fieldnames} are not the manifest's {MANIFEST_FIELDS}")
+    return rows
 
 
 @dataclass
@@ -134,9 +141,11 @@ class DemoSet:
     errors: list[DemoLoadError]
 
 
-def load_demos(out_dir: Path, only_successful: bool = True, strict: bool = False) -> DemoSet:
-    """Every episode the manifest lists; unreadable files are reported in `errors` (or raised
-    with strict=True) and the rest still load."""
+def load_demos(out_dir: Path, only_successful: bool = True, strict: bool = True) -> DemoSet:
+    """Every episode the manifest lists. An episode that cannot be read (a truncated file, a
+    manifest row whose file is gone) is an error naming all of them, since training on the rest
+    would change the data set without a word; with strict=False they are listed in `errors`
+    and the rest load."""
     episodes, errors = [], []
     for row in read_manifest(out_dir):
         if only_successful and row["tsr"] != "1":
@@ -144,10 +153,32 @@ def load_demos(out_dir: Path, only_successful: bool = True, strict: bool = False
         try:
             episodes.append(load_episode(Path(out_dir) / row["file"]))
         except DemoLoadError as e:
-            if strict:
-                raise
             errors.append(e)
+    if errors and strict:
+        raise DemoLoadError(f"{len(errors)} demo episode(s) under {out_dir} cannot be read: "
+                            + "; ".join(str(e) for e in errors[:5]) + ("; ..." if len(errors) > 5 else "")
+                            + "; `srg demos` records them again")
     return DemoSet(episodes, errors)
+
+
+def _forget_unreadable(out_dir: Path) -> list[int]:
+    """Drop the manifest rows whose episode cannot be read (and their files), so that they are
+    recorded again; returns their episode indices."""
+    rows = read_manifest(out_dir)
+    bad = []
+    for row in rows:
+        try:
+            load_episode(Path(out_dir) / row["file"])
+        except DemoLoadError:
+            bad.append(row)
+    if bad:
+        with atomic_open(Path(out_dir) / MANIFEST, newline="") as f:
+            w = csv.DictWriter(f, fieldnames=MANIFEST_FIELDS)
+            w.writeheader()
+            w.writerows(r for r in rows if r not in bad)
+        for row in bad:
+            (Path(out_dir) / row["file"]).unlink(missing_ok=True)
+    return [int(r["episode"]) for r in bad]
 
 
 def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(120, 160), first_seed: int = 0,
@@ -160,6 +191,7 @@ def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    rerecorded = _forget_unreadable(out_dir)
     done = {int(r["episode"]) for r in read_manifest(out_dir)}
     manifest_path = out_dir / MANIFEST
     new_file = not manifest_path.exists()
@@ -194,8 +226,8 @@ def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(
         env.close()
     rows = read_manifest(out_dir)
     wall = round(time.perf_counter() - t_start, 2)
-    loaded = load_demos(out_dir, only_successful=False)  # read everything back: nothing silently broken
-    return {"task": task, "sim": sim, "episodes": len(rows), "recorded": len(todo),
+    loaded = load_demos(out_dir, only_successful=False, strict=False)  # read everything back: nothing silently broken
+    return {"task": task, "sim": sim, "episodes": len(rows), "recorded": len(todo), "recorded_again": rerecorded,
             "tsr": float(np.mean([r["tsr"] == "1" for r in rows])) if rows else 0.0,
             "steps": int(sum(int(r["steps"]) for r in rows)), "loaded_back": len(loaded.episodes),
             "load_errors": [str(e) for e in loaded.errors], "wall_seconds": wall, "out": str(out_dir)}

@@ -18,16 +18,31 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import numpy as np
 
+from srg.sim.base import SimUnavailableError
+
+GL_PLATFORMS = ("egl", "osmesa", "glfw")
+
+
+def check_gl_platform(value: str | None) -> None:
+    """MuJoCo renders through the platform MUJOCO_GL names; an unknown one, an empty one, or a
+    windowed one without a display is one error that says what to set."""
+    if value not in GL_PLATFORMS:
+        raise SimUnavailableError(f"MUJOCO_GL={value!r} is not one of {', '.join(GL_PLATFORMS)}; on a machine "
+                                  "without a display use MUJOCO_GL=egl (Mesa: apt-get install libegl1 libgl1-mesa-dri)")
+    if value == "glfw" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise SimUnavailableError("MUJOCO_GL=glfw opens a window and there is no display (DISPLAY is unset); "
+                                  "use MUJOCO_GL=egl")
+
+
+check_gl_platform(os.environ.get("MUJOCO_GL"))
 try:
     import mujoco
 except ImportError as e:  # pragma: no cover - the dependency is in pyproject.toml
-    from srg.sim.base import SimUnavailableError
-
     raise SimUnavailableError("MuJoCo is not installed: pip install mujoco") from e
 
 from srg.geometry import matrix_to_quat, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from srg.sim.assets import panda_asset_urdf
-from srg.sim.base import Frame, SimUnavailableError, check_render_profile
+from srg.sim.base import Frame, check_render_profile
 from srg.sim.robot import ARM_JOINTS, FINGER_FORCE, FINGER_JOINTS, ROBOT_LINKS, panda_urdf_path
 from srg.sim.scene import SEG_BACKGROUND, SEG_ROBOT, BoxObject, SceneSpec, object_parameters
 
