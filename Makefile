@@ -2,31 +2,33 @@
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-# The stamp is keyed to pyproject.toml: editing the dependencies reinstalls them.
-STAMP  := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha256(open('pyproject.toml','rb').read()).hexdigest()[:12])")
+# The stamp is keyed to pyproject.toml and requirements.lock: editing either reinstalls.
+STAMP  := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha256(open('pyproject.toml','rb').read()+open('requirements.lock','rb').read()).hexdigest()[:12])")
 PRESET   ?= cpu
 SIMS     ?= mujoco
 TASKS    ?=
 VARIANTS ?=
 CORES    ?=
+ALLOW_DIRTY ?=
 
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
 # The stages, their order, what is already done and how the cores are shared are `srg pipeline`'s
 # (srg/pipeline.py); each target names a goal. TASKS and VARIANTS empty: every registered one;
-# CORES empty: this machine's.
+# CORES empty: this machine's. Training and sweeping need committed code; ALLOW_DIRTY=1 runs
+# them from a changed tree for development, and its rows read <commit>+dirty.
 PIPELINE = $(PY) -m srg pipeline --preset $(PRESET) --sims "$(SIMS)" --tasks "$(TASKS)" --variants "$(VARIANTS)" \
-	$(if $(CORES),--cores $(CORES))
+	$(if $(CORES),--cores $(CORES)) $(if $(ALLOW_DIRTY),--allow-dirty)
 
 .PHONY: venv test table1 demos perception strips bench clean-venv
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml requirements.lock
 	@rm -f $(VENV)/.installed-*
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	# torch/torchvision are pinned in pyproject.toml; pip takes them from the local wheel cache
-	$(PY) -m pip install --quiet -e '.[test]'
+	# every version pinned by requirements.lock (torch/torchvision from the local wheel cache)
+	$(PY) -m pip install --quiet -c requirements.lock -e '.[test]'
 	@touch $@
 
 venv: $(STAMP)

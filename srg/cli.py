@@ -240,7 +240,8 @@ def cmd_pipeline(args) -> None:
     from srg.variants import VARIANTS
 
     result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
-                          _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run)
+                          _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
+                          allow_dirty=args.allow_dirty)
     _emit(result)
     if result.get("failed"):
         print(f"srg pipeline: failed: {', '.join(result['failed'])}; see the logs in {result['logs']}", file=sys.stderr)
@@ -316,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", default="", help="variants (default: every file in ablations/)")
     p.add_argument("--cores", type=int, default=None, help="cores the stages share (default: this machine's)")
     p.add_argument("--dry-run", action="store_true", help="print what would run and what is done; run nothing")
+    p.add_argument("--allow-dirty", action="store_true",
+                   help="train and sweep from uncommitted code (for development; rows read <commit>+dirty)")
     p.set_defaults(func=cmd_pipeline, task=None, sim=None)
 
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")

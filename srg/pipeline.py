@@ -463,10 +463,19 @@ def strip_stages(preset, sims: Sequence[str], tasks: Sequence[str], layout: Layo
 
 
 GOALS = ("table1", "demos", "perception", "strips")
+PRODUCING = ("demos", "perception", "perception-eval", "train", "sweep")  # the stages whose outputs a result rests on
 
 
 def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
-                 layout: Layout, cores: int | None = None, dry_run: bool = False, progress: bool = True) -> dict:
+                 layout: Layout, cores: int | None = None, dry_run: bool = False, progress: bool = True,
+                 allow_dirty: bool = False, source_root: Path | None = None) -> dict:
+    """Run `goal`'s stages. Stages that make what a result rests on (demos, perception,
+    training, sweeps) run only from committed code: with code or configs changed since the
+    commit the run stops and names the files, unless `allow_dirty` (every row it writes then
+    carries '<commit>+dirty')."""
+    from srg.layout import SOURCE_ROOT
+    from srg.provenance import changed_files
+
     if goal not in GOALS:
         raise PipelineError(f"unknown goal {goal!r}; goals: {', '.join(GOALS)}")
     if not cores:
@@ -477,10 +486,16 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
     else:
         stages, goals = table1_stages(preset, sims, tasks, variants, layout, cores)
         targets = goals[goal]
+    todo, done = plan(stages, targets)
+    changed = changed_files(source_root or SOURCE_ROOT) or []
     if dry_run:
-        todo, done = plan(stages, targets)
         return {"goal": goal, "preset": preset.name, "cores": cores, "would_run": [s.name for s in todo],
-                "done": done}
+                "done": done, "uncommitted_changes": changed}
+    if changed and not allow_dirty and any(s.kind in PRODUCING for s in todo):
+        shown = ", ".join(changed[:10]) + (f" and {len(changed) - 10} more" if len(changed) > 10 else "")
+        raise PipelineError(f"code or configs differ from the commit ({shown}); a result must come from committed "
+                            "code: commit them, or pass --allow-dirty (make ALLOW_DIRTY=1), which marks every row "
+                            "it writes '<commit>+dirty'")
     result = Scheduler(stages, cores, layout.pipeline_logs(), show_progress=progress).run(targets)
     return {"goal": goal, "preset": preset.name, "sims": list(sims), "tasks": list(tasks),
             "variants": list(variants), "cores": cores, "logs": str(layout.pipeline_logs()), **result.to_dict()}

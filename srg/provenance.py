@@ -17,22 +17,36 @@ PACKAGES = ("srg", "numpy", "torch", "torchvision", "mujoco", "pybullet", "openc
             "diffusers", "gymnasium", "filterpy", "rerun-sdk")
 
 
-# Outputs the harness itself writes into tracked files (episodes.csv grows during a sweep, a
-# report rewrites its tables): changing them does not change what produced a result.
-OUTPUT_DIRS = ("results",)
+# What does not produce a result: the outputs the harness itself writes into tracked files
+# (episodes.csv grows during a sweep, a report rewrites its tables) and the tests.
+NOT_PRODUCING = ("results", "tests")
+# Where a new file, not yet committed, changes what runs: code, variants, presets, the pins.
+CODE_PATHS = ("srg", "ablations", "repro", "pyproject.toml", "requirements.lock", "Makefile")
+
+
+def changed_files(root: Path) -> list[str] | None:
+    """The files of the checkout at `root` that differ from its commit and could change a result:
+    modified tracked files outside NOT_PRODUCING, and new files git does not ignore in CODE_PATHS
+    (a variant file not committed yet). None when `root` is not a git checkout."""
+    git = lambda *args: subprocess.run(["git", *args], cwd=root, capture_output=True, text=True,
+                                       check=True).stdout
+    try:
+        tracked = git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                      *[f":(exclude){d}" for d in NOT_PRODUCING])
+        new = git("ls-files", "--others", "--exclude-standard", "--", *CODE_PATHS)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return [line[3:] for line in tracked.splitlines() if line.strip()] + new.split()
 
 
 def describe_checkout(root: Path) -> str:
-    """root's commit, with '+dirty' when tracked files outside OUTPUT_DIRS differ from it."""
+    """root's commit, with '+dirty' when its code or configs differ from it (`changed_files`)."""
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                              check=True).stdout.strip()
-        excluded = [f":(exclude){d}" for d in OUTPUT_DIRS]
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", *excluded],
-                               cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        return sha + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return sha + ("+dirty" if changed_files(root) else "")
 
 
 @lru_cache(maxsize=1)

@@ -36,7 +36,7 @@ from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
-from srg.training import EMA, CheckpointError, optimizer_step, read_config, read_state, save_checkpoint, warmup_cosine
+from srg.training import EMA, CheckpointError, deterministic, optimizer_step, read_config, read_state, save_checkpoint, warmup_cosine
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
 PROGRESS_FILE = "progress.json"  # the step of the last checkpoint, readable without loading it
@@ -75,6 +75,7 @@ class PolicyTraining:
     gen: torch.Generator
     batch_size: int
     world: int
+    determinism: dict  # what `srg.training.deterministic` set: a run's config records it
 
     def step(self, step: int) -> float:
         """One optimiser step on a fresh batch; returns its loss."""
@@ -112,7 +113,7 @@ class PolicyTraining:
 def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0, world: int = 1) -> PolicyTraining:
     p = preset.policy
     # every process draws its own samples and noise; the gradients are averaged by DDP
-    torch.manual_seed(seed + 1000 * rank)
+    determinism = deterministic(seed + 1000 * rank)
     rng = np.random.default_rng([seed, rank])
     gen = torch.Generator().manual_seed(seed + 1 + 1000 * rank)
     data = DemoWindows(demo_dir, n_obs_steps=2, horizon=16, use_depth=variant.inputs.depth,
@@ -133,7 +134,7 @@ def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0
     sched = warmup_cosine(opt, p.warmup_steps, p.steps)
     ema = EMA(policy, p.ema_decay)
     return PolicyTraining(variant, preset, data, policy, model, augment, opt, sched, ema, rng, gen,
-                          batch_size=max(1, p.batch // world), world=world)
+                          batch_size=max(1, p.batch // world), world=world, determinism=determinism)
 
 
 RUN_FILES = ("checkpoint.pt", PROGRESS_FILE, "config.json", "train_log.csv")
@@ -181,7 +182,7 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     step = 0
     config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
               "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": str(demo_dir), "seed": seed,
-              "world_size": world}
+              "world_size": world, **run.determinism}
     if resume:
         if not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")

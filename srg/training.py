@@ -56,6 +56,16 @@ def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: 
     return loss.item()
 
 
+def deterministic(seed: int) -> dict:
+    """Seed torch and make it refuse kernels without a deterministic implementation, so that a
+    model trained again from the same commit, data and seed, on the same number of threads, is
+    the same model; returns what a run's config records of it (the thread count included: a
+    different count sums in another order)."""
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True)
+    return {"deterministic_algorithms": True, "torch_threads": torch.get_num_threads()}
+
+
 class CheckpointError(ValueError):
     """A checkpoint (or the config saved beside it) that cannot be read; the message names it."""
 

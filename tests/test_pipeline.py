@@ -218,3 +218,23 @@ def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
     line = sched._status(running, {"waiting": fake(tmp_path, "w")})
     assert "train_x [1c 0m30s 30/100 ETA 1m10s]" in line  # 30 units in 30 s, 70 to go
     assert "1 waiting" in line and line.endswith("run ETA 1m05s")  # (70 s + 60 s) over 2 cores
+
+
+def test_a_changed_tree_is_refused_for_what_results_rest_on(tmp_path):
+    from srg.pipeline import run_pipeline
+
+    repo = tmp_path / "checkout"
+    (repo / "srg").mkdir(parents=True)
+    (repo / "srg" / "code.py").write_text("x = 1\n")
+    git = lambda *a: subprocess.run(["git", "-c", "user.email=t@t", "-c", "user.name=t", *a], cwd=repo, check=True,
+                                    capture_output=True, timeout=60)
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-qm", "init")
+    (repo / "srg" / "code.py").write_text("x = 2\n")
+    args = ("demos", SMOKE, [SIMULATORS.names()[0]], [TASKS.names()[0]], VARIANTS.names(), Layout("smoke", tmp_path))
+    with pytest.raises(PipelineError, match=r"differ from the commit \(srg/code.py\).*--allow-dirty"):
+        run_pipeline(*args, source_root=repo, progress=False)
+    assert run_pipeline(*args, source_root=repo, dry_run=True)["uncommitted_changes"] == ["srg/code.py"]
+    ran = run_pipeline(*args, source_root=repo, progress=False, allow_dirty=True)
+    assert ran["ran"] == [f"demos {SIMULATORS.names()[0]}/{TASKS.names()[0]}"] and not ran["failed"]

@@ -2,7 +2,7 @@
 
 import subprocess
 
-from srg.provenance import describe_checkout
+from srg.provenance import changed_files, describe_checkout
 
 
 def _git(root, *args):
@@ -26,6 +26,18 @@ def test_dirty_means_code_changed_not_results(tmp_path):
 
     (tmp_path / "code.py").write_text("x = 2\n")
     assert describe_checkout(tmp_path) == clean + "+dirty"
+    assert changed_files(tmp_path) == ["code.py"]
+
+
+def test_a_new_variant_file_not_committed_is_a_change(tmp_path):
+    (tmp_path / "ablations").mkdir()
+    (tmp_path / "ablations" / "dp.toml").write_text("name = 'dp'\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", ".")
+    _git(tmp_path, "commit", "-qm", "init")
+    assert changed_files(tmp_path) == []
+    (tmp_path / "ablations" / "mine.toml").write_text("name = 'mine'\n")
+    assert changed_files(tmp_path) == ["ablations/mine.toml"] and describe_checkout(tmp_path).endswith("+dirty")
 
 
 def test_not_a_checkout(tmp_path):

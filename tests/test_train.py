@@ -154,3 +154,41 @@ def test_a_run_saved_before_the_depth_camera_and_augmentation_share_fields_resum
         saved_without_new_fields(name)
         with pytest.raises(ValueError, match="different .*variant"):
             _check_same_run(tmp_path, _run_config(name))
+
+
+TWICE = """
+import sys
+from pathlib import Path
+import torch
+from srg.presets import PRESETS
+from srg.train import train_policy
+from srg.variants import VARIANTS
+torch.set_num_threads(1)
+train_policy("pickbig", "mujoco", VARIANTS.get("full"), PRESETS.get("smoke"), seed=11, out=Path(sys.argv[1]),
+             demo_dir=Path(sys.argv[2]), progress=False)
+"""
+
+
+def test_the_same_model_trained_twice_is_the_same_model(demos, tmp_path):
+    """Two processes, same commit, demos, seed and thread count: identical weights (and the depth
+    student, trained twice, too)."""
+    import subprocess
+    import sys
+
+    from srg.perception.frames import load_frames
+    from srg.perception.train import train_depth
+    from srg.training import read_state
+
+    for name in ("a", "b"):
+        subprocess.run([sys.executable, "-c", TWICE, str(tmp_path / name), str(demos)], check=True, timeout=300,
+                       capture_output=True)
+    a, b = (read_state(tmp_path / n / "checkpoint.pt") for n in "ab")
+    assert all(torch.equal(a[k][p], b[k][p]) for k in ("model", "ema") for p in a[k])
+    config = json.loads((tmp_path / "a" / "config.json").read_text())
+    assert config["torch_threads"] == 1 and config["deterministic_algorithms"] is True
+    frames = load_frames(demos, "train", 0.5, every=3)
+    for name in ("da", "db"):
+        train_depth(frames, tmp_path / name, steps=3, batch=2, lr=1e-3, width=4, augment_prob=0.5, seed=2,
+                    progress=False)
+    da, db = (read_state(tmp_path / n / "depth_student.pt") for n in ("da", "db"))
+    assert all(torch.equal(da["model"][p], db["model"][p]) for p in da["model"])

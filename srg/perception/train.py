@@ -22,7 +22,7 @@ from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
 from srg.provenance import provenance
-from srg.training import EMA, optimizer_step, save_checkpoint, warmup_cosine
+from srg.training import EMA, deterministic, optimizer_step, save_checkpoint, warmup_cosine
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)
 
@@ -48,7 +48,7 @@ def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Ge
     gradient clipping, a NaN guard, a progress bar, a CSV log and an atomic checkpoint."""
     from tqdm import tqdm
 
-    torch.manual_seed(seed)
+    config = {**config, **deterministic(seed)}
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
     out_dir = Path(out_dir)
@@ -113,6 +113,7 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True) -> dict:
     from srg.perception.depth import MAX_DEPTH, DepthStudentNet, depth_loss, input_planes
 
+    deterministic(seed)  # the initial weights too: torch's own seed differs in every process
     model = DepthStudentNet(width=width)
     depth = torch.from_numpy(frames.depth)
 
@@ -137,6 +138,7 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
     from srg.perception.grasp import GraspNet, detector_inputs, detector_loss, grasp_targets
 
     n_classes = int(frames.classes.max()) + 1
+    deterministic(seed)  # the initial weights too: torch's own seed differs in every process
     model = GraspNet(n_classes, width)
     H, W = frames.rgb.shape[1:3]
     with torch.no_grad():  # the network's output grid (stride 4, rounded as its convolutions round)
