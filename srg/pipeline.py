@@ -201,6 +201,9 @@ class Scheduler:
                     else:
                         result.failed.append(name)
                         self._event("failed", f"{name} exit {code}; log {self._log_path(r.stage)}")
+                        tail = self._log_path(r.stage).read_text(errors="replace").strip().splitlines()[-3:]
+                        bar.write(f"{name} failed (exit {code}), log {self._log_path(r.stage)}:\n  "
+                                  + "\n  ".join(tail), file=sys.stderr)
                         for blocked in self._dependants(name, pending):
                             result.not_run.append(blocked)
                             del pending[blocked]
