@@ -32,10 +32,22 @@ def digest(path: Path) -> str:
 
 @pytest.fixture
 def root(smoke_models, tmp_path):
-    """A private copy of the trained smoke models (the tests break files in it)."""
-    shutil.copytree(smoke_models / "runs", tmp_path / "runs")
+    """A root of its own over the trained smoke models: each model folder links to the shared one
+    (a checkpoint set is ~1 GB), and a test that changes a folder takes its own copy (`own`)."""
+    (tmp_path / TASK).mkdir(parents=True)
+    for folder in (smoke_models / TASK).iterdir():
+        (tmp_path / TASK / folder.name).symlink_to(folder, target_is_directory=True)
     shutil.copytree(smoke_models / "demos", tmp_path / "demos")
     return tmp_path
+
+
+def own(root: Path, name: str) -> Path:
+    """Replace the link to the shared model folder `name` with a private copy, to change it."""
+    folder = root / TASK / name
+    shared = folder.resolve()
+    folder.unlink()
+    shutil.copytree(shared, folder)
+    return folder
 
 
 def once(root, variant="dp", **kw):
@@ -53,6 +65,7 @@ def srg(*args, root=None):
 
 @pytest.mark.parametrize("broken", ["dp/checkpoint.pt", "perception/grasp_detector.pt"])
 def test_a_model_that_cannot_load_is_one_error_naming_the_file(root, broken):
+    own(root, broken.split("/")[0])
     path = root / TASK / broken
     path.write_bytes(path.read_bytes()[:1000])  # cut short, as a kill mid-copy would
     variant = "dp" if broken.startswith("dp") else "graspprompt"
@@ -191,6 +204,7 @@ def test_the_report_refuses_duplicate_cells_naming_them(tmp_path):
 
 
 def test_check_counts_rows_of_a_retrained_model_as_not_done(root):
+    own(root, "dp")
     once(root)
     check = ["eval", "--preset", "smoke", "--variant", "dp", "--exposures", "100", "--trials", "1", "--check"]
     assert srg(*check, root=root).returncode == 0
@@ -201,6 +215,7 @@ def test_check_counts_rows_of_a_retrained_model_as_not_done(root):
 
 
 def test_a_partial_checkpoint_is_swept_only_when_asked_and_marked(root):
+    own(root, "dp")
     layout = Layout("smoke", root)
     train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, demo_dir=root / "demos", progress=False,
                  layout=layout, fresh=True, stop_after=2)
@@ -212,7 +227,7 @@ def test_a_partial_checkpoint_is_swept_only_when_asked_and_marked(root):
 
 
 def test_a_finished_run_is_not_trained_over_and_a_running_one_is_locked(root):
-    layout, run = Layout("smoke", root), root / TASK / "dp"
+    layout, run = Layout("smoke", root), own(root, "dp")
     before = digest(run / "checkpoint.pt")
     kw = dict(demo_dir=root / "demos", progress=False, layout=layout)
     with pytest.raises(ValueError, match="trained 4 of 4 steps; --resume continues it, --fresh"):
@@ -231,6 +246,7 @@ def test_a_finished_run_is_not_trained_over_and_a_running_one_is_locked(root):
 def test_a_temporary_file_left_by_a_killed_writer_is_removed_on_the_next_write(root):
     from srg.training import save_checkpoint
 
+    own(root, "dp")
     stale = root / TASK / "dp" / ".checkpoint.999999999-dead.tmp.pt"
     stale.write_bytes(b"half a checkpoint")
     save_checkpoint(root / TASK / "dp" / "checkpoint.pt", {"step": 1})
