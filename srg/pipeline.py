@@ -166,11 +166,13 @@ class Scheduler:
         self.show_progress = show_progress
         self.status_seconds = status_seconds
 
-    def run(self, targets: Sequence[str]) -> RunResult:
+    def run(self, targets: Sequence[str], planned: tuple[list[Stage], list[str]] | None = None) -> RunResult:
+        """Run what `targets` need; `planned` is `plan(stages, targets)` when the caller has it
+        already (a plan hashes every checkpoint on disk)."""
         from tqdm import tqdm
 
         t0 = time.perf_counter()
-        todo, done = plan(self.stages, targets)
+        todo, done = planned or plan(self.stages, targets)
         result = RunResult(skipped_done=done)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self._event_log = open(self.log_dir / "pipeline.log", "a", buffering=1)
@@ -499,6 +501,6 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
         raise PipelineError(f"code or configs differ from the commit ({shown}); a result must come from committed "
                             "code: commit them, or pass --allow-dirty (make ALLOW_DIRTY=1), which marks every row "
                             "it writes '<commit>+dirty'")
-    result = Scheduler(stages, cores, layout.pipeline_logs(), show_progress=progress).run(targets)
+    result = Scheduler(stages, cores, layout.pipeline_logs(), show_progress=progress).run(targets, (todo, done))
     return {"goal": goal, "preset": preset.name, "sims": list(sims), "tasks": list(tasks),
             "variants": list(variants), "cores": cores, "logs": str(layout.pipeline_logs()), **result.to_dict()}
