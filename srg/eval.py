@@ -43,7 +43,7 @@ from srg.camera import EXPOSURES_MS, check_exposure
 from srg.layout import Layout
 from srg.sim import SIMULATORS
 from srg.policy.observations import rgb_tensor
-from srg.store import (StoreError, appender, canonical_exposure, cells_left, drop_model_rows, format_exposure,
+from srg.store import (StoreError, append_row, canonical_exposure, cells_left, drop_model_rows, format_exposure,
                        model_hash, model_key, model_lock, model_rows, prepare_for_append, read_rows)
 from srg.variants import perception_used
 
@@ -312,8 +312,8 @@ def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[flo
 
 def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None = None, out: Path | None = None,
                layout: Layout | None = None) -> int:
-    """How many of the model's rows were made by another model than the one on disk (0 when it
-    is not on disk: committed rows stand as they are)."""
+    """How many of the model's rows were not made by the model on disk, fully trained (0 when it
+    is not on disk: committed rows stand as they are). Rows of a partial sweep count."""
     from srg.variants import VARIANTS
 
     layout = layout or Layout(preset.name)
@@ -326,7 +326,7 @@ def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None 
         current = model_hash(checkpoint, VARIANTS.get(variant), layout.perception(train_sim, task))
     except StoreError:  # a perception model it reads is not on disk
         return 0
-    return sum(r["checkpoint"].split("+")[0] != current for r in mine)
+    return sum(r["checkpoint"] != current for r in mine)
 
 
 def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
@@ -399,23 +399,22 @@ def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, wor
     bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not progress)
     seconds_by_part: dict[str, float] = {}
     arrivals = []
-    with appender(out) as append:
-        def record(exposure_ms, trial, outcome):
-            nonlocal successes
-            arrivals.append(time.perf_counter())
-            for k, v in outcome.pop("_timings").items():
-                seconds_by_part[k] = seconds_by_part.get(k, 0.0) + v
-            append({**model, "exposure_ms": format_exposure(exposure_ms), "trial": trial, **outcome,
-                    "checkpoint": ckpt_hash, "git_commit": commit})
-            summary["ran"] += 1
-            successes += int(outcome["tsr"])
-            bar.update()
-            bar.set_postfix(tsr=f"{successes / summary['ran']:.2f}")
+    def record(exposure_ms, trial, outcome):
+        nonlocal successes
+        arrivals.append(time.perf_counter())
+        for k, v in outcome.pop("_timings").items():
+            seconds_by_part[k] = seconds_by_part.get(k, 0.0) + v
+        append_row(out, {**model, "exposure_ms": format_exposure(exposure_ms), "trial": trial, **outcome,
+                         "checkpoint": ckpt_hash, "git_commit": commit})
+        summary["ran"] += 1
+        successes += int(outcome["tsr"])
+        bar.update()
+        bar.set_postfix(tsr=f"{successes / summary['ran']:.2f}")
 
-        try:
-            run_cells(spec, cells, workers, record)
-        finally:
-            bar.close()
+    try:
+        run_cells(spec, cells, workers, record)
+    finally:
+        bar.close()
     # throughput after each worker's first episode, i.e. without spawn start-up and model loading
     steady = (len(arrivals) - workers) / (arrivals[-1] - arrivals[workers - 1]) * 60 if len(arrivals) > workers else None
     return {**summary, "tsr_of_ran": round(successes / summary["ran"], 4),

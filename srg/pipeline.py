@@ -358,34 +358,22 @@ def _train_progress(layout: Layout, sim: str, task: str, variant: str, steps: in
 
 def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str):
     """(done, progress) of one model's sweep: done when every cell is written and, where the
-    model is on disk, its rows carry its hash."""
+    model is on disk, by it (`srg eval --check`'s test)."""
     from srg.camera import EXPOSURES_MS
 
     cells = len(EXPOSURES_MS) * preset.eval.trials
 
-    def rows():
-        from srg.store import model_key, model_rows, read_rows
-
-        return model_rows(read_rows(layout.episodes(sim)), model_key(task, sim, variant, preset.name))
-
     def done() -> bool:
-        from srg.store import StoreError, cells_left, model_hash
-        from srg.variants import VARIANTS
+        from srg.eval import missing_cells, stale_rows
 
-        mine = rows()
-        if cells_left(mine, list(EXPOSURES_MS), preset.eval.trials):
-            return False
-        checkpoint = layout.checkpoint(sim, task, variant)
-        if not checkpoint.exists():
-            return True  # committed rows of a model this machine does not have
-        try:
-            current = model_hash(checkpoint, VARIANTS.get(variant), layout.perception(sim, task))
-        except StoreError:  # a perception model it reads is not on disk: the rows stand
-            return True
-        return {r["checkpoint"] for r in mine} == {current}
+        return not (missing_cells(task, sim, variant, preset, layout=layout)
+                    or stale_rows(task, sim, variant, preset, layout=layout))
 
     def progress() -> tuple[int, int]:
-        return min(len(rows()), cells), cells
+        from srg.store import model_key, model_rows, read_rows
+
+        return min(len(model_rows(read_rows(layout.episodes(sim)), model_key(task, sim, variant, preset.name))),
+                   cells), cells
 
     return done, progress
 

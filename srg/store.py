@@ -147,10 +147,20 @@ def prepare_for_append(path: Path, repair: bool = False) -> EpisodesFile:
             shutil.copy2(path, backup)
             _rewrite(path, found.rows)
         elif found.torn_tail:
-            data = path.read_bytes()
             with open(path, "r+b") as f:
-                f.truncate(data.rfind(b"\n") + 1)
+                _drop_torn_tail(f)
         return EpisodesFile(path, found.rows, [], False)
+
+
+def _drop_torn_tail(f) -> None:
+    """Cut a last line that has no newline (a writer killed mid-row) off the open binary file."""
+    f.seek(0, os.SEEK_END)
+    if f.tell() == 0:
+        return
+    f.seek(-1, os.SEEK_END)
+    if f.read(1) != b"\n":
+        f.seek(0)
+        f.truncate(f.read().rfind(b"\n") + 1)
 
 
 def _rewrite(path: Path, rows: list[dict]) -> None:
@@ -224,26 +234,17 @@ def model_lock(path: Path, model: dict):
         yield
 
 
-@contextmanager
-def appender(path: Path):
-    """Yields `append(row)`, which adds one row to `path` under its lock and flushes it (the
-    file is opened for each row, so a rewrite by `drop_model_rows` is never written past)."""
-    path = Path(path)
-
-    def append(row: dict) -> None:
-        line = io.StringIO(newline="")
-        writer = csv.DictWriter(line, EPISODE_FIELDS)
-        with _file_lock(path), open(path, "a+b") as f:
-            f.seek(0, os.SEEK_END)
-            if f.tell() == 0:
-                writer.writeheader()
-            else:  # a writer killed mid-row (another model's sweep) left a torn line: drop it
-                f.seek(-1, os.SEEK_END)
-                if f.read(1) != b"\n":
-                    f.seek(0)
-                    f.truncate(f.read().rfind(b"\n") + 1)
-            writer.writerow(row)
-            f.write(line.getvalue().encode())
-            f.flush()  # a row is on disk the moment its episode ends
-
-    yield append
+def append_row(path: Path, row: dict) -> None:
+    """Add one row to `path` under its lock and flush it. The file is opened for each row, so a
+    rewrite by `drop_model_rows` is never written past, and a torn line that another writer left
+    when it was killed is dropped first."""
+    line = io.StringIO(newline="")
+    writer = csv.DictWriter(line, EPISODE_FIELDS)
+    with _file_lock(path), open(path, "a+b") as f:
+        _drop_torn_tail(f)
+        f.seek(0, os.SEEK_END)
+        if f.tell() == 0:
+            writer.writeheader()
+        writer.writerow(row)
+        f.write(line.getvalue().encode())
+        f.flush()  # a row is on disk the moment its episode ends

@@ -191,6 +191,8 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     main = rank == 0  # only the first process writes
     out.mkdir(parents=True, exist_ok=True)
     if resume and step >= p.steps:  # already complete: `make table1` reruns are no-ops
+        if main:  # a kill between the last checkpoint and its progress file left the latter behind
+            write_json_atomic(out / PROGRESS_FILE, {"step": step, "steps": p.steps})
         if lock:
             lock.close()
         return {"task": task, "sim": sim, "variant": variant.name, "steps": step, "out": str(out),

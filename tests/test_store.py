@@ -6,16 +6,15 @@ import sys
 
 import pytest
 
-from srg.store import (EPISODE_FIELDS, StoreError, appender, drop_model_rows, model_key, model_lock, model_rows,
+from srg.store import (EPISODE_FIELDS, StoreError, append_row, drop_model_rows, model_key, model_lock, model_rows,
                        read_rows)
 
 APPEND = """
 import sys
-from srg.store import EPISODE_FIELDS, appender
+from srg.store import EPISODE_FIELDS, append_row
 variant, n, path = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-with appender(path) as append:
-    for i in range(n):
-        append({f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+for i in range(n):
+    append_row(path, {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
                "variant": variant, "preset": "smoke", "trial": i, "exposure_ms": "100"})
 """
 
@@ -46,8 +45,7 @@ def test_dropping_a_model_keeps_the_other_models_rows(tmp_path):
     path = tmp_path / "episodes.csv"
     base = {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
                                               "preset": "smoke", "exposure_ms": "100"}
-    with appender(path) as append:
-        for v in ("dp", "full", "dp"):
-            append(base | {"variant": v})
+    for v in ("dp", "full", "dp"):
+        append_row(path, base | {"variant": v})
     kept = drop_model_rows(path, model_key("pickbig", "mujoco", "dp", "smoke"))
     assert [r["variant"] for r in kept] == ["full"] and [r["variant"] for r in read_rows(path)] == ["full"]

@@ -49,9 +49,16 @@ class EpisodeMonitor:
         self._attempt: _Attempt | None = None
         self._condition_steps = 0
         self._tcp_offset = panda_kinematics().hand_T_tcp
+        # the grasp check and the task's success check both ask, once per control step
+        self._held: dict[str, bool] = {}
+        self._held_at: float | None = None
 
     def held(self, name: str) -> bool:
-        return all(self.backend.in_contact(f, name) for f in FINGER_LINKS)
+        if self._held_at != self.backend.sim_time:  # the physics moved on: ask the contacts again
+            self._held, self._held_at = {}, self.backend.sim_time
+        if name not in self._held:
+            self._held[name] = all(self.backend.in_contact(f, name) for f in FINGER_LINKS)
+        return self._held[name]
 
     def height_above_rest(self, name: str) -> float:
         return float(self.backend.body_pose(name)[0][2] - self.rest_z[name])
