@@ -68,12 +68,14 @@ def test_a_model_that_cannot_load_is_one_error_naming_the_file(root, broken):
     own(root, broken.split("/")[0])
     path = root / TASK / broken
     path.write_bytes(path.read_bytes()[:1000])  # cut short, as a kill mid-copy would
+    before = digest(path)
     variant = "dp" if broken.startswith("dp") else "graspprompt"
     t0 = time.perf_counter()
     with pytest.raises(EvalError, match=broken.split("/")[1]):
         once(root, variant)
     assert time.perf_counter() - t0 < 60  # checked in the parent, before any worker starts
     assert not (root / "results" / "smoke" / "mujoco" / "episodes.csv").exists()
+    assert digest(path) == before
 
 
 def test_a_worker_killed_mid_episode_is_replaced_and_every_cell_written_once(root):
@@ -210,8 +212,11 @@ def test_check_counts_rows_of_a_retrained_model_as_not_done(root):
     assert srg(*check, root=root).returncode == 0
     train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, seed=7, demo_dir=root / "demos", progress=False,
                  layout=Layout("smoke", root), fresh=True)  # retrained: another model
+    rows_file = Layout("smoke", root).episodes("mujoco")
+    before = digest(rows_file)
     p = srg(*check, root=root)
     assert p.returncode == 1 and '"rows_of_another_model": 1' in p.stdout
+    assert digest(rows_file) == before
 
 
 def test_a_partial_checkpoint_is_swept_only_when_asked_and_marked(root):
@@ -262,9 +267,11 @@ def test_a_truncated_demo_stops_training_and_is_recorded_again(root):
     demos = root / "demos"
     bad = demos / "episode_000001.npz"
     bad.write_bytes(bad.read_bytes()[:2000])
+    before = digest(bad)
     with pytest.raises(DemoLoadError, match="episode_000001.npz"):
         train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, out=root / "new", demo_dir=demos,
                      progress=False)
+    assert digest(bad) == before
     from srg.perception.frames import load_frames
 
     with pytest.raises(DemoLoadError, match="episode_000001.npz"):
