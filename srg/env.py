@@ -180,7 +180,7 @@ class SrgEnv(gym.Env):
         return {
             "seed": self.episode_seed, "placement": self.initial_state.placement, "steps": self.steps,
             "end_reason": end_reason, "tsr": int(m.success), "grasp_attempts": m.grasp_attempts,
-            "grasp_successes": m.grasp_successes, "sim_seconds": self.backend.sim_time,
+            "grasp_successes": m.grasp_successes, "air_closes": m.air_closes, "sim_seconds": self.backend.sim_time,
         }
 
 

@@ -50,6 +50,10 @@ def test_world_grasp_is_symmetric_under_a_half_turn():
     assert -np.pi / 2 < g1.yaw <= np.pi / 2
 
 
+def _gsr(info):
+    return info["grasp_successes"] / info["grasp_attempts"]
+
+
 @pytest.mark.parametrize("task_name", TASKS.names())
 def test_expert_solves_the_task(task_name, sim_name):
     env = srg.make_env(task_name, sim_name, image_size=SMALL_IMAGE)
@@ -57,7 +61,7 @@ def test_expert_solves_the_task(task_name, sim_name):
         for seed in (0, 5):
             info = run_expert(env, seed)
             assert info["end_reason"] == "success" and info["tsr"] == 1
-            assert info["grasp_attempts"] == 1 and info["grasp_successes"] == 1
+            assert info["grasp_attempts"] == 1 and _gsr(info) == 1 and info["air_closes"] == 0
     finally:
         env.close()
 
@@ -75,14 +79,26 @@ def test_picking_the_wrong_object_is_an_attempt_but_no_success(task_name, sim_na
         env.close()
 
 
-def test_closing_on_nothing_counts_attempts_without_success(sim_name):
+def test_closing_on_nothing_is_a_close_on_air_not_an_attempt(sim_name):
     env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
     try:
         env.reset(seed=0)
         hover = np.concatenate([[0.4, 0.0, 0.3], top_down_quat(0.0)])
-        for g in (1, 1, 0, 0, 1, 1):  # two closings in the air
+        for g in (1, 1, 0, 0, 1, 1, 1, 1, 1, 1, 0):  # shut and reopened before, and after, settling
             _, _, _, _, info = env.step(np.concatenate([hover, [g]]))
-        assert info["grasp_attempts"] == 2 and info["grasp_successes"] == 0
+        assert info["air_closes"] == 2 and info["grasp_attempts"] == 0 and info["grasp_successes"] == 0
+    finally:
+        env.close()
+
+
+def test_grasping_off_centre_along_the_long_side_is_still_the_strategy(sim_name):
+    """22 mm off the centre along the big block's long side, across the same faces: the
+    fingers hold it across its short side, which is the task's strategy."""
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        for seed in (0, 3):
+            info = run_expert(env, seed, grasp_shift=(0.0, 0.022))
+            assert info["tsr"] == 1 and info["grasp_attempts"] == 1 and _gsr(info) == 1
     finally:
         env.close()
 
@@ -93,7 +109,37 @@ def test_a_grasp_about_the_wrong_axis_is_not_a_grasp_success(sim_name):
     try:
         info = run_expert(env, 2, yaw_offset=np.pi / 2)
         assert info["tsr"] == 1  # the block was lifted, so the zero below is the strategy check
-        assert info["grasp_attempts"] == 1 and info["grasp_successes"] == 0
+        assert info["grasp_attempts"] == 1 and _gsr(info) == 0
+    finally:
+        env.close()
+
+
+def test_a_closing_axis_off_at_first_contact_is_judged_once_the_fingers_settle(sim_name):
+    """25 degrees off at first contact: the fingers square the block as they close, and the
+    settled grasp is across its short side."""
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        info = run_expert(env, 4, yaw_offset=np.radians(25))
+        assert info["tsr"] == 1 and info["grasp_attempts"] == 1 and _gsr(info) == 1
+    finally:
+        env.close()
+
+
+def test_snapping_the_gripper_shut_on_air_counts_as_air_closes(sim_name):
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        info = run_expert(env, 0, air_snaps=2)
+        assert info["tsr"] == 1 and info["air_closes"] == 2
+        assert info["grasp_attempts"] == 1 and _gsr(info) == 1
+    finally:
+        env.close()
+
+
+def test_a_close_reopen_chatter_on_the_block_is_one_attempt(sim_name):
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE)
+    try:
+        info = run_expert(env, 5, chatter=True)
+        assert info["tsr"] == 1 and info["grasp_attempts"] == 1 and _gsr(info) == 1 and info["air_closes"] == 0
     finally:
         env.close()
 

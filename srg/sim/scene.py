@@ -85,6 +85,12 @@ class BoxObject:
         """Height of the object's origin above the table when it stands upright on it."""
         return self.size[2] / 2
 
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lowest, highest) corner of the bounding box, in the object's frame."""
+        half = np.asarray(self.size, float) / 2
+        return -half, half
+
 
 PART_SHAPES = ("box", "cylinder")
 
@@ -151,6 +157,12 @@ class CompoundObject:
     @property
     def rest_height(self) -> float:
         return float(-np.concatenate([p.corners() for p in self.parts])[:, 2].min())
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lowest, highest) corner of the bounding box, in the object's frame."""
+        pts = np.concatenate([p.corners() for p in self.parts])
+        return pts.min(0), pts.max(0)
 
     def part_masses(self) -> list[float]:
         volumes = np.array([p.volume for p in self.parts])

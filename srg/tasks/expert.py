@@ -11,6 +11,8 @@ from srg.geometry import wrap_half_turn
 from srg.sim.base import SimBackend
 from srg.sim.robot import panda_kinematics, top_down_quat
 
+SNAP_STEPS = 6  # control steps of one snap of the gripper in the air (`air_snaps`)
+
 
 @dataclass
 class ExpertStyle:
@@ -53,12 +55,17 @@ class ScriptedExpert:
     phase_timeout = 25
 
     def __init__(self, task, rng: np.random.Generator, control_dt: float = 0.1,
-                 object_name: str | None = None, yaw_offset: float = 0.0):
+                 object_name: str | None = None, yaw_offset: float = 0.0, grasp_shift=(0.0, 0.0),
+                 air_snaps: int = 0, chatter: bool = False):
         self.task = task
-        # Deliberately wrong demonstrations, for checking the metrics: another object, or the
-        # intended object grasped about another axis.
+        # Deliberate deviations, for checking the metrics against known answers: another object;
+        # the intended object grasped about another axis, or off its annotated point (metres in
+        # the object's frame, x and y); the gripper snapped shut and open in the air during the
+        # approach; a reopen-and-reclose of the gripper on the object.
         self.object_name = object_name or task.target
         self.yaw_offset = yaw_offset
+        self.grasp_shift = np.array([*grasp_shift, 0.0], dtype=float)
+        self.air_snaps, self.chatter = int(air_snaps), bool(chatter)
         self.style = ExpertStyle.sample(rng)
         self.dt = control_dt
         self.kin = panda_kinematics()
@@ -75,6 +82,10 @@ class ScriptedExpert:
         s = self.style
         g = self.task.grasp(backend, self.object_name)
         grasp_pos = g.position + s.grasp_offset
+        if self.grasp_shift.any():
+            from srg.geometry import quat_to_matrix
+
+            grasp_pos = grasp_pos + quat_to_matrix(backend.body_pose(self.object_name)[1]) @ self.grasp_shift
         # the grasp is symmetric under a half turn: take the yaw nearest the current one
         yaw = self.cmd_yaw + float(wrap_half_turn(g.yaw + self.yaw_offset - self.cmd_yaw))
         up = lambda h: np.array([0.0, 0.0, h])
@@ -83,7 +94,7 @@ class ScriptedExpert:
             "approach": (grasp_pos + up(s.approach_height), s.fast_speed, 0.0, "pregrasp"),
             "pregrasp": (grasp_pos + up(s.pregrasp_height), s.fast_speed, 0.0, "descend"),
             "descend": (grasp_pos, s.descend_speed, 0.0, "close"),
-            "close": (self.cmd_pos, 0.0, 1.0, "lift"),
+            "close": (self.cmd_pos, 0.0, 1.0, "lift"),  # a chatter reopens it for a step (`act`)
             "lift": (self.lift_from + up(s.lift_height), s.lift_speed, 1.0, "hold"),
             "hold": (self.cmd_pos, 0.0, 1.0, "hold"),
         }[self.phase], yaw
@@ -99,10 +110,17 @@ class ScriptedExpert:
         if speed > 0 and dist > 0:
             self.cmd_pos = self.cmd_pos + delta * min(1.0, speed * self.dt / dist)
         self.phase_steps += 1
+        snapping = self.phase == "approach" and self.phase_steps <= SNAP_STEPS * self.air_snaps
+        if snapping:  # shut for two steps, open for four (time for the fingers to open again)
+            gripper = 1.0 if (self.phase_steps - 1) % SNAP_STEPS < 2 else 0.0
+        if self.phase == "close" and self.chatter and self.phase_steps == 3:
+            gripper = 0.0
         if self.phase == "wait":
             arrived = self.phase_steps > s.start_delay
         elif self.phase == "close":
-            arrived = self.phase_steps >= s.close_steps
+            arrived = self.phase_steps >= s.close_steps + (3 if self.chatter else 0)
+        elif snapping:
+            arrived = False
         else:
             tcp = self.kin.tcp_pose(backend.joint_positions()[:7])[:3, 3]
             arrived = (np.linalg.norm(self.cmd_pos - waypoint) < 1e-6

@@ -61,8 +61,14 @@ class Task:
     hold_steps: int = 3  # ... with the success condition met for this many consecutive control steps
     distractor_tolerance: float = 0.02  # other objects must stay within this of their rest height
     grasp_lift: float = 0.05  # a grasp attempt succeeds once the object is carried this high
-    grasp_position_tolerance: float = 0.02  # TCP within this (horizontally) of the intended grasp
-    grasp_axis_tolerance: float = np.radians(20)  # closing axis within this of the intended one
+    # The strategy, judged once the fingers have settled: the closing axis within this of the
+    # annotated one. A box's two ways of being grasped from above are a quarter turn apart, so
+    # 45 degrees tells them apart without asking the policy to imitate the annotation closely.
+    grasp_axis_tolerance: float = np.radians(45)
+    # ... and, where a task's strategies differ by where the fingers hold the object rather than
+    # how (a mug's handle or its wall), the TCP within this of the annotated grasp point, in the
+    # horizontal plane; None where the axis alone tells the strategies apart.
+    grasp_position_tolerance: float | None = None
     slip_tolerance: float = 0.015  # the object may move this much in the hand during the lift
     workspace_radius: float = 1.5  # an object beyond this from the base (or below the table) is lost
 
@@ -115,13 +121,14 @@ class Task:
         return lifted and monitor.held(self.target) and others_down
 
     def grasp_matches(self, backend: SimBackend, world_T_tcp: np.ndarray) -> bool:
-        """The hold that just began is the intended grasp: the TCP within the position
-        tolerance of it (horizontally), the closing axis within the axis tolerance."""
+        """The target, held with the fingers settled, is held with the task's strategy: the
+        closing axis (the TCP's y) within `grasp_axis_tolerance` of the annotated one, and the
+        TCP within `grasp_position_tolerance` of the annotated point where that is set."""
         g = self.grasp(backend)
-        pos_err = np.linalg.norm(world_T_tcp[:2, 3] - g.position[:2])
         cos = abs(float(np.dot(world_T_tcp[:3, 1], g.closing_axis)))
-        return bool(pos_err <= self.grasp_position_tolerance
-                    and np.arccos(min(1.0, cos)) <= self.grasp_axis_tolerance)
+        axis_ok = np.arccos(min(1.0, cos)) <= self.grasp_axis_tolerance
+        tol = self.grasp_position_tolerance
+        return bool(axis_ok and (tol is None or np.linalg.norm(world_T_tcp[:2, 3] - g.position[:2]) <= tol))
 
     # ---------------------------------------------------------------------------- expert
     def expert(self, rng: np.random.Generator, **kwargs) -> ScriptedExpert:

@@ -1,0 +1,193 @@
+"""Rates and their 95% intervals under the sweep's design.
+
+Every variant and exposure of a sweep runs on the same trials (scenes): trial i starts from the
+same placement, jitter and sensor noise everywhere. So the ten exposures of an AVG are not ten
+independent samples, two variants' AVGs are paired, and a variant trained with several seeds
+has the seed as an outer level above the trials. The unit of resampling is therefore the trial
+and, above it, the training seed.
+
+An estimate is a mean of per-exposure ratios, R_e = sum of successes / sum of attempts over the
+exposure's trials (TSR: episodes, one attempt each; GSR: grasp successes over grasp attempts),
+averaged over the exposures asked for, then over training seeds. Its variance is the analytic
+cluster-robust variance with trials as clusters, by the delete-one-trial jackknife: each trial
+gets a pseudo-value whose mean is the estimate, and a two-way (seed × trial) analysis of variance of the
+pseudo-values splits the variance into a trial part and a seed part,
+
+    Var = MS_trial / (S N) + max(0, MS_seed − MS_residual) / (S N),
+
+so one seed reduces to the familiar s² / N of the trials' pseudo-values, and the seed part
+grows with the seed-to-seed spread beyond what the trials' noise explains. Degrees of freedom
+by Welch–Satterthwaite (N − 1 for the trials, S − 1 for the seeds); the interval is Wilson's at
+the effective sample size p(1 − p) / Var with Student's t quantile, so it stays inside [0, 1].
+A paired difference uses MOVER (Zou & Donner) on the two Wilson intervals with the trials'
+correlation. Coverage is checked by simulation in tests/test_stats.py.
+
+A single cell (one exposure, one seed) keeps Wilson's interval at its episodes (TSR) or at its
+attempts' clustered effective size (GSR, `clustered_n_eff`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+Z95 = float(stats.norm.ppf(0.975))
+
+# (exposure_ms, trial) -> (successes, attempts) of one model (one training seed), for one metric
+Cells = dict[tuple[float, int], tuple[int, int]]
+
+
+def wilson(k: float, n: float, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of k successes in n trials (n > 0; both may be fractional, as at an
+    effective sample size, which scipy's `binomtest` does not take)."""
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(max(0.0, p * (1 - p) / n + z * z / (4 * n * n))) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def clustered_n_eff(k: float, n: float, sum_s2: float, sum_as: float, sum_a2: float) -> float:
+    """The effective number of grasp attempts behind a GSR of k successes in n attempts that
+    come in episodes (a_i attempts, s_i successes in episode i; the sums are Σ s_i², Σ a_i s_i,
+    Σ a_i²). Attempts of one episode are not independent: a policy that misses a grasp tends to
+    miss the re-grasp. The ratio's cluster-robust (linearisation) variance
+    v = Σ_i (s_i − R a_i)² / n², R = k / n, read as a sample size R(1 − R) / v: exactly n when
+    every episode makes one attempt, less when the attempts cluster; never more than n, and n
+    where v is 0 (R is 0 or 1, or every episode has the same rate)."""
+    R = k / n
+    v = (sum_s2 - 2 * R * sum_as + R * R * sum_a2) / (n * n)
+    if v <= 1e-12 or R <= 0 or R >= 1:
+        return float(n)
+    return min(float(n), R * (1 - R) / v)
+
+
+def _seed_pseudo_values(cells: Cells, exposures: list[float]) -> tuple[float, dict[int, float], float] | None:
+    """(the seed's estimate, each trial's pseudo-value, total attempts) over `exposures`; None
+    when an exposure has no attempt (no rate to average). The pseudo-values' mean over the
+    seed's trials is (about) its estimate, and their spread / N is the estimate's variance."""
+    trials = sorted({i for (_, i) in cells})
+    if not trials:
+        return None
+    index = {i: j for j, i in enumerate(trials)}
+    N, J = len(trials), len(exposures)
+    s, a = np.zeros((N, J)), np.zeros((N, J))
+    for (e, i), (k, n) in cells.items():
+        if e in exposures:
+            col = exposures.index(e)
+            s[index[i], col], a[index[i], col] = k, n
+    S_e, A_e = s.sum(0), a.sum(0)
+    if np.any(A_e <= 0):
+        return None
+    T = float((S_e / A_e).mean())
+    # Delete-one-trial jackknife pseudo-values N T − (N − 1) T_(−i): for TSR (a mean) exactly the
+    # trial's mean over the exposures; for GSR (a ratio) they give the ratio's jackknife variance,
+    # which covers better at 20 trials than the first-order linearisation. Where a trial holds
+    # every attempt of an exposure, leaving it out leaves no rate: its linearised term stands in.
+    left = A_e[None, :] - a
+    safe = np.where(left > 0, left, 1.0)
+    R = S_e / A_e
+    R_without = np.where(left > 0, (S_e[None, :] - s) / safe, R[None, :] - (s - R * a) / A_e)
+    pseudo = N * T - (N - 1) * R_without.mean(1)
+    return T, {i: float(pseudo[index[i]]) for i in trials}, float(a.sum())
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A rate pooled over exposures and training seeds, with its variance split into the
+    trials' part and the seeds' part (see the module)."""
+
+    value: float
+    var_trial: float
+    var_seed: float
+    # the mean squares behind the variance, (c · MS, degrees of freedom), for Satterthwaite
+    variance_terms: tuple[tuple[float, float], ...]
+    trials: int  # trials common to every seed
+    seeds: int
+    attempts: float  # episodes (TSR) or grasp attempts (GSR) behind it, every seed
+    trial_values: dict[int, float]  # trial -> its pseudo-value averaged over seeds (for pairing)
+
+    @property
+    def variance(self) -> float:
+        return self.var_trial + self.var_seed
+
+    @property
+    def df(self) -> float:
+        """Welch–Satterthwaite degrees of freedom of the mean squares the variance is made of."""
+        return _satterthwaite(self.variance_terms)
+
+    @property
+    def n_eff(self) -> float:
+        """The sample size at which a binomial rate would have this variance (at most the
+        attempts behind it)."""
+        p, v = self.value, self.variance
+        if v <= 1e-15 or p <= 0 or p >= 1:
+            return self.attempts
+        return min(self.attempts, p * (1 - p) / v)
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson(self.value * self.n_eff, self.n_eff, float(stats.t.ppf(0.975, self.df)))
+
+
+def _satterthwaite(terms) -> float:
+    """Degrees of freedom of Σ c_k MS_k: (Σ c_k MS_k)² / Σ (c_k MS_k)² / df_k."""
+    terms = [(v, df) for v, df in terms if df > 0]
+    total = sum(v for v, _ in terms)
+    squares = sum(v * v / df for v, df in terms)
+    if total <= 0 or squares <= 0:
+        return float(max([df for _, df in terms], default=1.0))
+    return total * total / squares
+
+
+def estimate(by_seed: dict[int, Cells], exposures) -> Estimate | None:
+    """The mean over `exposures` of a model's per-exposure rates, averaged over its training
+    seeds, with its variance (trial and seed parts); None when a seed lacks an exposure."""
+    exposures = [float(e) for e in exposures]
+    per_seed = {seed: _seed_pseudo_values(cells, exposures) for seed, cells in sorted(by_seed.items())}
+    if not per_seed or any(v is None for v in per_seed.values()):
+        return None
+    common = sorted(set.intersection(*(set(v[1]) for v in per_seed.values())))
+    S, N = len(per_seed), len(common)
+    if N == 0:
+        return None
+    Y = np.array([[v[1][i] for i in common] for v in per_seed.values()])  # S x N pseudo-values
+    value = float(np.mean([v[0] for v in per_seed.values()]))
+    trial_means = Y.mean(0)
+    var_trial = float(((trial_means - trial_means.mean()) ** 2).sum() / (N * (N - 1))) if N > 1 else 0.0
+    terms = [(var_trial, N - 1)]
+    var_seed = 0.0
+    if S > 1 and N > 1:
+        seed_means = Y.mean(1)
+        ms_seed = N * float(((seed_means - Y.mean()) ** 2).sum()) / (S - 1)
+        resid = Y - seed_means[:, None] - trial_means[None, :] + Y.mean()
+        ms_resid = float((resid ** 2).sum()) / ((S - 1) * (N - 1))
+        if ms_seed > ms_resid:  # a spread between seeds beyond the trials' noise
+            var_seed = (ms_seed - ms_resid) / (S * N)
+            terms += [(ms_seed / (S * N), S - 1), (-ms_resid / (S * N), (S - 1) * (N - 1))]
+    elif S > 1:  # one trial each: the seeds' spread is all there is
+        var_seed = float(np.var([v[0] for v in per_seed.values()], ddof=1)) / S
+        terms = [(var_seed, S - 1)]
+    return Estimate(value, var_trial, var_seed, tuple(terms), N, S, sum(v[2] for v in per_seed.values()),
+                    dict(zip(common, trial_means.tolist())))
+
+
+def paired_difference(a: Estimate, b: Estimate) -> tuple[float, float, float]:
+    """a − b and its 95% interval: MOVER on the two Wilson intervals, with the correlation that
+    the shared trials give the two estimates (the seeds of two variants are independent)."""
+    d = a.value - b.value
+    common = sorted(set(a.trial_values) & set(b.trial_values))
+    rho = 0.0
+    if len(common) > 1 and a.variance > 0 and b.variance > 0:
+        x = np.array([a.trial_values[i] for i in common])
+        y = np.array([b.trial_values[i] for i in common])
+        cov = float(((x - x.mean()) * (y - y.mean())).sum()) / (len(common) * (len(common) - 1))
+        rho = max(-1.0, min(1.0, cov / math.sqrt(a.variance * b.variance)))
+    (l1, u1), (l2, u2) = a.interval, b.interval
+    p1, p2 = a.value, b.value
+    lo = d - math.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * rho * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
+    hi = d + math.sqrt(max(0.0, (u1 - p1) ** 2 - 2 * rho * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2))
+    return d, lo, hi

@@ -1,0 +1,99 @@
+"""Synthetic sweeps with a known truth, to check that an interval covers what it claims.
+
+A design draws a sweep as the harness runs one: N trials (scenes) shared by every exposure and
+variant, each scene with its own difficulty (a logit offset), each training seed with its own
+offset, and per episode a success (TSR) or a few grasp attempts whose successes share the
+episode's luck (GSR). The truth is the expectation over scenes and seeds of what the estimator
+estimates: the mean over exposures of the per-exposure rate (for GSR a ratio of expected
+successes to expected attempts). tests/test_stats.py and repro/interval_coverage.py draw from
+here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.special import expit
+
+from srg.camera import EXPOSURES_MS
+from srg.stats import Cells, estimate, paired_difference
+
+# A DP-like exposure curve in logits: worst at the extremes, best mid-range.
+EXPOSURE_EFFECT = (-2.0, -1.2, -0.3, 0.4, 0.6, 0.6, 0.5, 0.1, -0.8, -1.3)
+
+
+@dataclass(frozen=True)
+class Design:
+    metric: str = "TSR"  # TSR or GSR
+    logit: float = 0.5  # the model's overall level
+    scene_sd: float = 1.0  # how much scenes differ (shared by every variant and exposure)
+    seed_sd: float = 0.0  # how much training seeds differ
+    trials: int = 20
+    seeds: int = 1
+
+    def shifted(self, by: float) -> "Design":
+        return replace(self, logit=self.logit + by)
+
+
+def _episodes(rng, design: Design, scene: np.ndarray, seed_offset) -> tuple[np.ndarray, np.ndarray]:
+    """(successes, attempts), each (scenes, exposures); `seed_offset` a number or one per scene."""
+    logits = design.logit + np.reshape(seed_offset, (-1, 1)) + np.asarray(EXPOSURE_EFFECT)[None, :] + scene[:, None]
+    if design.metric == "TSR":
+        return (rng.random(logits.shape) < expit(logits)).astype(int), np.ones(logits.shape, int)
+    # a tenth of the episodes never closes on the object; harder scenes draw more re-grasps
+    attempts = np.where(rng.random(logits.shape) < 0.1, 0,
+                        1 + rng.poisson(np.exp(-0.3 * scene)[:, None] * np.ones((1, logits.shape[1]))))
+    luck = rng.normal(0.0, 0.7, logits.shape)  # an episode's attempts succeed or fail together
+    return rng.binomial(attempts, expit(logits + luck)), attempts
+
+
+def draw(rng, design: Design, scene: np.ndarray | None = None) -> tuple[dict[int, Cells], np.ndarray]:
+    """One synthetic sweep of one model: {training seed: cells}, and the scene offsets (pass them
+    to a second model's draw for a paired comparison)."""
+    scene = rng.normal(0.0, design.scene_sd, design.trials) if scene is None else scene
+    by_seed = {}
+    for seed in range(design.seeds):
+        offset = rng.normal(0.0, design.seed_sd) if design.seeds > 1 or design.seed_sd > 0 else 0.0
+        s, a = _episodes(rng, design, scene, offset)
+        by_seed[seed] = {(float(e), i): (int(s[i, j]), int(a[i, j]))
+                         for i in range(design.trials) for j, e in enumerate(EXPOSURES_MS)}
+    return by_seed, scene
+
+
+def true_value(design: Design, samples: int = 400_000, seed: int = 12345) -> float:
+    """The estimand by Monte Carlo over scenes and seeds (each sample its own scene and seed)."""
+    rng = np.random.default_rng(seed)
+    scene = rng.normal(0.0, design.scene_sd, samples)
+    offsets = rng.normal(0.0, design.seed_sd, samples)
+    if design.metric == "TSR":  # the expected rate itself, no need to draw the episodes
+        return float(expit(design.logit + offsets[:, None] + np.asarray(EXPOSURE_EFFECT)[None, :]
+                           + scene[:, None]).mean())
+    s, a = _episodes(rng, design, scene, offsets)
+    return float(np.mean(s.sum(0) / a.sum(0)))
+
+
+def coverage(design: Design, draws: int = 1000, seed: int = 0, difference_by: float | None = None) -> dict:
+    """How often the 95% interval of the AVG (or, with `difference_by`, of the paired difference
+    between `design` and `design` shifted by that many logits) covers the truth, over `draws`
+    synthetic sweeps; with the mean width."""
+    rng = np.random.default_rng(seed)
+    exposures = list(EXPOSURES_MS)
+    truth = true_value(design)
+    other = None
+    if difference_by is not None:
+        other = design.shifted(difference_by)
+        truth -= true_value(other)
+    covered, widths = 0, []
+    for _ in range(draws):
+        cells, scene = draw(rng, design)
+        a = estimate(cells, exposures)
+        if other is None:
+            lo, hi = a.interval
+        else:
+            _, lo, hi = paired_difference(a, estimate(draw(rng, other, scene)[0], exposures))
+        covered += lo <= truth <= hi
+        widths.append(hi - lo)
+    return {"metric": design.metric, "logit": design.logit, "scene_sd": design.scene_sd, "seed_sd": design.seed_sd,
+            "seeds": design.seeds, "trials": design.trials, "difference_by": difference_by, "truth": round(truth, 5),
+            "draws": draws, "coverage": covered / draws, "mean_width": round(float(np.mean(widths)), 4)}

@@ -1,0 +1,90 @@
+"""The intervals of Table 1 under the sweep's paired design: each must cover what it claims.
+
+Coverage is checked on synthetic sweeps with a known per-scene effect (srg/synthetic.py): 1,000
+draws each, the 95% interval must cover the truth in 93-97% of them (a correct interval lands
+outside that band about once in 250 such tests; a naive one, treating 200 episodes of an AVG as
+independent, lands far below it, as the first test shows)."""
+
+import numpy as np
+import pytest
+
+from srg.camera import EXPOSURES_MS
+from srg.stats import estimate, paired_difference, wilson
+from srg.synthetic import Design, coverage, draw, true_value
+
+
+def _in_band(result):
+    assert 0.93 <= result["coverage"] <= 0.97, result
+
+
+def test_treating_an_avgs_episodes_as_independent_undercovers():
+    """The reason for the clustered interval: Wilson on 200 pooled episodes misses the truth far
+    more often than 5% when scenes differ as much as they do in the sweeps."""
+    rng = np.random.default_rng(0)
+    design = Design("TSR", scene_sd=1.5)
+    truth, covered = true_value(design), 0
+    for _ in range(1000):
+        cells = draw(rng, design)[0][0]
+        k = sum(s for s, _ in cells.values())
+        lo, hi = wilson(k, len(cells))
+        covered += lo <= truth <= hi
+    assert covered / 1000 < 0.90
+
+
+@pytest.mark.parametrize("design", [Design("TSR", logit=0.5), Design("TSR", logit=1.5)], ids=str)
+def test_tsr_avg_interval_covers_at_its_nominal_rate(design):
+    _in_band(coverage(design, draws=1000, seed=1))
+
+
+@pytest.mark.parametrize("design", [Design("GSR", logit=0.5), Design("GSR", logit=1.0)], ids=str)
+def test_gsr_avg_interval_covers_at_its_nominal_rate(design):
+    _in_band(coverage(design, draws=1000, seed=2))
+
+
+@pytest.mark.parametrize("metric", ["TSR", "GSR"])
+def test_paired_difference_interval_covers_at_its_nominal_rate(metric):
+    _in_band(coverage(Design(metric), draws=1000, seed=3, difference_by=-0.5))
+
+
+def test_pairing_narrows_a_difference_on_shared_scenes():
+    """Two variants on the same scenes: the paired interval is narrower than the one that takes
+    the two AVGs as independent (correlation 0)."""
+    rng = np.random.default_rng(4)
+    design = Design("TSR", scene_sd=1.5)
+    a, scene = draw(rng, design)
+    b, _ = draw(rng, design.shifted(-0.5), scene)
+    ea, eb = estimate(a, EXPOSURES_MS), estimate(b, EXPOSURES_MS)
+    _, lo, hi = paired_difference(ea, eb)
+    (l1, u1), (l2, u2) = ea.interval, eb.interval
+    independent = np.hypot(ea.value - l1, u2 - eb.value) + np.hypot(u1 - ea.value, eb.value - l2)
+    assert hi - lo < 0.8 * independent
+
+
+def test_pooled_seeds_interval_grows_with_the_seed_spread_and_covers():
+    same = coverage(Design("TSR", seeds=3, seed_sd=0.0), draws=1000, seed=5)
+    spread = coverage(Design("TSR", seeds=3, seed_sd=0.5), draws=1000, seed=5)
+    _in_band(same)
+    _in_band(spread)
+    assert spread["mean_width"] > 1.3 * same["mean_width"]
+
+
+def test_one_seed_one_exposure_reduces_to_the_trials_sample_variance():
+    cells = {0: {(100.0, i): (int(i % 3 == 0), 1) for i in range(20)}}
+    e = estimate(cells, [100])
+    y = np.array([int(i % 3 == 0) for i in range(20)], float)
+    assert e.value == pytest.approx(y.mean())
+    assert e.variance == pytest.approx(y.var(ddof=1) / 20)
+    assert e.seeds == 1 and e.var_seed == 0 and e.df == 19
+
+
+def test_an_exposure_without_attempts_has_no_estimate():
+    cells = {0: {(10.0, 0): (0, 0), (10.0, 1): (0, 0), (100.0, 0): (1, 2), (100.0, 1): (0, 1)}}
+    assert estimate(cells, [10, 100]) is None
+    assert estimate(cells, [100]).value == pytest.approx(1 / 3)
+
+
+def test_every_outcome_the_same_keeps_an_interval_of_positive_width():
+    cells = {0: {(float(e), i): (1, 1) for e in EXPOSURES_MS for i in range(20)}}
+    e = estimate(cells, EXPOSURES_MS)
+    lo, hi = e.interval
+    assert e.value == 1 and hi == 1 and 0.9 < lo < 1
