@@ -3,7 +3,7 @@
     python repro/hold_input_probe.py --checkpoint runs/cpu/mujoco/pickbig/depth/checkpoint.pt \
         --variant depth --hold wrist_depth [--exposure raw] [--depth-eval oracle] [--trials 20]
 
-A probe, not a table cell: the trials are the sweep's (`srg.eval.trial_seed`), the sensor
+A probe, not a table cell: the trials are the sweep's validation trials (`srg.eval.trial_seed`), the sensor
 model is skipped with `--exposure raw` (the images the policy trained on) and `--depth-eval`
 swaps the variant's evaluation depth provider (`oracle`: the renderer's depth, the training
 distribution). `--hold X` gives the policy the episode's first frame of X at every step, so a
@@ -54,7 +54,7 @@ def main() -> None:
     env = make_env(args.task, args.sim, image_size=image_size)
     outcomes = []
     for trial in range(args.trials):
-        seed = trial_seed(trial)
+        seed = trial_seed(trial, "val")  # a probe chooses: validation seeds
         obs, info = env.reset(seed=seed, options={"exposure_ms": exposure})
         runner.reset(seed * 1000 + 100)
         first = {k: np.copy(v) for k, v in obs.items() if isinstance(v, np.ndarray)}

@@ -355,11 +355,11 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
     from srg.store import read_rows
 
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
-              "episodes": episodes, "target_two_over_one": 1.8, "workers": {}}
+              "split": "val", "episodes": episodes, "target_two_over_one": 1.8, "workers": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             r = sweep(task, sim, variant, preset, exposures=[100.0], trials=episodes, workers=workers,
-                      out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout)
+                      out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout, split="val")
             rows = r.pop("seconds_by_part")
             result["workers"][str(workers)] = {"episodes_per_minute": r["episodes_per_minute"],
                                                "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"]}

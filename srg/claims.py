@@ -3,10 +3,10 @@
 `srg report` runs every entry of `CLAIMS` on the cells of one (preset, simulator) and writes
 claims.md. A check returns (verdict, numbers): "holds" when the 95% interval supports the claim,
 "fails" when it contradicts it, "inconclusive" when the intervals overlap, "not evaluated" when
-the task or a variant has no complete results. Differences of rates use Newcombe's interval
-built from the two cells' Wilson intervals as the table shows them (at each cell's effective
-sample size: an AVG's mean, a GSR's episodes as clusters), so a difference is centred on the
-table's own numbers. To add a claim, append a `Claim`.
+the task or a variant has no complete results. A difference of two variants is paired over
+the trials they share (`Table.difference`: MOVER on the two trial-clustered intervals with the
+trials' correlation, training seeds as the outer level), and is centred on the table's own
+numbers. To add a claim, append a `Claim`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from srg.camera import EXPOSURES_MS
-from srg.report import Cell, Table, difference
+from srg.report import Table
 
 NOT_EVALUATED = "not evaluated"
 EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
@@ -33,18 +33,21 @@ def _pct(x: float) -> str:
     return f"{100 * x:.0f}"
 
 
-def _cell(table: Table, task: str, variant: str, metric: str, exposures) -> Cell | None:
-    if exposures == ALL:
-        return table.get(task, variant, metric, "AVG")
-    return table.pooled(task, variant, metric, exposures)
+def _difference(table: Table, task: str, a: str, b: str, metric: str, exposures):
+    """(a's cell, b's cell, a − b, low, high), or (None, why) when either is incomplete."""
+    found = table.difference(task, a, b, metric, exposures)
+    if found is None:
+        missing = a if table.pooled(task, a, metric, EXPOSURES_MS if exposures == ALL else exposures) is None else b
+        return None, f"{task}: no complete {metric} of {missing}"
+    return found, None
 
 
 def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) -> tuple[str, str, float | None]:
-    """Is variant a's rate above b's (by more than `by`)? On the AVG (or pooled exposures)."""
-    ca, cb = _cell(table, task, a, metric, exposures), _cell(table, task, b, metric, exposures)
-    if ca is None or cb is None:
-        return NOT_EVALUATED, f"{task}: no complete {metric} of {a if ca is None else b}", None
-    d, lo, hi = difference(ca, cb)
+    """Is variant a's rate above b's (by more than `by`)? On the AVG (or over some exposures)."""
+    found, why = _difference(table, task, a, b, metric, exposures)
+    if found is None:
+        return NOT_EVALUATED, why, None
+    ca, cb, d, lo, hi = found
     verdict = "holds" if lo > by else "fails" if hi < by else "inconclusive"
     return verdict, f"{task}: {a} {_pct(ca.rate)} vs {b} {_pct(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
 
@@ -79,10 +82,10 @@ def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", expo
     def check(table: Table) -> tuple[str, str]:
         if task not in table.tasks:
             return NOT_EVALUATED, f"{task} has no results here"
-        ca, cb = _cell(table, task, variant, metric, exposures), _cell(table, task, "dp", metric, exposures)
-        if ca is None or cb is None:
-            return NOT_EVALUATED, f"{task}: no complete {metric} of {variant if ca is None else 'dp'}"
-        d, lo, hi = difference(ca, cb)
+        found, why = _difference(table, task, variant, "dp", metric, exposures)
+        if found is None:
+            return NOT_EVALUATED, why
+        ca, cb, d, lo, hi = found
         verdict = "holds" if lo > 0 and lo <= claimed <= hi else "fails" if not (lo <= claimed <= hi) else "inconclusive"
         return verdict, (f"{task}: {variant} {_pct(ca.rate)} vs dp {_pct(cb.rate)}, Δ {100 * d:+.0f} "
                          f"[{100 * lo:+.0f}, {100 * hi:+.0f}] (paper: {100 * claimed:+.0f})")

@@ -102,7 +102,7 @@ def cmd_expert(args) -> None:
     for r in rows:
         reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
     _emit({"task": args.task, "sim": args.sim, "episodes": len(rows), "tsr": sum(r["tsr"] for r in rows) / len(rows),
-           "grasp_attempts": attempts, "grasp_successes": successes,
+           "grasp_attempts": attempts, "grasp_successes": successes, "air_closes": sum(r["air_closes"] for r in rows),
            "gsr": successes / attempts if attempts else None, "end_reasons": reasons,
            "wall_seconds": round(time.perf_counter() - t0, 2), "provenance": prov})
 
@@ -166,7 +166,7 @@ def cmd_train(args) -> None:
     from srg.variants import VARIANTS
 
     torch.set_num_threads(args.threads)
-    result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.preset_obj, seed=args.seed,
+    result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.preset_obj, seed=args.train_seed,
                           out=args.out, resume=args.resume, demo_dir=args.demos, layout=args.layout, fresh=args.fresh)
     if os.environ.get("RANK", "0") == "0":  # under torchrun, one JSON line from the first process
         _emit(result)
@@ -177,20 +177,24 @@ def cmd_eval(args) -> None:
 
     if args.check:
         missing = missing_cells(args.task, args.sim, args.variant, args.preset_obj, parse_exposures(args.exposures),
-                                args.trials, args.train_sim, args.out, layout=args.layout)
-        stale = stale_rows(args.task, args.sim, args.variant, args.preset_obj, args.train_sim, args.out, args.layout)
-        _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "missing_cells": len(missing),
-               "rows_of_another_model": stale})
+                                args.trials, args.train_sim, args.out, layout=args.layout, split=args.split,
+                                train_seed=args.train_seed)
+        stale = stale_rows(args.task, args.sim, args.variant, args.preset_obj, args.train_sim, args.out, args.layout,
+                           train_seed=args.train_seed)
+        _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "train_seed": args.train_seed,
+               "split": args.split, "missing_cells": len(missing), "rows_of_another_model": stale})
         sys.exit(1 if missing or stale else 0)
     _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
                 trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh,
-                layout=args.layout, repair=args.repair, allow_partial=args.allow_partial))
+                layout=args.layout, repair=args.repair, allow_partial=args.allow_partial, split=args.split,
+                train_seed=args.train_seed))
 
 
 def cmd_report(args) -> None:
     from srg.report import report
 
-    result = report(args.preset, args.sim, episodes=args.episodes, preset_obj=args.preset_obj, layout=args.layout)
+    result = report(args.preset, args.sim, episodes=args.episodes, preset_obj=args.preset_obj, layout=args.layout,
+                    split=args.split)
     print(f"table: {result['table']}", file=sys.stderr)
     _emit(result)
 
@@ -223,6 +227,16 @@ def cmd_bench(args) -> None:
                             layout=args.layout)
     write_json_atomic(args.out or args.layout.bench(args.what), result)
     _emit(result)
+
+
+def _train_seed(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = -1
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"a training seed is a whole number >= 0, got {text!r}")
+    return seed
 
 
 def _names(text: str | None, registry) -> list[str]:
@@ -280,8 +294,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_perception)
 
     p = sub.add_parser("train", help="train one variant's policy on the task's demos")
-    _add_common(p, out=True)
+    _add_common(p, out=True, seed=False)
     p.add_argument("--variant", default="full", help="a file in ablations/ (see `srg list`)")
+    p.add_argument("--train-seed", "--seed", dest="train_seed", type=_train_seed, default=0,
+                   help="training seed: initialisation, data order, augmentation (default 0); seed N > 0 "
+                        "trains into the run folder's seed-N/")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     p.add_argument("--fresh", action="store_true", help="start the run folder's training again from step 0")
     p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
@@ -291,6 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="the exposure sweep of one trained model -> results/<preset>/<sim>/episodes.csv")
     _add_common(p, seed=False, out=True)
     p.add_argument("--variant", default="full", help="a file in ablations/ (see `srg list`)")
+    p.add_argument("--train-seed", type=_train_seed, default=0, help="which training of the variant (default 0)")
+    p.add_argument("--split", choices=["test", "val"], default="test",
+                   help="trial seeds: test (default) for the tables alone, val for whatever chooses")
     p.add_argument("--exposures", default=None, help="comma-separated ms (default: the ten of the paper)")
     p.add_argument("--trials", type=int, default=None, help="episodes per exposure (default: the preset's)")
     p.add_argument("--workers", type=int, default=None, help="spawn processes (default: the preset's)")
@@ -307,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="Table 1, its comparison with the paper, plots and claims from episodes.csv")
     _add_common(p, task=False, seed=False)
     p.add_argument("--episodes", type=Path, default=None, help="default: results/<preset>/<sim>/episodes.csv")
+    p.add_argument("--split", choices=["test", "val"], default="test",
+                   help="the rows a table is made of (a table never mixes splits); val writes to val/")
     p.set_defaults(func=cmd_report, task=None)
 
     p = sub.add_parser("pipeline", help="the stage graph behind `make table1|demos|perception|strips`")

@@ -1,12 +1,14 @@
 """`srg eval`: the exposure sweep of one trained model, one CSV row per episode.
 
-    srg eval --task pickbig --sim mujoco --variant full --preset cpu [--exposures 10,100]
-             [--trials 20] [--workers 2] [--train-sim pybullet] [--fresh] [--out FILE]
-             [--check] [--repair] [--allow-partial]
+    srg eval --task pickbig --sim mujoco --variant full --preset cpu [--split test|val]
+             [--train-seed 0] [--exposures 10,100] [--trials 20] [--workers 2]
+             [--train-sim pybullet] [--fresh] [--out FILE] [--check] [--repair] [--allow-partial]
 
-Every (exposure, trial) cell is one episode. Trial i starts from the same scene (seed
-`trial_seed(i)`: placement and jitter) and the same sensor-noise stream for every variant and
-exposure, so variants are compared on paired episodes. The camera sensor model applies the
+Every (exposure, trial) cell of a split is one episode. Trial i starts from the same scene (seed
+`trial_seed(i, split)`: placement and jitter) and the same sensor-noise stream for every variant,
+training seed and exposure, so variants are compared on paired episodes. The `test` split
+(the default) is for the tables alone; `val` is for whatever chooses (presets, defaults,
+probes, benches). The camera sensor model applies the
 exposure; the variant's evaluation depth provider and grasp detector see the exposed image, as
 the policy does (`PolicyRunner`, the one rollout loop for every variant).
 
@@ -47,15 +49,28 @@ from srg.store import (StoreError, append_row, canonical_exposure, cells_left, d
                        model_hash, model_key, model_lock, model_rows, prepare_for_append, read_rows)
 from srg.variants import perception_used
 
-EVAL_SEED_BASE = 1_000_000  # far from the demo seeds (0, 1, ...), so no trial replays a training episode
+# Trial i of a split starts from seed base + i. Both ranges are far from the demo seeds (0, 1,
+# ...), so no trial replays a training episode, and from each other. `val` is the range every
+# evaluation used before the split existed (presets, defaults and probes were chosen on it);
+# `test` is a range no evaluation had used, for the tables alone (tests/test_splits.py).
+SPLIT_SEED_BASE = {"val": 1_000_000, "test": 2_000_000}
+MAX_TRIALS = 1_000_000  # per split, so the ranges cannot meet
 
 
 class EvalError(StoreError):
     pass
 
 
-def trial_seed(trial: int) -> int:
-    return EVAL_SEED_BASE + int(trial)
+def check_split(split: str) -> str:
+    if split not in SPLIT_SEED_BASE:
+        raise EvalError(f"--split must be one of {', '.join(SPLIT_SEED_BASE)}, got {split!r}")
+    return split
+
+
+def trial_seed(trial: int, split: str) -> int:
+    if not 0 <= int(trial) < MAX_TRIALS:
+        raise EvalError(f"trial {trial} is outside 0..{MAX_TRIALS - 1}")
+    return SPLIT_SEED_BASE[check_split(split)] + int(trial)
 
 
 def parse_exposures(text: str | None) -> list[float]:
@@ -178,7 +193,7 @@ def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float) -> dic
         done = terminated or truncated
     return {"seed": seed, "placement": info["placement"], "tsr": info["tsr"],
             "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
-            "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
+            "air_closes": info["air_closes"], "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
             "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"],
             "_timings": {k: v - before.get(k, 0.0) for k, v in {**env.timings, **runner.timings}.items()}}
 
@@ -195,6 +210,7 @@ class ModelSpec:
     train_sim: str
     variant: str
     preset: str
+    split: str
     checkpoint: str
     perception_dir: str
     image_size: tuple[int, int]
@@ -235,12 +251,13 @@ def _worker_init(spec: ModelSpec) -> None:
 
     runner = build_runner(spec)
     env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
-    _WORKER.update(env=env, runner=runner)
+    _WORKER.update(env=env, runner=runner, spec=spec)
 
 
 def _worker_run(cell: tuple[float, int]) -> tuple[float, int, dict]:
     exposure_ms, trial = cell
-    return exposure_ms, trial, run_episode(_WORKER["env"], _WORKER["runner"], trial_seed(trial), exposure_ms)
+    spec = _WORKER["spec"]
+    return exposure_ms, trial, run_episode(_WORKER["env"], _WORKER["runner"], trial_seed(trial, spec.split), exposure_ms)
 
 
 MAX_POOL_RESTARTS = 3  # a worker killed from outside (the OOM killer): its episodes run again
@@ -301,25 +318,27 @@ def run_cells(spec: ModelSpec, cells: list, workers: int, on_outcome) -> None:
 
 def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None,
                   trials: int | None = None, train_sim: str | None = None, out: Path | None = None,
-                  layout: Layout | None = None) -> list:
-    """The (exposure, trial) cells of one model that its episodes.csv does not hold yet."""
+                  layout: Layout | None = None, split: str = "test", train_seed: int = 0) -> list:
+    """The (exposure, trial) cells of one model and split that its episodes.csv does not hold yet."""
     layout = layout or Layout(preset.name)
     exposures = canonical_exposures(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
-    model = model_key(task, sim, variant, preset.name, train_sim)
-    return cells_left(model_rows(read_rows(Path(out or layout.episodes(sim))), model), exposures, trials)
+    model = model_key(task, sim, variant, preset.name, train_sim, train_seed)
+    return cells_left(model_rows(read_rows(Path(out or layout.episodes(sim))), model), exposures, trials,
+                      check_split(split))
 
 
 def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None = None, out: Path | None = None,
-               layout: Layout | None = None) -> int:
+               layout: Layout | None = None, train_seed: int = 0) -> int:
     """How many of the model's rows were not made by the model on disk, fully trained (0 when it
     is not on disk: committed rows stand as they are). Rows of a partial sweep count."""
     from srg.variants import VARIANTS
 
     layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
-    checkpoint = layout.checkpoint(train_sim, task, variant)
-    mine = model_rows(read_rows(Path(out or layout.episodes(sim))), model_key(task, sim, variant, preset.name, train_sim))
+    checkpoint = layout.checkpoint(train_sim, task, variant, seed=train_seed)
+    mine = model_rows(read_rows(Path(out or layout.episodes(sim))),
+                      model_key(task, sim, variant, preset.name, train_sim, train_seed))
     if not checkpoint.exists() or not mine:
         return 0
     try:
@@ -332,39 +351,41 @@ def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None 
 def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
           progress: bool = True, layout: Layout | None = None, repair: bool = False,
-          allow_partial: bool = False) -> dict:
-    """Run every missing (exposure, trial) cell of one model; returns a summary."""
+          allow_partial: bool = False, split: str = "test", train_seed: int = 0) -> dict:
+    """Run every missing (exposure, trial) cell of one model on one split; returns a summary."""
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
+    check_split(split)
     layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
     SIMULATORS.get(train_sim)
     exposures = canonical_exposures(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
     workers = max(1, int(workers if workers is not None else preset.eval.workers))
-    if trials < 1:
-        raise EvalError(f"--trials must be at least 1, got {trials}")
-    checkpoint = layout.checkpoint(train_sim, task, variant)
+    if not 1 <= trials <= MAX_TRIALS:
+        raise EvalError(f"--trials must be between 1 and {MAX_TRIALS}, got {trials}")
+    checkpoint = layout.checkpoint(train_sim, task, variant, seed=train_seed)
+    seed_arg = f" --train-seed {train_seed}" if train_seed else ""
     if not checkpoint.exists():
-        raise EvalError(f"no trained model at {checkpoint}; train it with "
-                        f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name}`")
+        raise EvalError(f"no trained model at {checkpoint}; train it with `srg train --task {task} --sim {train_sim} "
+                        f"--variant {variant} --preset {preset.name}{seed_arg}`")
     from srg.train import trained_steps
 
     steps = trained_steps(checkpoint.parent)
     partial = steps < preset.policy.steps
     if partial and not allow_partial:
         raise EvalError(f"{checkpoint} is trained {steps} of its preset's {preset.policy.steps} steps; finish it with "
-                        f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name} "
-                        "--resume`, or sweep it as it is with --allow-partial (its rows are marked)")
+                        f"`srg train --task {task} --sim {train_sim} --variant {variant} --preset {preset.name}"
+                        f"{seed_arg} --resume`, or sweep it as it is with --allow-partial (its rows are marked)")
     out = Path(out or layout.episodes(sim))
-    model = model_key(task, sim, variant, preset.name, train_sim)
+    model = model_key(task, sim, variant, preset.name, train_sim, train_seed)
     with model_lock(out, model):
-        return _sweep_locked(out, model, checkpoint, layout.perception(train_sim, task), exposures, trials, workers,
-                             preset, fresh, progress, repair, f"+partial{steps}" if partial else "")
+        return _sweep_locked(out, model, split, checkpoint, layout.perception(train_sim, task), exposures, trials,
+                             workers, preset, fresh, progress, repair, f"+partial{steps}" if partial else "")
 
 
-def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress,
+def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress,
                   repair, mark) -> dict:
     from tqdm import tqdm
 
@@ -385,12 +406,12 @@ def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, wor
     if stale:
         rows = drop_model_rows(out, model)
         mine = []
-    cells = cells_left(mine, exposures, trials)
-    summary = {**model, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
+    cells = cells_left(mine, exposures, trials, split)
+    summary = {**model, "split": split, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
                "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers}
     if not cells:
         return {**summary, "wall_seconds": 0.0}
-    spec = ModelSpec(task, sim, train_sim, variant, preset.name, str(checkpoint), str(perception_dir),
+    spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint), str(perception_dir),
                      preset.image_size)
     commit = git_commit()
     t0 = time.perf_counter()
@@ -404,7 +425,7 @@ def _sweep_locked(out, model, checkpoint, perception_dir, exposures, trials, wor
         arrivals.append(time.perf_counter())
         for k, v in outcome.pop("_timings").items():
             seconds_by_part[k] = seconds_by_part.get(k, 0.0) + v
-        append_row(out, {**model, "exposure_ms": format_exposure(exposure_ms), "trial": trial, **outcome,
+        append_row(out, {**model, "split": split, "exposure_ms": format_exposure(exposure_ms), "trial": trial, **outcome,
                          "checkpoint": ckpt_hash, "git_commit": commit})
         summary["ran"] += 1
         successes += int(outcome["tsr"])

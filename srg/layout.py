@@ -59,13 +59,13 @@ class Layout:
         """The depth student and the grasp detector of one task in one simulator."""
         return self.task_runs(sim, task) / "perception"
 
-    def policy_run(self, sim: str, task: str, variant: str, seed: int | None = None) -> Path:
-        """One trained policy: checkpoint.pt, config.json, train_log.csv. Training seed None is
-        the single run of a variant; seed N a run of several."""
+    def policy_run(self, sim: str, task: str, variant: str, seed: int = 0) -> Path:
+        """One trained policy: checkpoint.pt, config.json, train_log.csv. Training seed 0, the
+        default, is the variant's folder itself; seed N > 0 is its seed-N/ beside those files."""
         run = self.task_runs(sim, task) / variant
-        return run if seed is None else run / f"seed-{int(seed)}"
+        return run if int(seed) == 0 else run / f"seed-{int(seed)}"
 
-    def checkpoint(self, sim: str, task: str, variant: str, seed: int | None = None) -> Path:
+    def checkpoint(self, sim: str, task: str, variant: str, seed: int = 0) -> Path:
         return self.policy_run(sim, task, variant, seed) / "checkpoint.pt"
 
     def pipeline_logs(self) -> Path:
@@ -78,6 +78,10 @@ class Layout:
 
     def episodes(self, sim: str) -> Path:
         return self.results(sim) / "episodes.csv"
+
+    def report(self, sim: str, split: str = "test") -> Path:
+        """Where a report of one split goes: the test split's beside episodes.csv, val's in val/."""
+        return self.results(sim) / ("val" if split == "val" else "")
 
     def perception_results(self, sim: str, task: str, kind: str) -> Path:
         return self.results(sim) / task / f"perception_{kind}.csv"

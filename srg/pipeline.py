@@ -5,8 +5,10 @@
     srg pipeline table1 --dry-run          # what would run, and what is already done
 
 Stages (per simulator and task): demos -> perception models (depth student, grasp detector) ->
-their evaluation across the exposures; demos -> train(variant) -> sweep(variant), a sweep also
-waiting for the perception models its variant reads; every sweep of a simulator -> its report.
+their evaluation across the exposures; demos -> train(variant, training seed) -> its sweep on the
+test seeds, a sweep also waiting for the perception models its variant reads (one training
+and sweep per seed of the preset's `[policy] train_seeds`); every sweep of a simulator -> its
+report.
 Each stage is one `srg` command in its own process, with its output in a log of its own
 (`Layout.pipeline_logs()`), and knows whether its outputs are complete (`done`) from the same
 evidence the commands use: the demos' manifest, the checkpoint's step, the episodes' cells and
@@ -182,7 +184,7 @@ class Scheduler:
         finished: set[str] = set(done)
         running: dict[str, _Running] = {}
         bar = tqdm(total=len(todo), desc="pipeline", unit="stage", disable=not self.show_progress,
-                   bar_format="{desc} {n_fmt}/{total_fmt} stages {elapsed} | {postfix}", file=sys.stderr)
+                   bar_format="{desc} {n_fmt}/{total_fmt} stages {elapsed}{postfix}", file=sys.stderr)
         last_status = 0.0
         try:
             while pending or running:
@@ -343,11 +345,11 @@ def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str) -> Cal
     return done
 
 
-def _train_progress(layout: Layout, sim: str, task: str, variant: str, steps: int):
+def _train_progress(layout: Layout, sim: str, task: str, variant: str, steps: int, seed: int):
     def progress() -> tuple[int, int]:
         import csv
 
-        log = layout.policy_run(sim, task, variant) / "train_log.csv"
+        log = layout.policy_run(sim, task, variant, seed) / "train_log.csv"
         if not log.exists():
             return 0, steps
         with open(log, newline="") as f:
@@ -356,9 +358,9 @@ def _train_progress(layout: Layout, sim: str, task: str, variant: str, steps: in
     return progress
 
 
-def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str):
-    """(done, progress) of one model's sweep: done when every cell is written and, where the
-    model is on disk, by it (`srg eval --check`'s test)."""
+def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str, seed: int):
+    """(done, progress) of one model's test sweep: done when every cell is written and, where
+    the model is on disk, by it (`srg eval --check`'s test)."""
     from srg.camera import EXPOSURES_MS
 
     cells = len(EXPOSURES_MS) * preset.eval.trials
@@ -366,14 +368,14 @@ def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str):
     def done() -> bool:
         from srg.eval import missing_cells, stale_rows
 
-        return not (missing_cells(task, sim, variant, preset, layout=layout)
-                    or stale_rows(task, sim, variant, preset, layout=layout))
+        return not (missing_cells(task, sim, variant, preset, layout=layout, train_seed=seed)
+                    or stale_rows(task, sim, variant, preset, layout=layout, train_seed=seed))
 
     def progress() -> tuple[int, int]:
         from srg.store import model_key, model_rows, read_rows
 
-        return min(len(model_rows(read_rows(layout.episodes(sim)), model_key(task, sim, variant, preset.name))),
-                   cells), cells
+        rows = model_rows(read_rows(layout.episodes(sim)), model_key(task, sim, variant, preset.name, train_seed=seed))
+        return min(sum(r["split"] == "test" for r in rows), cells), cells
 
     return done, progress
 
@@ -416,35 +418,47 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                 targets["perception"].append(name)
                 targets["table1"].append(name)
             for order, v in enumerate(in_paper_order(variants)):
-                run = layout.policy_run(sim, task, v)
-                train = f"train {where}/{v}"
-
-                def train_cmd(n, at=at, v=v, run=run):
-                    resume = ["--resume"] if (run / "checkpoint.pt").exists() else []
-                    return _srg("train", *at, "--variant", v, "--threads", str(n), *resume)
-
-                def trained(run=run) -> bool:
-                    from srg.train import trained_steps
-
-                    return trained_steps(run) >= preset.policy.steps
-
-                stages.append(Stage(train, "train", train_cmd, deps=(demos,), done=trained, cores=(1, cores),
-                                    progress=_train_progress(layout, sim, task, v, preset.policy.steps), order=order))
                 depth, detector = perception_used(VARIANTS.get(v))
                 reads = tuple(perception[k] for k, used in (("depth", depth == "student"),
                                                             ("grasp", detector == "learned")) if used)
-                done, progress = _sweep_state(layout, preset, sim, task, v)
-                sweep = f"sweep {where}/{v}"
-                stages.append(Stage(sweep, "sweep",
-                                    lambda n, at=at, v=v: _srg("eval", *at, "--variant", v, "--workers", str(n)),
-                                    deps=(train, *reads), done=done, cores=(1, max(1, preset.eval.workers)),
-                                    progress=progress, order=order))
-                sweeps.append(sweep)
+                for seed in range(preset.policy.train_seeds):
+                    sweeps.append(_model_stages(stages, layout, preset, at, sim, task, v, seed, order, cores,
+                                                (demos,), reads))
         report = f"report {sim}"
         stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", "--preset", p, "--sim", sim, *root),
                             deps=tuple(sweeps)))
         targets["table1"].append(report)
     return stages, targets
+
+
+def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], sim: str, task: str, variant: str,
+                  seed: int, order: int, cores: int, train_deps: tuple[str, ...], sweep_deps: tuple[str, ...]) -> str:
+    """Add the training and the test sweep of one model (variant, training seed) to `stages`;
+    returns the sweep's name."""
+    run = layout.policy_run(sim, task, variant, seed)
+    label = f"{sim}/{task}/{variant}" + (f"/seed-{seed}" if seed else "")
+    seed_args = ["--train-seed", str(seed)] if seed else []
+    train = f"train {label}"
+
+    def train_cmd(n):
+        resume = ["--resume"] if (run / "checkpoint.pt").exists() else []
+        return _srg("train", *at, "--variant", variant, *seed_args, "--threads", str(n), *resume)
+
+    def trained() -> bool:
+        from srg.train import trained_steps
+
+        return trained_steps(run) >= preset.policy.steps
+
+    stages.append(Stage(train, "train", train_cmd, deps=train_deps, done=trained, cores=(1, cores),
+                        progress=_train_progress(layout, sim, task, variant, preset.policy.steps, seed), order=order))
+    done, progress = _sweep_state(layout, preset, sim, task, variant, seed)
+    sweep = f"sweep {label}"
+    stages.append(Stage(sweep, "sweep",
+                        lambda n: _srg("eval", *at, "--variant", variant, *seed_args, "--split", "test",
+                                       "--workers", str(n)),
+                        deps=(train, *sweep_deps), done=done, cores=(1, max(1, preset.eval.workers)),
+                        progress=progress, order=order))
+    return sweep
 
 
 def strip_stages(preset, sims: Sequence[str], tasks: Sequence[str], layout: Layout) -> list[Stage]:

@@ -63,6 +63,9 @@ class PolicySection:
     # optimiser and the EMA stay float32): on CPUs with AMX/AVX-512 BF16 a step is ~1.7x faster.
     # Training only: a rollout runs float32, which is faster at a batch of one.
     precision: str = "fp32"
+    # Independent trainings of each variant (training seeds 0..N-1), each its own model and rows;
+    # the report averages over them with the seed as the outer level of its intervals.
+    train_seeds: int = 1
 
 
 PRECISIONS = ("fp32", "bf16")
@@ -95,6 +98,8 @@ def load_preset(path: Path) -> Preset:
     if preset.policy.precision not in PRECISIONS:
         raise ConfigError(f"{path}: [policy] precision must be one of {', '.join(PRECISIONS)}, "
                           f"got {preset.policy.precision!r}")
+    if preset.policy.train_seeds < 1:
+        raise ConfigError(f"{path}: [policy] train_seeds must be at least 1, got {preset.policy.train_seeds}")
     if preset.name != path.stem:
         raise ConfigError(f"{path}: name {preset.name!r} must match the file name {path.stem!r}")
     return preset

@@ -1,21 +1,24 @@
 """`srg report`: Table 1, its comparison with the paper, plots and claim checks, computed from
 results/<preset>/<sim>/episodes.csv alone.
 
-    srg report --preset cpu --sim mujoco
+    srg report --preset cpu --sim mujoco [--split test|val]
 
-Cells (task, variant, metric, exposure): TSR = successful episodes / episodes; GSR = sum of
-successful grasps / sum of grasp attempts (the paper's formula); each with its count and a
-Wilson 95% interval at the cell's effective sample size: for TSR its episodes; for GSR its
-attempts as they come, in episodes (`clustered_n_eff`: an episode's attempts are one cluster,
-not independent draws). AVG is the mean of the ten exposures (missing unless all ten are
-there); its interval is the Wilson interval of that mean at Kish's effective sample size
-J² / Σ 1/n_i over the J exposures: the pooled counts' interval when every exposure has the
-same n (TSR), and centred on the AVG when they differ (GSR), where the pooled counts' interval
-need not contain it. A cell with no episodes is missing ("—"), never zero; so is a GSR with no
-attempt. Rows of models trained in another simulator (cross-sim) are left to their own report.
+A table is made of one split's rows (test by default; val's report goes to val/) and of one
+measurement protocol. Cells (task, variant, metric, exposure): TSR = successful episodes /
+episodes; GSR = sum of successful grasps / sum of grasp attempts (the paper's formula), and
+beside it the per-trial GSR (episodes with a successful grasp / episodes with an attempt) and
+closes on air per episode. A model's training seeds are pooled. A cell of one exposure and one
+seed has Wilson's 95% interval at its episodes (TSR) or at its attempts' clustered effective
+size (GSR, `clustered_n_eff`: an episode's attempts are one cluster). AVG (the mean of the ten
+exposures, missing unless all ten are there), cells pooled over exposures or seeds, and the
+differences the claims use have the trial-clustered intervals of `srg.stats`: every variant
+and exposure runs on the same trials, so the trial is what is resampled, and the training seed
+above it. A cell with no episodes is missing ("—"), never zero; so is a GSR with no attempt.
+Rows of models trained in another simulator (cross-sim) are left to their own report.
 
-Writes table1.md, table1.csv (the paper's layout, percent), table1_cells.csv (every cell with
-n and interval), table1.tex, table1_vs_paper.md, plots/<task>.png and claims.md, each to a
+Writes table1.md (with the grasp detail, end reasons and, per model, the commits and models its
+rows came from), table1.csv (the paper's layout, percent), table1_cells.csv (every cell with n,
+interval and seeds), table1.tex, table1_vs_paper.md, plots/<task>.png and claims.md, each to a
 temporary file renamed into place.
 """
 
@@ -23,151 +26,160 @@ from __future__ import annotations
 
 import csv
 import io
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from srg.camera import EXPOSURES_MS
 from srg.files import atomic_path, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
-from srg.store import StoreError, duplicate_cells, read_rows
+from srg.stats import Estimate, clustered_n_eff, estimate, paired_difference, wilson
+from srg.store import StoreError, duplicate_cells, is_v1, read_rows
 
 METRICS = ("TSR", "GSR")
 PAPER_TABLE = SOURCE_ROOT / "repro" / "paper_table1.csv"
-Z95 = 1.959963984540054
 
 
-# ------------------------------------------------------------------------------ statistics
+# ------------------------------------------------------------------------------ the table
+
+# Per-trial GSR, reported beside the table's: episodes with a successful grasp / episodes with
+# an attempt, as the paper's human judges scored trials.
+GSR_PER_TRIAL = "GSR per trial"
+ALL_METRICS = METRICS + (GSR_PER_TRIAL,)
 
 
-def wilson(k: float, n: float, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of k successes in n trials (n > 0)."""
-    p = k / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def newcombe_difference(k1: float, n1: float, k2: float, n2: float) -> tuple[float, float, float]:
-    """p1 - p2 and Newcombe's hybrid score 95% interval for it (independent samples; the
-    sweep's paired trials make it conservative)."""
-    p1, p2 = k1 / n1, k2 / n2
-    l1, u1 = wilson(k1, n1)
-    l2, u2 = wilson(k2, n2)
-    d = p1 - p2
-    return d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2)
-
-
-def clustered_n_eff(k: float, n: float, sum_s2: float, sum_as: float, sum_a2: float) -> float:
-    """The effective number of grasp attempts behind a GSR of k successes in n attempts that
-    come in episodes (a_i attempts, s_i successes in episode i; the sums are Σ s_i², Σ a_i s_i,
-    Σ a_i²). Attempts of one episode are not independent: a policy that misses a grasp tends to
-    miss the re-grasp. The ratio's cluster-robust (linearisation) variance
-    v = Σ_i (s_i − R a_i)² / n², R = k / n, read as a sample size R(1 − R) / v: exactly n when
-    every episode makes one attempt, less when the attempts cluster; never more than n, and n
-    where v is 0 (R is 0 or 1, or every episode has the same rate)."""
-    R = k / n
-    v = (sum_s2 - 2 * R * sum_as + R * R * sum_a2) / (n * n)
-    if v <= 1e-12 or R <= 0 or R >= 1:
-        return float(n)
-    return min(float(n), R * (1 - R) / v)
+def _outcome(row: dict, metric: str) -> tuple[int, int]:
+    """(successes, attempts) that one episode adds to a metric."""
+    if metric == "TSR":
+        return int(row["tsr"]), 1
+    attempts, grasped = int(row["grasp_attempts"]), int(row["grasp_successes"])
+    if metric == "GSR":
+        return grasped, attempts
+    return int(grasped > 0), int(attempts > 0)
 
 
 @dataclass(frozen=True)
 class Cell:
-    k: float  # successes (episodes or grasps), pooled over the exposures of an AVG
-    n: float  # trials (episodes or grasp attempts), likewise
-    value: float | None = None  # overrides k / n (AVG: the mean of the ten exposures)
-    n_eff: float | None = None  # the sample size the interval uses, when it is not n (GSR, AVG)
+    """One number of the table: its rate, 95% interval, the counts behind it (pooled over
+    exposures and seeds), the sample size its interval is at, and its training seeds."""
+
+    rate: float
+    interval: tuple[float, float]
+    k: float  # successes: episodes (TSR) or grasps (GSR)
+    n: float  # episodes or grasp attempts
+    n_eff: float
+    seeds: int
+    estimate: Estimate | None = None  # the clustered estimate behind it, for paired differences
 
     @classmethod
-    def mean_of(cls, cells: list["Cell"]) -> "Cell":
-        """The equally weighted mean of several cells' rates (AVG), with Kish's effective
-        sample size J² / Σ 1/n_eff_i for its interval."""
-        return cls(sum(c.k for c in cells), sum(c.n for c in cells), value=sum(c.rate for c in cells) / len(cells),
-                   n_eff=len(cells) ** 2 / sum(1 / c.effective[1] for c in cells))
-
-    @property
-    def rate(self) -> float:
-        return self.value if self.value is not None else self.k / self.n
-
-    @property
-    def effective(self) -> tuple[float, float]:
-        """(successes, trials) that the interval is computed from: rate × n_eff and n_eff."""
-        n = self.n if self.n_eff is None else self.n_eff
-        return self.rate * n, n
-
-    @property
-    def interval(self) -> tuple[float, float]:
-        return wilson(*self.effective)
-
-
-@dataclass
-class _Counts:
-    """One (task, variant, exposure)'s episodes: successes, and the grasp sums that
-    `clustered_n_eff` takes (Σ s, Σ a, Σ s², Σ a s, Σ a² over episodes)."""
-    successes: int = 0
-    episodes: int = 0
-    grasps: list[int] = field(default_factory=lambda: [0] * 5)
-
-    def add(self, success: int, attempts: int, grasped: int) -> None:
-        self.successes += success
-        self.episodes += 1
-        for i, x in enumerate((grasped, attempts, grasped * grasped, attempts * grasped, attempts * attempts)):
-            self.grasps[i] += x
-
-
-def difference(a: Cell, b: Cell) -> tuple[float, float, float]:
-    """a's rate minus b's, and its Newcombe interval from the two intervals the table shows
-    (each cell at its effective sample size)."""
-    _, lo, hi = newcombe_difference(*a.effective, *b.effective)
-    return a.rate - b.rate, lo, hi  # the table's own difference, not newcombe's p1 - p2 re-rounded
+    def of(cls, est: Estimate, k: float, n: float) -> "Cell":
+        return cls(est.value, est.interval, k, n, est.n_eff, est.seeds, est)
 
 
 class Table:
-    """Cells of one (preset, sim): `get(task, variant, metric, exposure)` -> Cell or None;
-    exposure "AVG" for the row mean."""
+    """Cells of one (preset, sim, split): `get(task, variant, metric, exposure)` -> Cell or None;
+    exposure "AVG" for the row mean.
+
+    A cell of one exposure of one training seed is Wilson's interval at its episodes (TSR) or at
+    its attempts' clustered effective size (GSR). AVG cells, cells pooled over exposures or over
+    several training seeds, and every difference use the trial-clustered estimate of
+    `srg.stats` (the seed as the outer level)."""
 
     def __init__(self, rows: list[dict], preset: str, sim: str):
         self.preset, self.sim = preset, sim
         rows = [r for r in rows if r["preset"] == preset and r["sim"] == sim and r["train_sim"] == sim]
+        splits = sorted({r["split"] for r in rows})
+        if len(splits) > 1:
+            raise StoreError(f"rows of the splits {', '.join(splits)} in one table of {preset}/{sim}: a table is made "
+                             "of one split (`srg report --split`)")
+        protocols = {is_v1(r) for r in rows}
+        if len(protocols) > 1:
+            raise StoreError(f"{preset}/{sim}: rows of the first measurement protocol (no air_closes; GSR judged at "
+                             "first contact) beside rows of today's; a table holds one protocol: sweep the old models "
+                             "again (`srg eval --fresh`) or report them from their own file")
+        self.split = splits[0] if splits else None
+        self.v1 = protocols == {True}
+        self.rows = rows
         self.n_rows = len(rows)
-        counts: dict[tuple, _Counts] = {}  # (task, variant, exposure) ->
+        # (task, variant) -> metric -> training seed -> {(exposure, trial): (successes, attempts)}
+        self.outcomes: dict[tuple[str, str], dict[str, dict[int, dict]]] = {}
         self.end_reasons: dict[tuple[str, str], dict[str, int]] = {}  # (task, variant) -> reason -> episodes
+        self.air_closes: dict[tuple[str, str], list[int]] = {}
         for r in rows:
-            reasons = self.end_reasons.setdefault((r["task"], r["variant"]), {})
+            model = (r["task"], r["variant"])
+            reasons = self.end_reasons.setdefault(model, {})
             reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
-            key = (r["task"], r["variant"], float(r["exposure_ms"]))
-            counts.setdefault(key, _Counts()).add(int(r["tsr"]), int(r["grasp_attempts"]), int(r["grasp_successes"]))
-        self.grasps = {key: c.grasps for key, c in counts.items()}  # the per-episode sums, for pooled GSR
-        self.cells: dict[tuple, Cell] = {}
-        for (task, variant, t), c in counts.items():
-            self.cells[(task, variant, "TSR", t)] = Cell(c.successes, c.episodes)
-            if c.grasps[1] > 0:
-                self.cells[(task, variant, "GSR", t)] = Cell(*c.grasps[:2], n_eff=clustered_n_eff(*c.grasps))
-        self.tasks = sorted({k[0] for k in counts})
-        self.variants = sorted({k[1] for k in counts})
-        for task in self.tasks:
-            for variant in self.variants:
-                for metric in METRICS:
-                    row = [self.cells.get((task, variant, metric, float(t))) for t in EXPOSURES_MS]
-                    if all(c is not None for c in row):
-                        self.cells[(task, variant, metric, "AVG")] = Cell.mean_of(row)
+            cell = (float(r["exposure_ms"]), int(r["trial"]))
+            for metric in ALL_METRICS:
+                by_seed = self.outcomes.setdefault(model, {}).setdefault(metric, {})
+                by_seed.setdefault(int(r["train_seed"]), {})[cell] = _outcome(r, metric)
+            if not is_v1(r):
+                self.air_closes.setdefault(model, []).append(int(r["air_closes"]))
+        self.tasks = sorted({t for t, _ in self.outcomes})
+        self.variants = sorted({v for _, v in self.outcomes})
+        self.touched: set[tuple[str, str]] = set()  # models read since it was last cleared (claims' seed counts)
+        self._cache: dict[tuple, Cell | None] = {}
+
+    def seeds(self, task: str, variant: str) -> int:
+        return len(self.outcomes.get((task, variant), {}).get("TSR", {}))
+
+    def _cells(self, task, variant, metric, exposures) -> dict[int, dict]:
+        by_seed = self.outcomes.get((task, variant), {}).get(metric, {})
+        return {seed: {c: v for c, v in cells.items() if c[0] in exposures} for seed, cells in by_seed.items()}
 
     def get(self, task: str, variant: str, metric: str, exposure) -> Cell | None:
-        return self.cells.get((task, variant, metric, exposure if exposure == "AVG" else float(exposure)))
+        if exposure == "AVG":
+            return self.pooled(task, variant, metric, EXPOSURES_MS)
+        return self._cell(task, variant, metric, (float(exposure),))
 
     def pooled(self, task: str, variant: str, metric: str, exposures) -> Cell | None:
-        """Counts pooled over several exposures (all must be present); a pooled GSR keeps its
-        episodes as clusters."""
-        cells = [self.get(task, variant, metric, t) for t in exposures]
-        if any(c is None for c in cells):
+        """The mean over `exposures` of the per-exposure rates (all must be there), averaged
+        over training seeds, with its trial-clustered interval."""
+        return self._cell(task, variant, metric, tuple(float(e) for e in exposures))
+
+    def _cell(self, task, variant, metric, exposures: tuple[float, ...]) -> Cell | None:
+        self.touched.add((task, variant))
+        key = (task, variant, metric, exposures)
+        if key not in self._cache:
+            self._cache[key] = self._make_cell(task, variant, metric, exposures)
+        return self._cache[key]
+
+    def _make_cell(self, task, variant, metric, exposures) -> Cell | None:
+        by_seed = self._cells(task, variant, metric, exposures)
+        est = estimate(by_seed, exposures) if by_seed else None
+        if est is None:
             return None
-        if metric == "GSR":
-            sums = [sum(x) for x in zip(*(self.grasps[(task, variant, float(t))] for t in exposures))]
-            return Cell(sums[0], sums[1], n_eff=clustered_n_eff(*sums))
-        return Cell(sum(c.k for c in cells), sum(c.n for c in cells))
+        outcomes = [v for cells in by_seed.values() for v in cells.values()]
+        k, n = sum(s for s, _ in outcomes), sum(a for _, a in outcomes)
+        if len(exposures) > 1 or len(by_seed) > 1:
+            return Cell.of(est, k, n)
+        # one exposure of one training: Wilson at its episodes, or at the attempts' clustered size
+        n_eff = n if metric != "GSR" else clustered_n_eff(
+            k, n, sum(s * s for s, _ in outcomes), sum(a * s for s, a in outcomes), sum(a * a for _, a in outcomes))
+        return Cell(k / n, wilson(k / n * n_eff, n_eff), k, n, n_eff, 1, est)
+
+    def difference(self, task: str, a: str, b: str, metric: str = "TSR", exposures="AVG") -> tuple | None:
+        """(a's cell, b's cell, a − b, low, high): the paired difference over the shared trials;
+        None when either has no complete cell."""
+        exposures = EXPOSURES_MS if exposures == "AVG" else exposures
+        ca, cb = self.pooled(task, a, metric, exposures), self.pooled(task, b, metric, exposures)
+        if ca is None or cb is None:
+            return None
+        return (ca, cb, *paired_difference(ca.estimate, cb.estimate))
+
+    def provenance(self) -> list[dict]:
+        """Per model (task, variant, training seed): its rows, the commits and checkpoints they
+        came from, and how many came from uncommitted code."""
+        out: dict[tuple, dict] = {}
+        for r in self.rows:
+            m = out.setdefault((r["task"], r["variant"], int(r["train_seed"])),
+                               {"task": r["task"], "variant": r["variant"], "train_seed": int(r["train_seed"]),
+                                "rows": 0, "commits": {}, "checkpoints": {}, "dirty_rows": 0})
+            m["rows"] += 1
+            commit = r["git_commit"]
+            m["commits"][commit.split("+")[0][:12]] = m["commits"].get(commit.split("+")[0][:12], 0) + 1
+            m["checkpoints"][r["checkpoint"]] = m["checkpoints"].get(r["checkpoint"], 0) + 1
+            m["dirty_rows"] += commit.endswith("+dirty")
+        return [out[k] for k in sorted(out)]
 
 
 # --------------------------------------------------------------------------------- layout
@@ -204,18 +216,34 @@ _write = write_text_atomic
 
 
 def _header(table: Table, preset_obj) -> str:
-    n = sorted({int(c.n) for (_, _, m, t), c in table.cells.items() if m == "TSR" and t != "AVG"})
+    tsr = [table.get(t, v, "TSR", e) for t in table.tasks for v in table.variants for e in EXPOSURES_MS]
+    n = sorted({int(c.n) for c in tsr if c is not None})
     n_text = f"{n[0]}" if len(n) == 1 else f"{n[0]}–{n[-1]}" if n else "0"
+    seeds = sorted({table.seeds(t, v) for t in table.tasks for v in table.variants} - {0})
+    seeds_text = "/".join(map(str, seeds)) or "0"
+    split = {"test": "the **test** seeds, which nothing was chosen on",
+             "val": "the **validation** seeds, which presets, defaults and probes were chosen on: not a held-out "
+                    "result"}[table.split]
     lines = [f"Preset `{table.preset}`, simulator `{table.sim}`: {preset_obj.description if preset_obj else ''}",
              "",
-             f"{table.n_rows} episodes; n = {n_text} episodes per TSR cell. Values in %; AVG is the mean of the ten "
-             "exposures with its 95% Wilson interval at the effective sample size n_eff = 10² / Σ 1/n_i (the "
-             "pooled counts' interval when every exposure has the same n); a GSR's interval treats the attempts of one "
-             "episode as one cluster (`clustered_n_eff`); — marks a cell with no episodes (or, "
-             "for GSR, no grasp attempt). Every cell's n and interval: `table1_cells.csv`."]
+             f"{table.n_rows} episodes on {split}; n = {n_text} episodes per TSR cell and training seed; "
+             f"{seeds_text} training seed(s) per model. Values in %; AVG is the mean of the ten exposures. Every "
+             "exposure and variant runs on the same trials (scenes), so the AVG's 95% interval resamples trials, "
+             "not episodes (a delete-one-trial jackknife, with the training seed as the outer level where there are "
+             "several; `srg/stats.py`); a single exposure's is Wilson's, for GSR at its attempts' effective size "
+             "with an episode's attempts as one cluster. — marks a cell with no episodes (or, for GSR, no grasp "
+             "attempt). Every cell's n and interval: `table1_cells.csv`."]
+    if table.v1:
+        lines += ["", "**First measurement protocol:** these rows predate the validation/test split (their seeds are "
+                      "today's validation range) and count every closing of the gripper as a grasp attempt, judged "
+                      "at first contact; they are not comparable with today's GSR."]
     if table.preset == "smoke":
         lines += ["", "**Smoke preset: these numbers mean nothing.** They prove that the pipeline runs end to end."]
     return "\n".join(lines)
+
+
+def _avg_text(c: Cell | None) -> str:
+    return "—" if c is None else f"{100 * c.rate:.0f} [{100 * c.interval[0]:.0f}–{100 * c.interval[1]:.0f}]"
 
 
 def table_markdown(table: Table, preset_obj=None) -> str:
@@ -227,10 +255,47 @@ def table_markdown(table: Table, preset_obj=None) -> str:
         for v in ordered_variants(table):
             for m in METRICS:
                 cells = [_pct(table.get(task, v, m, t)) for t in EXPOSURES_MS]
-                avg = table.get(task, v, m, "AVG")
-                avg_text = "—" if avg is None else f"{100 * avg.rate:.0f} [{100 * avg.interval[0]:.0f}–{100 * avg.interval[1]:.0f}]"
-                out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells) + f" | {avg_text} |")
-    return "\n".join(out) + "\n\n" + end_reasons_markdown(table)
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells)
+                           + f" | {_avg_text(table.get(task, v, m, 'AVG'))} |")
+    return "\n".join(out) + "\n\n" + grasps_markdown(table) + "\n" + end_reasons_markdown(table) + "\n" \
+        + provenance_markdown(table)
+
+
+def grasps_markdown(table: Table) -> str:
+    task_name, variant_name, _ = _names()
+    out = ["## Grasps", "",
+           "Over all exposures: GSR as in the table (successful grasps / attempts), the per-trial GSR (episodes with "
+           "a successful grasp / episodes with an attempt), attempts and closes of the gripper on air per episode.",
+           "", "| Task | Model | GSR AVG | GSR per trial AVG | attempts / episode | closes on air / episode |",
+           "|---|---|---|---|---|---|"]
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            tsr = table.outcomes[(task, v)]["TSR"] if (task, v) in table.outcomes else {}
+            episodes = sum(len(cells) for cells in tsr.values())
+            if not episodes:
+                continue
+            attempts = sum(a for cells in table.outcomes[(task, v)]["GSR"].values() for _, a in cells.values())
+            air = table.air_closes.get((task, v))
+            out.append(f"| {task_name(task)} | {variant_name(v)} | {_avg_text(table.get(task, v, 'GSR', 'AVG'))} | "
+                       f"{_avg_text(table.get(task, v, GSR_PER_TRIAL, 'AVG'))} | {attempts / episodes:.2f} | "
+                       f"{'—' if not air else f'{sum(air) / len(air):.2f}'} |")
+    return "\n".join(out) + "\n"
+
+
+def provenance_markdown(table: Table) -> str:
+    task_name, variant_name, _ = _names()
+    out = ["## Where the rows came from", "",
+           "Per model and training seed: its rows, the commits they were swept at (rows), the model hashes "
+           "(policy checkpoint and the perception weights it reads), and the rows swept from uncommitted code.", "",
+           "| Task | Model | seed | rows | commits | models | rows from uncommitted code |", "|---|---|---|---|---|---|---|"]
+    order = {v: i for i, v in enumerate(ordered_variants(table))}
+    for m in sorted(table.provenance(), key=lambda m: (m["task"], order.get(m["variant"], 99), m["train_seed"])):
+        commits = ", ".join(f"`{c}` ({n})" for c, n in m["commits"].items())
+        models = ", ".join(f"`{c}` ({n})" for c, n in m["checkpoints"].items())
+        dirty = f"**{m['dirty_rows']}**" if m["dirty_rows"] else "0"
+        out.append(f"| {task_name(m['task'])} | {variant_name(m['variant'])} | {m['train_seed']} | {m['rows']} | "
+                   f"{commits} | {models} | {dirty} |")
+    return "\n".join(out) + "\n"
 
 
 def end_reasons_markdown(table: Table) -> str:
@@ -267,18 +332,19 @@ def cells_csv(table: Table) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["task", "variant", "metric", "exposure_ms", "rate", "successes", "trials", "wilson_low", "wilson_high",
-                "n_eff"])  # n_eff: the sample size the interval is computed at
+                "n_eff", "train_seeds"])  # n_eff: the sample size the interval is computed at
     for task in table.tasks:
         for v in ordered_variants(table):
-            for m in METRICS:
+            for m in ALL_METRICS:
                 for t in list(EXPOSURES_MS) + ["AVG"]:
                     c = table.get(task, v, m, t)
+                    label = t if t == "AVG" else f"{t:g}"
                     if c is None:
-                        w.writerow([task, v, m, t if t == "AVG" else f"{t:g}", "", "", "", "", "", ""])
+                        w.writerow([task, v, m, label, "", "", "", "", "", "", table.seeds(task, v)])
                         continue
                     lo, hi = c.interval
-                    w.writerow([task, v, m, t if t == "AVG" else f"{t:g}", f"{c.rate:.4f}", int(c.k), int(c.n),
-                                f"{lo:.4f}", f"{hi:.4f}", f"{c.effective[1]:.2f}"])
+                    w.writerow([task, v, m, label, f"{c.rate:.4f}", int(c.k), int(c.n), f"{lo:.4f}", f"{hi:.4f}",
+                                f"{c.n_eff:.2f}", c.seeds])
     return buf.getvalue()
 
 
@@ -386,40 +452,51 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
 
 
 def claims_markdown(table: Table, claims) -> str:
-    out = [f"# The paper's claims about Table 1, checked ({table.preset}, {table.sim})", "",
+    task_name, variant_name, _ = _names()
+    out = [f"# The paper's claims about Table 1, checked ({table.preset}, {table.sim}, {table.split} split)", "",
            "Each claim is a check in `srg/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
            "**fails** (the interval contradicts it), **inconclusive** (the intervals overlap), **not evaluated** "
-           "(its task or variants have no complete results here).", ""]
+           "(its task or variants have no complete results here). Differences are paired over the shared trials. "
+           "Seeds: the training seeds behind each model the verdict reads.", ""]
+    if table.split == "val":
+        out += ["**Validation seeds: these verdicts are not held-out results.**", ""]
     if table.preset == "smoke":
         out += ["**Smoke preset: these verdicts mean nothing.**", ""]
-    out += ["| # | Claim (paper) | Verdict | Numbers |", "|---|---|---|---|"]
+    out += ["| # | Claim (paper) | Verdict | Numbers | Seeds |", "|---|---|---|---|---|"]
     for i, claim in enumerate(claims, 1):
+        table.touched.clear()
         verdict, numbers = claim.check(table)
-        out.append(f"| {i} | {claim.text} | **{verdict}** | {numbers} |")
+        read = sorted(m for m in table.touched if table.seeds(*m))
+        seeds = ", ".join(f"{variant_name(v)} {table.seeds(t, v)}" for t, v in read) or "—"
+        out.append(f"| {i} | {claim.text} | **{verdict}** | {numbers} | {seeds} |")
     return "\n".join(out) + "\n"
 
 
 # ----------------------------------------------------------------------------------- main
 
 
-def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None, layout: Layout | None = None) -> dict:
+def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None, layout: Layout | None = None,
+           split: str = "test") -> dict:
     from srg.claims import CLAIMS
 
     layout = layout or Layout(preset)
+    out = (Path(episodes).parent / ("val" if split == "val" else "")) if episodes else layout.report(sim, split)
     episodes = Path(episodes or layout.episodes(sim))
     if not episodes.exists():
         raise FileNotFoundError(f"no episodes at {episodes}; run `srg eval --preset {preset} --sim {sim}` first")
-    rows = read_rows(episodes)
+    every_row = read_rows(episodes)
+    rows = [r for r in every_row if r["split"] == split]
     duplicates = duplicate_cells(rows)
     if duplicates:
-        shown = "; ".join(f"{'/'.join(map(str, k[:5]))} at {k[5]:g} ms, trial {k[6]}: {n} rows"
+        shown = "; ".join(f"{'/'.join(map(str, k[:7]))} at {k[7]:g} ms, trial {k[8]}: {n} rows"
                           for k, n in list(duplicates.items())[:10])
         raise StoreError(f"{episodes}: {len(duplicates)} cell(s) hold more than one row ({shown}); a table needs "
                          "one row per cell")
     table = Table(rows, preset, sim)
     if table.n_rows == 0:
-        raise FileNotFoundError(f"{episodes} has no rows for preset {preset!r} in {sim!r}")
-    out = episodes.parent
+        present = sorted({r["split"] for r in every_row if r["preset"] == preset and r["sim"] == sim})
+        hint = f"; it holds {', '.join(present)} rows (`srg report --split {present[0]}`)" if present else ""
+        raise FileNotFoundError(f"{episodes} has no {split} rows for preset {preset!r} in {sim!r}{hint}")
     paper = read_paper_table()
     _write(out / "table1.md", table_markdown(table, preset_obj))
     _write(out / "table1.csv", table_csv(table))
@@ -434,6 +511,6 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
     _write(out / "claims.md", claims_markdown(table, claims))
     avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)
            for m in METRICS if (c := table.get(task, v, m, "AVG")) is not None}
-    return {"preset": preset, "sim": sim, "episodes": table.n_rows, "table": str(out / "table1.md"),
+    return {"preset": preset, "sim": sim, "split": split, "episodes": table.n_rows, "table": str(out / "table1.md"),
             "plots": plots, "claims": str(out / "claims.md"), "avg": avg,
             "verdicts": [c.check(table)[0] for c in claims]}

@@ -25,23 +25,41 @@ from pathlib import Path
 
 from srg.files import atomic_open
 
-EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "preset", "exposure_ms", "trial", "seed", "placement",
-                  "tsr", "grasp_attempts", "grasp_successes", "steps", "sim_seconds", "wall_seconds",
-                  "end_reason", "checkpoint", "git_commit"]
-MODEL_KEYS = ("task", "sim", "train_sim", "variant", "preset")  # the rows of one evaluated model
+EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "train_seed", "preset", "split", "exposure_ms", "trial",
+                  "seed", "placement", "tsr", "grasp_attempts", "grasp_successes", "air_closes", "steps",
+                  "sim_seconds", "wall_seconds", "end_reason", "checkpoint", "git_commit"]
+MODEL_KEYS = ("task", "sim", "train_sim", "variant", "train_seed", "preset")  # the rows of one evaluated model
+SPLITS = ("val", "test")  # evaluation seeds: `val` for whatever chooses, `test` for the tables alone
+
+# The columns before the measurement protocol's second version. Such a file is read as it is:
+# its rows were made by training seed 0 on the seeds that are now the `val` range, with the
+# first-contact grasp metric and no count of closes on air (left empty). The first append
+# rewrites it in today's columns (`prepare_for_append`).
+EPISODE_FIELDS_V1 = ["task", "sim", "train_sim", "variant", "preset", "exposure_ms", "trial", "seed", "placement",
+                     "tsr", "grasp_attempts", "grasp_successes", "steps", "sim_seconds", "wall_seconds",
+                     "end_reason", "checkpoint", "git_commit"]
+V1_DEFAULTS = {"train_seed": "0", "split": "val", "air_closes": ""}
 
 
 class StoreError(RuntimeError):
     """An episodes file that cannot be used as asked; the message names it and says what to do."""
 
 
-def model_key(task: str, sim: str, variant: str, preset: str, train_sim: str | None = None) -> dict:
-    return {"task": task, "sim": sim, "train_sim": train_sim or sim, "variant": variant, "preset": preset}
+def model_key(task: str, sim: str, variant: str, preset: str, train_sim: str | None = None,
+              train_seed: int = 0) -> dict:
+    return {"task": task, "sim": sim, "train_sim": train_sim or sim, "variant": variant,
+            "train_seed": str(int(train_seed)), "preset": preset}
+
+
+def is_v1(row: dict) -> bool:
+    """A row of the first protocol (first-contact GSR, no air_closes), read from an old file."""
+    return row["air_closes"] == ""
 
 
 # Fields that must parse, and how: a row that does not is reported with its line number.
-NUMERIC_FIELDS = {"exposure_ms": float, "trial": int, "seed": int, "tsr": int, "grasp_attempts": int,
-                  "grasp_successes": int, "steps": int, "sim_seconds": float, "wall_seconds": float}
+NUMERIC_FIELDS = {"train_seed": int, "exposure_ms": float, "trial": int, "seed": int, "tsr": int,
+                  "grasp_attempts": int, "grasp_successes": int, "air_closes": int, "steps": int,
+                  "sim_seconds": float, "wall_seconds": float}
 
 
 def canonical_exposure(exposure_ms: float) -> float:
@@ -62,6 +80,7 @@ class EpisodesFile:
     rows: list[dict]
     bad_lines: list[tuple[int, str]]  # (line number, why) of rows that do not parse
     torn_tail: bool  # the last line has no newline: a kill mid-write; its episode runs again
+    v1: bool = False  # written in the first protocol's columns
 
     def check(self) -> "EpisodesFile":
         """Raise a StoreError listing the rows that do not parse, if any."""
@@ -78,16 +97,21 @@ def _parse_problem(row: dict) -> str | None:
         given = sum(v is not None for k, v in row.items() if k is not None) + len(row.get(None) or [])
         return f"{given} fields where {len(EPISODE_FIELDS)} belong"
     for field, kind in NUMERIC_FIELDS.items():
+        if field == "air_closes" and row[field] == "":
+            continue  # a first-protocol row: not counted then
         try:
             kind(row[field])
         except ValueError:
             return f"{field} = {row[field]!r} is not a number"
+    if row["split"] not in SPLITS:
+        return f"split = {row['split']!r} is not one of {', '.join(SPLITS)}"
     return None
 
 
 def read_episodes(path: Path) -> EpisodesFile:
-    """Read an episodes file; never writes. A file whose header is not the episode columns is
-    an error naming it (nothing is read or changed); a torn last line is left out."""
+    """Read an episodes file; never writes. A file whose header is not the episode columns (of
+    today, or of the first protocol: its rows are read with `V1_DEFAULTS`) is an error naming it
+    (nothing is read or changed); a torn last line is left out."""
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         return EpisodesFile(path, [], [], False)
@@ -100,11 +124,14 @@ def read_episodes(path: Path) -> EpisodesFile:
         text = text[:text.rfind("\n") + 1]
     try:
         reader = csv.DictReader(io.StringIO(text, newline=""))
-        if reader.fieldnames != EPISODE_FIELDS:
+        if reader.fieldnames not in (EPISODE_FIELDS, EPISODE_FIELDS_V1):
             raise StoreError(f"{path}: not an episodes file: its columns {reader.fieldnames} are not "
                              f"{EPISODE_FIELDS}; write to another --out")
+        v1 = reader.fieldnames == EPISODE_FIELDS_V1
         rows, bad = [], []
         for row in reader:
+            if v1 and None not in row and None not in row.values():
+                row = {f: row[f] if f in row else V1_DEFAULTS[f] for f in EPISODE_FIELDS}
             problem = _parse_problem(row)
             if problem:
                 bad.append((reader.line_num, problem))
@@ -112,7 +139,7 @@ def read_episodes(path: Path) -> EpisodesFile:
                 rows.append(row)
     except csv.Error as e:
         raise StoreError(f"{path}: not readable as CSV ({e})") from None
-    return EpisodesFile(path, rows, bad, torn)
+    return EpisodesFile(path, rows, bad, torn, v1)
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -134,8 +161,9 @@ def _file_lock(path: Path):
 
 def prepare_for_append(path: Path, repair: bool = False) -> EpisodesFile:
     """What a writer does before it appends, under the file's lock: validate the header (a
-    foreign file is an error and stays untouched), drop a torn last line, and refuse rows that
-    do not parse unless `repair`, which drops them and keeps the file as it was in
+    foreign file is an error and stays untouched), rewrite a first-protocol file in today's
+    columns (its rows keep their values, with `V1_DEFAULTS`), drop a torn last line, and refuse
+    rows that do not parse unless `repair`, which drops them and keeps the file as it was in
     `<name>.bak-<time>` beside it."""
     path = Path(path)
     with _file_lock(path):
@@ -145,6 +173,8 @@ def prepare_for_append(path: Path, repair: bool = False) -> EpisodesFile:
         if found.bad_lines:
             backup = path.with_name(f"{path.name}.bak-{time.strftime('%Y%m%dT%H%M%S')}")
             shutil.copy2(path, backup)
+            _rewrite(path, found.rows)
+        elif found.v1:
             _rewrite(path, found.rows)
         elif found.torn_tail:
             with open(path, "r+b") as f:
@@ -171,10 +201,10 @@ def _rewrite(path: Path, rows: list[dict]) -> None:
 
 
 def duplicate_cells(rows: list[dict]) -> dict[tuple, int]:
-    """Cells (model keys, exposure, trial) that more than one row holds, with their counts."""
+    """Cells (model keys, split, exposure, trial) that more than one row holds, with their counts."""
     counts: dict[tuple, int] = {}
     for r in rows:
-        key = (*(r[k] for k in MODEL_KEYS), canonical_exposure(float(r["exposure_ms"])), int(r["trial"]))
+        key = (*(r[k] for k in MODEL_KEYS), r["split"], canonical_exposure(float(r["exposure_ms"])), int(r["trial"]))
         counts[key] = counts.get(key, 0) + 1
     return {k: n for k, n in counts.items() if n > 1}
 
@@ -193,9 +223,10 @@ def drop_model_rows(path: Path, model: dict) -> list[dict]:
     return kept
 
 
-def cells_left(rows_of_model: list[dict], exposures: list[float], trials: int) -> list[tuple[float, int]]:
-    """The (exposure, trial) cells, trial-major, that none of one model's rows holds."""
-    done = {(canonical_exposure(float(r["exposure_ms"])), int(r["trial"])) for r in rows_of_model}
+def cells_left(rows_of_model: list[dict], exposures: list[float], trials: int, split: str) -> list[tuple[float, int]]:
+    """The (exposure, trial) cells of `split`, trial-major, that none of one model's rows holds."""
+    done = {(canonical_exposure(float(r["exposure_ms"])), int(r["trial"])) for r in rows_of_model
+            if r["split"] == split}
     return [(e, i) for i in range(trials) for e in exposures if (canonical_exposure(e), i) not in done]
 
 
@@ -224,7 +255,7 @@ def model_lock(path: Path, model: dict):
     path = Path(path).resolve()
     folder = path.parent / f".{path.name}.locks"
     folder.mkdir(parents=True, exist_ok=True)
-    name = "_".join(model[k] for k in MODEL_KEYS)
+    name = "_".join(model[k] for k in MODEL_KEYS)  # one lock per model, whichever split it sweeps
     with open(folder / f"{name}.lock", "w") as lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -165,7 +165,7 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
 
     p = preset.policy
     layout = layout or Layout(preset.name)
-    out = Path(out or layout.policy_run(sim, task, variant.name))
+    out = Path(out or layout.policy_run(sim, task, variant.name, seed))
     demo_dir = Path(demo_dir or layout.demos(sim, task))
     rank, world = _distributed()
     ckpt = out / "checkpoint.pt"

@@ -36,6 +36,13 @@ def reset_to(backend, task, seed, q=HOME_Q, settle=100):
     return state
 
 
+def blank_row(**fields) -> dict:
+    """An episodes.csv row that parses, every value zero but the split, with `fields` over it."""
+    from srg.store import EPISODE_FIELDS
+
+    return {f: "0" for f in EPISODE_FIELDS} | {"split": "test"} | fields
+
+
 def run_expert(env, seed, expert_cls=None, **expert_kwargs):
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)

@@ -18,7 +18,7 @@ def rows(variant, successes_at, trials=20, attempts_at=None):
             ok = i < successes_at(t)
             attempts, grasped = attempts_at(t, ok) if attempts_at else (1, int(ok))
             out.append({"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco", "variant": variant,
-                        "preset": "cpu", "exposure_ms": f"{t:g}", "trial": i, "tsr": int(ok),
+                        "train_seed": 0, "preset": "cpu", "split": "test", "air_closes": 0, "exposure_ms": f"{t:g}", "trial": i, "tsr": int(ok),
                         "grasp_attempts": attempts, "grasp_successes": grasped,
                         "end_reason": "success" if ok else "time_limit"})
     return out

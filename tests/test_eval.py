@@ -25,7 +25,7 @@ from srg.tasks import TASKS
 from srg.train import load_policy
 from srg.variants import VARIANTS
 
-from conftest import SMALL_IMAGE
+from conftest import blank_row, SMALL_IMAGE
 
 SMOKE = PRESETS.get("smoke")
 
@@ -151,7 +151,7 @@ def test_bad_sweep_inputs_get_clear_errors(root):
 
 def test_missing_cells_and_check_say_what_a_model_still_needs(tmp_path):
     out = tmp_path / "episodes.csv"
-    base = {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+    base = blank_row() | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
                                               "preset": "smoke", "variant": "dp"}
     with open(out, "w", newline="") as f:
         w = csv.DictWriter(f, EPISODE_FIELDS)

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from conftest import blank_row
 from srg.eval import EvalError, ModelSpec, canonical_exposures, parse_exposures, run_cells, sweep
 from srg.layout import Layout
 from srg.presets import PRESETS
@@ -108,8 +109,8 @@ def _children(pid: int) -> list[int]:
 
 
 def test_workers_that_keep_dying_stop_the_sweep_with_a_named_error(root):
-    spec = ModelSpec("pickbig", "mujoco", "mujoco", "dp", "smoke", str(root / TASK / "dp" / "checkpoint.pt"),
-                     str(root / TASK / "perception"), (-1, -1))  # no worker can build its renderer
+    spec = ModelSpec("pickbig", "mujoco", "mujoco", "dp", "smoke", "test",
+                     str(root / TASK / "dp" / "checkpoint.pt"), str(root / TASK / "perception"), (-1, -1))  # no worker can build its renderer
     written = []
     t0 = time.perf_counter()
     with pytest.raises(EvalError, match="workers died"):
@@ -129,7 +130,7 @@ def write_rows(path: Path, rows: list[dict], tail: str = "") -> None:
 
 
 def a_row(**kw) -> dict:
-    return {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+    return blank_row() | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
                                               "variant": "dp", "preset": "smoke", "exposure_ms": "100",
                                               "end_reason": "time_limit", "checkpoint": "abc"} | kw
 
@@ -198,7 +199,7 @@ def test_the_report_refuses_duplicate_cells_naming_them(tmp_path):
     path = tmp_path / "results" / "smoke" / "mujoco" / "episodes.csv"
     path.parent.mkdir(parents=True)
     write_rows(path, [a_row(trial="0"), a_row(trial="0", exposure_ms="100.0")])
-    with pytest.raises(StoreError, match=r"pickbig/mujoco/mujoco/dp/smoke at 100 ms, trial 0: 2 rows"):
+    with pytest.raises(StoreError, match=r"pickbig/mujoco/mujoco/dp/0/smoke/test at 100 ms, trial 0: 2 rows"):
         report("smoke", "mujoco", layout=Layout("smoke", tmp_path))
 
 
@@ -210,8 +211,10 @@ def test_check_counts_rows_of_a_retrained_model_as_not_done(root):
     once(root)
     check = ["eval", "--preset", "smoke", "--variant", "dp", "--exposures", "100", "--trials", "1", "--check"]
     assert srg(*check, root=root).returncode == 0
+    layout = Layout("smoke", root)
+    # another training (seed 7) replaces the checkpoint of seed 0's folder: another model there
     train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, seed=7, demo_dir=root / "demos", progress=False,
-                 layout=Layout("smoke", root), fresh=True)  # retrained: another model
+                 layout=layout, fresh=True, out=layout.policy_run("mujoco", "pickbig", "dp"))
     rows_file = Layout("smoke", root).episodes("mujoco")
     before = digest(rows_file)
     p = srg(*check, root=root)

@@ -164,7 +164,7 @@ def _write_complete_results(layout: Layout, sim: str) -> None:
             for v in VARIANTS.names():
                 for t in EXPOSURES_MS:
                     for trial in range(SMOKE.eval.trials):
-                        w.writerow({k: "0" for k in EPISODE_FIELDS} | {
+                        w.writerow({k: "0" for k in EPISODE_FIELDS} | {"split": "test",
                             "task": task, "sim": sim, "train_sim": sim, "variant": v, "preset": "smoke",
                             "exposure_ms": f"{t:g}", "trial": trial, "checkpoint": "committed"})
             for kind in ("depth", "grasp"):
@@ -238,3 +238,21 @@ def test_a_changed_tree_is_refused_for_what_results_rest_on(tmp_path):
     assert run_pipeline(*args, source_root=repo, dry_run=True)["uncommitted_changes"] == ["srg/code.py"]
     ran = run_pipeline(*args, source_root=repo, progress=False, allow_dirty=True)
     assert ran["ran"] == [f"demos {SIMULATORS.names()[0]}/{TASKS.names()[0]}"] and not ran["failed"]
+
+
+def test_each_training_seed_is_a_model_with_its_own_training_and_sweep(tmp_path):
+    from dataclasses import replace
+
+    preset = replace(SMOKE, policy=replace(SMOKE.policy, train_seeds=2))
+    layout = Layout("smoke", tmp_path)
+    sim, task, variant = SIMULATORS.names()[0], TASKS.names()[0], VARIANTS.names()[0]
+    stages, _ = table1_stages(preset, [sim], [task], [variant], layout, cores=2)
+    by_name = {s.name: s for s in stages}
+    where = f"{sim}/{task}/{variant}"
+    for seed, label in ((0, where), (1, f"{where}/seed-1")):
+        assert by_name[f"sweep {label}"].deps[0] == f"train {label}"
+        argv = by_name[f"sweep {label}"].command(1)
+        assert argv[argv.index("--split") + 1] == "test"
+        assert ("--train-seed" in argv) == bool(seed)
+    assert layout.policy_run(sim, task, variant, 1) == layout.policy_run(sim, task, variant) / "seed-1"
+    assert {f"sweep {where}", f"sweep {where}/seed-1"} <= set(by_name[f"report {sim}"].deps)

@@ -1,5 +1,6 @@
-"""The report from a hand-written episodes.csv: exact TSR, GSR, AVG and Wilson bounds (worked
-out by hand), missing cells stay missing, every output file is written."""
+"""The report from a hand-written episodes.csv: exact TSR, GSR, AVG and their bounds (worked out
+by hand), missing cells stay missing, splits and protocols are never mixed, every output file
+is written."""
 
 import csv
 
@@ -8,15 +9,21 @@ import pytest
 from srg.camera import EXPOSURES_MS
 from srg.layout import Layout
 from srg.store import EPISODE_FIELDS
-from srg.report import Table, clustered_n_eff, newcombe_difference, report, wilson
+from scipy import stats
+
+from srg.report import Table, report
+from srg.stats import clustered_n_eff, wilson
+from srg.store import StoreError
 
 
-def row(variant, exposure, trial, tsr, attempts, successes, sim="mujoco", train_sim=None):
-    return {"task": "pickbig", "sim": sim, "train_sim": train_sim or sim, "variant": variant, "preset": "cpu",
-            "exposure_ms": f"{exposure:g}", "trial": trial, "seed": 1_000_000 + trial, "placement": "big_left",
-            "tsr": tsr, "grasp_attempts": attempts, "grasp_successes": successes, "steps": 40, "sim_seconds": 4.0,
+def row(variant, exposure, trial, tsr, attempts, successes, sim="mujoco", train_sim=None, split="test", seed=0,
+        air_closes=0, commit="deadbeef"):
+    return {"task": "pickbig", "sim": sim, "train_sim": train_sim or sim, "variant": variant, "train_seed": seed,
+            "preset": "cpu", "split": split, "exposure_ms": f"{exposure:g}", "trial": trial,
+            "seed": 2_000_000 + trial, "placement": "big_left", "tsr": tsr, "grasp_attempts": attempts,
+            "grasp_successes": successes, "air_closes": air_closes, "steps": 40, "sim_seconds": 4.0,
             "wall_seconds": 2.0, "end_reason": "success" if tsr else "time_limit", "checkpoint": "abc",
-            "git_commit": "deadbeef"}
+            "git_commit": commit}
 
 
 @pytest.fixture
@@ -44,9 +51,6 @@ def test_wilson_bounds_match_hand_computation():
     assert wilson(0, 2) == pytest.approx((0.0, 0.65762), abs=1e-5)
     assert wilson(2, 2) == pytest.approx((0.34238, 1.0), abs=1e-5)
     assert wilson(19, 20) == pytest.approx((0.76387, 0.99112), abs=1e-5)
-    d, lo, hi = newcombe_difference(19, 20, 1, 2)
-    # by hand: 0.45 -+ sqrt((0.95 - 0.76387)^2 + (0.90547 - 0.5)^2), sqrt((0.99112 - 0.95)^2 + (0.5 - 0.09453)^2)
-    assert (d, lo, hi) == pytest.approx((0.45, 0.00386, 0.85755), abs=1e-4)
 
 
 def test_cells_are_exact_and_missing_cells_stay_missing(episodes):
@@ -59,16 +63,15 @@ def test_cells_are_exact_and_missing_cells_stay_missing(episodes):
     assert table.get("pickbig", "dp", "TSR", 100).rate == 1.0
     avg = table.get("pickbig", "dp", "TSR", "AVG")
     assert avg.rate == pytest.approx(0.95) and (avg.k, avg.n) == (19, 20)
-    assert avg.interval == pytest.approx((0.76387, 0.99112), abs=1e-5)
+    # Two trials, the unit resampled: trial 0 succeeds at every exposure (mean 1), trial 1 at
+    # nine of ten (0.9). Variance (0.05² + 0.05²) / (2 · 1) = 0.0025, so n_eff = 0.95 · 0.05 /
+    # 0.0025 = 19 (not the 20 episodes), with one degree of freedom: Student's t, not 1.96.
+    assert avg.n_eff == pytest.approx(19)
+    assert avg.interval == pytest.approx(wilson(0.95 * 19, 19, stats.t.ppf(0.975, 1)))
     gsr = table.get("pickbig", "dp", "GSR", "AVG")
     assert gsr.rate == pytest.approx((1 / 3 + 9) / 10) and (gsr.k, gsr.n) == (19, 21)
-    # Unequal attempts (3 at 10 ms, 2 elsewhere): n_eff = 10² / (1/3 + 9/2) = 20.6897, and the
-    # Wilson interval of 0.93333 at that n, by hand: centre (0.93333 + 1.96²/41.379) / 1.18567
-    # = 0.86548, half 1.96 · sqrt(0.0030074 + 0.0022435) / 1.18567 = 0.11978.
-    assert gsr.n_eff == pytest.approx(20.68966, abs=1e-5)
-    assert gsr.interval == pytest.approx((0.74569, 0.98526), abs=1e-4)
     lo, hi = gsr.interval
-    assert lo <= gsr.rate <= hi  # the pooled counts' interval, wilson(19, 21), is centred elsewhere
+    assert lo <= gsr.rate <= hi
     assert table.get("pickbig", "full", "TSR", 10) is None
     assert table.get("pickbig", "full", "TSR", "AVG") is None
     assert table.get("pickbig", "depth", "TSR", 100).rate == 0.0  # a measured zero is a zero
@@ -103,7 +106,8 @@ def test_report_writes_every_output(episodes, tmp_path):
     assert rows[("Ours", "TSR")]["10"] == "" and rows[("Ours", "TSR")]["100"] == "100.0"
     assert rows[("+Depth", "TSR")]["100"] == "0.0" and rows[("+Depth", "GSR")]["100"] == ""
     md = (d / "table1.md").read_text()
-    assert "| PickBig | Ours | TSR | — |" in md and "95 [76–99]" in md
+    lo, hi = Table(list(csv.DictReader(open(episodes))), "cpu", "mujoco").get("pickbig", "dp", "TSR", "AVG").interval
+    assert "| PickBig | Ours | TSR | — |" in md and f"95 [{100 * lo:.0f}–{100 * hi:.0f}]" in md
     assert "| Task | Model | episodes | success | time_limit |" in md  # reasons that occurred, in reading order
     assert "| PickBig | DP | 20 | 19 | 1 |" in md and "| PickBig | +Depth | 1 | 0 | 1 |" in md
     vs = (d / "table1_vs_paper.md").read_text()
@@ -111,6 +115,50 @@ def test_report_writes_every_output(episodes, tmp_path):
     claims = (d / "claims.md").read_text()
     assert "not evaluated" in claims and out["avg"]["pickbig/dp/TSR"] == 95.0
     assert len(out["verdicts"]) == claims.count("| **")
+
+
+def test_a_paired_difference_on_shared_trials_by_hand():
+    """B fails where A succeeds on trial 1 at every exposure, and both agree elsewhere: the
+    per-trial differences are 0 and 1, so the difference 0.5 is paired, and its interval is
+    narrower than the one of two independent AVGs."""
+    rows = []
+    for t in EXPOSURES_MS:
+        rows += [row("dp", t, i, 1 if i in (1, 2) else 0, 1, 0) for i in range(4)]
+        rows += [row("full", t, i, 1 if i == 2 else 0, 1, 0) for i in range(4)]
+    table = Table(rows, "cpu", "mujoco")
+    a, b, d, lo, hi = table.difference("pickbig", "dp", "full")
+    assert (a.rate, b.rate, d) == (0.5, 0.25, 0.25)
+    assert lo < d < hi
+    independent = ((a.rate - a.interval[0]) ** 2 + (b.interval[1] - b.rate) ** 2) ** 0.5
+    assert d - lo < independent
+
+
+def test_a_table_never_mixes_splits_or_protocols():
+    with pytest.raises(StoreError, match="one split"):
+        Table([row("dp", 100, 0, 1, 1, 1), row("dp", 100, 0, 1, 1, 1, split="val")], "cpu", "mujoco")
+    with pytest.raises(StoreError, match="first measurement protocol"):
+        Table([row("dp", 100, 0, 1, 1, 1), row("dp", 100, 1, 1, 1, 1, air_closes="")], "cpu", "mujoco")
+
+
+def test_report_reads_one_split_and_writes_val_apart(episodes, tmp_path):
+    rows = list(csv.DictReader(open(episodes)))
+    with open(episodes, "a", newline="") as f:
+        csv.DictWriter(f, EPISODE_FIELDS).writerows([{**r, "split": "val", "tsr": "0"} for r in rows])
+    test = report("cpu", "mujoco", layout=Layout("cpu", tmp_path))
+    val = report("cpu", "mujoco", layout=Layout("cpu", tmp_path), split="val")
+    assert test["avg"]["pickbig/dp/TSR"] == 95.0 and val["avg"]["pickbig/dp/TSR"] == 0.0
+    assert (episodes.parent / "val" / "table1.md").exists() and "Validation seeds" in (episodes.parent / "val" / "claims.md").read_text()
+
+
+def test_pooled_training_seeds_and_provenance_are_shown(tmp_path):
+    rows = [row("dp", t, i, int((i + s) % 3 > 0), 1, 1, seed=s, commit="c0ffee+dirty" if s else "deadbeef")
+            for s in (0, 1) for t in EXPOSURES_MS for i in range(6)]
+    table = Table(rows, "cpu", "mujoco")
+    assert table.seeds("pickbig", "dp") == 2
+    avg = table.get("pickbig", "dp", "TSR", "AVG")
+    assert avg.seeds == 2 and avg.n == 120 and avg.rate == pytest.approx(8 / 12)
+    prov = {m["train_seed"]: m for m in table.provenance()}
+    assert prov[0]["dirty_rows"] == 0 and prov[1]["dirty_rows"] == 60 and prov[1]["commits"] == {"c0ffee": 60}
 
 
 def test_report_without_episodes_is_a_clear_error(tmp_path):

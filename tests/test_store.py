@@ -6,6 +6,7 @@ import sys
 
 import pytest
 
+from conftest import blank_row
 from srg.store import (EPISODE_FIELDS, StoreError, append_row, drop_model_rows, model_key, model_lock, model_rows,
                        read_rows)
 
@@ -14,7 +15,7 @@ import sys
 from srg.store import EPISODE_FIELDS, append_row
 variant, n, path = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 for i in range(n):
-    append_row(path, {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+    append_row(path, {f: "0" for f in EPISODE_FIELDS} | {"split": "test", "task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
                "variant": variant, "preset": "smoke", "trial": i, "exposure_ms": "100"})
 """
 
@@ -34,7 +35,7 @@ def test_one_model_is_swept_by_one_process_at_a_time(tmp_path):
     path = tmp_path / "episodes.csv"
     dp, full = model_key("pickbig", "mujoco", "dp", "smoke"), model_key("pickbig", "mujoco", "full", "smoke")
     with model_lock(path, dp):
-        with pytest.raises(StoreError, match="another sweep of pickbig_mujoco_mujoco_dp_smoke"):
+        with pytest.raises(StoreError, match="another sweep of pickbig_mujoco_mujoco_dp_0_smoke"):
             with model_lock(tmp_path / "." / "episodes.csv", dp):  # the same file by another path
                 pass
         with model_lock(path, full):  # another model may write beside it
@@ -43,9 +44,28 @@ def test_one_model_is_swept_by_one_process_at_a_time(tmp_path):
 
 def test_dropping_a_model_keeps_the_other_models_rows(tmp_path):
     path = tmp_path / "episodes.csv"
-    base = {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+    base = blank_row() | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
                                               "preset": "smoke", "exposure_ms": "100"}
     for v in ("dp", "full", "dp"):
         append_row(path, base | {"variant": v})
     kept = drop_model_rows(path, model_key("pickbig", "mujoco", "dp", "smoke"))
     assert [r["variant"] for r in kept] == ["full"] and [r["variant"] for r in read_rows(path)] == ["full"]
+
+
+def test_a_first_protocol_file_is_read_as_validation_rows_and_upgraded_by_the_first_append(tmp_path):
+    from srg.store import EPISODE_FIELDS_V1, prepare_for_append
+
+    path = tmp_path / "episodes.csv"
+    old = {f: "0" for f in EPISODE_FIELDS_V1} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+                                                "variant": "dp", "preset": "cpu", "seed": "1000000"}
+    path.write_text(",".join(EPISODE_FIELDS_V1) + "\n" + ",".join(old[f] for f in EPISODE_FIELDS_V1) + "\n")
+    before = path.read_bytes()
+    (row,) = read_rows(path)
+    assert (row["split"], row["train_seed"], row["air_closes"]) == ("val", "0", "")
+    assert path.read_bytes() == before  # readers never write
+    prepare_for_append(path)
+    assert path.read_text().splitlines()[0] == ",".join(EPISODE_FIELDS)
+    append_row(path, blank_row() | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco", "variant": "dp",
+                                    "preset": "cpu", "seed": "2000000"})
+    rows = read_rows(path)
+    assert [r["split"] for r in rows] == ["val", "test"] and rows[0]["seed"] == "1000000"

@@ -1,0 +1,65 @@
+"""How often Table 1's 95% intervals cover the truth, on synthetic sweeps with a known per-scene
+effect (srg/synthetic.py), against the interval the report used before (Wilson on the pooled
+episodes, as if the 200 episodes of an AVG were independent).
+
+    python repro/interval_coverage.py [--draws 1000]
+
+Writes results/checks/interval_coverage.json: per design (metric, level, scene spread, seeds,
+seed spread, or a paired difference), the coverage and mean width of srg.stats' interval, and
+for TSR AVGs the naive interval's coverage. tests/test_stats.py asserts the designs it covers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).resolve().parents[1]
+
+
+def naive_tsr_coverage(design, draws: int, seed: int) -> float:
+    from srg.stats import wilson
+    from srg.synthetic import draw, true_value
+
+    rng = np.random.default_rng(seed)
+    truth, covered = true_value(design), 0
+    for _ in range(draws):
+        cells = [v for by_seed in draw(rng, design)[0].values() for v in by_seed.values()]
+        lo, hi = wilson(sum(s for s, _ in cells), len(cells))
+        covered += lo <= truth <= hi
+    return covered / draws
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--draws", type=int, default=1000)
+    args = ap.parse_args()
+    from srg.files import write_json_atomic
+    from srg.provenance import provenance
+    from srg.synthetic import Design, coverage
+
+    designs = [(Design("TSR", 0.5), None), (Design("TSR", 1.5), None), (Design("TSR", -1.0, 1.5), None),
+               (Design("TSR", 0.5, 0.3), None), (Design("GSR", 0.5), None), (Design("GSR", 1.0), None),
+               (Design("TSR"), -0.5), (Design("GSR"), -0.5), (Design("TSR", 1.5), -0.5),
+               (Design("TSR", seeds=3), None), (Design("TSR", seeds=3, seed_sd=0.5), None),
+               (Design("TSR", seeds=2, seed_sd=0.3), None), (Design("TSR", seeds=2, seed_sd=0.8), None),
+               (Design("TSR", seeds=5, seed_sd=0.8), None)]
+    results = []
+    for i, (design, diff) in enumerate(designs):
+        r = coverage(design, draws=args.draws, seed=100 + i, difference_by=diff)
+        if design.metric == "TSR" and diff is None:
+            r["naive_pooled_wilson_coverage"] = naive_tsr_coverage(design, args.draws, 100 + i)
+        results.append(r)
+        print(json.dumps(r), file=sys.stderr)
+    out = SOURCE / "results" / "checks" / "interval_coverage.json"
+    write_json_atomic(out, {"command": "python repro/interval_coverage.py " + " ".join(sys.argv[1:]),
+                            "nominal": 0.95, "results": results, "provenance": provenance(draws=args.draws)})
+    print(json.dumps({"out": str(out), "coverage": [r["coverage"] for r in results]}))
+
+
+if __name__ == "__main__":
+    main()
