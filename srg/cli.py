@@ -180,7 +180,7 @@ def cmd_eval(args) -> None:
                                 args.trials, args.train_sim, args.out, layout=args.layout, split=args.split,
                                 train_seed=args.train_seed)
         stale = stale_rows(args.task, args.sim, args.variant, args.preset_obj, args.train_sim, args.out, args.layout,
-                           train_seed=args.train_seed)
+                           train_seed=args.train_seed, split=args.split)
         _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "train_seed": args.train_seed,
                "split": args.split, "missing_cells": len(missing), "rows_of_another_model": stale})
         sys.exit(1 if missing or stale else 0)
@@ -315,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=None, help="episodes per exposure (default: the preset's)")
     p.add_argument("--workers", type=int, default=None, help="spawn processes (default: the preset's)")
     p.add_argument("--train-sim", default=None, help="evaluate the model trained in this simulator (cross-sim)")
-    p.add_argument("--fresh", action="store_true", help="replace this model's rows from another checkpoint")
+    p.add_argument("--fresh", action="store_true", help="replace this model's rows of the split from another checkpoint")
     p.add_argument("--check", action="store_true",
                    help="run nothing; exit 0 if every cell is written by the model on disk, 1 if not")
     p.add_argument("--repair", action="store_true",

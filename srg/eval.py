@@ -329,16 +329,19 @@ def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[flo
 
 
 def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None = None, out: Path | None = None,
-               layout: Layout | None = None, train_seed: int = 0) -> int:
-    """How many of the model's rows were not made by the model on disk, fully trained (0 when it
-    is not on disk: committed rows stand as they are). Rows of a partial sweep count."""
+               layout: Layout | None = None, train_seed: int = 0, split: str = "test") -> int:
+    """How many of the model's rows of `split` were not made by the model on disk, fully trained
+    (0 when it is not on disk: committed rows stand as they are). Rows of a partial sweep count.
+    Each split is checked apart: a split's rows come from one model, which need not be the
+    one that made another split's (first-protocol validation rows predate today's models)."""
     from srg.variants import VARIANTS
 
     layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
     checkpoint = layout.checkpoint(train_sim, task, variant, seed=train_seed)
-    mine = model_rows(read_rows(Path(out or layout.episodes(sim))),
-                      model_key(task, sim, variant, preset.name, train_sim, train_seed))
+    mine = [r for r in model_rows(read_rows(Path(out or layout.episodes(sim))),
+                                  model_key(task, sim, variant, preset.name, train_sim, train_seed))
+            if r["split"] == check_split(split)]
     if not checkpoint.exists() or not mine:
         return 0
     try:
@@ -396,15 +399,15 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
     # a partial checkpoint's rows say so: "<hash>+partial<step>"
     ckpt_hash = model_hash(checkpoint, VARIANTS.get(variant), perception_dir) + mark
     rows = prepare_for_append(out, repair).rows
-    mine = model_rows(rows, model)
+    mine = [r for r in model_rows(rows, model) if r["split"] == split]
     stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
     if stale and not fresh:
-        raise EvalError(f"{out} holds {len(mine)} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
+        raise EvalError(f"{out} holds {len(mine)} {split} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
                         f"model {', '.join(sorted(str(h) for h in stale))}, not the current {ckpt_hash} (the hash of the policy "
                         "checkpoint and the perception weights it reads); rerun with --fresh to replace them, or "
                         "write to another --out")
     if stale:
-        rows = drop_model_rows(out, model)
+        rows = drop_model_rows(out, model, split)
         mine = []
     cells = cells_left(mine, exposures, trials, split)
     summary = {**model, "split": split, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,

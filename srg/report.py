@@ -226,7 +226,7 @@ def _header(table: Table, preset_obj) -> str:
                     "result"}[table.split]
     lines = [f"Preset `{table.preset}`, simulator `{table.sim}`: {preset_obj.description if preset_obj else ''}",
              "",
-             f"{table.n_rows} episodes on {split}; n = {n_text} episodes per TSR cell and training seed; "
+             f"{table.n_rows} episodes on {split}; n = {n_text} episodes per TSR cell (over its training seeds); "
              f"{seeds_text} training seed(s) per model. Values in %; AVG is the mean of the ten exposures. Every "
              "exposure and variant runs on the same trials (scenes), so the AVG's 95% interval resamples trials, "
              "not episodes (a delete-one-trial jackknife, with the training seed as the outer level where there are "

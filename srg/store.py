@@ -213,12 +213,13 @@ def model_rows(rows: list[dict], model: dict) -> list[dict]:
     return [r for r in rows if all(r[k] == model[k] for k in MODEL_KEYS)]
 
 
-def drop_model_rows(path: Path, model: dict) -> list[dict]:
-    """Rewrite `path` without `model`'s rows (atomically, under the file's lock, so rows that
-    other sweeps append meanwhile are kept); returns the rows kept."""
+def drop_model_rows(path: Path, model: dict, split: str | None = None) -> list[dict]:
+    """Rewrite `path` without `model`'s rows (of one split, if given), atomically, under the
+    file's lock, so rows that other sweeps append meanwhile are kept; returns the rows kept."""
     path = Path(path)
     with _file_lock(path):
-        kept = [r for r in read_rows(path) if any(r[k] != model[k] for k in MODEL_KEYS)]
+        kept = [r for r in read_rows(path)
+                if any(r[k] != model[k] for k in MODEL_KEYS) or (split is not None and r["split"] != split)]
         _rewrite(path, kept)
     return kept
 

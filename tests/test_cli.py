@@ -17,8 +17,11 @@ def last_json(p):
 
 
 def test_list():
+    from srg.sim import SIMULATORS
+    from srg.tasks import TASKS
+
     out = last_json(srg("list"))
-    assert out["tasks"] == ["pickbig"] and out["simulators"] == ["mujoco", "pybullet"]
+    assert out["tasks"] == TASKS.names() and out["simulators"] == SIMULATORS.names()
     assert out["exposures_ms"] == [10, 20, 40, 60, 80, 100, 120, 140, 160, 170]
     assert {"smoke", "cpu", "paper"} <= set(out["presets"])
 
@@ -33,10 +36,21 @@ def test_unknown_names_are_errors_listing_the_valid_ones(args, needle):
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
 
 
+@pytest.mark.parametrize("args, needle", [
+    (["train", "--train-seed", "-1"], "training seed"),
+    (["eval", "--train-seed", "one"], "training seed"),
+    (["eval", "--split", "train"], "test"),
+    (["report", "--split", "all"], "val"),
+])
+def test_bad_training_seeds_and_splits_are_errors(args, needle):
+    p = srg(*args, check=False)
+    assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
+
+
 def test_expert_prints_json_last(tmp_path):
     out = last_json(srg("expert", "--episodes", "1", "--preset", "smoke", "--seed", "2"))
     assert out["episodes"] == 1 and out["tsr"] == 1.0 and out["gsr"] == 1.0
-    assert {"grasp_attempts", "grasp_successes", "wall_seconds"} <= set(out)
+    assert {"grasp_attempts", "grasp_successes", "air_closes", "wall_seconds"} <= set(out)
 
 
 def test_exposure_strip_writes_a_png(tmp_path):

@@ -6,7 +6,7 @@ from srg.perception.depth import DepthStudentNet, depth_loss, depth_metrics, inp
 
 
 def test_registry_lists_the_three_providers():
-    assert DEPTH_PROVIDERS.names() == ["oracle", "student", "depth_anything_v2"]
+    assert {"oracle", "student", "depth_anything_v2"} <= set(DEPTH_PROVIDERS.names())
 
 
 def test_oracle_returns_the_renderer_depth_and_needs_it():

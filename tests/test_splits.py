@@ -57,3 +57,26 @@ def test_no_committed_row_outside_the_test_split_holds_a_test_seed():
         for r in read_rows(path):
             # a first-protocol row is read as val: it was made on what is now the validation range
             assert split_of_seed(int(r["seed"])) == r["split"], (path, r["variant"], r["seed"], r["split"])
+
+
+def test_another_models_rows_of_one_split_do_not_block_the_other(smoke_models, tmp_path):
+    """First-protocol validation rows from an older model stay; the test sweep of today's model
+    runs beside them, and --fresh on a split replaces that split's rows alone."""
+    from conftest import blank_row
+    from srg.store import append_row
+
+    layout, out = Layout("smoke", smoke_models), tmp_path / "episodes.csv"
+    old = blank_row(task="pickbig", sim="mujoco", train_sim="mujoco", variant="dp", preset="smoke", split="val",
+                    seed="1000000", exposure_ms="100", checkpoint="an-older-model")
+    append_row(out, old)
+    smoke = PRESETS.get("smoke")
+    sweep("pickbig", "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, out=out, progress=False,
+          layout=layout, split="test")
+    with pytest.raises(EvalError, match="--fresh"):
+        sweep("pickbig", "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, out=out, progress=False,
+              layout=layout, split="val")
+    sweep("pickbig", "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, out=out, progress=False,
+          layout=layout, split="val", fresh=True)
+    rows = read_rows(out)
+    assert sorted(r["split"] for r in rows) == ["test", "val"]
+    assert len({r["checkpoint"] for r in rows}) == 1 and rows[0]["checkpoint"] != "an-older-model"
