@@ -69,7 +69,7 @@ def _seed_pseudo_values(cells: Cells, exposures: list[float]) -> tuple[float, di
     """(the seed's estimate, each trial's pseudo-value, total attempts) over `exposures`; None
     when an exposure has no attempt (no rate to average). The pseudo-values' mean over the
     seed's trials is (about) its estimate, and their spread / N is the estimate's variance."""
-    trials = sorted({i for (_, i) in cells})
+    trials = sorted({i for (e, i) in cells if e in exposures})
     if not trials:
         return None
     index = {i: j for j, i in enumerate(trials)}
