@@ -5,12 +5,13 @@ atomically and loaded with the config saved beside them."""
 from __future__ import annotations
 
 import copy
+import io
 import math
 from pathlib import Path
 
 import torch
 
-from srg.files import atomic_path
+from srg.files import atomic_open
 
 
 class EMA:
@@ -106,5 +107,10 @@ def load_checkpoint(path: Path, command: str, device: str = "cpu") -> tuple[dict
 
 
 def save_checkpoint(path: Path, state: dict) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+    """Write `state` atomically. torch.save names the archive inside the file after the path it
+    writes to, which here is a unique temporary: saved through a buffer, the same weights make
+    the same bytes, so a model trained again from the same inputs has the same hash."""
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    with atomic_open(path, "wb") as f:
+        f.write(buffer.getvalue())

@@ -192,3 +192,6 @@ def test_the_same_model_trained_twice_is_the_same_model(demos, tmp_path):
                     progress=False)
     da, db = (read_state(tmp_path / n / "depth_student.pt") for n in ("da", "db"))
     assert all(torch.equal(da["model"][p], db["model"][p]) for p in da["model"])
+    # and the same bytes, so the harness's model hash calls them one model
+    assert (tmp_path / "da" / "depth_student.pt").read_bytes() == (tmp_path / "db" / "depth_student.pt").read_bytes()
+    assert (tmp_path / "a" / "checkpoint.pt").read_bytes() == (tmp_path / "b" / "checkpoint.pt").read_bytes()
