@@ -11,13 +11,16 @@ The renderer's image is taken as the camera's noise-free output at the nominal e
 4. adds photon shot noise (Poisson, drawn as a Gaussian with variance equal to the signal) and
    read noise (Gaussian, in electrons), so the relative noise grows as the signal shrinks,
 5. clips at the full well,
-6. quantises to 8 bits linearly (the ADC of an 8-bit machine-vision camera), and
-7. re-applies the tone curve to give the 8-bit image.
+6. digitises linearly at 12 bits (the full well to code 4095), as real sensors do at 10-12
+   bits, and
+7. applies the tone curve to those codes and rounds to the 8-bit output image. Tone-mapping
+   after a fine ADC keeps the shadows' gradations: an 8-bit ADC before the curve left only 29
+   reachable output codes at 10 ms.
 
 Calibration (numbers chosen so the ten exposures span what the paper's robot saw):
 - `full_well_e = 4500`: a 1.4 um pixel (the size of the colour sensors on common RGB-D heads).
-  At 10 ms the lit table collects ~270 e-; the 8-bit ADC leaves it ~15 levels and the dark
-  surfaces 1-3 levels, so 10 ms is dark, posterised and visibly noisy.
+  At 10 ms the lit table collects ~270 e-, ~250 ADC codes, and the dark surfaces a few tens:
+  10 ms is dark and visibly noisy (shot noise, ~16 e- on the table), not posterised.
 - `read_noise_e = 3`: typical of such sensors; it dominates only in the deepest shadows.
 - With the well filled by the render's white at 100 ms, a surface clips at t ms once its code
   exceeds 255 * srgb(100 / t): 235 at 120 ms, 219 at 140 ms, 207 at 160 ms, 202 at 170 ms. The
@@ -48,7 +51,7 @@ MAX_EXPOSURE_MS = 1000.0
 class SensorParams:
     full_well_e: float = 4500.0
     read_noise_e: float = 3.0
-    adc_bits: int = 8
+    adc_bits: int = 12
     max_blur_px: float = 31.0  # longest motion-blur streak; beyond that the frame is unusable anyway
 
 

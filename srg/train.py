@@ -118,8 +118,6 @@ def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0
     gen = torch.Generator().manual_seed(seed + 1 + 1000 * rank)
     data = DemoWindows(demo_dir, n_obs_steps=2, horizon=16, use_depth=variant.inputs.depth,
                        use_prompt=variant.inputs.grasp_prompt, image_size=(p.image_height, p.image_width))
-    if variant.depth.train != "oracle" and variant.inputs.depth:
-        raise NotImplementedError(f"depth.train = {variant.depth.train!r}: only the oracle teacher is wired in")
     policy = build_policy(variant, preset, n_prompts=len(data.prompts) + 1)
     policy.prompts = tuple(data.prompts)
     policy.action_norm.fit(data.all_actions())

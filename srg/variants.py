@@ -41,15 +41,16 @@ class Augmentation:
     prob: float = 0.5
 
 
+# As in the paper, a policy trains on the teacher's depth (the renderer's, standing in for its
+# ViT-B) and on the grasp prompts of the demos' annotated boxes; what a variant chooses is the
+# provider that runs on the exposed image at evaluation.
 @dataclass(frozen=True)
 class DepthChoice:
-    train: str = "oracle"  # preprocesses the training data: the teacher (the paper's ViT-B)
-    eval: str = "student"  # runs on the exposed image at evaluation (the paper's ViT-S)
+    eval: str = "student"  # the paper's ViT-S, distilled from the teacher (srg/perception/depth.py)
 
 
 @dataclass(frozen=True)
 class GraspChoice:
-    train: str = "oracle"  # prompts of the training data: the demos' labels
     eval: str = "learned"  # the detector run on the exposed image at evaluation
     smooth: bool = False  # Kalman-smooth the prompt over each episode
 
@@ -101,9 +102,7 @@ def load_variant(path: Path) -> Variant:
     if v.name != path.stem:
         raise ConfigError(f"{path}: name {v.name!r} must match the file name {path.stem!r}")
     for key, value, registry in (("augmentation.name", v.augmentation.name, AUGMENTATIONS),
-                                 ("depth.train", v.depth.train, DEPTH_PROVIDERS),
                                  ("depth.eval", v.depth.eval, DEPTH_PROVIDERS),
-                                 ("grasp.train", v.grasp.train, GRASP_DETECTORS),
                                  ("grasp.eval", v.grasp.eval, GRASP_DETECTORS)):
         if value not in registry:
             raise ConfigError(f"{path}: {key} = {value!r} is not a {registry.kind}; "

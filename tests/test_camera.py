@@ -81,3 +81,19 @@ def test_exposure_out_of_range_is_an_error(bad):
         check_exposure(bad)
     with pytest.raises(ValueError):
         expose(np.zeros((4, 4, 3), np.uint8), bad, np.random.default_rng(0))
+
+
+def test_the_sensor_digitises_finely_before_the_tone_curve():
+    """A dark-to-light gradient at 10 ms: digitised at 12 bits and tone-mapped afterwards, the
+    8-bit output reaches nearly every code up to the brightest it can (~89: the render's white
+    fills a tenth of the well), where an 8-bit ADC before the curve reached 29."""
+    import numpy as np
+
+    from srg.camera import DEFAULT_SENSOR, SensorParams, expose
+
+    gradient = np.tile(np.arange(256, dtype=np.uint8)[None, :, None], (64, 1, 3))
+    fine = expose(gradient, 10, np.random.default_rng(0))
+    coarse = expose(gradient, 10, np.random.default_rng(0), params=SensorParams(adc_bits=8))
+    assert DEFAULT_SENSOR.adc_bits == 12
+    assert len(np.unique(coarse)) <= 29
+    assert len(np.unique(fine)) >= 0.9 * (int(fine.max()) + 1) and len(np.unique(fine)) > 3 * 29

@@ -125,3 +125,52 @@ def test_yolo_obb_label_export(tmp_path):
     corners = np.array(line[1:], float).reshape(4, 2) * [160, 120]
     assert line[0] == "0" and np.allclose(np.sort(corners[:, 0]), [70, 70, 90, 90])
     assert np.allclose(box_corners([80, 60, 20, 10, 0.0]), corners)
+
+
+FRONT = look_at(eye=(1.08, 0.0, 0.60), target=(0.50, 0.0, 0.05))  # the front camera's pose, tilted 46.5 deg
+
+
+def _prompt(theta, world_T_cam=FRONT, fold=True):
+    """A grasp prompt in the base frame at box angle theta (unfolded when fold is False)."""
+    from srg.geometry import matrix_to_quat
+    from srg.perception.grasp import grasp_quaternion
+
+    if fold:
+        q = grasp_quaternion(theta, world_T_cam)
+    else:
+        ax = np.array([np.cos(theta), np.sin(theta), 0.0])
+        az = np.array([0.0, 0.0, 1.0])
+        q = matrix_to_quat(world_T_cam[:3, :3] @ np.stack([ax, np.cross(az, ax), az], 1))
+    return torch.tensor(np.concatenate([[0.5, 0.1, 0.03], q, [0.05]]), dtype=torch.float32)
+
+
+def test_the_prompt_features_do_not_see_the_grippers_half_turn():
+    from srg.policy.encoder import grasp_prompt_features
+
+    for theta in np.linspace(-np.pi, np.pi, 37):
+        a = grasp_prompt_features(_prompt(theta, fold=False))
+        b = grasp_prompt_features(_prompt(theta + np.pi, fold=False))
+        assert torch.allclose(a, b, atol=1e-5), theta
+
+
+def test_the_prompt_has_no_seam_where_the_box_angle_folds():
+    """89.9 and -89.9 degrees are grasps 0.2 degrees apart: their quaternions are nearly
+    opposite rotations, their features nearly the same."""
+    from srg.policy.encoder import grasp_prompt_features
+
+    a, b = _prompt(np.radians(89.9)), _prompt(np.radians(-89.9))
+    assert torch.linalg.norm(a - b) > 1.0  # the raw 6-DoF prompt jumps
+    assert torch.linalg.norm(grasp_prompt_features(a) - grasp_prompt_features(b)) < 0.01
+
+
+def test_the_prompt_features_read_the_rotation_and_keep_a_null_prompt_null():
+    from srg.policy.encoder import PROMPT_FEATURES, grasp_prompt_features
+
+    p = _prompt(0.3)
+    f = grasp_prompt_features(p)
+    R = quat_to_matrix(p[3:7].numpy())
+    c = R[:, 0]
+    assert f.shape == (PROMPT_FEATURES,)
+    assert np.allclose(f[3:6].numpy(), R[:, 2], atol=1e-5)
+    assert np.allclose(f[6:9].numpy(), c * c, atol=1e-5) and np.isclose(f[-1], 0.05)
+    assert torch.count_nonzero(grasp_prompt_features(torch.zeros(2, 8))) == 0

@@ -22,7 +22,7 @@ def test_the_papers_five_variants():
     assert not dp.inputs.depth and not dp.inputs.grasp_prompt and dp.augmentation.name == "none"
     # extends changes only what the child says
     assert VARIANTS.get("depth").inputs.depth and VARIANTS.get("depth").augmentation == dp.augmentation
-    assert VARIANTS.get("depth").depth.eval == "student" and VARIANTS.get("depth").depth.train == "oracle"
+    assert VARIANTS.get("depth").depth.eval == "student"
     assert not full.inputs.wrist_depth and full.augmentation.prob == 0.5  # the defaults, and why: srg.variants
 
 
@@ -50,6 +50,8 @@ def test_a_new_file_is_picked_up(folder):
     ('[augmentation]\nname = "cutout"\n', r"mine.toml.*augmentation.name.*augfusion"),
     ('[depth]\neval = "zoedepth"\n', r"mine.toml.*depth.eval.*student"),
     ('[grasp]\neval = "graspnet"\n', r"mine.toml.*grasp.eval.*learned"),
+    # training always uses the teacher depth and the annotated boxes: no training provider to choose
+    ('[depth]\ntrain = "student"\n', r"mine.toml \[depth\].*train"),
     ("colour = 3\n", r"mine.toml.*colour"),
     ("[inputs]\nrgb = false\n", r"every input off"),
     ("[inputs]\nwrist_depth = true\n", r"mine.toml.*wrist_depth.*needs inputs.depth"),

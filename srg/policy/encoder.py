@@ -35,9 +35,30 @@ from torchvision.ops import FeaturePyramidNetwork
 
 CAMERAS = ("front", "wrist")
 STATE_DIM = 8  # TCP position (3), quaternion (4), finger opening (1)
-PROMPT_DIM = 8  # the 6-DoF grasp prompt
+PROMPT_DIM = 8  # the 6-DoF grasp prompt as observed: position (3), quaternion xyzw (4), width (1)
+PROMPT_FEATURES = 13  # what the encoder reads of it (`grasp_prompt_features`)
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def grasp_prompt_features(prompt: torch.Tensor) -> torch.Tensor:
+    """(..., 8) grasp prompts -> (..., 13) features in which physically identical grasps are
+    identical inputs: position (3), the approach axis (3), the closing axis as the upper
+    triangle of its outer product c cᵀ (6; the off-diagonal entries times √2, so its norm is
+    the matrix's), width (1). A parallel gripper turned half a turn about its approach axis
+    makes the same grasp, and its closing axis only changes sign, which c cᵀ does not see: the
+    quaternion's jump where the box angle folds at ±90° is gone, the same in training and
+    evaluation. A null prompt (zeros: nothing detected yet) stays all zeros."""
+    pos, q, width = prompt[..., :3], prompt[..., 3:7], prompt[..., 7:8]
+    norm = q.norm(dim=-1, keepdim=True)
+    present = (norm > 1e-6).to(prompt.dtype)
+    x, y, z, w = (q / norm.clamp_min(1e-6)).unbind(-1)
+    closing = torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1)  # R[:, 0]
+    approach = torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)  # R[:, 2]
+    cx, cy, cz = closing.unbind(-1)
+    r2 = 2 ** 0.5
+    outer = torch.stack([cx * cx, cy * cy, cz * cz, r2 * cx * cy, r2 * cx * cz, r2 * cy * cz], -1)
+    return torch.cat([pos, approach * present, outer * present, width], -1)
 
 
 @dataclass(frozen=True)
@@ -146,7 +167,7 @@ class ObservationEncoder(nn.Module):
             self.depth = nn.ModuleDict({c: DepthEncoder() for c in cfg.depth_cameras})
             dims += sum(m.out_dim for m in self.depth.values())
         if cfg.use_grasp_prompt:
-            self.grasp = nn.Sequential(nn.Linear(PROMPT_DIM, 64), nn.Mish(), nn.Linear(64, 64))
+            self.grasp = nn.Sequential(nn.Linear(PROMPT_FEATURES, 64), nn.Mish(), nn.Linear(64, 64))
             dims += 64
         self.state = nn.Sequential(nn.Linear(STATE_DIM, 64), nn.Mish(), nn.Linear(64, 64))
         self.prompt = nn.Embedding(cfg.n_prompts, 32)
@@ -167,7 +188,7 @@ class ObservationEncoder(nn.Module):
         if self.cfg.use_depth:
             parts += [self.depth[c](image(obs[f"{c}_depth"])) for c in self.cfg.depth_cameras]
         if self.cfg.use_grasp_prompt:
-            parts.append(self.grasp(flat(obs["grasp_prompt"])))
+            parts.append(self.grasp(grasp_prompt_features(flat(obs["grasp_prompt"]))))
         parts.append(self.state(flat(obs["state"])))
         parts.append(self.prompt(obs["prompt_id"]).repeat_interleave(To, dim=0))
         tokens = self.project(torch.cat(parts, dim=1)).reshape(B, To, -1) + self.time[:, :To]
