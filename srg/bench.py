@@ -81,6 +81,52 @@ def _median_dict(runs: list[dict]) -> dict:
 
 
 TARGET_ENV_STEPS = {"mujoco": 100.0, "pybullet": 25.0}
+TARGET_WINDOW_RATIO = 0.6  # env steps/s with exposure windows, mean of the ten exposures, over one render
+
+
+def _expert_steps_per_s(env, episodes: int) -> tuple[float, dict[str, float]]:
+    """Env steps per second of scripted-expert episodes, and sub-frames per step per camera."""
+    steps, wall = 0, 0.0
+    for shutter in env.shutters.values():
+        shutter.renders = 0
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        expert = env.task.expert(np.random.default_rng(seed))
+        expert.reset(env.backend)
+        while True:
+            t = time.perf_counter()
+            _, _, term, trunc, _ = env.step(expert.act(env.backend))
+            wall += time.perf_counter() - t
+            steps += 1
+            if term or trunc:
+                break
+    return steps / wall, {c: s.renders / steps for c, s in env.shutters.items()}
+
+
+def _exposure_windows(sim: str, image_size, episodes: int) -> dict:
+    """Env steps/s at each of the ten exposures with the sub-frames of their windows, beside
+    the one-render path (no sub-frames) measured in the same run."""
+    from srg.camera import EXPOSURES_MS
+    from srg.env import make_env
+
+    env = make_env("pickbig", sim, image_size=image_size)
+    try:
+        caps = {c: s.max_subframes for c, s in env.shutters.items()}
+        for s in env.shutters.values():
+            s.max_subframes = 1
+        env.exposure_ms = 100.0
+        one_render, _ = _expert_steps_per_s(env, episodes)
+        for c, s in env.shutters.items():
+            s.max_subframes = caps[c]
+        per_exposure, subframes = {}, {}
+        for t in EXPOSURES_MS:
+            env.exposure_ms = float(t)
+            per_exposure[str(t)], subframes[str(t)] = _expert_steps_per_s(env, episodes)
+    finally:
+        env.close()
+    return {"one_render_steps_per_s": one_render, "steps_per_s": per_exposure,
+            "mean_over_exposures_ratio": float(np.mean(list(per_exposure.values()))) / one_render,
+            "subframes_per_step": subframes}
 
 
 def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> dict:
@@ -93,7 +139,11 @@ def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> d
             runs = [_measure_profile(sim, profile, preset.image_size, episodes) for _ in range(repeats)]
             per_profile[profile] = _median_dict(runs)
         ours, plain = per_profile["harness"], per_profile["plain"]
+        windows = _median_dict([_exposure_windows(sim, preset.image_size, episodes) for _ in range(repeats)])
+        windows["target_ratio"] = TARGET_WINDOW_RATIO
+        windows["meets_target"] = windows["mean_over_exposures_ratio"] >= TARGET_WINDOW_RATIO
         result["sims"][sim] = {
+            "exposure_windows": windows,
             **ours,
             "plain_per_camera_path": plain,
             "env_steps_speedup_vs_plain": round(ours["env_steps_per_s"] / plain["env_steps_per_s"], 2),

@@ -77,6 +77,11 @@ def linear_to_srgb(x: np.ndarray) -> np.ndarray:
 _LINEAR_OF_CODE = srgb_to_linear(np.arange(256) / 255.0).astype(np.float32)
 
 
+def linear_of_codes(rgb: np.ndarray) -> np.ndarray:
+    """8-bit sRGB codes -> linear light (float32), by table."""
+    return _LINEAR_OF_CODE[rgb]
+
+
 @lru_cache(maxsize=4)
 def _srgb_code_of_linear_code(bits: int) -> np.ndarray:
     levels = 2 ** bits - 1
@@ -110,10 +115,17 @@ def expose(rgb: np.ndarray, exposure_ms: float, rng: np.random.Generator,
     rgb: (H, W, 3) or (N, H, W, 3) uint8. motion_px: the image motion (dx, dy) in pixels over
     one nominal exposure (100 ms), for the wrist camera; the streak is that times t / 100.
     """
-    t = check_exposure(exposure_ms)
     if rgb.dtype != np.uint8 or rgb.shape[-1] != 3:
         raise ValueError(f"expected uint8 images with 3 channels, got {rgb.dtype} {rgb.shape}")
-    linear = _LINEAR_OF_CODE[rgb]
+    return expose_linear(_LINEAR_OF_CODE[rgb], exposure_ms, rng, motion_px, params)
+
+
+def expose_linear(linear: np.ndarray, exposure_ms: float, rng: np.random.Generator,
+                  motion_px: tuple[float, float] | None = None, params: SensorParams = DEFAULT_SENSOR) -> np.ndarray:
+    """`expose` of an image already in linear light (float, 1 = the render's white), such as
+    the mean of an exposure window's sub-frames (srg/shutter.py)."""
+    t = check_exposure(exposure_ms)
+    linear = np.asarray(linear, np.float32)
     if motion_px is not None:
         scale = t / NOMINAL_EXPOSURE_MS
         dx, dy = motion_px[0] * scale, motion_px[1] * scale
@@ -122,15 +134,20 @@ def expose(rgb: np.ndarray, exposure_ms: float, rng: np.random.Generator,
             dx, dy = dx * params.max_blur_px / length, dy * params.max_blur_px / length
         kernel = motion_blur_kernel(dx, dy)
         if kernel is not None:
-            frames = linear.reshape(-1, *linear.shape[-3:])
-            linear = np.stack([cv2.filter2D(f, -1, kernel, borderType=cv2.BORDER_REFLECT) for f in frames])
-            linear = linear.reshape(rgb.shape)
+            shape = linear.shape
+            frames = linear.reshape(-1, *shape[-3:])
+            linear = np.stack([cv2.filter2D(f, -1, kernel, borderType=cv2.BORDER_REFLECT) for f in frames]).reshape(shape)
     electrons = linear * np.float32(params.full_well_e * t / NOMINAL_EXPOSURE_MS)
     noise_sd = np.sqrt(electrons + np.float32(params.read_noise_e ** 2))
     electrons = electrons + noise_sd * rng.standard_normal(electrons.shape, dtype=np.float32)
     levels = 2 ** params.adc_bits - 1
     codes = np.clip(np.rint(electrons * np.float32(levels / params.full_well_e)), 0, levels).astype(np.int32)
     return _srgb_code_of_linear_code(params.adc_bits)[codes]
+
+
+def linear_to_rgb8(linear: np.ndarray) -> np.ndarray:
+    """A linear image back to 8-bit sRGB, without noise: the nominal image of a window."""
+    return np.round(255.0 * linear_to_srgb(np.clip(linear, 0.0, 1.0))).astype(np.uint8)
 
 
 def image_motion_px(intrinsics, cam_T_prev: np.ndarray, cam_T_now: np.ndarray, depth_m: float) -> tuple[float, float]:

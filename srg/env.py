@@ -1,8 +1,11 @@
 """The gymnasium environment: one task in one simulator, observed through the two cameras.
 
 Observation (a Dict):
-  front_rgb, wrist_rgb   (H, W, 3) uint8, after the camera sensor model at `exposure_ms`
-                         (the raw render when `exposure_ms` is None)
+  front_rgb, wrist_rgb   (H, W, 3) uint8: what each camera integrates over its exposure window
+                         [t − exposure, t] (sub-frame renders between physics chunks, averaged
+                         in linear light: srg/shutter.py), through the camera sensor model at
+                         `exposure_ms`; when `exposure_ms` is None, the window's noise-free
+                         image at the nominal 100 ms (what the demonstrations record)
   front_depth, wrist_depth (H, W) float32 metres, the renderer's depth (the oracle provider)
   ee_pose                (7,) float32: TCP position (m) and quaternion (x, y, z, w), w >= 0
   gripper                (1,) float32: finger opening in metres
@@ -22,17 +25,19 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from srg.camera import check_exposure, expose, image_motion_px
+from srg.camera import NOMINAL_EXPOSURE_MS, check_exposure, expose_linear, linear_to_rgb8
 from srg.geometry import make_transform, matrix_to_quat
 from srg.sim import make_backend
 from srg.sim.base import Frame
-from srg.sim.robot import (FINGER_MAX_SPEED, HAND_LINK, HOME_Q, MAX_FINGER_WIDTH, PoseController,
+from srg.shutter import Shutter
+from srg.sim.robot import (FINGER_MAX_SPEED, HAND_LINK, HOME_Q, MAX_FINGER_WIDTH, ROBOT_LINKS, PoseController,
                            panda_kinematics, top_down_quat)
 from srg.tasks import TASKS
 
 WORKSPACE_LOW = np.array([0.20, -0.45, 0.005], dtype=np.float32)
 WORKSPACE_HIGH = np.array([0.85, 0.45, 0.60], dtype=np.float32)
 INTERPOLATION_SEGMENTS = 5  # joint targets ramp over the control period in this many pieces
+SHUTTER_TICK_STEPS = 5  # physics steps (10 ms) between the shutters' looks at the scene
 SETTLE_STEPS = 100  # physics steps after placing the objects, so they rest on the table
 DEFAULT_IMAGE_SIZE = (120, 160)  # (H, W): the cpu preset's
 
@@ -56,6 +61,9 @@ class SrgEnv(gym.Env):
         self.control_dt = 1.0 / ph.control_hz
         self.controller = PoseController(self.control_dt)
         self._hand_T_tcp = panda_kinematics().hand_T_tcp
+        # what moves in the images: the arm's links and the objects (srg/shutter.py)
+        self._tracked = ROBOT_LINKS + tuple(o.name for o in self.scene.objects)
+        self.shutters = {c.name: Shutter(self.backend, c.name) for c in self.scene.cameras}
         far = max(c.far for c in self.scene.cameras)
         self.observation_space = spaces.Dict({
             "front_rgb": spaces.Box(0, 255, (H, W, 3), np.uint8),
@@ -98,7 +106,8 @@ class SrgEnv(gym.Env):
         self.monitor = self.task.monitor(self.backend)
         self.sensor_rng = np.random.default_rng(np.random.SeedSequence([self.episode_seed, 2]))
         self.steps = 0
-        self._prev_wrist_pose = self.backend.camera_pose("wrist")
+        for shutter in self.shutters.values():
+            shutter.reset()
         return self._observe(), self._info(None)
 
     def step(self, action):
@@ -116,19 +125,33 @@ class SrgEnv(gym.Env):
         max_dw = 2 * FINGER_MAX_SPEED * self.control_dt
         f_next = self.finger_target + np.clip((0.0 if closed else MAX_FINGER_WIDTH) - self.finger_target, -max_dw, max_dw)
         t1 = time.perf_counter()
-        n_sub = self.scene.physics.substeps
+        # The physics runs in chunks; between them each camera's shutter may take a sub-frame
+        # of the exposure window ending at this step's observation (srg/shutter.py).
+        window_ms = self.window_ms
+        window_start = self.backend.sim_time + self.control_dt - window_ms / 1000.0
+        chunks = self.scene.physics.substeps // INTERPOLATION_SEGMENTS // SHUTTER_TICK_STEPS
+        subframe_seconds = 0.0
         for k in range(1, INTERPOLATION_SEGMENTS + 1):
             alpha = k / INTERPOLATION_SEGMENTS
             self.backend.set_joint_targets(self.q_target + alpha * (q_next - self.q_target),
                                            self.finger_target + alpha * (f_next - self.finger_target))
-            self.backend.step(n_sub // INTERPOLATION_SEGMENTS)
+            for c in range(chunks):
+                self.backend.step(SHUTTER_TICK_STEPS)
+                now = self.backend.sim_time
+                if (k < INTERPOLATION_SEGMENTS or c < chunks - 1) and now >= window_start - 1e-9:
+                    ts = time.perf_counter()  # (the observation's own render ends the window)
+                    points = self._tracked_points()
+                    for shutter in self.shutters.values():
+                        shutter.tick(now, window_start, window_ms, points)
+                    subframe_seconds += time.perf_counter() - ts
         self.q_target, self.finger_target = q_next, f_next
         self.steps += 1
         t2 = time.perf_counter()
         end = self.monitor.update(closed)
         t3 = time.perf_counter()
         self.timings["control"] += t1 - t0
-        self.timings["physics"] += t2 - t1
+        self.timings["physics"] += t2 - t1 - subframe_seconds
+        self.timings["subframes"] += subframe_seconds
         self.timings["checks"] += t3 - t2
         truncated = end is None and self.steps >= self.task.max_steps
         end_reason = end or ("time_limit" if truncated else None)
@@ -147,6 +170,14 @@ class SrgEnv(gym.Env):
         T = make_transform(*self.backend.body_pose(HAND_LINK)) @ self._hand_T_tcp
         return T[:3, 3], matrix_to_quat(T[:3, :3])
 
+    def _tracked_points(self) -> np.ndarray:
+        return np.array([self.backend.body_pose(name)[0] for name in self._tracked])
+
+    @property
+    def window_ms(self) -> float:
+        """How long each camera integrates: the exposure, or the nominal one for raw frames."""
+        return NOMINAL_EXPOSURE_MS if self.exposure_ms is None else self.exposure_ms
+
     def _observe(self) -> dict:
         b = self.backend
         t0 = time.perf_counter()
@@ -154,15 +185,12 @@ class SrgEnv(gym.Env):
         wrist = b.render("wrist", depth=True)
         t1 = time.perf_counter()
         self.frames = {"front": front, "wrist": wrist}
-        wrist_pose = b.camera_pose("wrist")
-        # image motion of the wrist camera over the last control period (= one nominal exposure)
-        self.wrist_motion_px = image_motion_px(b.camera_intrinsics("wrist"), self._prev_wrist_pose, wrist_pose,
-                                               float(np.median(wrist.depth)))
-        front_rgb, wrist_rgb = front.rgb, wrist.rgb
-        if self.exposure_ms is not None:
-            front_rgb = expose(front.rgb, self.exposure_ms, self.sensor_rng)
-            wrist_rgb = expose(wrist.rgb, self.exposure_ms, self.sensor_rng, motion_px=self.wrist_motion_px)
-        self._prev_wrist_pose = wrist_pose
+        images, points = {}, self._tracked_points()
+        for name, frame in self.frames.items():
+            linear = self.shutters[name].integrate(b.sim_time, frame.rgb, self.window_ms, points)
+            images[name] = (linear_to_rgb8(linear) if self.exposure_ms is None
+                            else expose_linear(linear, self.exposure_ms, self.sensor_rng))
+        front_rgb, wrist_rgb = images["front"], images["wrist"]
         self.timings["render"] += t1 - t0
         self.timings["sensor"] += time.perf_counter() - t1
         pos, quat = self.tcp_pose()
