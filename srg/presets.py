@@ -41,6 +41,9 @@ class PerceptionSection:
     lr: float
     augment_prob: float  # share of each training batch that also goes through AugFusion
     eval_every: int  # evaluate every n-th step of the held-out episodes
+    # "nominal": the demos' 100 ms frames and photometric augmentation; "exposure_sweep": the
+    # first regime, through the sensor model at 8-190 ms (the test range): an ablation only
+    training_images: str = "nominal"
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,11 @@ def load_preset(path: Path) -> Preset:
     if preset.policy.precision not in PRECISIONS:
         raise ConfigError(f"{path}: [policy] precision must be one of {', '.join(PRECISIONS)}, "
                           f"got {preset.policy.precision!r}")
+    from srg.perception.train import TRAINING_IMAGES
+
+    if preset.perception.training_images not in TRAINING_IMAGES:
+        raise ConfigError(f"{path}: [perception] training_images must be one of {', '.join(TRAINING_IMAGES)}, "
+                          f"got {preset.perception.training_images!r}")
     if preset.policy.train_seeds < 1:
         raise ConfigError(f"{path}: [policy] train_seeds must be at least 1, got {preset.policy.train_seeds}")
     if preset.name != path.stem:

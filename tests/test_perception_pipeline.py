@@ -63,3 +63,18 @@ def test_oracle_perception_is_exact(trained):
     grasp = evaluate("grasp", demos, root / "perception", root / "oracle", PRESETS.get("smoke"), "mujoco",
                      depth_provider="oracle", detector="oracle")
     assert all(r["within_tol"] == 1 and r["centre_err_px"] == 0 for r in grasp["rows"])
+
+
+def test_perception_trains_on_nominal_frames_unless_the_ablation_asks():
+    import numpy as np
+
+    from srg.perception.train import EXPOSURE_RANGE_MS, training_exposures
+    from srg.presets import PRESETS
+
+    rng = np.random.default_rng(0)
+    assert np.all(training_exposures("nominal", 64, rng) == 100.0)
+    sweep = training_exposures("exposure_sweep", 64, rng)
+    assert EXPOSURE_RANGE_MS[0] <= sweep.min() and sweep.max() <= EXPOSURE_RANGE_MS[1] and sweep.std() > 10
+    with pytest.raises(ValueError, match="nominal"):
+        training_exposures("all", 4, rng)
+    assert all(PRESETS.get(n).perception.training_images == "nominal" for n in PRESETS.names())

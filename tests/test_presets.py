@@ -25,6 +25,12 @@ def test_bad_preset_files_name_the_file_and_key(tmp_path):
     f.write_text(good.replace("[eval]", 'precision = "fp16"\n\n[eval]'))
     with pytest.raises(ConfigError, match=r"mine.toml.*precision.*fp32, bf16.*fp16"):
         load_preset(f)
+    f.write_text(good.replace("[policy]", 'training_images = "test_exposures"\n\n[policy]'))
+    with pytest.raises(ConfigError, match=r"mine.toml.*training_images.*nominal, exposure_sweep"):
+        load_preset(f)
+    f.write_text(good.replace("train_seeds = 1", "train_seeds = 0"))
+    with pytest.raises(ConfigError, match=r"mine.toml.*train_seeds.*at least 1"):
+        load_preset(f)
     f.write_text(good.replace("lr = 0.002", "lr = 1"))  # an int where a float is expected is fine
     assert load_preset(f).perception.lr == 1.0
     f.write_text(good.replace('name = "mine"', 'name = "other"'))

@@ -6,7 +6,8 @@ with a class id (object / strategy, `Task.classes`). Detectors:
 
 - `learned`: a small centre-heatmap detector on RGB-D (CenterNet-style: a heatmap per class,
   and at each centre a sub-pixel offset, log size and (sin 2theta, cos 2theta)), trained by
-  `srg perception train-grasp` on the demo labels under random exposures and AugFusion.
+  `srg perception train-grasp` on the demo labels at the nominal exposure with AugFusion
+  (`srg/perception/train.py`: the exposures the sweep tests are never seen in training).
 - `oracle`: the label itself, with optional seeded pixel noise and drop-out.
 - `yolo_obb`: ultralytics YOLO11-OBB from a weights file, an optional extra.
 

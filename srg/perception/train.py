@@ -1,8 +1,13 @@
 """Training of the perception models (depth student, grasp detector) on recorded demos.
 
-Both see what the cameras will see at evaluation: every training image goes through the camera
-sensor model at a random exposure (log-uniform over 8-190 ms, beyond the swept 10-170 ms) and,
-with probability `augment_prob`, through AugFusion. Checkpoints are state dicts (model and its
+Both train on the demos' nominal frames: every training image goes through the camera sensor
+model at the nominal 100 ms (its noise) and, with probability `augment_prob`, through
+AugFusion's photometric operations, as the paper fine-tunes its detector on annotated demo
+frames and takes its depth model from a foundation model; the exposures the sweep tests are
+never seen in training. The preset's `[perception] training_images = "exposure_sweep"` keeps
+the first regime for an ablation: the sensor model at a random exposure, log-uniform over
+8-190 ms, which is the very range the sweep tests (so a front end trained that way has seen
+the test conditions, and DP, which has no front end, has not). Checkpoints are state dicts (model and its
 EMA) written to a temporary file and renamed, next to a JSON of the resolved config and its
 provenance; `train_log.csv` gets a row every `log_every` steps, flushed.
 """
@@ -17,26 +22,40 @@ from typing import Callable
 import numpy as np
 import torch
 
-from srg.camera import expose
+from srg.camera import NOMINAL_EXPOSURE_MS, expose
 from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
 from srg.provenance import provenance
 from srg.training import EMA, deterministic, optimizer_step, save_checkpoint, warmup_cosine
 
-EXPOSURE_RANGE_MS = (8.0, 190.0)
+EXPOSURE_RANGE_MS = (8.0, 190.0)  # the "exposure_sweep" regime's
+TRAINING_IMAGES = ("nominal", "exposure_sweep")
 
 
-def exposed_batch(frames: FrameSet, idx: np.ndarray, rng: np.random.Generator, exposures_ms=None) -> torch.Tensor:
-    """RGB of frames `idx` through the camera model, (B, 3, H, W) float in [0, 1]. Exposures
-    are drawn log-uniformly unless given (one per frame, or one for all)."""
-    if exposures_ms is None:
+def training_exposures(regime: str, n: int, rng: np.random.Generator) -> np.ndarray:
+    """The exposure each of `n` training images goes through the sensor model at."""
+    if regime == "nominal":
+        return np.full(n, NOMINAL_EXPOSURE_MS)
+    if regime == "exposure_sweep":
         lo, hi = np.log(EXPOSURE_RANGE_MS)
-        exposures_ms = np.exp(rng.uniform(lo, hi, len(idx)))
+        return np.exp(rng.uniform(lo, hi, n))
+    raise ValueError(f"training_images must be one of {', '.join(TRAINING_IMAGES)}, got {regime!r}")
+
+
+def exposed_batch(frames: FrameSet, idx: np.ndarray, rng: np.random.Generator, exposures_ms=None,
+                  regime: str = "exposure_sweep") -> torch.Tensor:
+    """RGB of frames `idx` through the camera model, (B, 3, H, W) float in [0, 1], at the given
+    exposures (one per frame, or one for all), else at the training regime's."""
+    if exposures_ms is None:
+        exposures_ms = training_exposures(regime, len(idx), rng)
     exposures_ms = np.broadcast_to(np.asarray(exposures_ms, dtype=float), (len(idx),))
     out = np.empty((len(idx), *frames.rgb.shape[1:]), np.uint8)
     for j, (i, t) in enumerate(zip(idx, exposures_ms)):
-        motion = tuple(frames.motion_px[i]) if frames.camera[i] == CAMERAS.index("wrist") else None
+        # the frames hold their nominal window's motion already; a longer or shorter exposure
+        # changes the wrist's streak by the difference (the first regime's approximation)
+        wrist = frames.camera[i] == CAMERAS.index("wrist") and abs(t - NOMINAL_EXPOSURE_MS) > 1e-6
+        motion = tuple(frames.motion_px[i] * (t - NOMINAL_EXPOSURE_MS) / t) if wrist and t > NOMINAL_EXPOSURE_MS else None
         out[j] = expose(frames.rgb[i], float(t), rng, motion_px=motion)
     return torch.from_numpy(out).permute(0, 3, 1, 2).float().div_(255)
 
@@ -110,7 +129,8 @@ def object_weights(frames: FrameSet, idx: np.ndarray) -> torch.Tensor:
 
 
 def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
-                augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True) -> dict:
+                augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
+                training_images: str = "nominal") -> dict:
     from srg.perception.depth import MAX_DEPTH, DepthStudentNet, depth_loss, input_planes
 
     deterministic(seed)  # the initial weights too: torch's own seed differs in every process
@@ -119,20 +139,22 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
 
     def loss_fn(rng, gen):
         idx = rng.integers(0, len(frames), batch)
-        rgb = augment(exposed_batch(frames, idx, rng), augment_prob, rng, gen)
+        rgb = augment(exposed_batch(frames, idx, rng, regime=training_images), augment_prob, rng, gen)
         gt = depth[idx].unsqueeze(1)
         cams = [CAMERAS[c] for c in frames.camera[idx]]
         return depth_loss(model(input_planes(rgb, cams)), gt, (gt > 0) & (gt < MAX_DEPTH), object_weights(frames, idx))
 
     cfg = {"kind": "depth_student", "width": width, "steps": steps, "batch": batch, "lr": lr,
-           "augment_prob": augment_prob, "object_weight": OBJECT_WEIGHT, "train_frames": len(frames),
+           "augment_prob": augment_prob, "training_images": training_images, "object_weight": OBJECT_WEIGHT,
+           "train_frames": len(frames),
            **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="depth_student", config=cfg, seed=seed,
                progress=progress)
 
 
 def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
-                augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True) -> dict:
+                augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
+                training_images: str = "nominal") -> dict:
     """The learned grasp detector on front-camera frames. Its depth input is the renderer's
     (the teacher's, as the policy's training data); at evaluation it gets the student's."""
     from srg.perception.grasp import GraspNet, detector_inputs, detector_loss, grasp_targets
@@ -149,12 +171,13 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
 
     def loss_fn(rng, gen):
         idx = useful[rng.integers(0, len(useful), batch)]
-        rgb = augment(exposed_batch(frames, idx, rng), augment_prob, rng, gen)
+        rgb = augment(exposed_batch(frames, idx, rng, regime=training_images), augment_prob, rng, gen)
         heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
         heat, reg = model(detector_inputs(rgb, depth[idx]))
         return detector_loss(heat, reg, heat_t, reg_t, mask)
 
     cfg = {"kind": "grasp_detector", "n_classes": n_classes, "width": width, "steps": steps, "batch": batch,
-           "lr": lr, "augment_prob": augment_prob, "train_frames": int(len(useful)), **(config or {})}
+           "lr": lr, "augment_prob": augment_prob, "training_images": training_images,
+           "train_frames": int(len(useful)), **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="grasp_detector", config=cfg, seed=seed,
                progress=progress)
