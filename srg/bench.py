@@ -32,26 +32,36 @@ def _median_ms(fn, n: int) -> float:
     return float(np.median(ts) * 1000)
 
 
+def _expert_episodes(env, episodes: int) -> dict:
+    """Scripted-expert episodes (seeds 0..n-1) timed step by step: steps, env steps per second,
+    and sub-frames rendered per step per camera."""
+    steps, wall = 0, 0.0
+    for shutter in env.shutters.values():
+        shutter.renders = 0
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        expert = env.task.expert(np.random.default_rng(seed))
+        expert.reset(env.backend)
+        while True:
+            t = time.perf_counter()
+            _, _, term, trunc, _ = env.step(expert.act(env.backend))
+            wall += time.perf_counter() - t
+            steps += 1
+            if term or trunc:
+                break
+    return {"steps": steps, "steps_per_s": steps / wall,
+            "subframes_per_step": {c: s.renders / steps for c, s in env.shutters.items()}}
+
+
 def _measure_profile(sim: str, profile: str, image_size, episodes: int) -> dict:
     from srg.env import make_env
 
     env = make_env("pickbig", sim, image_size=image_size, exposure_ms=100, render_profile=profile)
     try:
         # environment steps: expert episodes with both cameras and the sensor model, as in a sweep
-        steps, wall = 0, 0.0
         env.timings.clear()
-        for seed in range(episodes):
-            env.reset(seed=seed)
-            env.timings.clear() if seed == 0 else None
-            expert = env.task.expert(np.random.default_rng(seed))
-            expert.reset(env.backend)
-            while True:
-                t = time.perf_counter()
-                _, _, term, trunc, _ = env.step(expert.act(env.backend))
-                wall += time.perf_counter() - t
-                steps += 1
-                if term or trunc:
-                    break
+        run = _expert_episodes(env, episodes)
+        steps = run["steps"]
         breakdown = {k: round(v / steps * 1000, 3) for k, v in env.timings.items()}
         # camera frames (colour + depth) and bare physics, mid-episode
         env.reset(seed=0)
@@ -60,7 +70,7 @@ def _measure_profile(sim: str, profile: str, image_size, episodes: int) -> dict:
         n_sub = env.scene.physics.substeps
         physics_ms = _median_ms(lambda: env.backend.step(n_sub), 30)
         return {
-            "env_steps_per_s": round(steps / wall, 2),
+            "env_steps_per_s": round(run["steps_per_s"], 2),
             "env_step_ms": {k: v for k, v in sorted(breakdown.items())},
             "ms_per_frame": {k: round(v, 3) for k, v in frame_ms.items()},
             "physics_steps_per_s": round(n_sub / (physics_ms / 1000), 1),
@@ -84,25 +94,6 @@ TARGET_ENV_STEPS = {"mujoco": 100.0, "pybullet": 25.0}
 TARGET_WINDOW_RATIO = 0.6  # env steps/s with exposure windows, mean of the ten exposures, over one render
 
 
-def _expert_steps_per_s(env, episodes: int) -> tuple[float, dict[str, float]]:
-    """Env steps per second of scripted-expert episodes, and sub-frames per step per camera."""
-    steps, wall = 0, 0.0
-    for shutter in env.shutters.values():
-        shutter.renders = 0
-    for seed in range(episodes):
-        env.reset(seed=seed)
-        expert = env.task.expert(np.random.default_rng(seed))
-        expert.reset(env.backend)
-        while True:
-            t = time.perf_counter()
-            _, _, term, trunc, _ = env.step(expert.act(env.backend))
-            wall += time.perf_counter() - t
-            steps += 1
-            if term or trunc:
-                break
-    return steps / wall, {c: s.renders / steps for c, s in env.shutters.items()}
-
-
 def _exposure_windows(sim: str, image_size, episodes: int) -> dict:
     """Env steps/s at each of the ten exposures with the sub-frames of their windows, beside
     the one-render path (no sub-frames) measured in the same run."""
@@ -115,13 +106,14 @@ def _exposure_windows(sim: str, image_size, episodes: int) -> dict:
         for s in env.shutters.values():
             s.max_subframes = 1
         env.exposure_ms = 100.0
-        one_render, _ = _expert_steps_per_s(env, episodes)
+        one_render = _expert_episodes(env, episodes)["steps_per_s"]
         for c, s in env.shutters.items():
             s.max_subframes = caps[c]
         per_exposure, subframes = {}, {}
         for t in EXPOSURES_MS:
             env.exposure_ms = float(t)
-            per_exposure[str(t)], subframes[str(t)] = _expert_steps_per_s(env, episodes)
+            run = _expert_episodes(env, episodes)
+            per_exposure[str(t)], subframes[str(t)] = run["steps_per_s"], run["subframes_per_step"]
     finally:
         env.close()
     return {"one_render_steps_per_s": one_render, "steps_per_s": per_exposure,
