@@ -4,6 +4,9 @@
 `paper` follows the paper's choices for GPUs. Sections are added as the harness grows; an
 unknown section or key, or a value of the wrong type, is an error naming the file and key
 (srg/config.py).
+
+An ablation preset names the preset it changes, `extends = "cpu"`, and sets only the keys that
+differ; its runs and results live under its own name, beside the preset it extends.
 """
 
 from __future__ import annotations
@@ -89,15 +92,38 @@ class Preset:
     perception: PerceptionSection
     policy: PolicySection
     eval: EvalSection
+    extends: str = ""  # the preset this one changes ("" for a preset of its own)
 
     @property
     def image_size(self) -> tuple[int, int]:
         return (self.sim.image_height, self.sim.image_width)
 
 
+def _preset_table(path: Path, children: tuple[str, ...] = ()) -> dict:
+    """The TOML table of `path` laid over the table of the preset it extends, section by section."""
+    table = read_toml(path)
+    parent = table.get("extends")
+    if parent is None:
+        return table
+    if not isinstance(parent, str) or not parent:
+        raise ConfigError(f"{path}: extends must name a preset, got {parent!r}")
+    if parent == path.stem or parent in children:
+        raise ConfigError(f"{path}: extends {parent!r} makes a cycle ({' -> '.join(children + (path.stem, parent))})")
+    parent_path = path.parent / f"{parent}.toml"
+    if not parent_path.exists():
+        raise ConfigError(f"{path}: extends {parent!r}, but there is no {parent_path}")
+    merged = _preset_table(parent_path, children + (path.stem,))
+    for key, value in table.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return merged
+
+
 def load_preset(path: Path) -> Preset:
     path = Path(path)
-    preset = from_table(Preset, read_toml(path), str(path))
+    preset = from_table(Preset, _preset_table(path), str(path))
     if preset.policy.precision not in PRECISIONS:
         raise ConfigError(f"{path}: [policy] precision must be one of {', '.join(PRECISIONS)}, "
                           f"got {preset.policy.precision!r}")

@@ -77,4 +77,6 @@ def test_perception_trains_on_nominal_frames_unless_the_ablation_asks():
     assert EXPOSURE_RANGE_MS[0] <= sweep.min() and sweep.max() <= EXPOSURE_RANGE_MS[1] and sweep.std() > 10
     with pytest.raises(ValueError, match="nominal"):
         training_exposures("all", 4, rng)
-    assert all(PRESETS.get(n).perception.training_images == "nominal" for n in PRESETS.names())
+    # only an ablation preset, one that names the preset it changes, may train on the test range
+    own = [PRESETS.get(n) for n in PRESETS.names() if not PRESETS.get(n).extends]
+    assert own and all(p.perception.training_images == "nominal" for p in own)

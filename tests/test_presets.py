@@ -39,3 +39,22 @@ def test_bad_preset_files_name_the_file_and_key(tmp_path):
     f.write_text("name = [")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_preset(f)
+
+
+def test_an_extending_preset_changes_only_what_it_sets(tmp_path):
+    (tmp_path / "base.toml").write_text((PRESET_DIR / "smoke.toml").read_text().replace('name = "smoke"', 'name = "base"'))
+    (tmp_path / "abl.toml").write_text('extends = "base"\nname = "abl"\ndescription = "an ablation"\n'
+                                       '[perception]\ntraining_images = "exposure_sweep"\n')
+    base, abl = load_preset(tmp_path / "base.toml"), load_preset(tmp_path / "abl.toml")
+    assert abl.extends == "base" and abl.perception.training_images == "exposure_sweep"
+    assert abl.perception.depth_steps == base.perception.depth_steps and abl.policy == base.policy
+    assert abl.sim == base.sim and abl.eval == base.eval
+    (tmp_path / "abl.toml").write_text('extends = "nowhere"\nname = "abl"\n')
+    with pytest.raises(ConfigError, match="abl.toml.*nowhere"):
+        load_preset(tmp_path / "abl.toml")
+    (tmp_path / "abl.toml").write_text('extends = "abl"\nname = "abl"\n')
+    with pytest.raises(ConfigError, match="cycle"):
+        load_preset(tmp_path / "abl.toml")
+    (tmp_path / "abl.toml").write_text('extends = "base"\nname = "abl"\ndescription = "x"\n[perception]\ndepth_stepz = 1\n')
+    with pytest.raises(ConfigError, match="abl.toml.*depth_stepz"):
+        load_preset(tmp_path / "abl.toml")
