@@ -17,10 +17,11 @@ def _text(img: np.ndarray, text: str, x: int, y: int, scale: int) -> None:
     cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, (0, 0, 0), 1, cv2.LINE_AA)
 
 
-def exposure_strip(task: str, sim: str, out: Path, image_size=(120, 160), seed: int = 0, expert_steps: int = 12,
+def exposure_strip(task: str, sim: str, out: Path, image_size=(120, 160), seed: int = 0, expert_steps: int = 9,
                    scale: int = 2) -> dict:
-    """Run the expert `expert_steps` steps into episode `seed` (the gripper on its way down, so
-    the arm moves in the front view and the scene in the wrist view) once at each exposure, and
+    """Run the expert `expert_steps` steps into episode `seed` once at each exposure (at step 9
+    the arm swings across the front view and the table slides through the wrist view, so the
+    long exposures streak both), and
     lay out what both cameras record then: each exposure's window of sub-frames through the
     sensor model, as a sweep's policy sees it. Rows are labelled by camera, columns by exposure,
     the whole by simulator and task."""
