@@ -21,9 +21,8 @@ def exposure_strip(task: str, sim: str, out: Path, image_size=(120, 160), seed: 
                    scale: int = 2) -> dict:
     """Run the expert `expert_steps` steps into episode `seed` once at each exposure (at step 9
     the arm swings across the front view and the table slides through the wrist view, so the
-    long exposures streak both), and
-    lay out what both cameras record then: each exposure's window of sub-frames through the
-    sensor model, as a sweep's policy sees it. Rows are labelled by camera, columns by exposure,
+    long exposures streak both), and lay out what both cameras record then: each exposure's
+    window of sub-frames through the sensor model, as a sweep's policy sees it. Rows are labelled by camera, columns by exposure,
     the whole by simulator and task."""
     from srg.env import make_env
 
