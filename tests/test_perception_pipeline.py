@@ -1,6 +1,7 @@
 """End to end at toy scale: demos -> train-depth -> train-grasp -> eval, through the CLI code."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -47,6 +48,10 @@ def test_eval_writes_a_row_per_exposure(trained, kind):
     rows = list(csv.DictReader(open(root / "results" / f"perception_{kind}.csv")))
     exposures = sorted({int(r["exposure_ms"]) for r in rows})
     assert exposures == list(EXPOSURES_MS) and len(out["rows"]) == len(rows)
+    models = json.loads((root / "results" / f"perception_{kind}.json").read_text())["models"]
+    expected = {"depth_student.pt"} | ({"grasp_detector.pt"} if kind == "grasp" else set())
+    assert set(models) == expected
+    assert all(m["training_images"] == "nominal" and m["provenance"]["git_commit"] for m in models.values())
     if kind == "depth":
         assert {r["camera"] for r in rows} == {"front", "wrist"}
         assert all(float(r["abs_rel"]) >= 0 for r in rows)

@@ -1,12 +1,15 @@
 """`srg perception eval`: the depth provider and the grasp detector on held-out demo frames at
 each of the ten exposures. Rows go to results/<preset>/<sim>/<task>/perception_{depth,grasp}.csv
 (`Layout.perception_results`, written whole to a temporary file and renamed), with a JSON beside
-it holding the rows, their provenance and the hash of the weights measured (`weights_hash`),
-by which the pipeline knows whether they still describe the models on disk."""
+it holding the rows, their provenance, the training records of the models measured (their
+config, `training_images` included, and the commit that trained them) and the hash of their
+weights (`weights_hash`), by which the pipeline knows whether the rows still describe the
+models on disk."""
 
 from __future__ import annotations
 
 import csv
+import json
 import time
 from pathlib import Path
 
@@ -128,6 +131,19 @@ def weights_hash(kind: str, perception_dir: Path, depth_provider: str = "student
     return h.hexdigest()[:16]
 
 
+def training_records(kind: str, perception_dir: Path, depth_provider: str = "student",
+                     detector: str = "learned") -> dict:
+    """What `fit` recorded beside each trained weights file this evaluation reads (by file name)."""
+    from srg.perception import weights_files
+
+    records = {}
+    for path in weights_files(depth_provider, detector if kind == "grasp" else None, perception_dir):
+        record = path.with_suffix(".json")
+        if record.exists():
+            records[path.name] = json.loads(record.read_text())
+    return records
+
+
 def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out: Path, preset, sim: str, seed: int = 0,
              depth_provider: str = "student", detector: str = "learned") -> dict:
     t0 = time.perf_counter()
@@ -149,6 +165,7 @@ def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out: Path, preset,
     _write_csv(path, rows)
     write_json_atomic(path.with_suffix(".json"), {
         "rows": rows, "weights_hash": weights_hash(kind, perception_dir, depth_provider, detector),
+        "models": training_records(kind, perception_dir, depth_provider, detector),
         "provenance": provenance(kind=kind, sim=sim, preset=preset.name, demos=str(demo_dir),
                                  perception_dir=str(perception_dir), seed=seed, depth_provider=depth_provider,
                                  detector=detector, eval_episodes_from=p.train_fraction)})
