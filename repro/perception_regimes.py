@@ -1,0 +1,150 @@
+"""Perception trained on nominal frames against the ablation trained on the test exposures.
+
+    python repro/perception_regimes.py --root DIR [--run] [--sims mujoco,pybullet] [--task pickbig]
+        [--out results/checks/perception_regimes]
+
+With `--run`, first runs `srg pipeline perception` under `--root` for the `cpu` preset (the depth
+student and the grasp detector train on the demos' nominal 100 ms frames with AugFusion) and for
+`cpu-exposure-sweep` (the same, but every training frame goes through the sensor model at an
+exposure drawn from 8-190 ms: the range the sweep tests). Stages already done are skipped.
+
+Then reads both presets' perception results from `--root`, and the committed ones of the first
+camera model (results/cpu/<sim>/<task>/, trained on the exposure sweep before the shutter and the
+12-bit sensor), and writes to `--out`: copies of the CSVs and JSONs, summary.json (front and
+wrist depth AbsRel, detector within-tolerance and centre error per exposure, each series' training
+regime and commits) and curves.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+SOURCE = Path(__file__).resolve().parents[1]
+PRESETS = ("cpu", "cpu-exposure-sweep")
+AT_MS = (10, 100, 170)
+
+
+def _series(results: Path, label: str) -> dict:
+    """One preset's perception results of one (sim, task), as curves over exposure."""
+    from srg.presets import PRESETS as REGISTRY
+
+    depth_rows = list(csv.DictReader(open(results / "perception_depth.csv")))
+    grasp_rows = list(csv.DictReader(open(results / "perception_grasp.csv")))
+    meta = {k: json.loads((results / f"perception_{k}.json").read_text()) for k in ("depth", "grasp")}
+
+    def curve(rows, value, **where):
+        return {int(r["exposure_ms"]): float(r[value]) for r in rows if all(r[k] == v for k, v in where.items())}
+
+    models = {**meta["depth"].get("models", {}), **meta["grasp"].get("models", {})}
+    preset = depth_rows[0]["preset"]
+    if models:
+        regimes = {m.get("training_images", "exposure_sweep") for m in models.values()}
+        regime, regime_from = "/".join(sorted(regimes)), "the models' training records"
+        train_commits = sorted({m["provenance"]["git_commit"] for m in models.values()})
+    else:  # evaluated before the JSON carried the training records
+        regime, regime_from = REGISTRY.get(preset).perception.training_images, f"preset {preset} at the eval commit"
+        train_commits = []
+    return {"label": label, "preset": preset, "training_images": regime, "training_images_from": regime_from,
+            "train_commits": train_commits, "eval_commit": meta["depth"]["provenance"]["git_commit"],
+            "depth_abs_rel_front": curve(depth_rows, "abs_rel", camera="front"),
+            "depth_abs_rel_wrist": curve(depth_rows, "abs_rel", camera="wrist"),
+            "grasp_within_tol": curve(grasp_rows, "within_tol"),
+            "grasp_centre_err_mm": curve(grasp_rows, "centre_err_mm"),
+            "grasp_within_tol_oracle_depth": curve(grasp_rows, "within_tol_oracle_depth")}
+
+
+PANELS = (("depth_abs_rel_front", "depth AbsRel, front camera"), ("depth_abs_rel_wrist", "depth AbsRel, wrist camera"),
+          ("grasp_within_tol", "detector: grasps within tolerance"))
+STYLE = {"nominal (100 ms frames)": ("C0", "o-"), "exposure_sweep (8-190 ms frames)": ("C3", "s-"),
+         "first camera, exposure_sweep (results/cpu)": ("0.5", "x--")}
+
+
+def plot(summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from srg.camera import EXPOSURES_MS
+    from srg.files import atomic_path
+
+    sims = list(summary["sims"])
+    fig, axes = plt.subplots(len(sims), len(PANELS), figsize=(4.2 * len(PANELS), 3.3 * len(sims)), squeeze=False)
+    for row, sim in zip(axes, sims):
+        for ax, (key, title) in zip(row, PANELS):
+            for s in summary["sims"][sim]:
+                color, style = STYLE[s["label"]]
+                xs = sorted(s[key])
+                ax.plot(xs, [s[key][t] for t in xs], style, color=color, label=s["label"], lw=1.6, ms=4)
+            ax.set_title(f"{sim} {summary['task']}: {title}", fontsize=9)
+            ax.set_xticks(list(EXPOSURES_MS), [f"{t:g}" for t in EXPOSURES_MS], rotation=45, fontsize=7)
+            ax.axvline(100, color="k", lw=0.6, alpha=0.4)
+            ax.grid(alpha=0.3)
+            if key == "grasp_within_tol":
+                ax.set_ylim(-0.03, 1.03)
+        row[0].set_ylabel("AbsRel (lower is better)")
+        row[-1].set_ylabel("share of frames (higher is better)")
+    for ax in axes[-1]:
+        ax.set_xlabel("exposure (ms); the line marks the nominal 100 ms", fontsize=8)
+    handles, names = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=len(names), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--root", type=Path, required=True, help="the root the perception pipelines ran under")
+    ap.add_argument("--run", action="store_true", help="run `srg pipeline perception` for both presets first")
+    ap.add_argument("--sims", default="mujoco,pybullet")
+    ap.add_argument("--task", default="pickbig")
+    ap.add_argument("--cores", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=SOURCE / "results" / "checks" / "perception_regimes")
+    args = ap.parse_args()
+    sims = [s for s in args.sims.replace(",", " ").split() if s]
+
+    from srg.files import write_json_atomic
+    from srg.layout import Layout
+
+    if args.run:
+        for preset in PRESETS:
+            subprocess.run([sys.executable, "-m", "srg", "pipeline", "perception", "--preset", preset, "--sims",
+                            ",".join(sims), "--tasks", args.task, "--cores", str(args.cores), "--root",
+                            str(args.root)], check=True, cwd=SOURCE)
+
+    labels = {"cpu": "nominal (100 ms frames)", "cpu-exposure-sweep": "exposure_sweep (8-190 ms frames)"}
+    summary = {"what": __doc__.split("\n")[0], "task": args.task, "sims": {},
+               "command": f"python repro/perception_regimes.py --root DIR --run --sims {','.join(sims)} "
+                          f"--task {args.task}"}
+    for sim in sims:
+        series = []
+        for preset in PRESETS:
+            results = Layout(preset, args.root).perception_results(sim, args.task, "depth").parent
+            series.append(_series(results, labels[preset]))
+            copy = args.out / preset / sim / args.task
+            copy.mkdir(parents=True, exist_ok=True)
+            for f in sorted(results.glob("perception_*")):
+                shutil.copyfile(f, copy / f.name)
+        first = Layout("cpu", SOURCE).perception_results(sim, args.task, "depth").parent
+        if (first / "perception_depth.csv").exists():
+            series.append(_series(first, "first camera, exposure_sweep (results/cpu)"))
+        summary["sims"][sim] = series
+    summary["at_10_100_170_ms"] = {
+        sim: {s["label"]: {k: [round(s[k][t], 4) for t in AT_MS] for k, _ in PANELS + (("grasp_centre_err_mm", ""),)}
+              for s in series} for sim, series in summary["sims"].items()}
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(args.out / "summary.json", summary)
+    plot(summary, args.out / "curves.png")
+    print(json.dumps(summary["at_10_100_170_ms"], indent=1))
+
+
+if __name__ == "__main__":
+    main()
