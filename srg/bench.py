@@ -386,6 +386,126 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
             "runs": runs, "provenance": provenance(preset=preset.name, sim=sim, task=task)}
 
 
+TRAIN_STEP_TARGETS = {"full": 1.25, "dp": 1.15}  # a variant's step over the trunk reference
+
+
+def trunk_reference(preset, threads: int):
+    """What the convolutions alone cost: a GroupNorm ResNet trunk (the policy's backbone,
+    stem to stage 4) forward and backward over as many images as a training step encodes
+    (2 cameras x To x batch at the policy's input size), in the preset's precision. A function
+    that runs it once."""
+    import torch
+    import torchvision
+
+    from srg.policy.encoder import _group_norm
+
+    p = preset.policy
+    torch.set_num_threads(threads)
+    net = getattr(torchvision.models, p.backbone)(norm_layer=_group_norm)
+    trunk = torch.nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1, net.layer2, net.layer3,
+                                net.layer4).train()
+    images = torch.rand(2 * 2 * p.batch, 3, p.image_height, p.image_width)
+
+    def run():
+        trunk.zero_grad(set_to_none=True)
+        with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=p.precision == "bf16"):
+            out = trunk(images)
+        out.float().mean().backward()
+
+    return run
+
+
+def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
+                        steps: int = 6, rounds: int = 3, threads: int | None = None,
+                        layout: Layout | None = None) -> dict:
+    """Where a training step's seconds go, per variant: `srg train`'s own step (PolicyTraining.step)
+    timed by phase (data, augmentation, forward, backward, optimiser, ema), beside the trunk
+    reference (`trunk_reference`) measured in the same rounds, on `threads` torch threads (all
+    cores by default) in this one process. Each round runs every variant's `steps` steps (after
+    one untimed step) and the reference; figures are medians over rounds, with the host's CPU
+    steal per round. Then one torch.profiler pass of two steps per variant: the operators with
+    the most self time."""
+    import torch
+
+    from srg.train import setup_training
+    from srg.training import PhaseClock
+    from srg.variants import VARIANTS, in_paper_order
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    threads = threads or cores
+    names = list(variants or in_paper_order(VARIANTS.names()))
+    demos = (layout or Layout(preset.name)).demos(sim, task)
+    if not (demos / "manifest.csv").exists():
+        raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
+                                f"--preset {preset.name}` first")
+    torch.set_num_threads(threads)
+    runs = {v: setup_training(VARIANTS.get(v), preset, demos) for v in names}
+    torch.set_num_threads(threads)  # setup_training seeds and records the thread count; keep ours
+    reference = trunk_reference(preset, threads)
+    reference()
+    per_round, step_index = [], 0
+    for _ in range(rounds):
+        before = cpu_steal()
+        record = {"variants": {}}
+        for v, run in runs.items():
+            run.step(step_index)
+            clock = PhaseClock()
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                step_index += 1
+                run.step(step_index, clock)
+            record["variants"][v] = {"step_s": (time.perf_counter() - t0) / steps,
+                                     **{k: t / steps for k, t in clock.seconds.items()}}
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            reference()
+        record["reference_s"] = (time.perf_counter() - t0) / steps
+        record["cpu_steal"] = _steal_share(before, cpu_steal())
+        per_round.append(record)
+
+    ref = float(np.median([r["reference_s"] for r in per_round]))
+    result = {"bench": "train_profile", "preset": preset.name, "sim": sim, "task": task, "threads": threads,
+              "cores": cores, "batch": preset.policy.batch, "precision": preset.policy.precision,
+              "image_size": [preset.policy.image_height, preset.policy.image_width], "steps": steps, "rounds": rounds,
+              "reference": {"what": f"GroupNorm {preset.policy.backbone} stem..stage4 forward+backward over "
+                                    f"{4 * preset.policy.batch} images", "seconds": round(ref, 4)},
+              "targets_over_reference": TRAIN_STEP_TARGETS, "variants": {}}
+    for v, run in runs.items():
+        keys = per_round[0]["variants"][v].keys()
+        median = {k: float(np.median([r["variants"][v][k] for r in per_round])) for k in keys}
+        phases = {k: round(x, 4) for k, x in median.items() if k != "step_s"}
+        phases["other"] = round(max(0.0, median["step_s"] - sum(phases.values())), 4)
+        result["variants"][v] = {"step_s": round(median["step_s"], 4), "over_reference": round(median["step_s"] / ref, 3),
+                                 "phases_s": phases, "parameters_m": round(sum(x.numel() for x in run.policy.parameters())
+                                                                           / 1e6, 2),
+                                 "top_ops": _top_ops(run, step_index + 1)}
+        step_index += 3
+    result["rounds_detail"] = [{"cpu_steal": r["cpu_steal"], "reference_s": round(r["reference_s"], 4),
+                                "step_s": {v: round(x["step_s"], 4) for v, x in r["variants"].items()}}
+                               for r in per_round]
+    result["provenance"] = provenance(preset=preset.name, sim=sim, task=task, threads=threads)
+    return result
+
+
+def _top_ops(run, step_index: int, n: int = 12) -> list[dict]:
+    """The `n` operators with the most self CPU time over two profiled steps of `run`, per step."""
+    from torch.profiler import ProfilerActivity, profile
+
+    from srg.training import PhaseClock
+
+    run.step(step_index)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for k in range(2):
+            run.step(step_index + 1 + k, PhaseClock())
+    ops = [e for e in prof.key_averages() if not e.key.startswith("ProfilerStep") and e.key not in PHASES]
+    ops.sort(key=lambda e: e.self_cpu_time_total, reverse=True)
+    return [{"op": e.key, "self_ms_per_step": round(e.self_cpu_time_total / 2000, 2), "calls_per_step": e.count // 2}
+            for e in ops[:n]]
+
+
+PHASES = ("data", "augmentation", "forward", "backward", "optimiser", "ema")
+
+
 def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int = 12,
                layout: Layout | None = None) -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells (trials at the

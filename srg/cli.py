@@ -217,6 +217,13 @@ def cmd_bench(args) -> None:
         from srg.bench import bench_policy
 
         result = bench_policy(args.preset_obj, sim=sims[0], layout=args.layout)
+    elif args.what == "train" and args.profile:
+        from srg.bench import bench_train_profile
+        from srg.variants import VARIANTS
+
+        variants = _names(args.variants, VARIANTS)
+        result = bench_train_profile(args.preset_obj, sim=sims[0], variants=variants, steps=args.steps,
+                                     rounds=args.repeats, threads=args.threads, layout=args.layout)
     elif args.what == "train":
         from srg.bench import bench_train
 
@@ -227,7 +234,8 @@ def cmd_bench(args) -> None:
 
         result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, episodes=args.episodes,
                             layout=args.layout)
-    write_json_atomic(args.out or args.layout.bench(args.what), result)
+    name = "train_profile" if args.what == "train" and args.profile else args.what
+    write_json_atomic(args.out or args.layout.bench(name), result)
     _emit(result)
 
 
@@ -353,6 +361,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variant", default="full", help="`bench eval`: the trained model to sweep; `bench train`: the variant trained")
     p.add_argument("--episodes", type=int, default=12, help="`bench eval`: episodes per worker count")
     p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
+    p.add_argument("--profile", action="store_true",
+                   help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
+    p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")
+    p.add_argument("--threads", type=int, default=None, help="`bench train --profile`: torch threads (default: all cores)")
     p.set_defaults(func=cmd_bench, task=None, sim=None)
     return parser
 

@@ -36,7 +36,8 @@ from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
-from srg.training import EMA, CheckpointError, deterministic, optimizer_step, read_config, read_state, save_checkpoint, warmup_cosine
+from srg.training import (EMA, CheckpointError, deterministic, optimizer_step, read_config, read_state, save_checkpoint,
+                          untimed, warmup_cosine)
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
 PROGRESS_FILE = "progress.json"  # the step of the last checkpoint, readable without loading it
@@ -77,18 +78,22 @@ class PolicyTraining:
     world: int
     determinism: dict  # what `srg.training.deterministic` set: a run's config records it
 
-    def step(self, step: int) -> float:
-        """One optimiser step on a fresh batch; returns its loss."""
-        batch = self.data.batch(self.rng.integers(0, len(self.data), self.batch_size), self.policy.adapter())
+    def step(self, step: int, clock=untimed) -> float:
+        """One optimiser step on a fresh batch; returns its loss. `clock` times its phases
+        (`srg bench train --profile`)."""
+        with clock("data"):
+            batch = self.data.batch(self.rng.integers(0, len(self.data), self.batch_size), self.policy.adapter())
         aug = self.variant.augmentation
-        if aug.name != "none":
-            for cam in ("front_rgb", "wrist_rgb"):
-                if cam in batch:
-                    batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
+        with clock("augmentation"):
+            if aug.name != "none":
+                for cam in ("front_rgb", "wrist_rgb"):
+                    if cam in batch:
+                        batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
         self.model.train()
-        with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=self.preset.policy.precision == "bf16"):
+        with clock("forward"), torch.autocast(device_type="cpu", dtype=torch.bfloat16,
+                                              enabled=self.preset.policy.precision == "bf16"):
             loss, _ = self.model(batch)
-        return optimizer_step(loss, self.policy, self.opt, self.sched, self.ema, self.variant.name, step)
+        return optimizer_step(loss, self.policy, self.opt, self.sched, self.ema, self.variant.name, step, clock)
 
     def state(self, at_step: int) -> dict:
         """The checkpoint: every state dict and random state, and what inference needs (the

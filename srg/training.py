@@ -1,12 +1,15 @@
 """The training kit every loop here shares (the policy's and the perception models'): EMA
-weights, the warm-up + cosine schedule, one guarded optimiser step, and checkpoints written
-atomically and loaded with the config saved beside them."""
+weights, the warm-up + cosine schedule, one guarded optimiser step, a clock for the phases of a
+step, and checkpoints written atomically and loaded with the config saved beside them."""
 
 from __future__ import annotations
 
 import copy
 import io
 import math
+import time
+from collections import defaultdict
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 import torch
@@ -36,6 +39,27 @@ class EMA:
                 e.copy_(p)
 
 
+def untimed(phase: str):
+    """The clock a training step runs under unless it is being profiled: nothing."""
+    return nullcontext()
+
+
+class PhaseClock:
+    """Wall seconds of each named phase of a training step (data, augmentation, forward,
+    backward, optimiser, ema), summed over the steps run under it; each phase is also a
+    `record_function` range, so torch's profiler groups operators by phase."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = defaultdict(float)
+
+    @contextmanager
+    def __call__(self, phase: str):
+        t0 = time.perf_counter()
+        with torch.profiler.record_function(phase):
+            yield
+        self.seconds[phase] += time.perf_counter() - t0
+
+
 def warmup_cosine(opt, warmup_steps: int, steps: int):
     """Linear warm-up, then cosine decay to zero at `steps`: the schedule of every loop here."""
     warmup = max(1, warmup_steps)
@@ -43,17 +67,21 @@ def warmup_cosine(opt, warmup_steps: int, steps: int):
         opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / steps))))
 
 
-def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: EMA, what: str, step: int) -> float:
+def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: EMA, what: str, step: int,
+                   clock=untimed) -> float:
     """One update, shared by every training loop: stop on a non-finite loss (naming the step),
     clip the gradient norm to 1, step the optimiser and the schedule, update the EMA."""
     if not torch.isfinite(loss):
         raise FloatingPointError(f"{what}: loss is {loss.item()} at step {step}")
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-    opt.step()
-    sched.step()
-    ema.update(model)
+    with clock("backward"):
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+    with clock("optimiser"):
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        sched.step()
+    with clock("ema"):
+        ema.update(model)
     return loss.item()
 
 

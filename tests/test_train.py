@@ -195,3 +195,14 @@ def test_the_same_model_trained_twice_is_the_same_model(demos, tmp_path):
     # and the same bytes, so the harness's model hash calls them one model
     assert (tmp_path / "da" / "depth_student.pt").read_bytes() == (tmp_path / "db" / "depth_student.pt").read_bytes()
     assert (tmp_path / "a" / "checkpoint.pt").read_bytes() == (tmp_path / "b" / "checkpoint.pt").read_bytes()
+
+
+def test_the_phase_clock_times_every_phase_of_a_training_step(demos):
+    from srg.train import setup_training
+    from srg.training import PhaseClock
+
+    run = setup_training(VARIANTS.get("augfusion"), PRESETS.get("smoke"), demos)
+    clock = PhaseClock()
+    run.step(0, clock)
+    assert set(clock.seconds) == {"data", "augmentation", "forward", "backward", "optimiser", "ema"}
+    assert all(t > 0 for t in clock.seconds.values())
