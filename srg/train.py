@@ -133,7 +133,8 @@ def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0
         from torch.nn.parallel import DistributedDataParallel
 
         model = DistributedDataParallel(policy)
-    opt = torch.optim.AdamW(policy.parameters(), lr=p.lr, weight_decay=1e-6)
+    # fused: one kernel over all the tensors, several times faster on CPU than the per-tensor loop
+    opt = torch.optim.AdamW(policy.parameters(), lr=p.lr, weight_decay=1e-6, fused=True)
     sched = warmup_cosine(opt, p.warmup_steps, p.steps)
     ema = EMA(policy, p.ema_decay)
     return PolicyTraining(variant, preset, data, policy, model, augment, opt, sched, ema, rng, gen,

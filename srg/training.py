@@ -32,11 +32,17 @@ class EMA:
     def update(self, model: torch.nn.Module) -> None:
         self.updates += 1
         decay = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        floats, copies = ([], []), ([], [])
         for e, p in zip(self.model.state_dict().values(), model.state_dict().values()):
-            if e.dtype.is_floating_point:
-                e.mul_(decay).add_(p.detach(), alpha=1 - decay)
-            else:
-                e.copy_(p)
+            pair = floats if e.dtype.is_floating_point else copies
+            pair[0].append(e)
+            pair[1].append(p.detach())
+        # the same e * decay + p * (1 - decay) per element as a loop over the tensors, in two
+        # multi-tensor kernels instead of two per tensor
+        torch._foreach_mul_(floats[0], decay)
+        torch._foreach_add_(floats[0], floats[1], alpha=1 - decay)
+        for e, p in zip(*copies):
+            e.copy_(p)
 
 
 def untimed(phase: str):
@@ -92,6 +98,10 @@ def deterministic(seed: int) -> dict:
     different count sums in another order)."""
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True)
+    # Deterministic mode also fills every new tensor with NaN, to expose reads of memory never
+    # written; nothing here reads one (the tests train twice and compare), and on the CPU the
+    # fills are a large share of a step (`srg bench train --profile`: aten::fill_)
+    torch.utils.deterministic.fill_uninitialized_memory = False
     return {"deterministic_algorithms": True, "torch_threads": torch.get_num_threads()}
 
 

@@ -197,6 +197,32 @@ def test_the_same_model_trained_twice_is_the_same_model(demos, tmp_path):
     assert (tmp_path / "a" / "checkpoint.pt").read_bytes() == (tmp_path / "b" / "checkpoint.pt").read_bytes()
 
 
+def test_ema_update_is_the_per_tensor_average_and_copies_integer_buffers():
+    import copy
+
+    from srg.training import EMA
+
+    torch.manual_seed(0)
+    model = torch.nn.Sequential(torch.nn.Linear(4, 3), torch.nn.BatchNorm1d(3))  # num_batches_tracked: an int
+    ema = EMA(model, decay=0.9)
+    expected = copy.deepcopy(ema.model.state_dict())
+    for n in range(1, 4):
+        with torch.no_grad():
+            for p in model.parameters():
+                p.add_(torch.randn_like(p))
+        model.train()(torch.randn(5, 4))  # moves the running stats and the int counter
+        ema.update(model)
+        decay = min(0.9, (1 + n) / (10 + n))
+        for k, v in model.state_dict().items():
+            if v.dtype.is_floating_point:  # what a loop over the tensors computes
+                expected[k].mul_(decay).add_(v, alpha=1 - decay)
+            else:
+                expected[k] = v.clone()
+    for k, v in ema.model.state_dict().items():
+        assert torch.equal(v, expected[k]), k
+    assert ema.model.state_dict()["1.num_batches_tracked"] == 3
+
+
 def test_the_phase_clock_times_every_phase_of_a_training_step(demos):
     from srg.train import setup_training
     from srg.training import PhaseClock

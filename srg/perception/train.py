@@ -72,7 +72,8 @@ def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Ge
     gen = torch.Generator().manual_seed(seed)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    # fused: one kernel over all the tensors, several times faster on CPU than the per-tensor loop
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4, fused=True)
     sched = warmup_cosine(opt, steps // 20, steps)
     ema = EMA(model, ema_decay)
     write_json_atomic(out_dir / f"{name}.json", {**config, "provenance": provenance(**config, seed=seed)})
