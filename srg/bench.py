@@ -509,21 +509,24 @@ PHASES = ("data", "augmentation", "forward", "backward", "optimiser", "ema")
 def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int = 12,
                layout: Layout | None = None) -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells (trials at the
-    nominal exposure of a trained model), episodes per minute after each worker's first
-    episode, and where an episode's time goes (from the one-worker run)."""
+    nominal exposure of a trained model): episodes per minute on the wall clock of the whole
+    sweep (workers' start-up and first episodes included: the figure the targets are on), and
+    after each worker's first episode (steady state); and where an episode's time goes (from
+    the one-worker run)."""
     import tempfile
 
     from srg.eval import sweep
     from srg.store import read_rows
 
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
-              "split": "val", "episodes": episodes, "target_two_over_one": 1.8, "workers": {}}
+              "split": "val", "episodes": episodes, "target_two_over_one": 1.9, "workers": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             r = sweep(task, sim, variant, preset, exposures=[100.0], trials=episodes, workers=workers,
                       out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout, split="val")
             rows = r.pop("seconds_by_part")
-            result["workers"][str(workers)] = {"episodes_per_minute": r["episodes_per_minute"],
+            result["workers"][str(workers)] = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),
+                                               "steady_episodes_per_minute": r["episodes_per_minute"],
                                                "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"]}
             if workers == 1:
                 episode_seconds = sum(float(x["wall_seconds"]) for x in read_rows(Path(tmp) / "workers1.csv"))
@@ -532,6 +535,8 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
                 result["share_of_episode_time"] = {k: round(v, 3) for k, v in parts.items()}
                 result["seconds_per_episode"] = round(episode_seconds / episodes, 3)
     one, two = (result["workers"][w]["episodes_per_minute"] for w in ("1", "2"))
-    result["two_over_one"] = round(two / one, 2) if one and two else None
+    result["two_over_one"] = round(two / one, 2)
+    one, two = (result["workers"][w]["steady_episodes_per_minute"] for w in ("1", "2"))
+    result["two_over_one_steady"] = round(two / one, 2) if one and two else None
     result["provenance"] = provenance(preset=preset.name, sim=sim, task=task, variant=variant)
     return result
