@@ -506,7 +506,7 @@ def _top_ops(run, step_index: int, n: int = 12) -> list[dict]:
 PHASES = ("data", "augmentation", "forward", "backward", "optimiser", "ema")
 
 
-def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int = 12,
+def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int | None = None,
                layout: Layout | None = None) -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells (trials at the
     nominal exposure of a trained model): episodes per minute on the wall clock of the whole
@@ -518,6 +518,7 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
     from srg.eval import sweep
     from srg.store import read_rows
 
+    episodes = episodes or preset.eval.trials
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
               "split": "val", "episodes": episodes, "target_two_over_one": 1.9, "workers": {}}
     with tempfile.TemporaryDirectory() as tmp:

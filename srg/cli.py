@@ -232,7 +232,8 @@ def cmd_bench(args) -> None:
     else:
         from srg.bench import bench_eval
 
-        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, episodes=args.episodes,
+        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant,
+                            episodes=args.episodes or args.preset_obj.eval.trials,
                             layout=args.layout)
     name = "train_profile" if args.what == "train" and args.profile else args.what
     write_json_atomic(args.out or args.layout.bench(name), result)
@@ -359,7 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sims", default="mujoco,pybullet")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")
     p.add_argument("--variant", default="full", help="`bench eval`: the trained model to sweep; `bench train`: the variant trained")
-    p.add_argument("--episodes", type=int, default=12, help="`bench eval`: episodes per worker count")
+    p.add_argument("--episodes", type=int, default=None,
+                   help="`bench eval`: episodes per worker count (default: the preset's trials, one cell)")
     p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
     p.add_argument("--profile", action="store_true",
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
