@@ -225,6 +225,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     from srg.policy.observations import rgb_tensor
     from srg.sim.scene import Intrinsics
     from srg.train import setup_training
+    from srg.training import PhaseClock, untimed
     from srg.variants import PAPER_ORDER, VARIANTS
 
     layout = layout or Layout(preset.name)
@@ -235,7 +236,8 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
               "all_cores": machine,
               "training_precision": preset.policy.precision, "inference_precision": "fp32",
-              "batch": preset.policy.batch, "inference_target_ms": 100.0, "variants": {}}
+              "batch": preset.policy.batch, "control_period_ms": 100.0,
+              "full_chunk_target_ms": {"one_core": 65.0, "all_cores": 50.0}, "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
         v = VARIANTS.get(name)
         run = setup_training(v, preset, layout.demos(sim, task))
@@ -251,24 +253,32 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         fx, fy, cx, cy = ep["intrinsics"][0]
         K = Intrinsics(fx, fy, cx, cy, W, H)
 
-        def infer():
-            sensor_rng = np.random.default_rng(1)
-            frames = {c: rgb_tensor(expose(ep[f"{c}_rgb"][0], 100, sensor_rng))[None] for c in ("front", "wrist")}
+        def infer(clock=untimed):
+            with clock("sensor"):
+                sensor_rng = np.random.default_rng(1)
+                frames = {c: rgb_tensor(expose(ep[f"{c}_rgb"][0], 100, sensor_rng))[None] for c in ("front", "wrist")}
             est, prompt = {}, None
-            if depth is not None:  # as PolicyRunner: the depth stream's cameras, and front for a prompt
-                est = {c: depth.estimate(frames[c], [c]) for c in estimated_cameras}
-            if detector is not None:
-                det = detector.detect(frames["front"], est["front"], 0)
-                box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
-                prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])[None]
-            obs = adapter(rgb=frames, ee_pose=ep["ee_pose"][:1], gripper=ep["gripper"][:1], prompt=ep["prompt"],
-                          depth={c: est[c] for c in depth_cameras}, grasp_prompt=prompt)
-            # (1, To, ...): the previous step's observation is cached in a rollout
-            history = {k: torch.stack([x, x], dim=1) for k, x in obs.items() if k != "prompt_id"}
-            return policy.predict_action_chunk({**history, "prompt_id": obs["prompt_id"]})
+            with clock("depth"):
+                if depth is not None:  # as PolicyRunner: the depth stream's cameras, and front for a prompt
+                    est = {c: depth.estimate(frames[c], [c]) for c in estimated_cameras}
+            with clock("detector"):
+                if detector is not None:
+                    det = detector.detect(frames["front"], est["front"], 0)
+                    box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
+                    prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])[None]
+            with clock("adapter"):
+                obs = adapter(rgb=frames, ee_pose=ep["ee_pose"][:1], gripper=ep["gripper"][:1], prompt=ep["prompt"],
+                              depth={c: est[c] for c in depth_cameras}, grasp_prompt=prompt)
+                # (1, To, ...): the previous step's observation is cached in a rollout
+                history = {k: torch.stack([x, x], dim=1) for k, x in obs.items() if k != "prompt_id"}
+            return policy.predict_action_chunk({**history, "prompt_id": obs["prompt_id"]}, clock=clock)
 
         chunk = infer()
         one_core_ms = _median_ms(infer, repeats)  # median: this machine is noisy
+        clock = PhaseClock()
+        for _ in range(repeats):
+            infer(clock)
+        by_part = {k: round(1000 * t / repeats, 1) for k, t in clock.seconds.items()}
         # an evaluation worker owns one core; a robot running one policy would give it them all
         if len(machine) > 1:
             os.sched_setaffinity(0, machine)
@@ -284,6 +294,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
             "train_step_ms": round(step_ms, 1),
             "inference_ms_per_chunk": round(one_core_ms, 1),
             "inference_ms_per_chunk_all_cores": round(all_cores_ms, 1),
+            "inference_ms_by_part": by_part,  # one core, means over the repeats
             "chunk_shape": list(chunk.shape),
             "parameters_m": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),
         }
@@ -475,10 +486,10 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
         median = {k: float(np.median([r["variants"][v][k] for r in per_round])) for k in keys}
         phases = {k: round(x, 4) for k, x in median.items() if k != "step_s"}
         phases["other"] = round(max(0.0, median["step_s"] - sum(phases.values())), 4)
-        result["variants"][v] = {"step_s": round(median["step_s"], 4), "over_reference": round(median["step_s"] / ref, 3),
-                                 "phases_s": phases, "parameters_m": round(sum(x.numel() for x in run.policy.parameters())
-                                                                           / 1e6, 2),
-                                 "top_ops": _top_ops(run, step_index + 1)}
+        parameters = sum(x.numel() for x in run.policy.parameters())
+        result["variants"][v] = {"step_s": round(median["step_s"], 4),
+                                 "over_reference": round(median["step_s"] / ref, 3), "phases_s": phases,
+                                 "parameters_m": round(parameters / 1e6, 2), "top_ops": _top_ops(run, step_index + 1)}
         step_index += 3
     result["rounds_detail"] = [{"cpu_steal": r["cpu_steal"], "reference_s": round(r["reference_s"], 4),
                                 "step_s": {v: round(x["step_s"], 4) for v, x in r["variants"].items()}}

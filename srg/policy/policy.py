@@ -24,6 +24,7 @@ from srg.policy.diffusion import HeadConfig, TransformerDenoiser, make_scheduler
 from srg.policy.encoder import STATE_DIM, EncoderConfig, ObservationEncoder
 from srg.policy.normalizer import RangeNormalizer
 from srg.policy.observations import ObservationAdapter
+from srg.training import untimed
 
 OBS_KEYS = ("front_rgb", "wrist_rgb", "front_depth", "wrist_depth", "grasp_prompt", "state")
 
@@ -112,17 +113,22 @@ class DiffusionPolicy(nn.Module):
         return self._frozen_denoisers[key]
 
     @torch.no_grad()
-    def predict_action_chunk(self, obs: dict, generator: torch.Generator | None = None) -> torch.Tensor:
-        tokens = self._encode(obs)
+    def predict_action_chunk(self, obs: dict, generator: torch.Generator | None = None,
+                             clock=untimed) -> torch.Tensor:
+        """`clock` times the encoder and the denoising loop (`srg bench policy`)."""
+        with clock("encoder"):
+            tokens = self._encode(obs)
         B = tokens.shape[0]
         h = self.cfg.head
-        x = torch.randn((B, h.horizon, h.action_dim), generator=generator, device=tokens.device)
-        self.scheduler.set_timesteps(h.inference_steps)
-        timesteps = self.scheduler.timesteps
-        denoise = self._denoiser_for(x, timesteps[0].expand(B).to(tokens.device), tokens)  # shapes fixed over the loop
-        for t in timesteps:
-            eps = denoise(x, t.expand(B).to(tokens.device), tokens)
-            x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
+        with clock("denoiser"):
+            x = torch.randn((B, h.horizon, h.action_dim), generator=generator, device=tokens.device)
+            self.scheduler.set_timesteps(h.inference_steps)
+            timesteps = self.scheduler.timesteps
+            # the shapes are fixed over the loop: one frozen graph serves every step
+            denoise = self._denoiser_for(x, timesteps[0].expand(B).to(tokens.device), tokens)
+            for t in timesteps:
+                eps = denoise(x, t.expand(B).to(tokens.device), tokens)
+                x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
         actions = self.action_norm.unnormalize(x)
         # the chunk is aligned with the observation window: its first action belongs to the
         # oldest observed step, so execution starts at the current one (index To - 1)
