@@ -149,9 +149,10 @@ def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> d
 
 
 def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats: int = 5,
-                     layout: Layout | None = None) -> dict:
+                     layout: Layout | None = None, train_steps: int = 8) -> dict:
     """AugFusion throughput on a batch of 64 at the preset's resolution and its share of a
-    training step; the depth student's and the grasp detector's milliseconds per frame."""
+    training step; the depth student's and the grasp detector's milliseconds per frame; and,
+    where the demos are, each model's training step by phase (`_perception_training_steps`)."""
     import torch
     import torchvision
 
@@ -202,8 +203,49 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
             fn = lambda: model.detect(frame, depth, 0)
         fn()
         result[f"{name}_ms_per_frame"] = round(_median_ms(fn, 20), 2)
+    demos = (layout or Layout(preset.name)).demos(sim, task)
+    if (demos / "manifest.csv").exists():
+        result["training"] = _perception_training_steps(preset, demos, train_steps)
+    else:
+        result["training"] = {"missing": f"no demos at {demos}; run `srg demos --task {task} --sim {sim} "
+                                         f"--preset {preset.name}`"}
     result["provenance"] = provenance(preset=preset.name, sim=sim, task=task)
     return result
+
+
+PERCEPTION_TRAINING_TARGET_MIN = 10.0  # the depth student and the detector of one (sim, task), side by side
+
+
+def _perception_training_steps(preset, demos: Path, steps: int) -> dict:
+    """Each perception model's training step on this one core (as the pipeline trains them,
+    one thread each, side by side): `fit`'s own loop for `steps` steps from a fresh model, every
+    step counted (the first included), by phase; and what the preset's steps would take."""
+    import tempfile
+
+    from srg.perception.frames import load_frames
+    from srg.perception.train import train_depth, train_grasp
+    from srg.training import PhaseClock
+
+    p = preset.perception
+    out = {"steps_timed": steps}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, train, cameras, kw in (
+                ("depth_student", train_depth, ("front", "wrist"), dict(batch=p.depth_batch, width=p.depth_width)),
+                ("grasp_detector", train_grasp, ("front",), dict(batch=p.grasp_batch, width=p.grasp_width))):
+            frames = load_frames(demos, "train", p.train_fraction, cameras=cameras)  # as `srg perception train-*`
+            clock = PhaseClock()
+            t0 = time.perf_counter()
+            train(frames, Path(tmp) / name, steps=steps, lr=p.lr, augment_prob=p.augment_prob,
+                  training_images=p.training_images, progress=False, clock=clock, **kw)
+            step_s = (time.perf_counter() - t0) / steps
+            preset_steps = p.depth_steps if name == "depth_student" else p.grasp_steps
+            out[name] = {"step_ms": round(1000 * step_s, 1),
+                         "phases_ms": {k: round(1000 * t / steps, 1) for k, t in clock.seconds.items()},
+                         "minutes_at_preset_steps": round(step_s * preset_steps / 60, 1)}
+    side_by_side = max(out[n]["minutes_at_preset_steps"] for n in ("depth_student", "grasp_detector"))
+    out["minutes_side_by_side"] = side_by_side
+    out["target_minutes"] = PERCEPTION_TRAINING_TARGET_MIN
+    return out
 
 
 def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,

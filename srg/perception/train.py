@@ -27,7 +27,7 @@ from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
 from srg.provenance import provenance
-from srg.training import EMA, deterministic, optimizer_step, save_checkpoint, warmup_cosine
+from srg.training import EMA, deterministic, optimizer_step, save_checkpoint, untimed, warmup_cosine
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)  # the "exposure_sweep" regime's
 TRAINING_IMAGES = ("nominal", "exposure_sweep")
@@ -60,11 +60,13 @@ def exposed_batch(frames: FrameSet, idx: np.ndarray, rng: np.random.Generator, e
     return torch.from_numpy(out).permute(0, 3, 1, 2).float().div_(255)
 
 
-def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Generator], torch.Tensor], *,
+def fit(model: torch.nn.Module, loss_fn: Callable[..., torch.Tensor], *,
         steps: int, lr: float, out_dir: Path, name: str, config: dict, seed: int, log_every: int = 25,
-        ema_decay: float = 0.995, progress: bool = True) -> dict:
+        ema_decay: float = 0.995, progress: bool = True, clock=untimed) -> dict:
     """The perception models' training loop: AdamW, cosine schedule with warm-up, EMA weights,
-    gradient clipping, a NaN guard, a progress bar, a CSV log and an atomic checkpoint."""
+    gradient clipping, a NaN guard, a progress bar, a CSV log and an atomic checkpoint.
+    `loss_fn(rng, gen, clock)` draws a batch and returns its loss; `clock` times the phases of
+    every step (`srg bench perception`)."""
     from tqdm import tqdm
 
     config = {**config, **deterministic(seed)}
@@ -86,7 +88,7 @@ def fit(model: torch.nn.Module, loss_fn: Callable[[np.random.Generator, torch.Ge
         bar = tqdm(range(steps), desc=f"train {name}", disable=not progress, unit="step")
         for step in bar:
             model.train()
-            losses.append(optimizer_step(loss_fn(rng, gen), model, opt, sched, ema, name, step))
+            losses.append(optimizer_step(loss_fn(rng, gen, clock), model, opt, sched, ema, name, step, clock))
             if step % log_every == 0 or step == steps - 1:
                 recent = float(np.mean(losses[-log_every:]))
                 log.writerow([step, f"{recent:.5f}", f"{sched.get_last_lr()[0]:.3g}", f"{time.perf_counter() - t0:.1f}"])
@@ -131,31 +133,36 @@ def object_weights(frames: FrameSet, idx: np.ndarray) -> torch.Tensor:
 
 def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
-                training_images: str = "nominal") -> dict:
+                training_images: str = "nominal", clock=untimed) -> dict:
     from srg.perception.depth import MAX_DEPTH, DepthStudentNet, depth_loss, input_planes
 
     deterministic(seed)  # the initial weights too: torch's own seed differs in every process
     model = DepthStudentNet(width=width)
     depth = torch.from_numpy(frames.depth)
 
-    def loss_fn(rng, gen):
-        idx = rng.integers(0, len(frames), batch)
-        rgb = augment(exposed_batch(frames, idx, rng, regime=training_images), augment_prob, rng, gen)
-        gt = depth[idx].unsqueeze(1)
-        cams = [CAMERAS[c] for c in frames.camera[idx]]
-        return depth_loss(model(input_planes(rgb, cams)), gt, (gt > 0) & (gt < MAX_DEPTH), object_weights(frames, idx))
+    def loss_fn(rng, gen, clock):
+        with clock("data"):
+            idx = rng.integers(0, len(frames), batch)
+            rgb = exposed_batch(frames, idx, rng, regime=training_images)
+            gt = depth[idx].unsqueeze(1)
+            cams = [CAMERAS[c] for c in frames.camera[idx]]
+            weights = object_weights(frames, idx)
+        with clock("augmentation"):
+            rgb = augment(rgb, augment_prob, rng, gen)
+        with clock("forward"):
+            return depth_loss(model(input_planes(rgb, cams)), gt, (gt > 0) & (gt < MAX_DEPTH), weights)
 
     cfg = {"kind": "depth_student", "width": width, "steps": steps, "batch": batch, "lr": lr,
            "augment_prob": augment_prob, "training_images": training_images, "object_weight": OBJECT_WEIGHT,
            "train_frames": len(frames),
            **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="depth_student", config=cfg, seed=seed,
-               progress=progress)
+               progress=progress, clock=clock)
 
 
 def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
-                training_images: str = "nominal") -> dict:
+                training_images: str = "nominal", clock=untimed) -> dict:
     """The learned grasp detector on front-camera frames. Its depth input is the renderer's
     (the teacher's, as the policy's training data); at evaluation it gets the student's."""
     from srg.perception.grasp import GraspNet, detector_inputs, detector_loss, grasp_targets
@@ -170,15 +177,20 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
     # frames where no object is visible teach nothing but the background; keep a few of them
     useful = np.flatnonzero((frames.visible >= 0.3).any(1))
 
-    def loss_fn(rng, gen):
-        idx = useful[rng.integers(0, len(useful), batch)]
-        rgb = augment(exposed_batch(frames, idx, rng, regime=training_images), augment_prob, rng, gen)
-        heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
-        heat, reg = model(detector_inputs(rgb, depth[idx]))
-        return detector_loss(heat, reg, heat_t, reg_t, mask)
+    def loss_fn(rng, gen, clock):
+        with clock("data"):
+            idx = useful[rng.integers(0, len(useful), batch)]
+            rgb = exposed_batch(frames, idx, rng, regime=training_images)
+        with clock("augmentation"):
+            rgb = augment(rgb, augment_prob, rng, gen)
+        with clock("data"):
+            heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
+        with clock("forward"):
+            heat, reg = model(detector_inputs(rgb, depth[idx]))
+            return detector_loss(heat, reg, heat_t, reg_t, mask)
 
     cfg = {"kind": "grasp_detector", "n_classes": n_classes, "width": width, "steps": steps, "batch": batch,
            "lr": lr, "augment_prob": augment_prob, "training_images": training_images,
            "train_frames": int(len(useful)), **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="grasp_detector", config=cfg, seed=seed,
-               progress=progress)
+               progress=progress, clock=clock)
