@@ -66,7 +66,8 @@ def main() -> None:
               "demos": str(args.demos), "variants": {},
               "sim": args.sim,
               "command": f"python repro/same_loss_curve.py --before DIR --demos DIR --sim {args.sim} "
-                         f"--variants {args.variants} --steps {args.steps} --preset {args.preset} --threads {args.threads}"}
+                         f"--variants {args.variants} --steps {args.steps} --preset {args.preset} "
+                         f"--threads {args.threads}"}
     with tempfile.TemporaryDirectory() as tmp:
         for variant in [v for v in args.variants.replace(",", " ").split() if v]:
             runs = {side: _train(tree, variant, args.preset, args.sim, args.demos, args.threads, args.steps,
