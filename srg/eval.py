@@ -281,10 +281,11 @@ def run_cells(spec: ModelSpec, cells: list, workers: int, on_outcome) -> None:
         pool = ProcessPoolExecutor(min(workers, len(left)), mp_context=ctx, initializer=_worker_init, initargs=(spec,))
         broken = None
         try:
-            # a worker holds at most two cells (one running, one queued), so a dying worker loses little
+            # one cell per worker in flight: a dying worker loses one episode, and a free worker takes
+            # the next cell at once, so at the end no worker waits on cells queued behind another
             queue, running = list(left), {}
             while queue or running:
-                while queue and len(running) < 2 * workers:
+                while queue and len(running) < workers:
                     cell = queue.pop(0)
                     running[pool.submit(_worker_run, cell)] = cell
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
