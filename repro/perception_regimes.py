@@ -27,13 +27,14 @@ from pathlib import Path
 
 SOURCE = Path(__file__).resolve().parents[1]
 PRESETS = ("cpu", "cpu-exposure-sweep")
+PRESET_REGIME = {"cpu": "nominal", "cpu-exposure-sweep": "exposure_sweep"}
 AT_MS = (10, 100, 170)
 
 
-def _series(results: Path, label: str) -> dict:
-    """One preset's perception results of one (sim, task), as curves over exposure."""
-    from srg.presets import PRESETS as REGISTRY
-
+def _series(results: Path, label: str, runs: Path | None = None, known_regime: str | None = None) -> dict:
+    """One preset's perception results of one (sim, task), as curves over exposure. The models'
+    training records come from the eval JSON, else from the run folder `runs` (evaluations
+    before the JSON carried them), else the regime is `known_regime`."""
     depth_rows = list(csv.DictReader(open(results / "perception_depth.csv")))
     grasp_rows = list(csv.DictReader(open(results / "perception_grasp.csv")))
     meta = {k: json.loads((results / f"perception_{k}.json").read_text()) for k in ("depth", "grasp")}
@@ -41,15 +42,18 @@ def _series(results: Path, label: str) -> dict:
     def curve(rows, value, **where):
         return {int(r["exposure_ms"]): float(r[value]) for r in rows if all(r[k] == v for k, v in where.items())}
 
-    models = {**meta["depth"].get("models", {}), **meta["grasp"].get("models", {})}
+    models, models_from = {**meta["depth"].get("models", {}), **meta["grasp"].get("models", {})}, "the eval JSON"
+    if not models and runs is not None and runs.is_dir():
+        models = {f.stem: json.loads(f.read_text()) for f in sorted(runs.glob("*.json"))
+                  if f.stem in ("depth_student", "grasp_detector")}
+        models_from = str(runs)
     preset = depth_rows[0]["preset"]
     if models:
-        regimes = {m.get("training_images", "exposure_sweep") for m in models.values()}
-        regime, regime_from = "/".join(sorted(regimes)), "the models' training records"
+        regime = "/".join(sorted({m.get("training_images", "exposure_sweep") for m in models.values()}))
+        regime_from = f"the models' training records ({models_from})"
         train_commits = sorted({m["provenance"]["git_commit"] for m in models.values()})
-    else:  # evaluated before the JSON carried the training records
-        regime, regime_from = REGISTRY.get(preset).perception.training_images, f"preset {preset} at the eval commit"
-        train_commits = []
+    else:
+        regime, regime_from, train_commits = known_regime, "known: no training records kept", []
     return {"label": label, "preset": preset, "training_images": regime, "training_images_from": regime_from,
             "train_commits": train_commits, "eval_commit": meta["depth"]["provenance"]["git_commit"],
             "depth_abs_rel_front": curve(depth_rows, "abs_rel", camera="front"),
@@ -127,15 +131,17 @@ def main() -> None:
     for sim in sims:
         series = []
         for preset in PRESETS:
-            results = Layout(preset, args.root).perception_results(sim, args.task, "depth").parent
-            series.append(_series(results, labels[preset]))
+            layout = Layout(preset, args.root)
+            results = layout.perception_results(sim, args.task, "depth").parent
+            series.append(_series(results, labels[preset], runs=layout.perception(sim, args.task),
+                                  known_regime=PRESET_REGIME[preset]))
             copy = args.out / preset / sim / args.task
             copy.mkdir(parents=True, exist_ok=True)
             for f in sorted(results.glob("perception_*")):
                 shutil.copyfile(f, copy / f.name)
         first = Layout("cpu", SOURCE).perception_results(sim, args.task, "depth").parent
         if (first / "perception_depth.csv").exists():
-            series.append(_series(first, "first camera, exposure_sweep (results/cpu)"))
+            series.append(_series(first, "first camera, exposure_sweep (results/cpu)", known_regime="exposure_sweep"))
         summary["sims"][sim] = series
     summary["at_10_100_170_ms"] = {
         sim: {s["label"]: {k: [round(s[k][t], 4) for t in AT_MS] for k, _ in PANELS + (("grasp_centre_err_mm", ""),)}
