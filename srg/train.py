@@ -24,8 +24,7 @@ import csv
 import dataclasses
 import os
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -62,13 +61,7 @@ def _rng_states(rng: np.random.Generator, gen: torch.Generator) -> dict:
 class PolicyTraining:
     """What one training run steps: the demo windows, the policy (wrapped in DDP under
     torchrun), its optimiser, schedule and EMA, and the random streams of sampling and
-    augmentation. `srg train` and `srg bench` step it the same way (`step`).
-
-    The next batch (its windows drawn and augmented) is prepared on a background thread while
-    the current step computes, so sampling and AugFusion are off the critical path. Only they
-    use `rng` and `gen` (the forward pass draws from torch's global generator), so the batches
-    are the ones drawn in turn, bit for bit; a checkpoint saves the two streams as they were
-    before the batch in preparation, which a resumed run draws again."""
+    augmentation. `srg train` and `srg bench` step it the same way (`step`)."""
 
     variant: object
     preset: object
@@ -84,12 +77,10 @@ class PolicyTraining:
     batch_size: int
     world: int
     determinism: dict  # what `srg.training.deterministic` set: a run's config records it
-    _next: Future | None = field(default=None, repr=False)  # the batch in preparation
-    _streams_before_next: tuple | None = field(default=None, repr=False)
-    _preparer: ThreadPoolExecutor | None = field(default=None, repr=False)
 
-    def draw_batch(self, clock=untimed) -> dict:
-        """A fresh batch: windows sampled with `rng`, the variant's augmentation drawn from `gen`."""
+    def step(self, step: int, clock=untimed) -> float:
+        """One optimiser step on a fresh batch; returns its loss. `clock` times its phases
+        (`srg bench train --profile`)."""
         with clock("data"):
             batch = self.data.batch(self.rng.integers(0, len(self.data), self.batch_size), self.policy.adapter())
         aug = self.variant.augmentation
@@ -98,57 +89,21 @@ class PolicyTraining:
                 for cam in ("front_rgb", "wrist_rgb"):
                     if cam in batch:
                         batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
-        return batch
-
-    def step(self, step: int, clock=untimed, prepare_next: bool = True) -> float:
-        """One optimiser step on the next batch; returns its loss. With `prepare_next` the batch
-        after it is drawn meanwhile. `clock` times the phases (`srg bench train --profile`)."""
-        if self._next is None:
-            batch = self.draw_batch(clock)
-        else:
-            with clock("waiting for the batch"):
-                batch = self._next.result()
-            self._next = None
-        if prepare_next:
-            self._streams_before_next = (self.rng.bit_generator.state, self.gen.get_state())
-            self._preparer = self._preparer or ThreadPoolExecutor(1, thread_name_prefix="srg-batch")
-            self._next = self._preparer.submit(self.draw_batch)
         self.model.train()
         with clock("forward"), torch.autocast(device_type="cpu", dtype=torch.bfloat16,
                                               enabled=self.preset.policy.precision == "bf16"):
             loss, _ = self.model(batch)
         return optimizer_step(loss, self.policy, self.opt, self.sched, self.ema, self.variant.name, step, clock)
 
-    def _discard_next(self) -> None:
-        """Drop the batch in preparation and rewind the streams to before it."""
-        if self._next is not None:
-            self._next.result()
-            self._next = None
-            numpy_state, augment_state = self._streams_before_next
-            self.rng.bit_generator.state = numpy_state
-            self.gen.set_state(augment_state)
-
-    def close(self) -> None:
-        self._discard_next()
-        if self._preparer is not None:
-            self._preparer.shutdown()
-            self._preparer = None
-
     def state(self, at_step: int) -> dict:
         """The checkpoint: every state dict and random state, and what inference needs (the
         policy's config and its prompt vocabulary) so that `load_policy` needs nothing else."""
-        if self._next is not None:  # the streams as the next step would find them without preparing ahead
-            numpy_state, augment_state = self._streams_before_next
-            streams = {"numpy": numpy_state, "torch": torch.get_rng_state(), "augment": augment_state}
-        else:
-            streams = _rng_states(self.rng, self.gen)
         return {"model": self.policy.state_dict(), "ema": self.ema.model.state_dict(), "ema_updates": self.ema.updates,
                 "optimizer": self.opt.state_dict(), "scheduler": self.sched.state_dict(),
-                "rng": streams, "step": at_step,
+                "rng": _rng_states(self.rng, self.gen), "step": at_step,
                 "policy_config": self.policy.cfg.to_dict(), "prompts": list(self.policy.prompts)}
 
     def restore(self, state: dict) -> int:
-        self._discard_next()
         self.policy.load_state_dict(state["model"])
         self.ema.model.load_state_dict(state["ema"])
         self.ema.updates = state["ema_updates"]
@@ -266,18 +221,15 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
             log.writerow(LOG_FIELDS)
         bar = tqdm(range(step, last), desc=f"train {variant.name}", disable=not (progress and main), unit="step",
                    initial=step, total=p.steps)
-        try:
-            for step in bar:
-                t0 = time.perf_counter()
-                losses.append(run.step(step, prepare_next=step + 1 < last))
-                log.writerow([step, f"{losses[-1]:.5f}", f"{run.sched.get_last_lr()[0]:.3g}",
-                              f"{run.batch_size * world / (time.perf_counter() - t0):.2f}"])
-                f.flush()
-                bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
-                if (step + 1) % p.checkpoint_every == 0 or step + 1 == last:
-                    save(step + 1)
-        finally:
-            run.close()
+        for step in bar:
+            t0 = time.perf_counter()
+            losses.append(run.step(step))
+            log.writerow([step, f"{losses[-1]:.5f}", f"{run.sched.get_last_lr()[0]:.3g}",
+                          f"{run.batch_size * world / (time.perf_counter() - t0):.2f}"])
+            f.flush()
+            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
+            if (step + 1) % p.checkpoint_every == 0 or step + 1 == last:
+                save(step + 1)
     if world > 1:
         torch.distributed.barrier()
         torch.distributed.destroy_process_group()

@@ -232,24 +232,3 @@ def test_the_phase_clock_times_every_phase_of_a_training_step(demos):
     run.step(0, clock)
     assert set(clock.seconds) == {"data", "augmentation", "forward", "backward", "optimiser", "ema"}
     assert all(t > 0 for t in clock.seconds.values())
-
-
-
-def test_preparing_the_next_batch_ahead_draws_the_same_batches(demos):
-    """The batch drawn on the background thread while a step computes is the one the next step
-    would have drawn itself: the same losses bit for bit; a checkpoint taken with a batch in
-    preparation holds the random streams of the run that does not prepare ahead."""
-    from srg.train import setup_training
-
-    losses, streams, after = {}, {}, {}
-    for ahead in (False, True):
-        run = setup_training(VARIANTS.get("full"), PRESETS.get("smoke"), demos, seed=5)
-        losses[ahead] = [run.step(k, prepare_next=ahead) for k in range(4)]
-        streams[ahead] = run.state(4)["rng"]
-        run.close()  # drops the batch in preparation and rewinds the streams to before it
-        after[ahead] = run.draw_batch()["front_rgb"]
-    assert losses[False] == losses[True]
-    assert streams[False]["numpy"] == streams[True]["numpy"]
-    assert torch.equal(streams[False]["augment"], streams[True]["augment"])
-    assert torch.equal(streams[False]["torch"], streams[True]["torch"])
-    assert torch.equal(after[False], after[True])
