@@ -236,7 +236,7 @@ def _perception_training_steps(preset, demos: Path, steps: int) -> dict:
             clock = PhaseClock()
             t0 = time.perf_counter()
             train(frames, Path(tmp) / name, steps=steps, lr=p.lr, augment_prob=p.augment_prob,
-                  training_images=p.training_images, progress=False, clock=clock, **kw)
+                  training_images=p.training_images, precision=p.precision, progress=False, clock=clock, **kw)
             step_s = (time.perf_counter() - t0) / steps
             preset_steps = p.depth_steps if name == "depth_student" else p.grasp_steps
             out[name] = {"step_ms": round(1000 * step_s, 1),

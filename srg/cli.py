@@ -145,14 +145,14 @@ def cmd_perception(args) -> None:
         frames = load_frames(_demo_dir(args), "train", p.train_fraction)
         _emit(train_depth(frames, _perception_dir(args), steps=p.depth_steps, batch=p.depth_batch, lr=p.lr,
                           width=p.depth_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
-                          training_images=p.training_images))
+                          training_images=p.training_images, precision=p.precision))
     elif args.action == "train-grasp":
         from srg.perception.train import train_grasp
 
         frames = load_frames(_demo_dir(args), "train", p.train_fraction, cameras=("front",))
         _emit(train_grasp(frames, _perception_dir(args), steps=p.grasp_steps, batch=p.grasp_batch, lr=p.lr,
                           width=p.grasp_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
-                          training_images=p.training_images))
+                          training_images=p.training_images, precision=p.precision))
     else:
         from srg.perception.evaluate import evaluate
 

@@ -47,6 +47,9 @@ class PerceptionSection:
     # "nominal": the demos' 100 ms frames and photometric augmentation; "exposure_sweep": the
     # first regime, through the sensor model at 8-190 ms (the test range): an ablation only
     training_images: str = "nominal"
+    # "bf16" runs the models' forward passes under torch.autocast in bfloat16 (losses, weights,
+    # optimiser and EMA stay float32), as [policy] precision does
+    precision: str = "fp32"
 
 
 @dataclass(frozen=True)
@@ -124,9 +127,11 @@ def _preset_table(path: Path, children: tuple[str, ...] = ()) -> dict:
 def load_preset(path: Path) -> Preset:
     path = Path(path)
     preset = from_table(Preset, _preset_table(path), str(path))
-    if preset.policy.precision not in PRECISIONS:
-        raise ConfigError(f"{path}: [policy] precision must be one of {', '.join(PRECISIONS)}, "
-                          f"got {preset.policy.precision!r}")
+    for section in ("perception", "policy"):
+        precision = getattr(preset, section).precision
+        if precision not in PRECISIONS:
+            raise ConfigError(f"{path}: [{section}] precision must be one of {', '.join(PRECISIONS)}, "
+                              f"got {precision!r}")
     from srg.perception.train import TRAINING_IMAGES
 
     if preset.perception.training_images not in TRAINING_IMAGES:

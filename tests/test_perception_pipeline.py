@@ -4,6 +4,7 @@ import csv
 import json
 
 import numpy as np
+import torch
 import pytest
 
 from srg.camera import EXPOSURES_MS
@@ -85,3 +86,17 @@ def test_perception_trains_on_nominal_frames_unless_the_ablation_asks():
     # only an ablation preset, one that names the preset it changes, may train on the test range
     own = [PRESETS.get(n) for n in PRESETS.names() if not PRESETS.get(n).extends]
     assert own and all(p.perception.training_images == "nominal" for p in own)
+
+
+def test_perception_trains_under_bf16_autocast_with_float32_weights(tmp_path):
+    from srg.perception.train import train_depth
+
+    demos = tmp_path / "demos"
+    record_demos("pickbig", "mujoco", 1, demos, image_size=(60, 80), progress=False)
+    frames = load_frames(demos, "train", 1.0)
+    out = train_depth(frames, tmp_path / "p", steps=3, batch=2, lr=1e-3, width=8, augment_prob=0.5,
+                      precision="bf16", progress=False)
+    assert np.isfinite(out["final_loss"])
+    state = torch.load(tmp_path / "p" / "depth_student.pt", weights_only=True)
+    assert all(t.dtype == torch.float32 for t in state["model"].values() if t.is_floating_point())
+    assert json.loads((tmp_path / "p" / "depth_student.json").read_text())["precision"] == "bf16"

@@ -25,6 +25,9 @@ def test_bad_preset_files_name_the_file_and_key(tmp_path):
     f.write_text(good.replace("[eval]", 'precision = "fp16"\n\n[eval]'))
     with pytest.raises(ConfigError, match=r"mine.toml.*precision.*fp32, bf16.*fp16"):
         load_preset(f)
+    f.write_text(good.replace("[policy]", 'precision = "fp8"\n\n[policy]'))
+    with pytest.raises(ConfigError, match=r"mine.toml.*\[perception\] precision.*fp32, bf16.*fp8"):
+        load_preset(f)
     f.write_text(good.replace("[policy]", 'training_images = "test_exposures"\n\n[policy]'))
     with pytest.raises(ConfigError, match=r"mine.toml.*training_images.*nominal, exposure_sweep"):
         load_preset(f)

@@ -100,6 +100,11 @@ def fit(model: torch.nn.Module, loss_fn: Callable[..., torch.Tensor], *,
             "checkpoint": str(out_dir / f"{name}.pt")}
 
 
+def _autocast(precision: str):
+    """The forward pass's precision: bfloat16 autocast for "bf16", float32 otherwise."""
+    return torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
+
+
 def augment(x: torch.Tensor, prob: float, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
     """AugFusion on a random `prob` share of the batch (the rest keeps the sensor model alone)."""
     pick = torch.from_numpy(rng.random(len(x)) < prob)
@@ -133,7 +138,7 @@ def object_weights(frames: FrameSet, idx: np.ndarray) -> torch.Tensor:
 
 def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
-                training_images: str = "nominal", clock=untimed) -> dict:
+                training_images: str = "nominal", precision: str = "fp32", clock=untimed) -> dict:
     from srg.perception.depth import MAX_DEPTH, DepthStudentNet, depth_loss, input_planes
 
     deterministic(seed)  # the initial weights too: torch's own seed differs in every process
@@ -150,10 +155,13 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
         with clock("augmentation"):
             rgb = augment(rgb, augment_prob, rng, gen)
         with clock("forward"):
-            return depth_loss(model(input_planes(rgb, cams)), gt, (gt > 0) & (gt < MAX_DEPTH), weights)
+            with _autocast(precision):
+                predicted = model(input_planes(rgb, cams))
+            return depth_loss(predicted.float(), gt, (gt > 0) & (gt < MAX_DEPTH), weights)
 
     cfg = {"kind": "depth_student", "width": width, "steps": steps, "batch": batch, "lr": lr,
-           "augment_prob": augment_prob, "training_images": training_images, "object_weight": OBJECT_WEIGHT,
+           "augment_prob": augment_prob, "training_images": training_images, "precision": precision,
+           "object_weight": OBJECT_WEIGHT,
            "train_frames": len(frames),
            **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="depth_student", config=cfg, seed=seed,
@@ -162,7 +170,7 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
 
 def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
-                training_images: str = "nominal", clock=untimed) -> dict:
+                training_images: str = "nominal", precision: str = "fp32", clock=untimed) -> dict:
     """The learned grasp detector on front-camera frames. Its depth input is the renderer's
     (the teacher's, as the policy's training data); at evaluation it gets the student's."""
     from srg.perception.grasp import GraspNet, detector_inputs, detector_loss, grasp_targets
@@ -186,11 +194,12 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
         with clock("data"):
             heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
         with clock("forward"):
-            heat, reg = model(detector_inputs(rgb, depth[idx]))
-            return detector_loss(heat, reg, heat_t, reg_t, mask)
+            with _autocast(precision):
+                heat, reg = model(detector_inputs(rgb, depth[idx]))
+            return detector_loss(heat.float(), reg.float(), heat_t, reg_t, mask)
 
     cfg = {"kind": "grasp_detector", "n_classes": n_classes, "width": width, "steps": steps, "batch": batch,
-           "lr": lr, "augment_prob": augment_prob, "training_images": training_images,
+           "lr": lr, "augment_prob": augment_prob, "training_images": training_images, "precision": precision,
            "train_frames": int(len(useful)), **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="grasp_detector", config=cfg, seed=seed,
                progress=progress, clock=clock)
