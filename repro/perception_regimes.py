@@ -1,12 +1,13 @@
 """Perception trained on nominal frames against the ablation trained on the test exposures.
 
     python repro/perception_regimes.py --root DIR [--run] [--sims mujoco,pybullet] [--task pickbig]
-        [--out results/checks/perception_regimes]
+        [--presets cpu,cpu-exposure-sweep] [--out results/checks/perception_regimes]
 
 With `--run`, first runs `srg pipeline perception` under `--root` for the `cpu` preset (the depth
 student and the grasp detector train on the demos' nominal 100 ms frames with AugFusion) and for
 `cpu-exposure-sweep` (the same, but every training frame goes through the sensor model at an
 exposure drawn from 8-190 ms: the range the sweep tests). Stages already done are skipped.
+`--presets` compares other presets the same way (cpu,cpu-perception-bf16: the forward precision).
 
 Then reads both presets' perception results from `--root`, and the committed ones of the first
 camera model (results/cpu/<sim>/<task>/, trained on the exposure sweep before the shutter and the
@@ -26,8 +27,14 @@ import sys
 from pathlib import Path
 
 SOURCE = Path(__file__).resolve().parents[1]
-PRESETS = ("cpu", "cpu-exposure-sweep")
-PRESET_REGIME = {"cpu": "nominal", "cpu-exposure-sweep": "exposure_sweep"}
+LABELS = {"cpu": "nominal (100 ms frames)", "cpu-exposure-sweep": "exposure_sweep (8-190 ms frames)"}
+
+
+def _label(preset_name: str) -> str:
+    from srg.presets import PRESETS
+
+    p = PRESETS.get(preset_name).perception
+    return LABELS.get(preset_name, f"{preset_name} ({p.training_images}, {p.precision} forward)")
 AT_MS = (10, 100, 170)
 
 
@@ -67,6 +74,7 @@ PANELS = (("depth_abs_rel_front", "depth AbsRel, front camera"), ("depth_abs_rel
           ("grasp_within_tol", "detector: grasps within tolerance"))
 STYLE = {"nominal (100 ms frames)": ("C0", "o-"), "exposure_sweep (8-190 ms frames)": ("C3", "s-"),
          "first camera, exposure_sweep (results/cpu)": ("0.5", "x--")}
+OTHER_STYLES = (("C2", "^-"), ("C1", "d-"), ("C4", "v-"))
 
 
 def plot(summary: dict, path: Path) -> None:
@@ -82,8 +90,9 @@ def plot(summary: dict, path: Path) -> None:
     fig, axes = plt.subplots(len(sims), len(PANELS), figsize=(4.2 * len(PANELS), 3.3 * len(sims)), squeeze=False)
     for row, sim in zip(axes, sims):
         for ax, (key, title) in zip(row, PANELS):
+            others = iter(OTHER_STYLES)
             for s in summary["sims"][sim]:
-                color, style = STYLE[s["label"]]
+                color, style = STYLE.get(s["label"]) or next(others)
                 xs = sorted(s[key])
                 ax.plot(xs, [s[key][t] for t in xs], style, color=color, label=s["label"], lw=1.6, ms=4)
             ax.set_title(f"{sim} {summary['task']}: {title}", fontsize=9)
@@ -110,31 +119,34 @@ def main() -> None:
     ap.add_argument("--run", action="store_true", help="run `srg pipeline perception` for both presets first")
     ap.add_argument("--sims", default="mujoco,pybullet")
     ap.add_argument("--task", default="pickbig")
+    ap.add_argument("--presets", default="cpu,cpu-exposure-sweep", help="the presets compared")
     ap.add_argument("--cores", type=int, default=2)
     ap.add_argument("--out", type=Path, default=SOURCE / "results" / "checks" / "perception_regimes")
     args = ap.parse_args()
     sims = [s for s in args.sims.replace(",", " ").split() if s]
+    presets = [p for p in args.presets.replace(",", " ").split() if p]
 
     from srg.files import write_json_atomic
     from srg.layout import Layout
 
     if args.run:
-        for preset in PRESETS:
+        for preset in presets:
             subprocess.run([sys.executable, "-m", "srg", "pipeline", "perception", "--preset", preset, "--sims",
                             ",".join(sims), "--tasks", args.task, "--cores", str(args.cores), "--root",
                             str(args.root)], check=True, cwd=SOURCE)
 
-    labels = {"cpu": "nominal (100 ms frames)", "cpu-exposure-sweep": "exposure_sweep (8-190 ms frames)"}
-    summary = {"what": __doc__.split("\n")[0], "task": args.task, "sims": {},
+    from srg.presets import PRESETS
+
+    summary = {"what": __doc__.split("\n")[0], "task": args.task, "presets": presets, "sims": {},
                "command": f"python repro/perception_regimes.py --root DIR --run --sims {','.join(sims)} "
-                          f"--task {args.task}"}
+                          f"--task {args.task} --presets {','.join(presets)}"}
     for sim in sims:
         series = []
-        for preset in PRESETS:
+        for preset in presets:
             layout = Layout(preset, args.root)
             results = layout.perception_results(sim, args.task, "depth").parent
-            series.append(_series(results, labels[preset], runs=layout.perception(sim, args.task),
-                                  known_regime=PRESET_REGIME[preset]))
+            series.append(_series(results, _label(preset), runs=layout.perception(sim, args.task),
+                                  known_regime=PRESETS.get(preset).perception.training_images))
             copy = args.out / preset / sim / args.task
             copy.mkdir(parents=True, exist_ok=True)
             for f in sorted(results.glob("perception_*")):
