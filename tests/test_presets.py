@@ -10,35 +10,30 @@ def test_every_preset_loads(name):
     assert 0 < p.perception.train_fraction < 1 and p.perception.depth_steps > 0
 
 
+# (text replaced in the smoke preset, by what, the error it must raise)
+BAD_PRESETS = [
+    ("image_width = 80", "image_width = 80\nshadows = 3", r"mine.toml.*\[sim\].*shadows"),
+    ("image_height = 60", 'image_height = "big"', "image_height.*int"),
+    ("[data]\ndemos_per_task = 4\n", "", "missing.*data"),
+    ("[eval]", 'precision = "fp16"\n\n[eval]', r"mine.toml.*precision.*fp32, bf16.*fp16"),
+    ("[policy]", 'precision = "fp8"\n\n[policy]', r"mine.toml.*\[perception\] precision.*fp32, bf16.*fp8"),
+    ("[policy]", 'training_images = "test_exposures"\n\n[policy]',
+     r"mine.toml.*training_images.*nominal, exposure_sweep"),
+    ("train_seeds = 1", "train_seeds = 0", r"mine.toml.*train_seeds.*at least 1"),
+    ('name = "mine"', 'name = "other"', "match the file name"),
+]
+
+
 def test_bad_preset_files_name_the_file_and_key(tmp_path):
     good = (PRESET_DIR / "smoke.toml").read_text().replace('name = "smoke"', 'name = "mine"')
     f = tmp_path / "mine.toml"
-    f.write_text(good.replace("image_width = 80", "image_width = 80\nshadows = 3"))
-    with pytest.raises(ConfigError, match=r"mine.toml.*\[sim\].*shadows"):
-        load_preset(f)
-    f.write_text(good.replace("image_height = 60", 'image_height = "big"'))
-    with pytest.raises(ConfigError, match="image_height.*int"):
-        load_preset(f)
-    f.write_text(good.replace("[data]\ndemos_per_task = 4\n", ""))
-    with pytest.raises(ConfigError, match="missing.*data"):
-        load_preset(f)
-    f.write_text(good.replace("[eval]", 'precision = "fp16"\n\n[eval]'))
-    with pytest.raises(ConfigError, match=r"mine.toml.*precision.*fp32, bf16.*fp16"):
-        load_preset(f)
-    f.write_text(good.replace("[policy]", 'precision = "fp8"\n\n[policy]'))
-    with pytest.raises(ConfigError, match=r"mine.toml.*\[perception\] precision.*fp32, bf16.*fp8"):
-        load_preset(f)
-    f.write_text(good.replace("[policy]", 'training_images = "test_exposures"\n\n[policy]'))
-    with pytest.raises(ConfigError, match=r"mine.toml.*training_images.*nominal, exposure_sweep"):
-        load_preset(f)
-    f.write_text(good.replace("train_seeds = 1", "train_seeds = 0"))
-    with pytest.raises(ConfigError, match=r"mine.toml.*train_seeds.*at least 1"):
-        load_preset(f)
+    for old, new, error in BAD_PRESETS:
+        assert old in good, old
+        f.write_text(good.replace(old, new))
+        with pytest.raises(ConfigError, match=error):
+            load_preset(f)
     f.write_text(good.replace("lr = 0.002", "lr = 1"))  # an int where a float is expected is fine
     assert load_preset(f).perception.lr == 1.0
-    f.write_text(good.replace('name = "mine"', 'name = "other"'))
-    with pytest.raises(ConfigError, match="match the file name"):
-        load_preset(f)
     f.write_text("name = [")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_preset(f)
