@@ -36,8 +36,8 @@ from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
-from srg.training import (EMA, CheckpointError, deterministic, optimizer_step, read_config, read_state, save_checkpoint,
-                          untimed, warmup_cosine)
+from srg.training import (EMA, CheckpointError, deterministic, forward_precision, optimizer_step, read_config,
+                          read_state, save_checkpoint, untimed, warmup_cosine)
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
 PROGRESS_FILE = "progress.json"  # the step of the last checkpoint, readable without loading it
@@ -90,8 +90,7 @@ class PolicyTraining:
                     if cam in batch:
                         batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
         self.model.train()
-        with clock("forward"), torch.autocast(device_type="cpu", dtype=torch.bfloat16,
-                                              enabled=self.preset.policy.precision == "bf16"):
+        with clock("forward"), forward_precision(self.preset.policy.precision):
             loss, _ = self.model(batch)
         return optimizer_step(loss, self.policy, self.opt, self.sched, self.ema, self.variant.name, step, clock)
 
@@ -254,22 +253,15 @@ def trained_steps(run_dir: Path) -> int:
 
 def augment_windows(augment, frames: torch.Tensor, prob: float, gen: torch.Generator) -> torch.Tensor:
     """(B, To, 3, H, W) -> the same shape: each window is augmented with probability `prob`,
-    all its To frames with one draw of the augmentation (the generator is rewound for each
-    frame). In a rollout the exposure and the lighting do not change between two consecutive
-    frames, and the policy reads the arm's motion from their difference; drawing per frame
-    would teach it that consecutive frames differ at random."""
-    B, To = frames.shape[:2]
-    chosen = torch.rand(B, generator=gen) < prob
+    all its To frames with one draw of the augmentation (AugFusion on windows). In a rollout
+    the exposure and the lighting do not change between two consecutive frames, and the policy
+    reads the arm's motion from their difference; drawing per frame would teach it that
+    consecutive frames differ at random."""
+    chosen = torch.rand(frames.shape[0], generator=gen) < prob
     if not bool(chosen.any()):
         return frames
-    picked = frames[chosen]
-    start = gen.get_state()
-    augmented = []
-    for k in range(To):
-        gen.set_state(start)
-        augmented.append(augment(picked[:, k], gen))
     out = frames.clone()
-    out[chosen] = torch.stack(augmented, dim=1)
+    out[chosen] = augment(frames[chosen], gen)
     return out
 
 

@@ -83,3 +83,16 @@ def test_mixing_starts_from_zero_as_augmix():
 def test_unknown_operation_is_an_error():
     with pytest.raises(ValueError, match="valid"):
         AugFusion(AugFusionConfig(ops=("brightness", "rotate")))
+
+
+@pytest.mark.parametrize("ops", [(name,) for name in OPERATIONS] + [tuple(OPERATIONS)], ids=lambda o: "+".join(o)[:40])
+def test_windows_of_frames_get_what_each_frame_gets_alone(ops):
+    """(B, F, 3, H, W) in one call: frame f of every window is what a call on frame f alone
+    from the same generator state returns (the training loop's one augmentation per window)."""
+    g = torch.Generator().manual_seed(0)
+    windows = torch.rand(7, 3, 3, 12, 16, generator=g)
+    aug = AugFusion(AugFusionConfig(ops=ops))
+    together = aug(windows, torch.Generator().manual_seed(5))
+    assert together.shape == windows.shape
+    for f in range(windows.shape[1]):
+        assert torch.equal(together[:, f], aug(windows[:, f], torch.Generator().manual_seed(5)))

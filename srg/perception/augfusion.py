@@ -27,12 +27,37 @@ import torch.nn.functional as F
 Op = Callable[[torch.Tensor, torch.Tensor, torch.Generator], torch.Tensor]
 
 
-def _u(n: int, g: torch.Generator, device) -> torch.Tensor:
-    return torch.rand(n, generator=g, device="cpu").to(device)
+class WindowDraws:
+    """The generator as the operations see it when each image is a window of `frames`
+    consecutive rows (B * frames rows in all): every draw is made once per window, in the order
+    and of the size a call on one frame would make it, and repeated for the window's frames. So
+    a window's frames get one augmentation, the very one each would get alone from the same
+    generator state, at the cost of one call instead of `frames`."""
+
+    def __init__(self, generator: torch.Generator, frames: int):
+        self.generator, self.frames = generator, frames
+
+    def per_row(self, v: torch.Tensor) -> torch.Tensor:
+        return v.repeat_interleave(self.frames, dim=0) if self.frames > 1 else v
 
 
-def _sign(n: int, g: torch.Generator, device) -> torch.Tensor:
-    return (torch.randint(0, 2, (n,), generator=g) * 2 - 1).to(device, torch.float32)
+def _draws(g) -> WindowDraws:
+    return g if isinstance(g, WindowDraws) else WindowDraws(g, 1)
+
+
+def _u(n: int, g, device) -> torch.Tensor:
+    d = _draws(g)
+    return d.per_row(torch.rand(n // d.frames, generator=d.generator, device="cpu")).to(device)
+
+
+def _sign(n: int, g, device) -> torch.Tensor:
+    d = _draws(g)
+    return d.per_row(torch.randint(0, 2, (n // d.frames,), generator=d.generator) * 2 - 1).to(device, torch.float32)
+
+
+def _randn(shape, g, device) -> torch.Tensor:
+    d = _draws(g)
+    return d.per_row(torch.randn((shape[0] // d.frames, *shape[1:]), generator=d.generator)).to(device)
 
 
 def _b(v: torch.Tensor) -> torch.Tensor:
@@ -162,13 +187,13 @@ def vignetting(x, s, g):
 
 
 def gaussian_noise(x, s, g):
-    n = torch.randn(x.shape, generator=g).to(x.device)
+    n = _randn(x.shape, g, x.device)
     return (x + 0.12 * _b(s) * n).clamp(0, 1)
 
 
 def shot_noise(x, s, g):
     """Photon noise: variance proportional to the signal (fewer photons at higher severity)."""
-    n = torch.randn(x.shape, generator=g).to(x.device)
+    n = _randn(x.shape, g, x.device)
     return (x + torch.sqrt(x.clamp_min(0) * 0.04 * _b(s)) * n).clamp(0, 1)
 
 
@@ -276,18 +301,20 @@ class AugFusion:
         self.cfg = cfg
         self.ops = [OPERATIONS[o] for o in cfg.ops]
 
-    def _apply_random_ops(self, x: torch.Tensor, active: torch.Tensor, g: torch.Generator) -> torch.Tensor:
-        """One randomly chosen operation, at a random severity, on each image where `active`."""
-        B = x.shape[0]
-        choice = torch.randint(0, len(self.ops), (B,), generator=g)
-        severity = (_u(B, g, "cpu") * self.cfg.max_severity).to(x.device)
+    def _apply_random_ops(self, x: torch.Tensor, active: torch.Tensor, g: WindowDraws) -> torch.Tensor:
+        """One randomly chosen operation, at a random severity, on each window where `active`
+        (B,); x holds B * g.frames rows."""
+        B = len(active)
+        choice = torch.randint(0, len(self.ops), (B,), generator=g.generator)
+        severity = _u(B * g.frames, g, "cpu") * self.cfg.max_severity
         active = active.cpu()
         if not bool(active.any()):
             return x
         out = x.clone()
         for j in torch.unique(choice[active]).tolist():
-            idx = torch.nonzero((choice == j) & active).flatten().to(x.device)
-            out.index_copy_(0, idx, self.ops[j](x.index_select(0, idx), severity[idx], g))
+            rows = torch.nonzero(g.per_row((choice == j) & active)).flatten()
+            idx = rows.to(x.device)
+            out.index_copy_(0, idx, self.ops[j](x.index_select(0, idx), severity[rows].to(x.device), g))
         return out
 
     def sample_parameters(self, B: int, g: torch.Generator) -> dict[str, torch.Tensor]:
@@ -306,26 +333,35 @@ class AugFusion:
         return {"xi": xi, "w": w, "lam": lam, "lengths": lengths}
 
     def __call__(self, x: torch.Tensor, generator: torch.Generator, params: dict | None = None) -> torch.Tensor:
+        """x: images (B, 3, H, W), or windows of frames (B, F, 3, H, W) that get one draw of
+        the augmentation each (all their frames alike); returns x's shape."""
+        if x.dim() == 5:
+            B, F_ = x.shape[:2]
+            return self._augment(x.reshape(B * F_, *x.shape[2:]), WindowDraws(generator, F_), params).view(x.shape)
+        return self._augment(x, WindowDraws(generator, 1), params)
+
+    def _augment(self, x: torch.Tensor, g: WindowDraws, params: dict | None) -> torch.Tensor:
         if x.dim() != 4 or x.shape[1] != 3:
-            raise ValueError(f"expected (B, 3, H, W) images, got {tuple(x.shape)}")
+            raise ValueError(f"expected (B, 3, H, W) images or (B, F, 3, H, W) windows, got {tuple(x.shape)}")
         cfg = self.cfg
-        B = x.shape[0]
-        p = params or self.sample_parameters(B, generator)
+        B = x.shape[0] // g.frames
+        p = params or self.sample_parameters(B, g.generator)
         mixing = p["xi"] >= cfg.beta
         dev = x.device
+        rows = lambda v: _b(g.per_row(v).to(dev, x.dtype))
         # sequential branch: k operations one after another on the image itself
         seq = x
         for _ in range(cfg.k):
-            seq = self._apply_random_ops(seq, ~mixing, generator)
+            seq = self._apply_random_ops(seq, ~mixing, g)
         # mixing branch: k chains of L_i operations each, mixed with Dirichlet weights from zero
         mix = torch.zeros_like(x)
         for i in range(cfg.k):
             chain = x
             for step in range(cfg.k):
-                chain = self._apply_random_ops(chain, mixing & (p["lengths"][:, i] > step), generator)
-            mix = mix + _b(p["w"][:, i].to(dev)) * chain
-        x_t = torch.where(_b(mixing.to(dev)), mix, seq)
-        lam = _b(p["lam"].to(dev, x.dtype))
+                chain = self._apply_random_ops(chain, mixing & (p["lengths"][:, i] > step), g)
+            mix = mix + rows(p["w"][:, i]) * chain
+        x_t = torch.where(rows(mixing) > 0, mix, seq)
+        lam = rows(p["lam"])
         return (lam * x_t + (1 - lam) * x).clamp(0, 1)
 
 

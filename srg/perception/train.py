@@ -27,7 +27,7 @@ from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
 from srg.provenance import provenance
-from srg.training import EMA, deterministic, optimizer_step, save_checkpoint, untimed, warmup_cosine
+from srg.training import EMA, deterministic, forward_precision, optimizer_step, save_checkpoint, untimed, warmup_cosine
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)  # the "exposure_sweep" regime's
 TRAINING_IMAGES = ("nominal", "exposure_sweep")
@@ -100,11 +100,6 @@ def fit(model: torch.nn.Module, loss_fn: Callable[..., torch.Tensor], *,
             "checkpoint": str(out_dir / f"{name}.pt")}
 
 
-def _autocast(precision: str):
-    """The forward pass's precision: bfloat16 autocast for "bf16", float32 otherwise."""
-    return torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
-
-
 def augment(x: torch.Tensor, prob: float, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
     """AugFusion on a random `prob` share of the batch (the rest keeps the sensor model alone)."""
     pick = torch.from_numpy(rng.random(len(x)) < prob)
@@ -155,7 +150,7 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
         with clock("augmentation"):
             rgb = augment(rgb, augment_prob, rng, gen)
         with clock("forward"):
-            with _autocast(precision):
+            with forward_precision(precision):
                 predicted = model(input_planes(rgb, cams))
             return depth_loss(predicted.float(), gt, (gt > 0) & (gt < MAX_DEPTH), weights)
 
@@ -194,7 +189,7 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
         with clock("data"):
             heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
         with clock("forward"):
-            with _autocast(precision):
+            with forward_precision(precision):
                 heat, reg = model(detector_inputs(rgb, depth[idx]))
             return detector_loss(heat.float(), reg.float(), heat_t, reg_t, mask)
 

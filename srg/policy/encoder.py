@@ -127,7 +127,7 @@ class CameraEncoder(nn.Module):
         self.out_dim = 4 * 3 * cfg.fpn_channels
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = self.stem((x - self.mean) / self.std)
+        x = self.stem(((x - self.mean) / self.std).contiguous(memory_format=torch.channels_last))
         feats = OrderedDict()
         for i, stage in enumerate(self.stages):
             x = stage(x)
@@ -149,7 +149,7 @@ class DepthEncoder(nn.Module):
         self.out_dim = 3 * channels
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
-        return self.pool(self.net(torch.log(depth.clamp(0.05, 10.0))))
+        return self.pool(self.net(torch.log(depth.clamp(0.05, 10.0)).contiguous(memory_format=torch.channels_last)))
 
 
 class ObservationEncoder(nn.Module):
@@ -177,6 +177,10 @@ class ObservationEncoder(nn.Module):
         layer = nn.TransformerEncoderLayer(cfg.d_model, cfg.n_heads, 4 * cfg.d_model, dropout=0.0,
                                            batch_first=True, norm_first=True)
         self.temporal = nn.TransformerEncoder(layer, cfg.transformer_layers, enable_nested_tensor=False)
+        # Convolutions in channels-last layout: oneDNN's CPU kernels for it are ~10-20% faster
+        # over a training step (`srg bench train --profile`), with the same arithmetic. Weights
+        # loaded later keep this layout (load_state_dict copies into it).
+        self.to(memory_format=torch.channels_last)
 
     def forward(self, obs: dict) -> torch.Tensor:
         B, To = obs["state"].shape[:2]
