@@ -22,7 +22,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from srg.perception.frames import CAMERAS
-from srg.perception.layers import conv_block, unet_features
+from srg.perception.layers import channels_last, conv_block, unet_features
 
 MIN_DEPTH, MAX_DEPTH = 0.02, 8.0  # the student's output range, metres
 
@@ -70,6 +70,7 @@ class DepthStudentNet(nn.Module):
                                  [conv_block(c[i], c[i + 1], 2) for i in range(len(c) - 1)])
         self.dec = nn.ModuleList([conv_block(c[i + 1] + c[i], c[i]) for i in reversed(range(len(c) - 1))])
         self.head = nn.Conv2d(c[0], 1, 3, 1, 1)
+        channels_last(self)
 
     def forward(self, planes: torch.Tensor) -> torch.Tensor:
         H, W = planes.shape[-2:]

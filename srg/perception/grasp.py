@@ -29,7 +29,7 @@ import torch
 import torch.nn as nn
 
 from srg.geometry import matrix_to_quat, wrap_half_turn
-from srg.perception.layers import conv_block, unet_features
+from srg.perception.layers import channels_last, conv_block, unet_features
 
 STRIDE = 4  # the learned detector's output grid, in input pixels
 SCORE_THRESHOLD = 0.3
@@ -200,6 +200,7 @@ class GraspNet(nn.Module):
         self.reg = nn.Conv2d(c[1], 6, 1)
         nn.init.constant_(self.heat.bias, -2.2)  # start from a low prior, as CenterNet does
         self.n_classes = n_classes
+        channels_last(self)
 
     def forward(self, x):
         x = unet_features(self.enc, self.dec, x)  # stops at stride 4: two decoder stages
