@@ -87,18 +87,19 @@ def test_select_action_queues_a_chunk_and_resets():
     assert not p._actions and not p._obs
 
 
-def test_the_frozen_denoiser_samples_what_the_eager_one_does_and_follows_new_weights():
+def test_the_frozen_graphs_sample_what_the_eager_model_does_and_follow_new_weights():
     p = tiny_policy("full").eval()
     obs = {k: v for k, v in batch().items() if k != "action"}
     sample = lambda: p.predict_action_chunk(obs, torch.Generator().manual_seed(0))
     eager = sample()
     p.freeze_for_inference()
     assert torch.allclose(sample(), eager, atol=1e-5)
-    assert len(p._frozen_denoisers) == 1
+    frozen = sorted(key[0] for key in p._frozen)  # the denoiser and every convolutional stream
+    assert frozen == sorted(["denoiser", "rgb.front", "rgb.wrist"] + [f"depth.{c}" for c in p.cfg.encoder.depth_cameras])
     one = {k: v[:1] for k, v in obs.items()}  # another batch size is traced on its own
     assert torch.allclose(p.predict_action_chunk(one, torch.Generator().manual_seed(0)),
                           p.predict_action_chunk(one, torch.Generator().manual_seed(0)))
-    assert len(p._frozen_denoisers) == 2
+    assert len(p._frozen) == 2 * len(frozen)
     other = tiny_policy("full").state_dict()
     with torch.no_grad():
         other["denoiser.out.bias"] += 0.5  # new weights must not sample through the old graph
@@ -108,7 +109,7 @@ def test_the_frozen_denoiser_samples_what_the_eager_one_does_and_follows_new_wei
     p.freeze_for_inference()
     assert torch.allclose(sample(), unfrozen, atol=1e-5)
     p.train()
-    assert p._frozen_denoisers is None
+    assert p._frozen is None
 
 
 def test_normalizer_round_trips_and_fits_to_unit_range():

@@ -125,9 +125,10 @@ class CameraEncoder(nn.Module):
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
         self.out_dim = 4 * 3 * cfg.fpn_channels
+        self.memory_format = torch.channels_last  # of the activations (see ObservationEncoder)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = self.stem(((x - self.mean) / self.std).contiguous(memory_format=torch.channels_last))
+        x = self.stem(((x - self.mean) / self.std).contiguous(memory_format=self.memory_format))
         feats = OrderedDict()
         for i, stage in enumerate(self.stages):
             x = stage(x)
@@ -147,9 +148,10 @@ class DepthEncoder(nn.Module):
         self.net = nn.Sequential(*layers)
         self.pool = SpatialPool()
         self.out_dim = 3 * channels
+        self.memory_format = torch.channels_last  # of the activations (see ObservationEncoder)
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
-        return self.pool(self.net(torch.log(depth.clamp(0.05, 10.0)).contiguous(memory_format=torch.channels_last)))
+        return self.pool(self.net(torch.log(depth.clamp(0.05, 10.0)).contiguous(memory_format=self.memory_format)))
 
 
 class ObservationEncoder(nn.Module):
@@ -179,18 +181,23 @@ class ObservationEncoder(nn.Module):
         self.temporal = nn.TransformerEncoder(layer, cfg.transformer_layers, enable_nested_tensor=False)
         # Convolutions in channels-last layout: oneDNN's CPU kernels for it are ~10-20% faster
         # over a training step (`srg bench train --profile`), with the same arithmetic. Weights
-        # loaded later keep this layout (load_state_dict copies into it).
+        # loaded later keep this layout (load_state_dict copies into it). At a batch of one
+        # frame pair it is the slower one: inference runs frozen copies in the default layout
+        # (DiffusionPolicy.freeze_for_inference).
         self.to(memory_format=torch.channels_last)
 
-    def forward(self, obs: dict) -> torch.Tensor:
+    def forward(self, obs: dict, run=None) -> torch.Tensor:
+        """`run(name, module, x)` runs each convolutional stream (default: the module itself;
+        inference passes frozen graphs of them)."""
+        run = run or (lambda name, module, x: module(x))
         B, To = obs["state"].shape[:2]
         parts = []
         flat = lambda x: x.reshape(B * To, *x.shape[2:])
         image = lambda x: resize_to(flat(x), self.cfg.image_size)
         if self.cfg.use_rgb:
-            parts += [self.rgb[c](image(obs[f"{c}_rgb"])) for c in CAMERAS]
+            parts += [run(f"rgb.{c}", self.rgb[c], image(obs[f"{c}_rgb"])) for c in CAMERAS]
         if self.cfg.use_depth:
-            parts += [self.depth[c](image(obs[f"{c}_depth"])) for c in self.cfg.depth_cameras]
+            parts += [run(f"depth.{c}", self.depth[c], image(obs[f"{c}_depth"])) for c in self.cfg.depth_cameras]
         if self.cfg.use_grasp_prompt:
             parts.append(self.grasp(grasp_prompt_features(flat(obs["grasp_prompt"]))))
         parts.append(self.state(flat(obs["state"])))

@@ -13,6 +13,7 @@ Interface (after LeRobot's policies):
 
 from __future__ import annotations
 
+import copy
 import warnings
 from collections import deque
 from dataclasses import asdict, dataclass, field
@@ -49,7 +50,7 @@ class DiffusionPolicy(nn.Module):
         self.scheduler = make_scheduler(cfg.head)
         self.action_norm = RangeNormalizer(cfg.head.action_dim)
         self.state_norm = RangeNormalizer(STATE_DIM)
-        self._frozen_denoisers: dict | None = None  # see freeze_for_inference
+        self._frozen: dict | None = None  # see freeze_for_inference
         # the task prompts of the training demos (id = index + 1; 0 is a prompt never seen),
         # saved in the checkpoint with the config so that inference needs nothing else
         self.prompts: tuple[str, ...] = ()
@@ -63,7 +64,7 @@ class DiffusionPolicy(nn.Module):
     def _encode(self, obs: dict) -> torch.Tensor:
         obs = dict(obs)
         obs["state"] = self.state_norm.normalize(obs["state"])
-        return self.encoder(obs)
+        return self.encoder(obs, run=self._run_frozen if self._frozen is not None else None)
 
     def forward(self, batch: dict, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict]:
         tokens = self._encode(batch)
@@ -78,29 +79,36 @@ class DiffusionPolicy(nn.Module):
 
     # --------------------------------------------------------------------------- inference
     def freeze_for_inference(self) -> "DiffusionPolicy":
-        """Sample with the denoiser traced into a frozen TorchScript graph (one per input shape,
-        traced on first use). The denoiser runs 16 times a chunk on a batch of one, where
-        PyTorch's per-operator Python dispatch, not arithmetic, is the cost: on one CPU core the
-        frozen graph is ~6x faster with the same outputs. It holds a copy of the weights as they
-        are now, so call it after loading them; `train()` and `load_state_dict` drop it."""
+        """Sample with the denoiser and the encoder's convolutional streams traced into frozen
+        TorchScript graphs (one per module and input shape, traced on first use). The denoiser
+        runs 16 times a chunk on a batch of one, where PyTorch's per-operator Python dispatch,
+        not arithmetic, is the cost: on one CPU core its frozen graph is ~2x faster with the
+        same outputs. The convolutional streams are frozen in the default memory layout, the
+        faster one at a batch of one frame pair (`srg bench policy`). The graphs hold a copy of
+        the weights as they are now, so call this after loading them; `train()` and
+        `load_state_dict` drop them."""
         self.eval()
-        self._frozen_denoisers = {}
+        self._frozen = {}
         return self
 
     def train(self, mode: bool = True):
         if mode:
-            self._frozen_denoisers = None
+            self._frozen = None
         return super().train(mode)
 
     def load_state_dict(self, *args, **kwargs):
-        self._frozen_denoisers = None
+        self._frozen = None
         return super().load_state_dict(*args, **kwargs)
 
-    def _denoiser_for(self, x: torch.Tensor, t: torch.Tensor, tokens: torch.Tensor):
-        if self._frozen_denoisers is None:
-            return self.denoiser
-        key = (tuple(x.shape), tuple(tokens.shape), tokens.dtype, x.device, torch.is_autocast_enabled(x.device.type))
-        if key not in self._frozen_denoisers:
+    def _run_frozen(self, name: str, module: nn.Module, *inputs: torch.Tensor) -> torch.Tensor:
+        """`module(*inputs)` through its frozen graph for these input shapes, traced if new."""
+        key = (name, *((tuple(x.shape), x.dtype, x.device) for x in inputs),
+               torch.is_autocast_enabled(inputs[0].device.type))
+        if key not in self._frozen:
+            module = copy.deepcopy(module).eval()
+            if hasattr(module, "memory_format"):
+                module.memory_format = torch.contiguous_format
+                module.to(memory_format=torch.contiguous_format)
             # TorchScript is deprecated in favour of torch.compile, which on CPU needs a C++
             # toolchain and compiles for tens of seconds in every evaluation worker; tracing
             # takes ~0.3 s. Silenced: the tracer's notes on shape-dependent Python code (the
@@ -108,9 +116,8 @@ class DiffusionPolicy(nn.Module):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", torch.jit.TracerWarning)
                 warnings.simplefilter("ignore", FutureWarning)
-                traced = torch.jit.trace(self.denoiser, (x, t, tokens), check_trace=False)
-                self._frozen_denoisers[key] = torch.jit.freeze(traced.eval())
-        return self._frozen_denoisers[key]
+                self._frozen[key] = torch.jit.freeze(torch.jit.trace(module, inputs, check_trace=False))
+        return self._frozen[key](*inputs)
 
     @torch.no_grad()
     def predict_action_chunk(self, obs: dict, generator: torch.Generator | None = None,
@@ -125,7 +132,8 @@ class DiffusionPolicy(nn.Module):
             self.scheduler.set_timesteps(h.inference_steps)
             timesteps = self.scheduler.timesteps
             # the shapes are fixed over the loop: one frozen graph serves every step
-            denoise = self._denoiser_for(x, timesteps[0].expand(B).to(tokens.device), tokens)
+            denoise = self.denoiser if self._frozen is None else (
+                lambda *inputs: self._run_frozen("denoiser", self.denoiser, *inputs))
             for t in timesteps:
                 eps = denoise(x, t.expand(B).to(tokens.device), tokens)
                 x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
