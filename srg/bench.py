@@ -90,7 +90,8 @@ def _median_dict(runs: list[dict]) -> dict:
     return out
 
 
-TARGET_ENV_STEPS = {"mujoco": 100.0, "pybullet": 25.0}
+# env steps/s on the one-render path (one render per camera per step, both cameras, one core)
+TARGET_ENV_STEPS = {"mujoco": 150.0, "pybullet": 50.0}
 TARGET_WINDOW_RATIO = 0.6  # env steps/s with exposure windows, mean of the ten exposures, over one render
 
 
@@ -142,7 +143,7 @@ def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> d
             "frame_speedup_vs_plain": {c: round(plain["ms_per_frame"][c] / ours["ms_per_frame"][c], 2)
                                        for c in ours["ms_per_frame"]},
             "target_env_steps_per_s": TARGET_ENV_STEPS.get(sim),
-            "meets_target": ours["env_steps_per_s"] >= TARGET_ENV_STEPS.get(sim, 0.0),
+            "meets_target": windows["one_render_steps_per_s"] >= TARGET_ENV_STEPS.get(sim, 0.0),
         }
     result["provenance"] = provenance(preset=preset.name)
     return result
