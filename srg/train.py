@@ -85,12 +85,10 @@ class PolicyTraining:
             batch = self.data.batch(self.rng.integers(0, len(self.data), self.batch_size), self.policy.adapter())
         aug = self.variant.augmentation
         with clock("augmentation"):
-            cams = [c for c in ("front_rgb", "wrist_rgb") if c in batch]
-            if aug.name != "none" and cams:
-                # both cameras' windows in one call (each window its own draws, as two calls
-                # would give them): AugFusion's cost is per call, not per image
-                augmented = augment_windows(self.augment, torch.cat([batch[c] for c in cams]), aug.prob, self.gen)
-                batch.update(zip(cams, augmented.chunk(len(cams))))
+            if aug.name != "none":
+                for cam in ("front_rgb", "wrist_rgb"):
+                    if cam in batch:
+                        batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
         self.model.train()
         with clock("forward"), forward_precision(self.preset.policy.precision):
             loss, _ = self.model(batch)
