@@ -475,9 +475,10 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
     """Where a training step's seconds go, per variant: `srg train`'s own step (PolicyTraining.step)
     timed by phase (data, augmentation, forward, backward, optimiser, ema), beside the trunk
     reference (`trunk_reference`) measured in the same rounds, on `threads` torch threads (all
-    cores by default) in this one process. Each round runs every variant's `steps` steps (after
-    one untimed step) and the reference; figures are medians over rounds, with the host's CPU
-    steal per round. Then one torch.profiler pass of two steps per variant: the operators with
+    cores by default) in this one process. Each round runs, per variant, the reference `steps`
+    times and then the variant's `steps` steps (after one untimed step); a variant's ratio to
+    the reference is the median over rounds of its step over the reference timed just before
+    it, the other figures medians over rounds, with the host's CPU steal per round. Then one torch.profiler pass of two steps per variant: the operators with
     the most self time."""
     import torch
 
@@ -500,8 +501,14 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
     per_round, step_index = [], 0
     for _ in range(rounds):
         before = cpu_steal()
-        record = {"variants": {}}
+        record = {"variants": {}, "reference_s": {}}
         for v, run in runs.items():
+            # the reference right before each variant's steps: the host's speed drifts within
+            # a round, and a ratio of two timings taken minutes apart carries that drift
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                reference()
+            record["reference_s"][v] = (time.perf_counter() - t0) / steps
             run.step(step_index)
             clock = PhaseClock()
             t0 = time.perf_counter()
@@ -510,14 +517,10 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
                 run.step(step_index, clock)
             record["variants"][v] = {"step_s": (time.perf_counter() - t0) / steps,
                                      **{k: t / steps for k, t in clock.seconds.items()}}
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            reference()
-        record["reference_s"] = (time.perf_counter() - t0) / steps
         record["cpu_steal"] = _steal_share(before, cpu_steal())
         per_round.append(record)
 
-    ref = float(np.median([r["reference_s"] for r in per_round]))
+    ref = float(np.median([t for r in per_round for t in r["reference_s"].values()]))
     result = {"bench": "train_profile", "preset": preset.name, "sim": sim, "task": task, "threads": threads,
               "cores": cores, "batch": preset.policy.batch, "precision": preset.policy.precision,
               "image_size": [preset.policy.image_height, preset.policy.image_width], "steps": steps, "rounds": rounds,
@@ -530,11 +533,13 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
         phases = {k: round(x, 4) for k, x in median.items() if k != "step_s"}
         phases["other"] = round(max(0.0, median["step_s"] - sum(phases.values())), 4)
         parameters = sum(x.numel() for x in run.policy.parameters())
+        ratio = float(np.median([r["variants"][v]["step_s"] / r["reference_s"][v] for r in per_round]))
         result["variants"][v] = {"step_s": round(median["step_s"], 4),
-                                 "over_reference": round(median["step_s"] / ref, 3), "phases_s": phases,
+                                 "over_reference": round(ratio, 3), "phases_s": phases,
                                  "parameters_m": round(parameters / 1e6, 2), "top_ops": _top_ops(run, step_index + 1)}
         step_index += 3
-    result["rounds_detail"] = [{"cpu_steal": r["cpu_steal"], "reference_s": round(r["reference_s"], 4),
+    result["rounds_detail"] = [{"cpu_steal": r["cpu_steal"],
+                                "reference_s": {v: round(x, 4) for v, x in r["reference_s"].items()},
                                 "step_s": {v: round(x["step_s"], 4) for v, x in r["variants"].items()}}
                                for r in per_round]
     result["provenance"] = provenance(preset=preset.name, sim=sim, task=task, threads=threads)
