@@ -78,7 +78,8 @@ def warmup_cosine(opt, warmup_steps: int, steps: int):
 def forward_precision(precision: str):
     """The training forward pass's precision: bfloat16 autocast for "bf16", float32 otherwise.
     Under bfloat16, attention takes the math kernel: the CPU flash-attention kernel in bfloat16
-    is ~6x slower at the policy's sequence lengths (16 tokens; `srg bench train --profile`)."""
+    is several times slower at the policy's sequence lengths (16 tokens), where its backward
+    led the non-convolution operators of `srg bench train --profile`."""
     if precision != "bf16":
         yield
         return

@@ -34,6 +34,6 @@ def unet_features(encoders: nn.ModuleList, decoders: nn.ModuleList, x: torch.Ten
 
 def channels_last(net: nn.Module) -> nn.Module:
     """The network's convolution weights in channels-last layout, the one oneDNN's CPU kernels
-    run fastest: a training step of the depth student or the detector is ~15% faster
-    (`srg bench perception`), with the same arithmetic. Weights loaded later keep the layout."""
+    run fastest here (`srg bench perception`: the depth student's training step 352 ms against
+    386 in the default layout), with the same arithmetic. Weights loaded later keep the layout."""
     return net.to(memory_format=torch.channels_last)

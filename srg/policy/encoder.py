@@ -179,8 +179,8 @@ class ObservationEncoder(nn.Module):
         layer = nn.TransformerEncoderLayer(cfg.d_model, cfg.n_heads, 4 * cfg.d_model, dropout=0.0,
                                            batch_first=True, norm_first=True)
         self.temporal = nn.TransformerEncoder(layer, cfg.transformer_layers, enable_nested_tensor=False)
-        # Convolutions in channels-last layout: oneDNN's CPU kernels for it are ~10-20% faster
-        # over a training step (`srg bench train --profile`), with the same arithmetic. Weights
+        # Convolutions in channels-last layout, oneDNN's faster one on this CPU for a training
+        # batch (DP's step ~18% faster, repro/train_step_ab.py), the same arithmetic. Weights
         # loaded later keep this layout (load_state_dict copies into it). At a batch of one
         # frame pair it is the slower one: inference runs frozen copies in the default layout
         # (DiffusionPolicy.freeze_for_inference).
