@@ -478,8 +478,9 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
     cores by default) in this one process. Each round runs, per variant, the reference `steps`
     times and then the variant's `steps` steps (after one untimed step); a variant's ratio to
     the reference is the median over rounds of its step over the reference timed just before
-    it, the other figures medians over rounds, with the host's CPU steal per round. Then one torch.profiler pass of two steps per variant: the operators with
-    the most self time."""
+    it, the other figures medians over rounds, with the host's CPU steal per round. Then one
+    torch.profiler pass of two steps per variant: the operators with the most self time (a
+    ranking: in a full step the profiler inflates memory-bound operators' self times)."""
     import torch
 
     from srg.train import setup_training

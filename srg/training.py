@@ -4,7 +4,6 @@ step, and checkpoints written atomically and loaded with the config saved beside
 
 from __future__ import annotations
 
-
 import copy
 import io
 import math

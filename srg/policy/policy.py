@@ -82,8 +82,8 @@ class DiffusionPolicy(nn.Module):
         """Sample with the denoiser and the encoder's convolutional streams traced into frozen
         TorchScript graphs (one per module and input shape, traced on first use). The denoiser
         runs 16 times a chunk on a batch of one, where PyTorch's per-operator Python dispatch,
-        not arithmetic, is the cost: on one CPU core its frozen graph is ~2x faster with the
-        same outputs. The convolutional streams are frozen in the default memory layout, the
+        not arithmetic, is the cost, and its frozen graph cuts it with the same outputs
+        (tested). The convolutional streams are frozen in the default memory layout, the
         faster one at a batch of one frame pair (`srg bench policy`). The graphs hold a copy of
         the weights as they are now, so call this after loading them; `train()` and
         `load_state_dict` drop them."""
