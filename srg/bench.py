@@ -257,8 +257,10 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     step (sensor model on both cameras, depth student, grasp detector and 6-DoF conversion
     where the variant uses them, the observation adapter, encoder over the To = 2
     observations, DDIM steps). Perception runs on the current frames only: in a rollout the
-    previous step's results are kept in the observation history. Inference is timed on one core
-    (as an evaluation worker runs it) and on all of the process's cores."""
+    previous step's results are kept in the observation history. Inference runs as `srg eval`
+    runs it (frozen graphs, the encoder's convolutions in the precision the policy trained in),
+    timed on one core (as an evaluation worker runs it) and on all of the process's cores; the
+    float32 figure on one core, from the same run, is the comparison."""
     import torch
 
     from srg.camera import expose
@@ -278,7 +280,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     perception_dir = layout.perception(sim, task)
     result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
               "all_cores": machine,
-              "training_precision": preset.policy.precision, "inference_precision": "fp32",
+              "training_precision": preset.policy.precision, "inference_precision": preset.policy.precision,
               "batch": preset.policy.batch, "control_period_ms": 100.0,
               "full_chunk_target_ms": {"one_core": 65.0, "all_cores": 50.0}, "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
@@ -286,7 +288,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         run = setup_training(v, preset, layout.demos(sim, task))
         run.step(0)
         step_ms = _median_ms(lambda: run.step(0), train_steps)
-        policy = run.policy.freeze_for_inference()  # and as `srg eval` runs it: float32, the denoiser frozen
+        policy = run.policy.eval()
         adapter = policy.adapter()
         depth = build_depth(v.depth.eval, perception_dir) if v.inputs.depth or v.inputs.grasp_prompt else None
         detector = build_detector(v.grasp.eval, perception_dir) if v.inputs.grasp_prompt else None
@@ -316,8 +318,14 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
                 history = {k: torch.stack([x, x], dim=1) for k, x in obs.items() if k != "prompt_id"}
             return policy.predict_action_chunk({**history, "prompt_id": obs["prompt_id"]}, clock=clock)
 
+        def chunk_ms(precision: str) -> float:
+            policy.freeze_for_inference(precision)
+            infer()  # traces the graphs
+            return _median_ms(infer, repeats)  # median: this machine is noisy
+
+        fp32_one_core_ms = chunk_ms("fp32")
+        one_core_ms = chunk_ms(policy.trained_precision)
         chunk = infer()
-        one_core_ms = _median_ms(infer, repeats)  # median: this machine is noisy
         clock = PhaseClock()
         for _ in range(repeats):
             infer(clock)
@@ -337,6 +345,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
             "train_step_ms": round(step_ms, 1),
             "inference_ms_per_chunk": round(one_core_ms, 1),
             "inference_ms_per_chunk_all_cores": round(all_cores_ms, 1),
+            "inference_ms_per_chunk_fp32": round(fp32_one_core_ms, 1),
             "inference_ms_by_part": by_part,  # one core, means over the repeats
             "chunk_shape": list(chunk.shape),
             "parameters_m": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),

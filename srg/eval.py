@@ -105,16 +105,17 @@ class PolicyRunner:
     variant's evaluation depth provider and grasp detector (6-DoF conversion, optional Kalman
     smoothing) into the policy's observation; `act` returns the next action."""
 
-    def __init__(self, variant, policy, task, perception_dir: Path):
+    def __init__(self, variant, policy, task, perception_dir: Path, precision: str | None = None):
         import torch
 
         from srg.perception import build_depth, build_detector
         from srg.perception.grasp import GraspPromptSmoother
 
         self.torch = torch
-        # float32 with the frozen denoiser, whatever precision it trained in: bfloat16 autocast,
-        # faster for a training batch, is slower than float32 at a batch of one (`srg bench policy`)
-        self.variant, self.policy, self.task = variant, policy.freeze_for_inference(), task
+        # the frozen graphs, in the precision the policy trained in unless `precision` says
+        # otherwise (DiffusionPolicy.freeze_for_inference)
+        self.variant, self.task = variant, task
+        self.policy = policy.freeze_for_inference(precision or policy.trained_precision)
         self.adapter = policy.adapter()
         uses = variant.inputs
         depth, detector = perception_used(variant)

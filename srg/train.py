@@ -100,7 +100,8 @@ class PolicyTraining:
         return {"model": self.policy.state_dict(), "ema": self.ema.model.state_dict(), "ema_updates": self.ema.updates,
                 "optimizer": self.opt.state_dict(), "scheduler": self.sched.state_dict(),
                 "rng": _rng_states(self.rng, self.gen), "step": at_step,
-                "policy_config": self.policy.cfg.to_dict(), "prompts": list(self.policy.prompts)}
+                "policy_config": self.policy.cfg.to_dict(), "prompts": list(self.policy.prompts),
+                "precision": self.policy.trained_precision}
 
     def restore(self, state: dict) -> int:
         self.policy.load_state_dict(state["model"])
@@ -124,6 +125,7 @@ def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0
                        use_prompt=variant.inputs.grasp_prompt, image_size=(p.image_height, p.image_width))
     policy = build_policy(variant, preset, n_prompts=len(data.prompts) + 1)
     policy.prompts = tuple(data.prompts)
+    policy.trained_precision = preset.policy.precision
     policy.action_norm.fit(data.all_actions())
     policy.state_norm.fit(data.all_states())
     augment = build_augmentation(variant.augmentation.name)
@@ -329,19 +331,20 @@ def _distributed() -> tuple[int, int]:
 def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
     """A trained policy, ready for `freeze_for_inference`, from its checkpoint alone: the
     weights (EMA by default) with their normalisers, the policy's config and its prompt
-    vocabulary (`policy.prompts`, `policy.adapter()`). Checkpoints written before they carried
-    the last two read them from the config.json beside them."""
+    vocabulary (`policy.prompts`, `policy.adapter()`) and the precision it trained in
+    (`policy.trained_precision`). Checkpoints written before they carried the last three read
+    them from the config.json beside them."""
     from srg.policy.diffusion import HeadConfig
     from srg.policy.encoder import EncoderConfig
     from srg.policy.policy import PolicyConfig
 
     checkpoint = Path(checkpoint)
     state = read_state(checkpoint)
-    if "policy_config" in state:
-        cfg, prompts = state["policy_config"], state["prompts"]
-    else:
+    if not {"policy_config", "prompts", "precision"} <= state.keys():
         saved = read_config(checkpoint.parent / "config.json")
-        cfg, prompts = saved["policy"], saved["prompts"]
+        state = {"policy_config": saved["policy"], "prompts": saved["prompts"],
+                 "precision": saved["preset"]["policy"]["precision"], **state}
+    cfg, prompts, precision = state["policy_config"], state["prompts"], state["precision"]
     try:
         enc = {**cfg["encoder"], "image_size": tuple(cfg["encoder"]["image_size"])}
         if "depth_cameras" in enc:
@@ -352,4 +355,5 @@ def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
         raise CheckpointError(f"{checkpoint}: its weights do not fit the policy its config describes "
                               f"({type(e).__name__}: {str(e)[:300]}); train it again") from e
     policy.prompts = tuple(prompts)
+    policy.trained_precision = precision
     return policy.eval()

@@ -112,6 +112,22 @@ def test_the_frozen_graphs_sample_what_the_eager_model_does_and_follow_new_weigh
     assert p._frozen is None
 
 
+def test_bfloat16_inference_runs_the_streams_convolutions_in_bf16_and_samples_near_float32():
+    p = tiny_policy("full").eval()
+    obs = {k: v for k, v in batch().items() if k != "action"}
+    sample = lambda: p.predict_action_chunk(obs, torch.Generator().manual_seed(0))
+    fp32 = p.freeze_for_inference("fp32") and sample()
+    bf16 = p.freeze_for_inference("bf16") and sample()
+    assert bf16.dtype == torch.float32 and not torch.equal(bf16, fp32)
+    scale = fp32.abs().max()
+    assert (bf16 - fp32).abs().max() < 0.05 * scale  # bfloat16's rounding of the features, not another policy
+    for key, graph in p._frozen.items():  # the weights frozen into each graph; the denoiser's stay float32
+        assert ("BFloat16(" in str(graph.graph)) == (key[0] != "denoiser"), key[0]
+    assert all(p.encoder.rgb[c].conv_dtype == torch.float32 for c in p.encoder.rgb)  # copies were cast, not the model
+    with pytest.raises(ValueError, match="precision"):
+        p.freeze_for_inference("fp16")
+
+
 def test_normalizer_round_trips_and_fits_to_unit_range():
     g = torch.Generator().manual_seed(0)
     data = torch.randn(100, 8, generator=g) * torch.arange(1, 9) + 3

@@ -83,6 +83,10 @@ def test_bf16_autocast_trains_float32_weights(demos, tmp_path):
     state = torch.load(tmp_path / "bf16" / "checkpoint.pt", weights_only=True)
     assert {k: v.dtype for k, v in state["model"].items() if v.is_floating_point() and v.dtype != torch.float32} == {}
     assert state["optimizer"]["state"]  # the optimiser stepped float32 master weights
+    assert load_policy(tmp_path / "bf16" / "checkpoint.pt").trained_precision == "bf16"  # inference follows it
+    del state["precision"]  # a checkpoint from before it carried its precision: read from its config
+    torch.save(state, tmp_path / "bf16" / "checkpoint.pt")
+    assert load_policy(tmp_path / "bf16" / "checkpoint.pt").trained_precision == "bf16"
 
 
 def test_resume_without_a_checkpoint_is_an_error(demos, tmp_path):

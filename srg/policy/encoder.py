@@ -110,7 +110,39 @@ class SpatialPool(nn.Module):
         return torch.cat([f.mean(dim=(2, 3)), x, y], dim=1)
 
 
-class CameraEncoder(nn.Module):
+class ConvStream(nn.Module):
+    """A convolutional stream of the encoder (a camera's RGB, a camera's depth). Its layers run
+    in channels-last layout, oneDNN's faster one on this CPU for a training batch (DP's step ~18%
+    faster, repro/train_step_ab.py), the same arithmetic. For a rollout, `for_inference` sets
+    the layout and dtype its frozen copy runs in (`DiffusionPolicy.freeze_for_inference`)."""
+
+    memory_format = torch.channels_last  # of the activations
+    conv_dtype = torch.float32  # of the convolutional layers' weights and activations
+
+    def convolutions(self) -> list[nn.Module]:
+        raise NotImplementedError
+
+    def for_inference(self, dtype: torch.dtype) -> "ConvStream":
+        """float32: the default layout, the faster one at a batch of one frame pair. bfloat16 (a
+        policy trained under bf16 autocast): the convolutional layers cast to it, in channels-last,
+        the layout of oneDNN's AMX kernels: a camera stream at a batch of one frame pair takes
+        about half the float32 time (`srg bench policy`). The input normalisation and the pools
+        stay float32 either way (as autocast ran the pools' softmax in training)."""
+        self.conv_dtype = dtype
+        self.memory_format = torch.channels_last if dtype == torch.bfloat16 else torch.contiguous_format
+        for m in self.convolutions():
+            m.to(dtype=dtype, memory_format=self.memory_format)
+        return self
+
+    def conv_input(self, x: torch.Tensor) -> torch.Tensor:
+        return x.to(dtype=self.conv_dtype, memory_format=self.memory_format)
+
+    def pool_input(self, f: torch.Tensor) -> torch.Tensor:
+        # a no-op in training (float32 layers, autocast or not)
+        return f if self.conv_dtype == torch.float32 else f.float()
+
+
+class CameraEncoder(ConvStream):
     """ResNet stages 1-4 -> FPN -> each level spatially pooled, concatenated: (N, 12 * fpn_channels)."""
 
     def __init__(self, cfg: EncoderConfig):
@@ -125,18 +157,20 @@ class CameraEncoder(nn.Module):
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
         self.out_dim = 4 * 3 * cfg.fpn_channels
-        self.memory_format = torch.channels_last  # of the activations (see ObservationEncoder)
+
+    def convolutions(self) -> list[nn.Module]:
+        return [self.stem, self.stages, self.fpn]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = self.stem(((x - self.mean) / self.std).contiguous(memory_format=self.memory_format))
+        x = self.stem(self.conv_input((x - self.mean) / self.std))
         feats = OrderedDict()
         for i, stage in enumerate(self.stages):
             x = stage(x)
             feats[f"c{i + 2}"] = x
-        return torch.cat([pool(f) for pool, f in zip(self.pools, self.fpn(feats).values())], dim=1)
+        return torch.cat([pool(self.pool_input(f)) for pool, f in zip(self.pools, self.fpn(feats).values())], dim=1)
 
 
-class DepthEncoder(nn.Module):
+class DepthEncoder(ConvStream):
     """Log-depth through a small strided CNN, spatially pooled: (N, 3 * channels)."""
 
     def __init__(self, channels: int = 64):
@@ -148,10 +182,12 @@ class DepthEncoder(nn.Module):
         self.net = nn.Sequential(*layers)
         self.pool = SpatialPool()
         self.out_dim = 3 * channels
-        self.memory_format = torch.channels_last  # of the activations (see ObservationEncoder)
+
+    def convolutions(self) -> list[nn.Module]:
+        return [self.net]
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
-        return self.pool(self.net(torch.log(depth.clamp(0.05, 10.0)).contiguous(memory_format=self.memory_format)))
+        return self.pool(self.pool_input(self.net(self.conv_input(torch.log(depth.clamp(0.05, 10.0))))))
 
 
 class ObservationEncoder(nn.Module):
@@ -179,11 +215,8 @@ class ObservationEncoder(nn.Module):
         layer = nn.TransformerEncoderLayer(cfg.d_model, cfg.n_heads, 4 * cfg.d_model, dropout=0.0,
                                            batch_first=True, norm_first=True)
         self.temporal = nn.TransformerEncoder(layer, cfg.transformer_layers, enable_nested_tensor=False)
-        # Convolutions in channels-last layout, oneDNN's faster one on this CPU for a training
-        # batch (DP's step ~18% faster, repro/train_step_ab.py), the same arithmetic. Weights
-        # loaded later keep this layout (load_state_dict copies into it). At a batch of one
-        # frame pair it is the slower one: inference runs frozen copies in the default layout
-        # (DiffusionPolicy.freeze_for_inference).
+        # the streams' layout (ConvStream); weights loaded later keep it (load_state_dict
+        # copies into it)
         self.to(memory_format=torch.channels_last)
 
     def forward(self, obs: dict, run=None) -> torch.Tensor:

@@ -8,7 +8,7 @@ Interface (after LeRobot's policies):
 - `select_action(obs) -> (Da,)`: for a rollout; keeps the observation history (To frames) and
   a queue of actions, and runs the denoiser once every Ta steps.
 - `reset()`: at the start of an episode.
-- `freeze_for_inference()`: before a rollout, once the weights are loaded (see there).
+- `freeze_for_inference(precision)`: before a rollout, once the weights are loaded (see there).
 """
 
 from __future__ import annotations
@@ -22,11 +22,12 @@ import torch
 import torch.nn as nn
 
 from srg.policy.diffusion import HeadConfig, TransformerDenoiser, make_scheduler
-from srg.policy.encoder import STATE_DIM, EncoderConfig, ObservationEncoder
+from srg.policy.encoder import STATE_DIM, ConvStream, EncoderConfig, ObservationEncoder
 from srg.policy.normalizer import RangeNormalizer
 from srg.policy.observations import ObservationAdapter
 from srg.training import untimed
 
+INFERENCE_DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 OBS_KEYS = ("front_rgb", "wrist_rgb", "front_depth", "wrist_depth", "grasp_prompt", "state")
 
 
@@ -54,6 +55,8 @@ class DiffusionPolicy(nn.Module):
         # the task prompts of the training demos (id = index + 1; 0 is a prompt never seen),
         # saved in the checkpoint with the config so that inference needs nothing else
         self.prompts: tuple[str, ...] = ()
+        # the precision it trained in (the preset's), saved beside them: inference follows it
+        self.trained_precision = "fp32"
         self.reset()
 
     def adapter(self) -> ObservationAdapter:
@@ -78,17 +81,21 @@ class DiffusionPolicy(nn.Module):
         return loss, {"loss": float(loss.detach())}
 
     # --------------------------------------------------------------------------- inference
-    def freeze_for_inference(self) -> "DiffusionPolicy":
+    def freeze_for_inference(self, precision: str = "fp32") -> "DiffusionPolicy":
         """Sample with the denoiser and the encoder's convolutional streams traced into frozen
         TorchScript graphs (one per module and input shape, traced on first use). The denoiser
         runs 16 times a chunk on a batch of one, where PyTorch's per-operator Python dispatch,
         not arithmetic, is the cost, and its frozen graph cuts it with the same outputs
-        (tested). The convolutional streams are frozen in the default memory layout, the
-        faster one at a batch of one frame pair (`srg bench policy`). The graphs hold a copy of
-        the weights as they are now, so call this after loading them; `train()` and
+        (tested). `precision` is the one the policy trained in: "bf16" runs the streams'
+        convolutions in bfloat16 (`ConvStream.for_inference`), as autocast ran them in
+        training; the denoiser, whose 16 steps compound, stays float32. The graphs hold a copy
+        of the weights as they are now, so call this after loading them; `train()` and
         `load_state_dict` drop them."""
+        if precision not in INFERENCE_DTYPES:
+            raise ValueError(f"precision must be one of {', '.join(INFERENCE_DTYPES)}, got {precision!r}")
         self.eval()
         self._frozen = {}
+        self._stream_dtype = INFERENCE_DTYPES[precision]
         return self
 
     def train(self, mode: bool = True):
@@ -106,9 +113,8 @@ class DiffusionPolicy(nn.Module):
                torch.is_autocast_enabled(inputs[0].device.type))
         if key not in self._frozen:
             module = copy.deepcopy(module).eval()
-            if hasattr(module, "memory_format"):
-                module.memory_format = torch.contiguous_format
-                module.to(memory_format=torch.contiguous_format)
+            if isinstance(module, ConvStream):
+                module.for_inference(self._stream_dtype)
             # TorchScript is deprecated in favour of torch.compile, which on CPU needs a C++
             # toolchain and compiles for tens of seconds in every evaluation worker; tracing
             # takes ~0.3 s. Silenced: the tracer's notes on shape-dependent Python code (the
