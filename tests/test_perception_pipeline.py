@@ -41,6 +41,25 @@ def test_training_writes_checkpoints_configs_and_logs(trained):
     assert np.isfinite(d["final_loss"]) and np.isfinite(g["final_loss"])
 
 
+def test_the_frozen_perception_graphs_compute_what_the_networks_do(trained):
+    from srg.perception import build_depth, build_detector
+    from srg.perception.depth import input_planes
+    from srg.perception.grasp import decode, detector_inputs
+
+    root = trained[0]
+    depth, detector = build_depth("student", root / "perception"), build_detector("learned", root / "perception")
+    rgb = torch.rand(2, 3, *SMALL_IMAGE, generator=torch.Generator().manual_seed(0))
+    for batch in (rgb[:1], rgb):  # each batch size is its own graph
+        estimated = depth.estimate(batch, ["front"] * len(batch))
+        with torch.no_grad():
+            assert torch.allclose(estimated, torch.exp(depth.net(input_planes(batch, ["front"] * len(batch)))),
+                                  rtol=1e-5)
+            eager = decode(*detector.net(detector_inputs(batch, estimated)), 0)
+        frozen = detector.detect(batch, estimated, 0)
+        assert np.allclose(frozen.boxes, eager.boxes, atol=1e-4, equal_nan=True) and np.allclose(frozen.scores, eager.scores, atol=1e-5)
+    assert len(depth.graphs) == len(detector.graphs) == 2
+
+
 @pytest.mark.parametrize("kind", ["depth", "grasp"])
 def test_eval_writes_a_row_per_exposure(trained, kind):
     root, demos, *_ = trained

@@ -222,8 +222,9 @@ def test_ema_update_is_the_per_tensor_average_and_copies_integer_buffers():
                 expected[k].mul_(decay).add_(v, alpha=1 - decay)
             else:
                 expected[k] = v.clone()
-    for k, v in ema.model.state_dict().items():
-        assert torch.equal(v, expected[k]), k
+    for k, v in ema.model.state_dict().items():  # float32 rounding apart
+        assert torch.allclose(v, expected[k], rtol=1e-6, atol=1e-7) if v.dtype.is_floating_point \
+            else torch.equal(v, expected[k]), k
     assert ema.model.state_dict()["1.num_batches_tracked"] == 3
 
 

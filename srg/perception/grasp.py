@@ -29,6 +29,7 @@ import torch
 import torch.nn as nn
 
 from srg.geometry import matrix_to_quat, wrap_half_turn
+from srg.inference import FrozenGraphs
 from srg.perception.layers import channels_last, conv_block, unet_features
 
 STRIDE = 4  # the learned detector's output grid, in input pixels
@@ -280,10 +281,12 @@ class LearnedDetector:
         self.net = GraspNet(cfg["n_classes"], cfg["width"]).to(device).eval()
         self.net.load_state_dict(state["ema"])
         self.device = device
+        self.graphs = FrozenGraphs()  # faster than eager at a frame or two
 
     @torch.no_grad()
     def detect(self, rgb, depth, prompt_class, labels=None) -> Detection:
-        heat, reg = self.net(detector_inputs(rgb.to(self.device), None if depth is None else depth.to(self.device)))
+        inputs = detector_inputs(rgb.to(self.device), None if depth is None else depth.to(self.device))
+        heat, reg = self.graphs.run("detector", self.net, inputs)
         return decode(heat, reg, prompt_class)
 
 

@@ -14,13 +14,13 @@ Interface (after LeRobot's policies):
 from __future__ import annotations
 
 import copy
-import warnings
 from collections import deque
 from dataclasses import asdict, dataclass, field
 
 import torch
 import torch.nn as nn
 
+from srg.inference import FrozenGraphs
 from srg.policy.diffusion import HeadConfig, TransformerDenoiser, make_scheduler
 from srg.policy.encoder import STATE_DIM, ConvStream, EncoderConfig, ObservationEncoder
 from srg.policy.normalizer import RangeNormalizer
@@ -51,7 +51,7 @@ class DiffusionPolicy(nn.Module):
         self.scheduler = make_scheduler(cfg.head)
         self.action_norm = RangeNormalizer(cfg.head.action_dim)
         self.state_norm = RangeNormalizer(STATE_DIM)
-        self._frozen: dict | None = None  # see freeze_for_inference
+        self._frozen: FrozenGraphs | None = None  # see freeze_for_inference
         # the task prompts of the training demos (id = index + 1; 0 is a prompt never seen),
         # saved in the checkpoint with the config so that inference needs nothing else
         self.prompts: tuple[str, ...] = ()
@@ -67,7 +67,7 @@ class DiffusionPolicy(nn.Module):
     def _encode(self, obs: dict) -> torch.Tensor:
         obs = dict(obs)
         obs["state"] = self.state_norm.normalize(obs["state"])
-        return self.encoder(obs, run=self._run_frozen if self._frozen is not None else None)
+        return self.encoder(obs, run=self._frozen.run if self._frozen is not None else None)
 
     def forward(self, batch: dict, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict]:
         tokens = self._encode(batch)
@@ -94,7 +94,7 @@ class DiffusionPolicy(nn.Module):
         if precision not in INFERENCE_DTYPES:
             raise ValueError(f"precision must be one of {', '.join(INFERENCE_DTYPES)}, got {precision!r}")
         self.eval()
-        self._frozen = {}
+        self._frozen = FrozenGraphs(prepare=self._inference_copy)
         self._stream_dtype = INFERENCE_DTYPES[precision]
         return self
 
@@ -107,23 +107,11 @@ class DiffusionPolicy(nn.Module):
         self._frozen = None
         return super().load_state_dict(*args, **kwargs)
 
-    def _run_frozen(self, name: str, module: nn.Module, *inputs: torch.Tensor) -> torch.Tensor:
-        """`module(*inputs)` through its frozen graph for these input shapes, traced if new."""
-        key = (name, *((tuple(x.shape), x.dtype, x.device) for x in inputs),
-               torch.is_autocast_enabled(inputs[0].device.type))
-        if key not in self._frozen:
-            module = copy.deepcopy(module).eval()
-            if isinstance(module, ConvStream):
-                module.for_inference(self._stream_dtype)
-            # TorchScript is deprecated in favour of torch.compile, which on CPU needs a C++
-            # toolchain and compiles for tens of seconds in every evaluation worker; tracing
-            # takes ~0.3 s. Silenced: the tracer's notes on shape-dependent Python code (the
-            # shapes are the key) and the deprecation notice.
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", torch.jit.TracerWarning)
-                warnings.simplefilter("ignore", FutureWarning)
-                self._frozen[key] = torch.jit.freeze(torch.jit.trace(module, inputs, check_trace=False))
-        return self._frozen[key](*inputs)
+    def _inference_copy(self, module: nn.Module) -> nn.Module:
+        module = copy.deepcopy(module).eval()
+        if isinstance(module, ConvStream):
+            module.for_inference(self._stream_dtype)
+        return module
 
     @torch.no_grad()
     def predict_action_chunk(self, obs: dict, generator: torch.Generator | None = None,
@@ -139,7 +127,7 @@ class DiffusionPolicy(nn.Module):
             timesteps = self.scheduler.timesteps
             # the shapes are fixed over the loop: one frozen graph serves every step
             denoise = self.denoiser if self._frozen is None else (
-                lambda *inputs: self._run_frozen("denoiser", self.denoiser, *inputs))
+                lambda *inputs: self._frozen.run("denoiser", self.denoiser, *inputs))
             for t in timesteps:
                 eps = denoise(x, t.expand(B).to(tokens.device), tokens)
                 x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
