@@ -575,29 +575,38 @@ def _top_ops(run, step_index: int, n: int = 12) -> list[dict]:
 PHASES = ("data", "augmentation", "forward", "backward", "optimiser", "ema")
 
 
-def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", episodes: int | None = None,
-               layout: Layout | None = None) -> dict:
-    """Sweep throughput with one and with two spawn workers on the same cells (trials at the
-    nominal exposure of a trained model): episodes per minute on the wall clock of the whole
-    sweep (workers' start-up and first episodes included: the figure the targets are on), and
-    after each worker's first episode (steady state); and where an episode's time goes (from
-    the one-worker run)."""
+def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", trials: int | None = None,
+               exposures: list[float] | None = None, layout: Layout | None = None) -> dict:
+    """Sweep throughput with one and with two spawn workers on the same cells: by default a trained
+    model's whole validation sweep (every exposure, the preset's trials at each), as `make table1`
+    runs it. Episodes per minute on the wall clock of the whole sweep (the parent's model check,
+    workers' start-up and first episodes included: the figure the targets are on), and after each
+    worker's first episode (steady state); and where an episode's time goes (from the one-worker
+    run)."""
     import tempfile
 
+    from srg.camera import EXPOSURES_MS
     from srg.eval import sweep
     from srg.store import read_rows
 
-    episodes = episodes or preset.eval.trials
+    trials = trials or preset.eval.trials
+    exposures = list(exposures or EXPOSURES_MS)  # as `srg eval --exposures` parses them
+    episodes = trials * len(exposures)
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
-              "split": "val", "episodes": episodes, "target_two_over_one": 1.9, "workers": {}}
+              "split": "val", "exposures_ms": exposures, "trials": trials, "episodes": episodes,
+              "target_two_over_one": 1.9, "workers": {}}
+    steal = {}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
-            r = sweep(task, sim, variant, preset, exposures=[100.0], trials=episodes, workers=workers,
+            before = cpu_steal()
+            r = sweep(task, sim, variant, preset, exposures=exposures, trials=trials, workers=workers,
                       out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout, split="val")
+            steal[str(workers)] = _steal_share(before, cpu_steal())
             rows = r.pop("seconds_by_part")
             result["workers"][str(workers)] = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),
                                                "steady_episodes_per_minute": r["episodes_per_minute"],
-                                               "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"]}
+                                               "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"],
+                                               "cpu_steal": steal[str(workers)]}
             if workers == 1:
                 episode_seconds = sum(float(x["wall_seconds"]) for x in read_rows(Path(tmp) / "workers1.csv"))
                 parts = {k: v / episode_seconds for k, v in rows.items()}

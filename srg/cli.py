@@ -231,10 +231,10 @@ def cmd_bench(args) -> None:
                              steps=args.steps, rounds=args.repeats, layout=args.layout)
     else:
         from srg.bench import bench_eval
+        from srg.eval import parse_exposures
 
-        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant,
-                            episodes=args.episodes or args.preset_obj.eval.trials,
-                            layout=args.layout)
+        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, trials=args.episodes,
+                            exposures=parse_exposures(args.exposures), layout=args.layout)
     name = "train_profile" if args.what == "train" and args.profile else args.what
     write_json_atomic(args.out or args.layout.bench(name), result)
     _emit(result)
@@ -361,7 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")
     p.add_argument("--variant", default="full", help="`bench eval`: the trained model to sweep; `bench train`: the variant trained")
     p.add_argument("--episodes", type=int, default=None,
-                   help="`bench eval`: episodes per worker count (default: the preset's trials, one cell)")
+                   help="`bench eval`: trials at each exposure (default: the preset's)")
+    p.add_argument("--exposures", default=None,
+                   help="`bench eval`: exposures in ms, comma-separated (default: the whole sweep's)")
     p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
     p.add_argument("--profile", action="store_true",
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
