@@ -12,6 +12,8 @@ from pathlib import Path
 
 from srg.layout import ROOT_ENV
 
+DEVICE_HELP = "where the networks run: auto (CUDA when there is a GPU, else the CPU), cpu, cuda or cuda:N"
+
 
 def _emit(obj) -> None:
     print(json.dumps(obj, sort_keys=True, default=str), flush=True)
@@ -169,7 +171,8 @@ def cmd_train(args) -> None:
 
     torch.set_num_threads(args.threads)
     result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.preset_obj, seed=args.train_seed,
-                          out=args.out, resume=args.resume, demo_dir=args.demos, layout=args.layout, fresh=args.fresh)
+                          out=args.out, resume=args.resume, demo_dir=args.demos, layout=args.layout, fresh=args.fresh,
+                          device=args.device)
     if os.environ.get("RANK", "0") == "0":  # under torchrun, one JSON line from the first process
         _emit(result)
 
@@ -314,6 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fresh", action="store_true", help="start the run folder's training again from step 0")
     p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
     p.add_argument("--threads", type=int, default=max(1, (os.cpu_count() or 1)), help="torch CPU threads")
+    p.add_argument("--device", default="auto", help=DEVICE_HELP)
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("eval", help="the exposure sweep of one trained model -> results/<preset>/<sim>/episodes.csv")

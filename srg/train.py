@@ -36,8 +36,10 @@ from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
-from srg.training import (EMA, CheckpointError, deterministic, forward_precision, optimizer_step, read_config,
-                          read_state, save_checkpoint, untimed, warmup_cosine)
+from srg.device import (ddp_device_ids, describe, distributed_backend, forward_precision, resolve_device,
+                        rng_state, set_rng_state, to_device)
+from srg.training import (EMA, CheckpointError, deterministic, optimizer_step, read_config, read_state,
+                          save_checkpoint, untimed, warmup_cosine)
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
 PROGRESS_FILE = "progress.json"  # the step of the last checkpoint, readable without loading it
@@ -53,15 +55,17 @@ def build_policy(variant, preset, n_prompts: int) -> DiffusionPolicy:
     return DiffusionPolicy(cfg)
 
 
-def _rng_states(rng: np.random.Generator, gen: torch.Generator) -> dict:
-    return {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state(), "augment": gen.get_state()}
+def _rng_states(rng: np.random.Generator, gen: torch.Generator, device: torch.device) -> dict:
+    return {"numpy": rng.bit_generator.state, **rng_state(device), "augment": gen.get_state()}
 
 
 @dataclass
 class PolicyTraining:
     """What one training run steps: the demo windows, the policy (wrapped in DDP under
-    torchrun), its optimiser, schedule and EMA, and the random streams of sampling and
-    augmentation. `srg train` and `srg bench` step it the same way (`step`)."""
+    torchrun), its optimiser, schedule and EMA, all on `device`, and the random streams of
+    sampling and augmentation. `srg train` and `srg bench` step it the same way (`step`): each
+    batch goes to the device, AugFusion runs there (its draws come from the CPU generator `gen`,
+    so a run draws the same augmentations on any device)."""
 
     variant: object
     preset: object
@@ -77,12 +81,14 @@ class PolicyTraining:
     batch_size: int
     world: int
     determinism: dict  # what `srg.training.deterministic` set: a run's config records it
+    device: torch.device
 
     def step(self, step: int, clock=untimed) -> float:
         """One optimiser step on a fresh batch; returns its loss. `clock` times its phases
         (`srg bench train --profile`)."""
         with clock("data"):
-            batch = self.data.batch(self.rng.integers(0, len(self.data), self.batch_size), self.policy.adapter())
+            batch = to_device(self.data.batch(self.rng.integers(0, len(self.data), self.batch_size),
+                                              self.policy.adapter()), self.device)
         aug = self.variant.augmentation
         with clock("augmentation"):
             if aug.name != "none":
@@ -90,7 +96,7 @@ class PolicyTraining:
                     if cam in batch:
                         batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
         self.model.train()
-        with clock("forward"), forward_precision(self.preset.policy.precision):
+        with clock("forward"), forward_precision(self.preset.policy.precision, self.device):
             loss, _ = self.model(batch)
         return optimizer_step(loss, self.policy, self.opt, self.sched, self.ema, self.variant.name, step, clock)
 
@@ -99,7 +105,7 @@ class PolicyTraining:
         policy's config and its prompt vocabulary) so that `load_policy` needs nothing else."""
         return {"model": self.policy.state_dict(), "ema": self.ema.model.state_dict(), "ema_updates": self.ema.updates,
                 "optimizer": self.opt.state_dict(), "scheduler": self.sched.state_dict(),
-                "rng": _rng_states(self.rng, self.gen), "step": at_step,
+                "rng": _rng_states(self.rng, self.gen, self.device), "step": at_step,
                 "policy_config": self.policy.cfg.to_dict(), "prompts": list(self.policy.prompts),
                 "precision": self.policy.trained_precision}
 
@@ -110,13 +116,15 @@ class PolicyTraining:
         self.opt.load_state_dict(state["optimizer"])
         self.sched.load_state_dict(state["scheduler"])
         self.rng.bit_generator.state = state["rng"]["numpy"]
-        torch.set_rng_state(state["rng"]["torch"])
+        set_rng_state(self.device, state["rng"])
         self.gen.set_state(state["rng"]["augment"])
         return int(state["step"])
 
 
-def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0, world: int = 1) -> PolicyTraining:
+def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0, world: int = 1,
+                   device: torch.device | str = "cpu") -> PolicyTraining:
     p = preset.policy
+    device = resolve_device(device)
     # every process draws its own samples and noise; the gradients are averaged by DDP
     determinism = deterministic(seed + 1000 * rank)
     rng = np.random.default_rng([seed, rank])
@@ -128,18 +136,20 @@ def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0
     policy.trained_precision = preset.policy.precision
     policy.action_norm.fit(data.all_actions())
     policy.state_norm.fit(data.all_states())
+    policy.to(device)
     augment = build_augmentation(variant.augmentation.name)
     model = policy
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel
 
-        model = DistributedDataParallel(policy)
-    # fused: one kernel over all the tensors, several times faster on CPU than the per-tensor loop
+        model = DistributedDataParallel(policy, device_ids=ddp_device_ids(device))
+    # fused: one kernel over all the tensors, several times faster on CPU than the per-tensor
+    # loop (and on GPUs)
     opt = torch.optim.AdamW(policy.parameters(), lr=p.lr, weight_decay=1e-6, fused=True)
     sched = warmup_cosine(opt, p.warmup_steps, p.steps)
     ema = EMA(policy, p.ema_decay)
     return PolicyTraining(variant, preset, data, policy, model, augment, opt, sched, ema, rng, gen,
-                          batch_size=max(1, p.batch // world), world=world, determinism=determinism)
+                          batch_size=max(1, p.batch // world), world=world, determinism=determinism, device=device)
 
 
 RUN_FILES = ("checkpoint.pt", PROGRESS_FILE, "config.json", "train_log.csv")
@@ -162,7 +172,7 @@ def lock_run(out: Path):
 
 def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path | None = None, resume: bool = False,
                  demo_dir: Path | None = None, progress: bool = True, stop_after: int | None = None,
-                 layout: Layout | None = None, fresh: bool = False) -> dict:
+                 layout: Layout | None = None, fresh: bool = False, device: str = "auto") -> dict:
     """Train `variant` on the task's demos; `stop_after` ends the run early at that step (after
     writing a checkpoint), which is how the resume test interrupts it. A folder that holds a
     run is continued with `resume` or started again with `fresh`, never overwritten silently."""
@@ -172,7 +182,8 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     layout = layout or Layout(preset.name)
     out = Path(out or layout.policy_run(sim, task, variant.name, seed))
     demo_dir = Path(demo_dir or layout.demos(sim, task))
-    rank, world = _distributed()
+    device = resolve_device(device)
+    rank, world = _distributed(device)
     ckpt = out / "checkpoint.pt"
     if resume and fresh:
         raise ValueError("--resume continues a run and --fresh starts it again: pass one")
@@ -183,16 +194,16 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     if fresh and rank == 0:
         for name in RUN_FILES:
             (out / name).unlink(missing_ok=True)
-    run = setup_training(variant, preset, demo_dir, seed, rank, world)
+    run = setup_training(variant, preset, demo_dir, seed, rank, world, device)
     step = 0
     config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
               "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": str(demo_dir), "seed": seed,
-              "world_size": world, **run.determinism}
+              "world_size": world, **run.determinism, **describe(device)}
     if resume:
         if not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
         _check_same_run(out, config)
-        step = run.restore(read_state(ckpt))
+        step = run.restore(read_state(ckpt))  # on the CPU: load_state_dict copies to the device
     main = rank == 0  # only the first process writes
     out.mkdir(parents=True, exist_ok=True)
     if resume and step >= p.steps:  # already complete: `make table1` reruns are no-ops
@@ -316,7 +327,7 @@ def _run_identity(c: dict) -> dict:
     return c
 
 
-def _distributed() -> tuple[int, int]:
+def _distributed(device: torch.device) -> tuple[int, int]:
     """(rank, world size): one process, or the torchrun group (NCCL on GPUs, gloo on CPUs)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
@@ -324,11 +335,11 @@ def _distributed() -> tuple[int, int]:
     import torch.distributed as dist
 
     if not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+        dist.init_process_group(distributed_backend(device))
     return dist.get_rank(), dist.get_world_size()
 
 
-def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
+def load_policy(checkpoint: Path, use_ema: bool = True, device: torch.device | str = "cpu") -> DiffusionPolicy:
     """A trained policy, ready for `freeze_for_inference`, from its checkpoint alone: the
     weights (EMA by default) with their normalisers, the policy's config and its prompt
     vocabulary (`policy.prompts`, `policy.adapter()`) and the precision it trained in
@@ -339,7 +350,8 @@ def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
     from srg.policy.policy import PolicyConfig
 
     checkpoint = Path(checkpoint)
-    state = read_state(checkpoint)
+    device = resolve_device(device)
+    state = read_state(checkpoint)  # on the CPU, wherever it was saved
     if not {"policy_config", "prompts", "precision"} <= state.keys():
         saved = read_config(checkpoint.parent / "config.json")
         state = {"policy_config": saved["policy"], "prompts": saved["prompts"],
@@ -356,4 +368,4 @@ def load_policy(checkpoint: Path, use_ema: bool = True) -> DiffusionPolicy:
                               f"({type(e).__name__}: {str(e)[:300]}); train it again") from e
     policy.prompts = tuple(prompts)
     policy.trained_precision = precision
-    return policy.eval()
+    return policy.to(device).eval()

@@ -73,21 +73,6 @@ def warmup_cosine(opt, warmup_steps: int, steps: int):
         opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / steps))))
 
 
-@contextmanager
-def forward_precision(precision: str):
-    """The training forward pass's precision: bfloat16 autocast for "bf16", float32 otherwise.
-    Under bfloat16, attention takes the math kernel: the CPU flash-attention kernel in bfloat16
-    is several times slower at the policy's sequence lengths (16 tokens), where its backward
-    led the non-convolution operators of `srg bench train --profile`."""
-    if precision != "bf16":
-        yield
-        return
-    from torch.nn.attention import SDPBackend, sdpa_kernel
-
-    with torch.autocast(device_type="cpu", dtype=torch.bfloat16), sdpa_kernel(SDPBackend.MATH):
-        yield
-
-
 def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: EMA, what: str, step: int,
                    clock=untimed) -> float:
     """One update, shared by every training loop: stop on a non-finite loss (naming the step),

@@ -33,6 +33,7 @@ def test_training_writes_checkpoint_config_and_log(demos, tmp_path):
     assert [int(x["step"]) for x in rows] == list(range(r["steps"]))
     cfg = json.loads((tmp_path / "full" / "config.json").read_text())
     assert cfg["variant"]["name"] == "full" and cfg["provenance"]["git_commit"]
+    assert cfg["device"] == ("cuda:0" if torch.cuda.is_available() else "cpu")  # --device auto
     policy = load_policy(tmp_path / "full" / "checkpoint.pt")
     assert policy.encoder.cfg.use_depth and policy.encoder.cfg.use_grasp_prompt
 

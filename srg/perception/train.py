@@ -23,11 +23,12 @@ import numpy as np
 import torch
 
 from srg.camera import NOMINAL_EXPOSURE_MS, expose
+from srg.device import forward_precision
 from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
 from srg.provenance import provenance
-from srg.training import EMA, deterministic, forward_precision, optimizer_step, save_checkpoint, untimed, warmup_cosine
+from srg.training import EMA, deterministic, optimizer_step, save_checkpoint, untimed, warmup_cosine
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)  # the "exposure_sweep" regime's
 TRAINING_IMAGES = ("nominal", "exposure_sweep")

@@ -1,0 +1,116 @@
+"""Where the networks run: one device choice for every command that runs one (`--device
+auto|cpu|cuda[:N]`), and everything that differs between a CPU and a GPU run, so that the
+training loop, the sweep and the perception models run the same code on both.
+
+- `resolve_device("auto")`: the CUDA device when there is one (under torchrun, the process's
+  `LOCAL_RANK`), else the CPU; a CUDA device asked for where none is is an error.
+- `to_device(batch, device)`: a batch of host tensors onto the device (pinned, non-blocking to a
+  GPU).
+- `forward_precision(precision, device)`: autocast for the device's type.
+- `distributed_backend(device)`, `ddp_device_ids(device)`: NCCL on GPUs, gloo on CPUs.
+- `rng_state(device)` / `set_rng_state(device, state)`: the device's random streams, for a
+  checkpoint that resumes exactly.
+"""
+
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+
+import torch
+
+class DeviceError(ValueError):
+    """A device that does not exist here, or a name that is not one."""
+
+
+def resolve_device(name: str | torch.device = "auto") -> torch.device:
+    if isinstance(name, torch.device):
+        name = str(name)
+    name = (name or "auto").strip().lower()
+    if name == "auto":
+        if not torch.cuda.is_available():
+            return torch.device("cpu")
+        name = f"cuda:{int(os.environ.get('LOCAL_RANK', '0')) % torch.cuda.device_count()}"
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        raise DeviceError(f"--device takes auto, cpu, cuda or cuda:N, got {name!r}") from None
+    if device.type == "cpu":
+        return torch.device("cpu")
+    if device.type != "cuda":
+        raise DeviceError(f"--device takes auto, cpu, cuda or cuda:N, got {name!r}")
+    if not torch.cuda.is_available():
+        raise DeviceError(f"--device {name}: this machine has no CUDA device (torch {torch.__version__}, "
+                          f"CUDA build {torch.version.cuda or 'none'}); use --device cpu or auto")
+    index = device.index if device.index is not None else int(os.environ.get("LOCAL_RANK", "0"))
+    if index >= torch.cuda.device_count():
+        raise DeviceError(f"--device {name}: there are {torch.cuda.device_count()} CUDA device(s), 0.."
+                          f"{torch.cuda.device_count() - 1}")
+    return torch.device("cuda", index)
+
+
+def describe(device: torch.device) -> dict:
+    """What a run's config and provenance record of its device."""
+    out = {"device": str(device)}
+    if device.type == "cuda":
+        props = torch.cuda.get_device_properties(device)
+        out.update(device_name=props.name, device_memory_gib=round(props.total_memory / 2 ** 30, 1),
+                   cuda=torch.version.cuda)
+    return out
+
+
+def to_device(batch: dict, device: torch.device) -> dict:
+    """The batch's tensors on `device`; to a GPU through pinned host memory without blocking (the
+    copy overlaps the work queued before it). On the CPU, the tensors themselves."""
+    if device.type == "cpu":
+        return batch
+    return {k: v.pin_memory().to(device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
+
+
+@contextmanager
+def forward_precision(precision: str, device: torch.device | str = "cpu"):
+    """A training forward pass's precision: bfloat16 autocast for "bf16" on the device's type,
+    float32 otherwise. On the CPU under bfloat16, attention takes the math kernel: the CPU
+    flash-attention kernel in bfloat16 is several times slower at the policy's sequence lengths
+    (16 tokens), where its backward led the non-convolution operators of `srg bench train
+    --profile`. On a GPU the default kernels stay."""
+    if precision != "bf16":
+        yield
+        return
+    device_type = torch.device(device).type
+    with torch.autocast(device_type=device_type, dtype=torch.bfloat16):
+        if device_type != "cpu":
+            yield
+            return
+        from torch.nn.attention import SDPBackend, sdpa_kernel
+
+        with sdpa_kernel(SDPBackend.MATH):
+            yield
+
+
+def distributed_backend(device: torch.device) -> str:
+    return "nccl" if device.type == "cuda" else "gloo"
+
+
+def ddp_device_ids(device: torch.device) -> list[int] | None:
+    return [device.index] if device.type == "cuda" else None
+
+
+def rng_state(device: torch.device) -> dict:
+    """The random streams a training step draws from: the CPU's, and the GPU's when it runs there."""
+    state = {"torch": torch.get_rng_state()}
+    if device.type == "cuda":
+        state["cuda"] = torch.cuda.get_rng_state(device)
+    return state
+
+
+def set_rng_state(device: torch.device, state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    if device.type == "cuda" and "cuda" in state:  # a checkpoint saved on the CPU resumes on a GPU too
+        torch.cuda.set_rng_state(state["cuda"], device)
+
+
+def synchronize(device: torch.device) -> None:
+    """Wait for the device's queued work (a GPU runs asynchronously): before reading a clock."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
