@@ -10,6 +10,7 @@ TASKS    ?=
 VARIANTS ?=
 CORES    ?=
 ALLOW_DIRTY ?=
+DEVICE   ?= auto
 
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
@@ -17,9 +18,10 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 # The stages, their order, what is already done and how the cores are shared are `srg pipeline`'s
 # (srg/pipeline.py); each target names a goal. TASKS and VARIANTS empty: every registered one;
 # CORES empty: this machine's. Training and sweeping need committed code; ALLOW_DIRTY=1 runs
-# them from a changed tree for development, and its rows read <commit>+dirty.
+# them from a changed tree for development, and its rows read <commit>+dirty. DEVICE: where
+# the networks run (auto: CUDA when there is a GPU, else the CPU; cpu; cuda; cuda:N).
 PIPELINE = $(PY) -m srg pipeline --preset $(PRESET) --sims "$(SIMS)" --tasks "$(TASKS)" --variants "$(VARIANTS)" \
-	$(if $(CORES),--cores $(CORES)) $(if $(ALLOW_DIRTY),--allow-dirty)
+	--device $(DEVICE) $(if $(CORES),--cores $(CORES)) $(if $(ALLOW_DIRTY),--allow-dirty)
 
 .PHONY: venv test table1 demos perception strips bench clean-venv
 

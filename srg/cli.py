@@ -147,20 +147,20 @@ def cmd_perception(args) -> None:
         frames = load_frames(_demo_dir(args), "train", p.train_fraction)
         _emit(train_depth(frames, _perception_dir(args), steps=p.depth_steps, batch=p.depth_batch, lr=p.lr,
                           width=p.depth_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
-                          training_images=p.training_images, precision=p.precision))
+                          training_images=p.training_images, precision=p.precision, device=args.device))
     elif args.action == "train-grasp":
         from srg.perception.train import train_grasp
 
         frames = load_frames(_demo_dir(args), "train", p.train_fraction, cameras=("front",))
         _emit(train_grasp(frames, _perception_dir(args), steps=p.grasp_steps, batch=p.grasp_batch, lr=p.lr,
                           width=p.grasp_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
-                          training_images=p.training_images, precision=p.precision))
+                          training_images=p.training_images, precision=p.precision, device=args.device))
     else:
         from srg.perception.evaluate import evaluate
 
         out = args.layout.perception_results(args.sim, args.task, args.kind)
         _emit(evaluate(args.kind, _demo_dir(args), _perception_dir(args), out, args.preset_obj, args.sim,
-                       seed=args.seed, depth_provider=args.depth, detector=args.detector))
+                       seed=args.seed, depth_provider=args.depth, detector=args.detector, device=args.device))
 
 
 def cmd_train(args) -> None:
@@ -192,7 +192,7 @@ def cmd_eval(args) -> None:
     _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
                 trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh,
                 layout=args.layout, repair=args.repair, allow_partial=args.allow_partial, split=args.split,
-                train_seed=args.train_seed))
+                train_seed=args.train_seed, device=args.device))
 
 
 def cmd_report(args) -> None:
@@ -269,7 +269,7 @@ def cmd_pipeline(args) -> None:
 
     result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
                           _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
-                          allow_dirty=args.allow_dirty)
+                          allow_dirty=args.allow_dirty, device=args.device)
     _emit(result)
     if result.get("failed"):
         print(f"srg pipeline: failed: {', '.join(result['failed'])}; see the logs in {result['logs']}", file=sys.stderr)
@@ -305,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", default="student", help="depth provider evaluated / used for the grasp prompt")
     p.add_argument("--detector", default="learned", help="grasp detector evaluated")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--device", default="auto", help=DEVICE_HELP)
     p.set_defaults(func=cmd_perception)
 
     p = sub.add_parser("train", help="train one variant's policy on the task's demos")
@@ -330,6 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=None, help="episodes per exposure (default: the preset's)")
     p.add_argument("--workers", type=int, default=None, help="spawn processes (default: the preset's)")
     p.add_argument("--train-sim", default=None, help="evaluate the model trained in this simulator (cross-sim)")
+    p.add_argument("--device", default="auto", help=DEVICE_HELP + "; auto spreads the workers over the GPUs")
     p.add_argument("--fresh", action="store_true", help="replace this model's rows of the split from another checkpoint")
     p.add_argument("--check", action="store_true",
                    help="run nothing; exit 0 if every cell is written by the model on disk, 1 if not")
@@ -356,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="print what would run and what is done; run nothing")
     p.add_argument("--allow-dirty", action="store_true",
                    help="train and sweep from uncommitted code (for development; rows read <commit>+dirty)")
+    p.add_argument("--device", default="auto", help=DEVICE_HELP + " (for every stage that runs a network)")
     p.set_defaults(func=cmd_pipeline, task=None, sim=None)
 
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")

@@ -4,6 +4,7 @@ training loop, the sweep and the perception models run the same code on both.
 
 - `resolve_device("auto")`: the CUDA device when there is one (under torchrun, the process's
   `LOCAL_RANK`), else the CPU; a CUDA device asked for where none is is an error.
+  `worker_devices`: what a sweep's workers spread over.
 - `to_device(batch, device)`: a batch of host tensors onto the device (pinned, non-blocking to a
   GPU).
 - `forward_precision(precision, device)`: autocast for the device's type.
@@ -49,6 +50,15 @@ def resolve_device(name: str | torch.device = "auto") -> torch.device:
     return torch.device("cuda", index)
 
 
+def worker_devices(name: str = "auto") -> list[torch.device]:
+    """The devices a pool of sweep workers spreads over: every visible GPU for auto and cuda, the
+    one named for cuda:N, the CPU for cpu (or auto without a GPU)."""
+    name = (name or "auto").strip().lower()
+    if name in ("auto", "cuda") and torch.cuda.is_available():
+        return [torch.device("cuda", i) for i in range(torch.cuda.device_count())]
+    return [resolve_device(name)]
+
+
 def describe(device: torch.device) -> dict:
     """What a run's config and provenance record of its device."""
     out = {"device": str(device)}
@@ -60,11 +70,12 @@ def describe(device: torch.device) -> dict:
 
 
 def to_device(batch: dict, device: torch.device) -> dict:
-    """The batch's tensors on `device`; to a GPU through pinned host memory without blocking (the
-    copy overlaps the work queued before it). On the CPU, the tensors themselves."""
+    """The batch's tensors on `device`; host tensors go to a GPU through pinned memory without
+    blocking (the copy overlaps the work queued before it). On the CPU, the tensors themselves."""
     if device.type == "cpu":
         return batch
-    return {k: v.pin_memory().to(device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
+    move = lambda v: v if v.device == device else v.pin_memory().to(device, non_blocking=True)
+    return {k: move(v) if torch.is_tensor(v) else v for k, v in batch.items()}
 
 
 @contextmanager

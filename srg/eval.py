@@ -105,23 +105,27 @@ class PolicyRunner:
     variant's evaluation depth provider and grasp detector (6-DoF conversion, optional Kalman
     smoothing) into the policy's observation; `act` returns the next action."""
 
-    def __init__(self, variant, policy, task, perception_dir: Path, precision: str | None = None):
+    def __init__(self, variant, policy, task, perception_dir: Path, precision: str | None = None,
+                 device: str = "cpu"):
         import torch
+
+        from srg.device import resolve_device
 
         from srg.perception import build_depth, build_detector
         from srg.perception.grasp import GraspPromptSmoother
 
         self.torch = torch
+        self.device = resolve_device(device)
         # the frozen graphs, in the precision the policy trained in unless `precision` says
         # otherwise (DiffusionPolicy.freeze_for_inference)
         self.variant, self.task = variant, task
-        self.policy = policy.freeze_for_inference(precision or policy.trained_precision)
+        self.policy = policy.to(self.device).freeze_for_inference(precision or policy.trained_precision)
         self.adapter = policy.adapter()
         uses = variant.inputs
         depth, detector = perception_used(variant)
-        self.depth = build_depth(depth, perception_dir) if depth else None
+        self.depth = build_depth(depth, perception_dir, device=str(self.device)) if depth else None
         self.depth_cameras, self.estimated_cameras = depth_cameras_for(self.policy, uses.grasp_prompt)
-        self.detector = build_detector(detector, perception_dir) if detector else None
+        self.detector = build_detector(detector, perception_dir, device=str(self.device)) if detector else None
         self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
         self.target_class = task.class_id(task.target)
@@ -151,7 +155,7 @@ class PolicyRunner:
         measurement = None
         if det.detected[0]:
             try:
-                prompt = grasp_pose_from_box(det.boxes[0], depth_front[0, 0].numpy(), K, world_T_cam)
+                prompt = grasp_pose_from_box(det.boxes[0], depth_front[0, 0].cpu().numpy(), K, world_T_cam)
                 measurement = np.array([*prompt[:3], wrap_half_turn(det.boxes[0][4]), prompt[7]])
             except ValueError:  # no valid depth under the box
                 measurement = None
@@ -163,20 +167,23 @@ class PolicyRunner:
         return self.last_prompt if self.last_prompt is not None else np.zeros(8, np.float32)
 
     def act(self, obs: dict, env) -> np.ndarray:
+        from srg.device import to_device
+
         torch = self.torch
-        rgb = {c: rgb_tensor(obs[f"{c}_rgb"])[None] for c in ("front", "wrist")}
+        rgb = to_device({c: rgb_tensor(obs[f"{c}_rgb"])[None] for c in ("front", "wrist")}, self.device)
         depth, grasp_prompt = {}, None
         t0 = time.perf_counter()
         if self.depth is not None:
-            est = {c: self.depth.estimate(rgb[c], [c], oracle=torch.from_numpy(obs[f"{c}_depth"])[None, None])
-                   for c in self.estimated_cameras}
+            oracle = to_device({c: torch.from_numpy(obs[f"{c}_depth"])[None, None] for c in self.estimated_cameras},
+                               self.device)
+            est = {c: self.depth.estimate(rgb[c], [c], oracle=oracle[c]) for c in self.estimated_cameras}
             depth = {c: est[c] for c in self.depth_cameras}
             if self.detector is not None:
                 grasp_prompt = self._prompt(env, rgb["front"], est["front"])[None]
         t1 = time.perf_counter()
         o = self.adapter(rgb=rgb, ee_pose=obs["ee_pose"][None], gripper=obs["gripper"][None],
                          prompt=obs["task_prompt"], depth=depth, grasp_prompt=grasp_prompt)
-        action = self.policy.select_action(o, self.generator).numpy()
+        action = self.policy.select_action(to_device(o, self.device), self.generator).cpu().numpy()
         self.timings["perception"] += t1 - t0
         self.timings["policy"] += time.perf_counter() - t1
         return action
@@ -215,19 +222,21 @@ class ModelSpec:
     checkpoint: str
     perception_dir: str
     image_size: tuple[int, int]
+    devices: tuple[str, ...] = ("cpu",)  # the workers spread over these, one each in turn
 
 
 _WORKER: dict = {}
 
 
-def build_runner(spec: ModelSpec) -> PolicyRunner:
-    """The model of a sweep as a worker runs it: the policy and the perception models it reads."""
+def build_runner(spec: ModelSpec, device: str = "cpu") -> PolicyRunner:
+    """The model of a sweep as a worker runs it: the policy and the perception models it reads,
+    on `device`."""
     from srg.tasks import TASKS
     from srg.train import load_policy
     from srg.variants import VARIANTS
 
     return PolicyRunner(VARIANTS.get(spec.variant), load_policy(Path(spec.checkpoint)), TASKS.get(spec.task),
-                        Path(spec.perception_dir))
+                        Path(spec.perception_dir), device=device)
 
 
 def check_model(spec: ModelSpec) -> None:
@@ -237,20 +246,22 @@ def check_model(spec: ModelSpec) -> None:
 
     threads = torch.get_num_threads()
     try:
-        build_runner(spec)
+        build_runner(spec, spec.devices[0])
     except (OSError, ValueError, KeyError, RuntimeError) as e:
         raise EvalError(f"cannot load the model of {spec.variant} ({spec.task}, trained on {spec.train_sim}): {e}") from e
     finally:
         torch.set_num_threads(threads)
 
 
-def _worker_init(spec: ModelSpec) -> None:
+def _worker_init(spec: ModelSpec, devices) -> None:
+    """A worker's model, on the device it takes from the pool's queue, and its simulator (which
+    renders where the simulator renders)."""
     import torch
 
     torch.set_num_threads(1)  # one core per worker; and a row must not depend on the thread count
     from srg.env import make_env
 
-    runner = build_runner(spec)
+    runner = build_runner(spec, devices.get())
     env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
     _WORKER.update(env=env, runner=runner, spec=spec)
 
@@ -279,7 +290,11 @@ def run_cells(spec: ModelSpec, cells: list, workers: int, on_outcome) -> None:
     restarts = 0
     ctx = mp.get_context("spawn")
     while left:
-        pool = ProcessPoolExecutor(min(workers, len(left)), mp_context=ctx, initializer=_worker_init, initargs=(spec,))
+        n = min(workers, len(left))
+        devices = ctx.Queue()
+        for i in range(n):
+            devices.put(spec.devices[i % len(spec.devices)])
+        pool = ProcessPoolExecutor(n, mp_context=ctx, initializer=_worker_init, initargs=(spec, devices))
         broken = None
         try:
             # one cell per worker in flight: a dying worker loses one episode, and a free worker takes
@@ -356,8 +371,10 @@ def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None 
 def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
           progress: bool = True, layout: Layout | None = None, repair: bool = False,
-          allow_partial: bool = False, split: str = "test", train_seed: int = 0) -> dict:
-    """Run every missing (exposure, trial) cell of one model on one split; returns a summary."""
+          allow_partial: bool = False, split: str = "test", train_seed: int = 0, device: str = "auto") -> dict:
+    """Run every missing (exposure, trial) cell of one model on one split, the workers' networks
+    on `device` (auto: spread over the visible GPUs, else the CPU); returns a summary."""
+    from srg.device import worker_devices
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
@@ -387,11 +404,12 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     model = model_key(task, sim, variant, preset.name, train_sim, train_seed)
     with model_lock(out, model):
         return _sweep_locked(out, model, split, checkpoint, layout.perception(train_sim, task), exposures, trials,
-                             workers, preset, fresh, progress, repair, f"+partial{steps}" if partial else "")
+                             workers, preset, fresh, progress, repair, f"+partial{steps}" if partial else "",
+                             tuple(str(d) for d in worker_devices(device)))
 
 
 def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress,
-                  repair, mark) -> dict:
+                  repair, mark, devices) -> dict:
     from tqdm import tqdm
 
     from srg.provenance import git_commit
@@ -413,11 +431,12 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
         mine = []
     cells = cells_left(mine, exposures, trials, split)
     summary = {**model, "split": split, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
-               "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers}
+               "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers,
+               "devices": list(devices)}
     if not cells:
         return {**summary, "wall_seconds": 0.0}
     spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint), str(perception_dir),
-                     preset.image_size)
+                     preset.image_size, devices)
     commit = git_commit()
     t0 = time.perf_counter()
     successes = 0

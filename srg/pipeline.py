@@ -381,14 +381,16 @@ def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str, seed
 
 
 def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str], layout: Layout,
-                  cores: int) -> tuple[list[Stage], dict[str, list[str]]]:
+                  cores: int, device: str = "auto") -> tuple[list[Stage], dict[str, list[str]]]:
     """Every stage of Table 1 for these simulators, tasks and variants, and the targets of each
-    make goal (`table1`, `demos`, `perception`)."""
+    make goal (`table1`, `demos`, `perception`); the stages that run networks run them on
+    `device` (`srg ... --device`)."""
     from srg.perception import DEPTH_WEIGHTS, DETECTOR_WEIGHTS
     from srg.variants import VARIANTS, in_paper_order, perception_used
 
     p = preset.name
     root = ["--root", str(layout.root)]
+    dev = ["--device", device]
     stages: list[Stage] = []
     targets: dict[str, list[str]] = {"table1": [], "demos": [], "perception": []}
     for sim in sims:
@@ -406,14 +408,15 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                 name = f"perception {where}/{kind}"
                 path = layout.perception(sim, task) / weights
                 stages.append(Stage(name, "perception",
-                                    lambda n, at=at, action=action: _srg("perception", action, *at, "--threads", str(n)),
+                                    lambda n, at=at, action=action: _srg("perception", action, *at, *dev,
+                                                                         "--threads", str(n)),
                                     deps=(demos,), done=lambda path=path: path.exists(), cores=(1, cores)))
                 perception[kind] = name
             for kind, deps in (("depth", (perception["depth"],)), ("grasp", (perception["depth"], perception["grasp"]))):
                 name = f"perception-eval {where}/{kind}"
                 stages.append(Stage(name, "perception-eval",
                                     lambda n, at=at, kind=kind: _srg("perception", "eval", "--kind", kind, *at,
-                                                                     "--threads", str(n)),
+                                                                     *dev, "--threads", str(n)),
                                     deps=deps, done=_perception_eval_done(layout, sim, task, kind), cores=(1, cores)))
                 targets["perception"].append(name)
                 targets["table1"].append(name)
@@ -422,8 +425,8 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                 reads = tuple(perception[k] for k, used in (("depth", depth == "student"),
                                                             ("grasp", detector == "learned")) if used)
                 for seed in range(preset.policy.train_seeds):
-                    sweeps.append(_model_stages(stages, layout, preset, at, sim, task, v, seed, order, cores,
-                                                (demos,), reads))
+                    sweeps.append(_model_stages(stages, layout, preset, [*at, *dev], sim, task, v, seed, order,
+                                                cores, (demos,), reads))
         report = f"report {sim}"
         stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", "--preset", p, "--sim", sim, *root),
                             deps=tuple(sweeps)))
@@ -475,7 +478,7 @@ PRODUCING = ("demos", "perception", "perception-eval", "train", "sweep")  # the 
 
 def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
                  layout: Layout, cores: int | None = None, dry_run: bool = False, progress: bool = True,
-                 allow_dirty: bool = False, source_root: Path | None = None) -> dict:
+                 allow_dirty: bool = False, source_root: Path | None = None, device: str = "auto") -> dict:
     """Run `goal`'s stages. Stages that make what a result rests on (demos, perception,
     training, sweeps) run only from committed code: with code or configs changed since the
     commit the run stops and names the files, unless `allow_dirty` (every row it writes then
@@ -491,7 +494,7 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
         stages = strip_stages(preset, sims, tasks, layout)
         targets = [s.name for s in stages]
     else:
-        stages, goals = table1_stages(preset, sims, tasks, variants, layout, cores)
+        stages, goals = table1_stages(preset, sims, tasks, variants, layout, cores, device)
         targets = goals[goal]
     todo, done = plan(stages, targets)
     changed = changed_files(source_root or SOURCE_ROOT) or []

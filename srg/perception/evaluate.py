@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from srg.camera import EXPOSURES_MS
+from srg.device import resolve_device
 from srg.perception import build_depth, build_detector
 from srg.perception.depth import MAX_DEPTH, depth_metrics
 from srg.perception.frames import CAMERAS, load_frames
@@ -58,7 +59,7 @@ def evaluate_depth(frames, provider, rng_seed: int) -> list[dict]:
         preds = torch.empty_like(depth)
         for idx in _batches(len(frames)):
             rgb = exposed_batch(frames, idx, rng, exposures_ms=t)
-            preds[idx] = provider.estimate(rgb, [CAMERAS[c] for c in frames.camera[idx]], oracle=depth[idx])
+            preds[idx] = provider.estimate(rgb, [CAMERAS[c] for c in frames.camera[idx]], oracle=depth[idx]).cpu()
         for c, cam in enumerate(CAMERAS):
             sel = frames.camera == c
             if sel.any():
@@ -89,7 +90,7 @@ def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed
         px_err, mm_err, mm_err_oracle, ang_err, ok, ok_oracle, detected = [], [], [], [], [], [], []
         for idx in _batches(len(frames)):
             rgb = exposed_batch(frames, idx, rng, exposures_ms=t)
-            est = depth_provider.estimate(rgb, ["front"] * len(idx), oracle=oracle_depth[idx])
+            est = depth_provider.estimate(rgb, ["front"] * len(idx), oracle=oracle_depth[idx]).cpu()
             det = detector.detect(rgb, est, prompt_class, labels=labels[idx])
             for j, i in enumerate(idx):
                 hit = bool(det.detected[j])
@@ -145,17 +146,20 @@ def training_records(kind: str, perception_dir: Path, depth_provider: str = "stu
 
 
 def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out: Path, preset, sim: str, seed: int = 0,
-             depth_provider: str = "student", detector: str = "learned") -> dict:
+             depth_provider: str = "student", detector: str = "learned", device: str = "cpu") -> dict:
+    """The perception models' held-out metrics at every exposure, run on `device` (they take
+    host frames and move them there; their results come back to the host)."""
     t0 = time.perf_counter()
     p = preset.perception
-    provider = build_depth(depth_provider, perception_dir)
+    device = str(resolve_device(device))
+    provider = build_depth(depth_provider, perception_dir, device=device)
     if kind == "depth":
         frames = load_frames(demo_dir, "eval", p.train_fraction, every=p.eval_every)
         rows = evaluate_depth(frames, provider, seed)
     else:
         frames = load_frames(demo_dir, "eval", p.train_fraction, cameras=("front",), every=p.eval_every)
         frames = frames.subset(np.flatnonzero(frames.visible[:, frames.target_index] >= MIN_VISIBLE))
-        det = build_detector(detector, perception_dir, seed=seed)
+        det = build_detector(detector, perception_dir, seed=seed, device=device)
         rows = evaluate_grasp(frames, det, provider, int(frames.classes[frames.target_index]), seed)
     common = {"sim": sim, "preset": preset.name, "depth_provider": depth_provider}
     if kind == "grasp":
@@ -168,5 +172,5 @@ def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out: Path, preset,
         "models": training_records(kind, perception_dir, depth_provider, detector),
         "provenance": provenance(kind=kind, sim=sim, preset=preset.name, demos=str(demo_dir),
                                  perception_dir=str(perception_dir), seed=seed, depth_provider=depth_provider,
-                                 detector=detector, eval_episodes_from=p.train_fraction)})
+                                 detector=detector, eval_episodes_from=p.train_fraction, device=device)})
     return {"kind": kind, "out": str(path), "rows": rows, "wall_seconds": round(time.perf_counter() - t0, 1)}

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from srg.camera import NOMINAL_EXPOSURE_MS, expose
-from srg.device import forward_precision
+from srg.device import describe, forward_precision, resolve_device, to_device
 from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
@@ -134,11 +134,14 @@ def object_weights(frames: FrameSet, idx: np.ndarray) -> torch.Tensor:
 
 def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
-                training_images: str = "nominal", precision: str = "fp32", clock=untimed) -> dict:
+                training_images: str = "nominal", precision: str = "fp32", clock=untimed,
+                device: str = "cpu") -> dict:
+    """The depth student on both cameras' frames, on `device`; its target is the renderer's depth."""
     from srg.perception.depth import MAX_DEPTH, DepthStudentNet, depth_loss, input_planes
 
+    device = resolve_device(device)
     deterministic(seed)  # the initial weights too: torch's own seed differs in every process
-    model = DepthStudentNet(width=width)
+    model = DepthStudentNet(width=width).to(device)
     depth = torch.from_numpy(frames.depth)
 
     def loss_fn(rng, gen, clock):
@@ -147,18 +150,19 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
             rgb = exposed_batch(frames, idx, rng, regime=training_images)
             gt = depth[idx].unsqueeze(1)
             cams = [CAMERAS[c] for c in frames.camera[idx]]
-            weights = object_weights(frames, idx)
+            b = to_device({"rgb": rgb, "gt": gt, "weights": object_weights(frames, idx)}, device)
         with clock("augmentation"):
-            rgb = augment(rgb, augment_prob, rng, gen)
+            rgb = augment(b["rgb"], augment_prob, rng, gen)
         with clock("forward"):
-            with forward_precision(precision):
+            with forward_precision(precision, device):
                 predicted = model(input_planes(rgb, cams))
-            return depth_loss(predicted.float(), gt, (gt > 0) & (gt < MAX_DEPTH), weights)
+            gt = b["gt"]
+            return depth_loss(predicted.float(), gt, (gt > 0) & (gt < MAX_DEPTH), b["weights"])
 
     cfg = {"kind": "depth_student", "width": width, "steps": steps, "batch": batch, "lr": lr,
            "augment_prob": augment_prob, "training_images": training_images, "precision": precision,
            "object_weight": OBJECT_WEIGHT,
-           "train_frames": len(frames),
+           "train_frames": len(frames), **describe(device),
            **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="depth_student", config=cfg, seed=seed,
                progress=progress, clock=clock)
@@ -166,17 +170,19 @@ def train_depth(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
 
 def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: float, width: int,
                 augment_prob: float, seed: int = 0, config: dict | None = None, progress: bool = True,
-                training_images: str = "nominal", precision: str = "fp32", clock=untimed) -> dict:
-    """The learned grasp detector on front-camera frames. Its depth input is the renderer's
-    (the teacher's, as the policy's training data); at evaluation it gets the student's."""
+                training_images: str = "nominal", precision: str = "fp32", clock=untimed,
+                device: str = "cpu") -> dict:
+    """The learned grasp detector on front-camera frames, on `device`. Its depth input is the
+    renderer's (the teacher's, as the policy's training data); at evaluation it gets the student's."""
     from srg.perception.grasp import GraspNet, detector_inputs, detector_loss, grasp_targets
 
+    device = resolve_device(device)
     n_classes = int(frames.classes.max()) + 1
     deterministic(seed)  # the initial weights too: torch's own seed differs in every process
-    model = GraspNet(n_classes, width)
+    model = GraspNet(n_classes, width).to(device)
     H, W = frames.rgb.shape[1:3]
     with torch.no_grad():  # the network's output grid (stride 4, rounded as its convolutions round)
-        h, w = model(torch.zeros(1, 6, H, W))[0].shape[-2:]
+        h, w = model(torch.zeros(1, 6, H, W, device=device))[0].shape[-2:]
     depth = torch.from_numpy(frames.depth).unsqueeze(1)
     # frames where no object is visible teach nothing but the background; keep a few of them
     useful = np.flatnonzero((frames.visible >= 0.3).any(1))
@@ -184,18 +190,19 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
     def loss_fn(rng, gen, clock):
         with clock("data"):
             idx = useful[rng.integers(0, len(useful), batch)]
-            rgb = exposed_batch(frames, idx, rng, regime=training_images)
+            rgb = to_device({"rgb": exposed_batch(frames, idx, rng, regime=training_images)}, device)["rgb"]
         with clock("augmentation"):
             rgb = augment(rgb, augment_prob, rng, gen)
         with clock("data"):
             heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
+            b = to_device({"depth": depth[idx], "heat": heat_t, "reg": reg_t, "mask": mask}, device)
         with clock("forward"):
-            with forward_precision(precision):
-                heat, reg = model(detector_inputs(rgb, depth[idx]))
-            return detector_loss(heat.float(), reg.float(), heat_t, reg_t, mask)
+            with forward_precision(precision, device):
+                heat, reg = model(detector_inputs(rgb, b["depth"]))
+            return detector_loss(heat.float(), reg.float(), b["heat"], b["reg"], b["mask"])
 
     cfg = {"kind": "grasp_detector", "n_classes": n_classes, "width": width, "steps": steps, "batch": batch,
            "lr": lr, "augment_prob": augment_prob, "training_images": training_images, "precision": precision,
-           "train_frames": int(len(useful)), **(config or {})}
+           "train_frames": int(len(useful)), **describe(device), **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="grasp_detector", config=cfg, seed=seed,
                progress=progress, clock=clock)

@@ -122,7 +122,8 @@ class DiffusionPolicy(nn.Module):
         B = tokens.shape[0]
         h = self.cfg.head
         with clock("denoiser"):
-            x = torch.randn((B, h.horizon, h.action_dim), generator=generator, device=tokens.device)
+            # drawn on the CPU, where the rollout's generator lives: the same chunk on any device
+            x = torch.randn((B, h.horizon, h.action_dim), generator=generator).to(tokens.device)
             self.scheduler.set_timesteps(h.inference_steps)
             timesteps = self.scheduler.timesteps
             # the shapes are fixed over the loop: one frozen graph serves every step
