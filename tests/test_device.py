@@ -29,3 +29,31 @@ def test_batches_rng_and_precision_go_through_the_device_helpers_on_the_cpu():
         assert (torch.ones(2, 2) @ torch.ones(2, 2)).dtype == torch.bfloat16
     with forward_precision("fp32", cpu):
         assert (torch.ones(2, 2) @ torch.ones(2, 2)).dtype == torch.float32
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device (the GPU check runs it)")
+def test_a_checkpoint_trained_on_one_device_loads_and_samples_alike_on_the_other(tmp_path):
+    from conftest import SMALL_IMAGE
+    from srg.data.demos import record_demos
+    from srg.presets import PRESETS
+    from srg.train import load_policy, train_policy
+    from srg.variants import VARIANTS
+
+    demos = tmp_path / "demos"
+    record_demos("pickbig", "mujoco", 2, demos, image_size=SMALL_IMAGE, progress=False)
+    for trained_on, loaded_on in (("cuda", "cpu"), ("cpu", "cuda")):
+        out = tmp_path / trained_on
+        train_policy("pickbig", "mujoco", VARIANTS.get("full"), PRESETS.get("smoke"), out=out, demo_dir=demos,
+                     progress=False, device=trained_on)
+        chunks = []
+        for device in (trained_on, loaded_on):
+            policy = load_policy(out / "checkpoint.pt", device=device).freeze_for_inference("fp32")
+            assert {p.device.type for p in policy.parameters()} == {device}
+            H, W = SMALL_IMAGE
+            obs = {"front_rgb": torch.rand(1, 2, 3, H, W, generator=torch.Generator().manual_seed(0)),
+                   "wrist_rgb": torch.rand(1, 2, 3, H, W, generator=torch.Generator().manual_seed(1)),
+                   "front_depth": torch.full((1, 2, 1, H, W), 0.8), "grasp_prompt": torch.zeros(1, 2, 8),
+                   "state": torch.zeros(1, 2, 8), "prompt_id": torch.ones(1, dtype=torch.long)}
+            obs = {k: v.to(device) for k, v in obs.items()}
+            chunks.append(policy.predict_action_chunk(obs, torch.Generator().manual_seed(0)).cpu())
+        assert torch.allclose(chunks[0], chunks[1], atol=1e-3)
