@@ -452,35 +452,38 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
 TRAIN_STEP_TARGETS = {"full": 1.25, "dp": 1.15}  # a variant's step over the trunk reference
 
 
-def trunk_reference(preset, threads: int):
+def trunk_reference(preset, threads: int, device="cpu"):
     """What the convolutions alone cost: a GroupNorm ResNet trunk (the policy's backbone,
     stem to stage 4) forward and backward over as many images as a training step encodes
-    (2 cameras x To x batch at the policy's input size), in the preset's precision. A function
-    that runs it once."""
+    (2 cameras x To x batch at the policy's input size), in the preset's precision, on
+    `device`. A function that runs it once (and waits for the device)."""
     import torch
     import torchvision
 
+    from srg.device import forward_precision, resolve_device, synchronize
     from srg.policy.encoder import _group_norm
 
     p = preset.policy
+    device = resolve_device(device)
     torch.set_num_threads(threads)
     net = getattr(torchvision.models, p.backbone)(norm_layer=_group_norm)
     trunk = torch.nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1, net.layer2, net.layer3,
-                                net.layer4).train()
-    images = torch.rand(2 * 2 * p.batch, 3, p.image_height, p.image_width)
+                                net.layer4).train().to(device)
+    images = torch.rand(2 * 2 * p.batch, 3, p.image_height, p.image_width, device=device)
 
     def run():
         trunk.zero_grad(set_to_none=True)
-        with torch.autocast(device_type="cpu", dtype=torch.bfloat16, enabled=p.precision == "bf16"):
+        with forward_precision(p.precision, device):
             out = trunk(images)
         out.float().mean().backward()
+        synchronize(device)
 
     return run
 
 
 def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
                         steps: int = 6, rounds: int = 3, threads: int | None = None,
-                        layout: Layout | None = None) -> dict:
+                        layout: Layout | None = None, device: str = "cpu") -> dict:
     """Where a training step's seconds go, per variant: `srg train`'s own step (PolicyTraining.step)
     timed by phase (data, augmentation, forward, backward, optimiser, ema), beside the trunk
     reference (`trunk_reference`) measured in the same rounds, on `threads` torch threads (all
@@ -489,13 +492,16 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
     the reference is the median over rounds of its step over the reference timed just before
     it, the other figures medians over rounds, with the host's CPU steal per round. Then one
     torch.profiler pass of two steps per variant: the operators with the most self time (a
-    ranking: in a full step the profiler inflates memory-bound operators' self times)."""
+    ranking: in a full step the profiler inflates memory-bound operators' self times). On a GPU
+    (`device`) the phases are timed to the device's completion."""
     import torch
 
+    from srg.device import describe, resolve_device
     from srg.train import setup_training
     from srg.training import PhaseClock
     from srg.variants import VARIANTS, in_paper_order
 
+    device = resolve_device(device)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     threads = threads or cores
     names = list(variants or in_paper_order(VARIANTS.names()))
@@ -504,9 +510,9 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
         raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
                                 f"--preset {preset.name}` first")
     torch.set_num_threads(threads)
-    runs = {v: setup_training(VARIANTS.get(v), preset, demos) for v in names}
+    runs = {v: setup_training(VARIANTS.get(v), preset, demos, device=device) for v in names}
     torch.set_num_threads(threads)  # setup_training seeds and records the thread count; keep ours
-    reference = trunk_reference(preset, threads)
+    reference = trunk_reference(preset, threads, device)
     reference()
     per_round, step_index = [], 0
     for _ in range(rounds):
@@ -520,7 +526,7 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
                 reference()
             record["reference_s"][v] = (time.perf_counter() - t0) / steps
             run.step(step_index)
-            clock = PhaseClock()
+            clock = PhaseClock(device)
             t0 = time.perf_counter()
             for _ in range(steps):
                 step_index += 1
@@ -532,7 +538,7 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
 
     ref = float(np.median([t for r in per_round for t in r["reference_s"].values()]))
     result = {"bench": "train_profile", "preset": preset.name, "sim": sim, "task": task, "threads": threads,
-              "cores": cores, "batch": preset.policy.batch, "precision": preset.policy.precision,
+              "cores": cores, "batch": preset.policy.batch, "precision": preset.policy.precision, **describe(device),
               "image_size": [preset.policy.image_height, preset.policy.image_width], "steps": steps, "rounds": rounds,
               "reference": {"what": f"GroupNorm {preset.policy.backbone} stem..stage4 forward+backward over "
                                     f"{4 * preset.policy.batch} images", "seconds": round(ref, 4)},

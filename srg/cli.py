@@ -226,7 +226,8 @@ def cmd_bench(args) -> None:
 
         variants = _names(args.variants, VARIANTS)
         result = bench_train_profile(args.preset_obj, sim=sims[0], variants=variants, steps=args.steps,
-                                     rounds=args.repeats, threads=args.threads, layout=args.layout)
+                                     rounds=args.repeats, threads=args.threads, layout=args.layout,
+                                     device=args.device)
     elif args.what == "train":
         from srg.bench import bench_train
 
@@ -376,6 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
     p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")
     p.add_argument("--threads", type=int, default=None, help="`bench train --profile`: torch threads (default: all cores)")
+    p.add_argument("--device", default="cpu", help=DEVICE_HELP + "; `bench train --profile` (default cpu)")
     p.set_defaults(func=cmd_bench, task=None, sim=None)
     return parser
 

@@ -53,16 +53,21 @@ def untimed(phase: str):
 class PhaseClock:
     """Wall seconds of each named phase of a training step (data, augmentation, forward,
     backward, optimiser, ema), summed over the steps run under it; each phase is also a
-    `record_function` range, so torch's profiler groups operators by phase."""
+    `record_function` range, so torch's profiler groups operators by phase. On a GPU each phase
+    ends when the device has done its work (a GPU runs behind the Python that queues it)."""
 
-    def __init__(self):
+    def __init__(self, device: torch.device | str = "cpu"):
         self.seconds: dict[str, float] = defaultdict(float)
+        self.device = torch.device(device)
 
     @contextmanager
     def __call__(self, phase: str):
+        from srg.device import synchronize
+
         t0 = time.perf_counter()
         with torch.profiler.record_function(phase):
             yield
+        synchronize(self.device)
         self.seconds[phase] += time.perf_counter() - t0
 
 
