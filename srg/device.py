@@ -121,6 +121,13 @@ def set_rng_state(device: torch.device, state: dict) -> None:
         torch.cuda.set_rng_state(state["cuda"], device)
 
 
+def peak_memory_gib(device: torch.device) -> float | None:
+    """The most memory the device's tensors have held (None on the CPU, which has no such count)."""
+    if device.type != "cuda":
+        return None
+    return round(torch.cuda.max_memory_allocated(device) / 2 ** 30, 2)
+
+
 def synchronize(device: torch.device) -> None:
     """Wait for the device's queued work (a GPU runs asynchronously): before reading a clock."""
     if device.type == "cuda":
