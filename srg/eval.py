@@ -203,6 +203,7 @@ def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float) -> dic
             "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
             "air_closes": info["air_closes"], "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
             "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"],
+            "device": str(runner.device),
             "_timings": {k: v - before.get(k, 0.0) for k, v in {**env.timings, **runner.timings}.items()}}
 
 

@@ -27,7 +27,7 @@ from srg.files import atomic_open
 
 EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "train_seed", "preset", "split", "exposure_ms", "trial",
                   "seed", "placement", "tsr", "grasp_attempts", "grasp_successes", "air_closes", "steps",
-                  "sim_seconds", "wall_seconds", "end_reason", "checkpoint", "git_commit"]
+                  "sim_seconds", "wall_seconds", "end_reason", "checkpoint", "git_commit", "device"]
 MODEL_KEYS = ("task", "sim", "train_sim", "variant", "train_seed", "preset")  # the rows of one evaluated model
 SPLITS = ("val", "test")  # evaluation seeds: `val` for whatever chooses, `test` for the tables alone
 
@@ -38,7 +38,12 @@ SPLITS = ("val", "test")  # evaluation seeds: `val` for whatever chooses, `test`
 EPISODE_FIELDS_V1 = ["task", "sim", "train_sim", "variant", "preset", "exposure_ms", "trial", "seed", "placement",
                      "tsr", "grasp_attempts", "grasp_successes", "steps", "sim_seconds", "wall_seconds",
                      "end_reason", "checkpoint", "git_commit"]
-V1_DEFAULTS = {"train_seed": "0", "split": "val", "air_closes": ""}
+# The columns before rows named the device their networks ran on: every such row ran on the CPU.
+EPISODE_FIELDS_V2 = EPISODE_FIELDS[:-1]
+# Older headers, and what their rows read as in today's columns; the first append rewrites such
+# a file in today's columns (`prepare_for_append`).
+OLDER_COLUMNS = {tuple(EPISODE_FIELDS_V1): {"train_seed": "0", "split": "val", "air_closes": "", "device": "cpu"},
+                 tuple(EPISODE_FIELDS_V2): {"device": "cpu"}}
 
 
 class StoreError(RuntimeError):
@@ -80,7 +85,7 @@ class EpisodesFile:
     rows: list[dict]
     bad_lines: list[tuple[int, str]]  # (line number, why) of rows that do not parse
     torn_tail: bool  # the last line has no newline: a kill mid-write; its episode runs again
-    v1: bool = False  # written in the first protocol's columns
+    older_columns: bool = False  # written in an older version's columns (OLDER_COLUMNS)
 
     def check(self) -> "EpisodesFile":
         """Raise a StoreError listing the rows that do not parse, if any."""
@@ -110,8 +115,8 @@ def _parse_problem(row: dict) -> str | None:
 
 def read_episodes(path: Path) -> EpisodesFile:
     """Read an episodes file; never writes. A file whose header is not the episode columns (of
-    today, or of the first protocol: its rows are read with `V1_DEFAULTS`) is an error naming it
-    (nothing is read or changed); a torn last line is left out."""
+    today, or of an older version: its rows are read with `OLDER_COLUMNS`' defaults) is an error
+    naming it (nothing is read or changed); a torn last line is left out."""
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         return EpisodesFile(path, [], [], False)
@@ -124,14 +129,15 @@ def read_episodes(path: Path) -> EpisodesFile:
         text = text[:text.rfind("\n") + 1]
     try:
         reader = csv.DictReader(io.StringIO(text, newline=""))
-        if reader.fieldnames not in (EPISODE_FIELDS, EPISODE_FIELDS_V1):
+        header = tuple(reader.fieldnames or ())
+        if header != tuple(EPISODE_FIELDS) and header not in OLDER_COLUMNS:
             raise StoreError(f"{path}: not an episodes file: its columns {reader.fieldnames} are not "
                              f"{EPISODE_FIELDS}; write to another --out")
-        v1 = reader.fieldnames == EPISODE_FIELDS_V1
+        defaults = OLDER_COLUMNS.get(header)
         rows, bad = [], []
         for row in reader:
-            if v1 and None not in row and None not in row.values():
-                row = {f: row[f] if f in row else V1_DEFAULTS[f] for f in EPISODE_FIELDS}
+            if defaults is not None and None not in row and None not in row.values():
+                row = {f: row[f] if f in row else defaults[f] for f in EPISODE_FIELDS}
             problem = _parse_problem(row)
             if problem:
                 bad.append((reader.line_num, problem))
@@ -139,7 +145,7 @@ def read_episodes(path: Path) -> EpisodesFile:
                 rows.append(row)
     except csv.Error as e:
         raise StoreError(f"{path}: not readable as CSV ({e})") from None
-    return EpisodesFile(path, rows, bad, torn, v1)
+    return EpisodesFile(path, rows, bad, torn, defaults is not None)
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -161,8 +167,8 @@ def _file_lock(path: Path):
 
 def prepare_for_append(path: Path, repair: bool = False) -> EpisodesFile:
     """What a writer does before it appends, under the file's lock: validate the header (a
-    foreign file is an error and stays untouched), rewrite a first-protocol file in today's
-    columns (its rows keep their values, with `V1_DEFAULTS`), drop a torn last line, and refuse
+    foreign file is an error and stays untouched), rewrite a file of older columns in today's
+    (its rows keep their values, with `OLDER_COLUMNS`' defaults), drop a torn last line, and refuse
     rows that do not parse unless `repair`, which drops them and keeps the file as it was in
     `<name>.bak-<time>` beside it."""
     path = Path(path)
@@ -174,7 +180,7 @@ def prepare_for_append(path: Path, repair: bool = False) -> EpisodesFile:
             backup = path.with_name(f"{path.name}.bak-{time.strftime('%Y%m%dT%H%M%S')}")
             shutil.copy2(path, backup)
             _rewrite(path, found.rows)
-        elif found.v1:
+        elif found.older_columns:
             _rewrite(path, found.rows)
         elif found.torn_tail:
             with open(path, "r+b") as f:

@@ -61,7 +61,7 @@ def test_a_first_protocol_file_is_read_as_validation_rows_and_upgraded_by_the_fi
     path.write_text(",".join(EPISODE_FIELDS_V1) + "\n" + ",".join(old[f] for f in EPISODE_FIELDS_V1) + "\n")
     before = path.read_bytes()
     (row,) = read_rows(path)
-    assert (row["split"], row["train_seed"], row["air_closes"]) == ("val", "0", "")
+    assert (row["split"], row["train_seed"], row["air_closes"], row["device"]) == ("val", "0", "", "cpu")
     assert path.read_bytes() == before  # readers never write
     prepare_for_append(path)
     assert path.read_text().splitlines()[0] == ",".join(EPISODE_FIELDS)
@@ -69,3 +69,16 @@ def test_a_first_protocol_file_is_read_as_validation_rows_and_upgraded_by_the_fi
                                     "preset": "cpu", "seed": "2000000"})
     rows = read_rows(path)
     assert [r["split"] for r in rows] == ["val", "test"] and rows[0]["seed"] == "1000000"
+
+
+def test_a_file_from_before_rows_named_their_device_reads_as_cpu_rows_and_is_upgraded_by_the_first_append(tmp_path):
+    from srg.store import EPISODE_FIELDS_V2, prepare_for_append
+
+    path = tmp_path / "episodes.csv"
+    old = blank_row() | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco", "variant": "dp", "preset": "cpu"}
+    path.write_text(",".join(EPISODE_FIELDS_V2) + "\n" + ",".join(old[f] for f in EPISODE_FIELDS_V2) + "\n")
+    (row,) = read_rows(path)
+    assert row["device"] == "cpu"  # no GPU path existed before the column
+    prepare_for_append(path)
+    assert path.read_text().splitlines()[0] == ",".join(EPISODE_FIELDS)
+    assert read_rows(path) == [row]
