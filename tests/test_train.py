@@ -103,12 +103,13 @@ def test_two_process_gloo_ddp(demos, tmp_path):
     out = tmp_path / "ddp"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29613",
            "-m", "srg", "train", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp", "--preset", "smoke",
-           "--demos", str(demos), "--out", str(out), "--threads", "1"]
+           "--demos", str(demos), "--out", str(out), "--threads", "1", "--device", "cpu"]  # gloo
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-3000:]
     result = json.loads(p.stdout.strip().splitlines()[-1])
     assert result["world_size"] == 2 and (out / "checkpoint.pt").exists()
+    assert json.loads((out / "config.json").read_text())["device"] == "cpu"
     rows = list(csv.DictReader(open(out / "train_log.csv")))
     assert len(rows) == PRESETS.get("smoke").policy.steps
 
