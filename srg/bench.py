@@ -582,7 +582,7 @@ PHASES = ("data", "augmentation", "forward", "backward", "optimiser", "ema")
 
 
 def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", trials: int | None = None,
-               exposures: list[float] | None = None, layout: Layout | None = None) -> dict:
+               exposures: list[float] | None = None, layout: Layout | None = None, device: str = "cpu") -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells: by default a trained
     model's whole validation sweep (every exposure, the preset's trials at each), as `make table1`
     runs it. Episodes per minute on the wall clock of the whole sweep (the parent's model check,
@@ -606,7 +606,8 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
         for workers in (1, 2):
             before = cpu_steal()
             r = sweep(task, sim, variant, preset, exposures=exposures, trials=trials, workers=workers,
-                      out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout, split="val")
+                      out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout, split="val",
+                      device=device)
             steal[str(workers)] = _steal_share(before, cpu_steal())
             rows = r.pop("seconds_by_part")
             result["workers"][str(workers)] = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),
@@ -623,5 +624,6 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
     result["two_over_one"] = round(two / one, 2)
     one, two = (result["workers"][w]["steady_episodes_per_minute"] for w in ("1", "2"))
     result["two_over_one_steady"] = round(two / one, 2) if one and two else None
-    result["provenance"] = provenance(preset=preset.name, sim=sim, task=task, variant=variant)
+    result["devices"] = r["devices"]
+    result["provenance"] = provenance(preset=preset.name, sim=sim, task=task, variant=variant, device=device)
     return result

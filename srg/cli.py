@@ -238,7 +238,7 @@ def cmd_bench(args) -> None:
         from srg.eval import parse_exposures
 
         result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, trials=args.episodes,
-                            exposures=parse_exposures(args.exposures), layout=args.layout)
+                            exposures=parse_exposures(args.exposures), layout=args.layout, device=args.device)
     name = "train_profile" if args.what == "train" and args.profile else args.what
     write_json_atomic(args.out or args.layout.bench(name), result)
     _emit(result)
@@ -377,7 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
     p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")
     p.add_argument("--threads", type=int, default=None, help="`bench train --profile`: torch threads (default: all cores)")
-    p.add_argument("--device", default="cpu", help=DEVICE_HELP + "; `bench train --profile` (default cpu)")
+    p.add_argument("--device", default="cpu",
+                   help=DEVICE_HELP + "; `bench train --profile` and `bench eval` (default cpu)")
     p.set_defaults(func=cmd_bench, task=None, sim=None)
     return parser
 
