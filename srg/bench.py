@@ -150,47 +150,53 @@ def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> d
 
 
 def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats: int = 5,
-                     layout: Layout | None = None, train_steps: int = 8) -> dict:
+                     layout: Layout | None = None, train_steps: int = 8, device: str = "cpu") -> dict:
     """AugFusion throughput on a batch of 64 at the preset's resolution and its share of a
     training step; the depth student's and the grasp detector's milliseconds per frame; and,
-    where the demos are, each model's training step by phase (`_perception_training_steps`)."""
+    where the demos are, each model's training step by phase (`_perception_training_steps`);
+    all on `device` (each timing waits for it)."""
     import torch
     import torchvision
 
+    from srg.device import describe, resolve_device, synchronize
     from srg.perception import build_depth, build_detector
     from srg.perception.augfusion import augfusion
 
+    device = resolve_device(device)
     cores = _pin_to_one_core()
     torch.set_num_threads(1)
     H, W = preset.image_size
     g = torch.Generator().manual_seed(0)
-    x = torch.rand(64, 3, H, W, generator=g)
+    x = torch.rand(64, 3, H, W, generator=g).to(device)
     aug = augfusion()
     aug(x[:4], g)  # warm-up (lazy imports, allocator)
-    aug_ms = _median_ms(lambda: aug(x, g), repeats)
+    timed = lambda fn: (fn(), synchronize(device))
+    aug_ms = _median_ms(lambda: timed(lambda: aug(x, g)), repeats)
     # The policy's encoder is a ResNet + FPN per camera (issue 4): a ResNet-18 forward and
     # backward over the two views of the same batch stands in for its training step.
-    net = torchvision.models.resnet18(num_classes=10)
+    net = torchvision.models.resnet18(num_classes=10).to(device)
     opt = torch.optim.SGD(net.parameters(), lr=0.01)
 
     def step():
         opt.zero_grad()
         net(torch.cat([x, x])).sum().backward()
         opt.step()
+        synchronize(device)
 
     step()
     step_ms = _median_ms(step, max(2, repeats // 2))
     result = {
         "bench": "perception", "preset": preset.name, "image_size": [H, W], "cores": cores, "torch_threads": 1,
+        **describe(device),
         "augfusion_images_per_s": round(64 / (aug_ms / 1000), 1), "augfusion_ms_per_batch64": round(aug_ms, 2),
         "resnet18_two_view_train_step_ms": round(step_ms, 1),
         "augfusion_share_of_train_step": round(2 * aug_ms / step_ms, 3),  # both views are augmented
         "target_share": 0.20,
     }
     perception_dir = (layout or Layout(preset.name)).perception(sim, task)
-    frame = torch.rand(1, 3, H, W, generator=g)
-    for name, build in (("depth_student", lambda: build_depth("student", perception_dir)),
-                        ("grasp_detector", lambda: build_detector("learned", perception_dir))):
+    frame = torch.rand(1, 3, H, W, generator=g).to(device)
+    for name, build in (("depth_student", lambda: build_depth("student", perception_dir, device=str(device))),
+                        ("grasp_detector", lambda: build_detector("learned", perception_dir, device=str(device)))):
         try:
             model = build()
         except FileNotFoundError as e:
@@ -198,15 +204,15 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
             result[f"{name}_missing"] = str(e)
             continue
         if name == "depth_student":
-            fn = lambda: model.estimate(frame, ["front"])
+            fn = lambda: timed(lambda: model.estimate(frame, ["front"]))
         else:
-            depth = torch.full((1, 1, H, W), 0.9)
-            fn = lambda: model.detect(frame, depth, 0)
+            depth = torch.full((1, 1, H, W), 0.9, device=device)
+            fn = lambda: model.detect(frame, depth, 0)  # returns host arrays: it has waited
         fn()
         result[f"{name}_ms_per_frame"] = round(_median_ms(fn, 20), 2)
     demos = (layout or Layout(preset.name)).demos(sim, task)
     if (demos / "manifest.csv").exists():
-        result["training"] = _perception_training_steps(preset, demos, train_steps)
+        result["training"] = _perception_training_steps(preset, demos, train_steps, device)
     else:
         result["training"] = {"missing": f"no demos at {demos}; run `srg demos --task {task} --sim {sim} "
                                          f"--preset {preset.name}`"}
@@ -217,7 +223,7 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
 PERCEPTION_TRAINING_TARGET_MIN = 10.0  # the depth student and the detector of one (sim, task), side by side
 
 
-def _perception_training_steps(preset, demos: Path, steps: int) -> dict:
+def _perception_training_steps(preset, demos: Path, steps: int, device="cpu") -> dict:
     """Each perception model's training step on this one core (as the pipeline trains them,
     one thread each, side by side): `fit`'s own loop for `steps` steps from a fresh model, every
     step counted (the first included), by phase; and what the preset's steps would take."""
@@ -234,10 +240,11 @@ def _perception_training_steps(preset, demos: Path, steps: int) -> dict:
                 ("depth_student", train_depth, ("front", "wrist"), dict(batch=p.depth_batch, width=p.depth_width)),
                 ("grasp_detector", train_grasp, ("front",), dict(batch=p.grasp_batch, width=p.grasp_width))):
             frames = load_frames(demos, "train", p.train_fraction, cameras=cameras)  # as `srg perception train-*`
-            clock = PhaseClock()
+            clock = PhaseClock(device)
             t0 = time.perf_counter()
             train(frames, Path(tmp) / name, steps=steps, lr=p.lr, augment_prob=p.augment_prob,
-                  training_images=p.training_images, precision=p.precision, progress=False, clock=clock, **kw)
+                  training_images=p.training_images, precision=p.precision, progress=False, clock=clock,
+                  device=str(device), **kw)
             step_s = (time.perf_counter() - t0) / steps
             preset_steps = p.depth_steps if name == "depth_student" else p.grasp_steps
             out[name] = {"step_ms": round(1000 * step_s, 1),
@@ -250,7 +257,7 @@ def _perception_training_steps(preset, demos: Path, steps: int) -> dict:
 
 
 def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
-                 train_steps: int = 5, repeats: int = 15, layout: Layout | None = None) -> dict:
+                 train_steps: int = 5, repeats: int = 15, layout: Layout | None = None, device: str = "cpu") -> dict:
     """Per variant: training samples per second of `srg train`'s own step (`PolicyTraining.step`:
     batch, augmentation, forward under the preset's precision, backward, clipping, optimiser,
     EMA), and milliseconds per action chunk for the whole inference pipeline at one control
@@ -260,10 +267,12 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     previous step's results are kept in the observation history. Inference runs as `srg eval`
     runs it (frozen graphs, the encoder's convolutions in the precision the policy trained in),
     timed on one core (as an evaluation worker runs it) and on all of the process's cores; the
-    float32 figure on one core, from the same run, is the comparison."""
+    float32 figure on one core, from the same run, is the comparison. On a GPU (`device`) the
+    networks run there and each timing waits for the device."""
     import torch
 
     from srg.camera import expose
+    from srg.device import describe, resolve_device, synchronize, to_device
     from srg.eval import depth_cameras_for
     from srg.perception import build_depth, build_detector
     from srg.perception.grasp import grasp_pose_from_box
@@ -274,6 +283,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     from srg.variants import PAPER_ORDER, VARIANTS
 
     layout = layout or Layout(preset.name)
+    device = resolve_device(device)
     machine = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     cores = _pin_to_one_core()
     torch.set_num_threads(1)
@@ -282,16 +292,17 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
               "all_cores": machine,
               "training_precision": preset.policy.precision, "inference_precision": preset.policy.precision,
               "batch": preset.policy.batch, "control_period_ms": 100.0,
-              "full_chunk_target_ms": {"one_core": 65.0, "all_cores": 50.0}, "variants": {}}
+              "full_chunk_target_ms": {"one_core": 65.0, "all_cores": 50.0}, **describe(device), "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
         v = VARIANTS.get(name)
-        run = setup_training(v, preset, layout.demos(sim, task))
+        run = setup_training(v, preset, layout.demos(sim, task), device=device)
         run.step(0)
-        step_ms = _median_ms(lambda: run.step(0), train_steps)
+        step_ms = _median_ms(lambda: run.step(0), train_steps)  # .item() of the loss waits for the device
         policy = run.policy.eval()
         adapter = policy.adapter()
-        depth = build_depth(v.depth.eval, perception_dir) if v.inputs.depth or v.inputs.grasp_prompt else None
-        detector = build_detector(v.grasp.eval, perception_dir) if v.inputs.grasp_prompt else None
+        uses_depth = v.inputs.depth or v.inputs.grasp_prompt
+        depth = build_depth(v.depth.eval, perception_dir, device=str(device)) if uses_depth else None
+        detector = build_detector(v.grasp.eval, perception_dir, device=str(device)) if v.inputs.grasp_prompt else None
         depth_cameras, estimated_cameras = depth_cameras_for(policy, v.inputs.grasp_prompt)
         ep = run.data.episodes[0]
         H, W = ep["front_rgb"].shape[1:3]
@@ -301,7 +312,8 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         def infer(clock=untimed):
             with clock("sensor"):
                 sensor_rng = np.random.default_rng(1)
-                frames = {c: rgb_tensor(expose(ep[f"{c}_rgb"][0], 100, sensor_rng))[None] for c in ("front", "wrist")}
+                frames = to_device({c: rgb_tensor(expose(ep[f"{c}_rgb"][0], 100, sensor_rng))[None]
+                                    for c in ("front", "wrist")}, device)
             est, prompt = {}, None
             with clock("depth"):
                 if depth is not None:  # as PolicyRunner: the depth stream's cameras, and front for a prompt
@@ -310,13 +322,16 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
                 if detector is not None:
                     det = detector.detect(frames["front"], est["front"], 0)
                     box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
-                    prompt = grasp_pose_from_box(box, est["front"][0, 0].numpy(), K, ep["front_extrinsics"])[None]
+                    prompt = grasp_pose_from_box(box, est["front"][0, 0].cpu().numpy(), K, ep["front_extrinsics"])[None]
             with clock("adapter"):
                 obs = adapter(rgb=frames, ee_pose=ep["ee_pose"][:1], gripper=ep["gripper"][:1], prompt=ep["prompt"],
                               depth={c: est[c] for c in depth_cameras}, grasp_prompt=prompt)
                 # (1, To, ...): the previous step's observation is cached in a rollout
                 history = {k: torch.stack([x, x], dim=1) for k, x in obs.items() if k != "prompt_id"}
-            return policy.predict_action_chunk({**history, "prompt_id": obs["prompt_id"]}, clock=clock)
+                history = to_device({**history, "prompt_id": obs["prompt_id"]}, device)
+            chunk = policy.predict_action_chunk(history, clock=clock)
+            synchronize(device)
+            return chunk
 
         def chunk_ms(precision: str) -> float:
             policy.freeze_for_inference(precision)
@@ -326,7 +341,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         fp32_one_core_ms = chunk_ms("fp32")
         one_core_ms = chunk_ms(policy.trained_precision)
         chunk = infer()
-        clock = PhaseClock()
+        clock = PhaseClock(device)
         for _ in range(repeats):
             infer(clock)
         by_part = {k: round(1000 * t / repeats, 1) for k, t in clock.seconds.items()}
@@ -388,10 +403,10 @@ def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: in
     # a warm-up run loads the demos into the page cache and the allocator, then the group starts
     # together so that the timed steps of side-by-side trainings overlap
     train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "warmup", demo_dir=Path(demos),
-                 progress=False, stop_after=2)
+                 progress=False, stop_after=2, device="cpu")  # the modes share out this machine's cores
     start.wait()
     train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "timed", demo_dir=Path(demos),
-                 progress=False, stop_after=steps)
+                 progress=False, stop_after=steps, device="cpu")
     with open(Path(out) / "timed" / "train_log.csv", newline="") as f:
         rows = list(csv.DictReader(f))[2:]  # the first steps of a run are slower (allocations)
     seconds = [preset.policy.batch / float(r["samples_per_s"]) for r in rows]

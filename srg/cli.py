@@ -215,11 +215,12 @@ def cmd_bench(args) -> None:
     if args.what == "sim":
         result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
     elif args.what == "perception":
-        result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5), layout=args.layout)
+        result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5), layout=args.layout,
+                                  device=args.device)
     elif args.what == "policy":
         from srg.bench import bench_policy
 
-        result = bench_policy(args.preset_obj, sim=sims[0], layout=args.layout)
+        result = bench_policy(args.preset_obj, sim=sims[0], layout=args.layout, device=args.device)
     elif args.what == "train" and args.profile:
         from srg.bench import bench_train_profile
         from srg.variants import VARIANTS
@@ -378,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")
     p.add_argument("--threads", type=int, default=None, help="`bench train --profile`: torch threads (default: all cores)")
     p.add_argument("--device", default="cpu",
-                   help=DEVICE_HELP + "; `bench train --profile` and `bench eval` (default cpu)")
+                   help=DEVICE_HELP + "; `bench policy|perception|eval|train --profile` (default cpu)")
     p.set_defaults(func=cmd_bench, task=None, sim=None)
     return parser
 

@@ -38,8 +38,8 @@ class EMA:
             pair[0].append(e)
             pair[1].append(p.detach())
         # e + (1 - decay) * (p - e) = e * decay + p * (1 - decay) per element, in one
-        # multi-tensor kernel: one pass over the weights (~15% less time than a multiply and an
-        # add, which read the EMA's weights twice)
+        # multi-tensor kernel: one pass over the weights, where a multiply and an add read the
+        # EMA's weights twice
         torch._foreach_lerp_(floats[0], floats[1], 1 - decay)
         for e, p in zip(*copies):
             e.copy_(p)

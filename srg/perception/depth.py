@@ -102,7 +102,7 @@ class StudentDepth:
         self.net = DepthStudentNet(width=config["width"]).to(device).eval()
         self.net.load_state_dict(state["ema"] if "ema" in state else state["model"])
         self.device = device
-        self.graphs = FrozenGraphs()  # a third faster than eager at a frame or two
+        self.graphs = FrozenGraphs()  # at a frame or two, eager is mostly operator dispatch
 
     @torch.no_grad()
     def estimate(self, rgb, cameras, oracle=None):

@@ -281,7 +281,7 @@ class LearnedDetector:
         self.net = GraspNet(cfg["n_classes"], cfg["width"]).to(device).eval()
         self.net.load_state_dict(state["ema"])
         self.device = device
-        self.graphs = FrozenGraphs()  # faster than eager at a frame or two
+        self.graphs = FrozenGraphs()  # at a frame or two, eager is mostly operator dispatch
 
     @torch.no_grad()
     def detect(self, rgb, depth, prompt_class, labels=None) -> Detection:
