@@ -8,7 +8,8 @@ training loop, the sweep and the perception models run the same code on both.
 - `to_device(batch, device)`: a batch of host tensors onto the device (pinned, non-blocking to a
   GPU).
 - `forward_precision(precision, device)`: autocast for the device's type.
-- `distributed_backend(device)`, `ddp_device_ids(device)`: NCCL on GPUs, gloo on CPUs.
+- `distributed_backend(device)`, `ddp_device_ids(device)`, `make_current(device)`: NCCL on GPUs,
+  gloo on CPUs.
 - `rng_state(device)` / `set_rng_state(device, state)`: the device's random streams, for a
   checkpoint that resumes exactly.
 """
@@ -97,6 +98,13 @@ def forward_precision(precision: str, device: torch.device | str = "cpu"):
 
         with sdpa_kernel(SDPBackend.MATH):
             yield
+
+
+def make_current(device: torch.device) -> None:
+    """Make `device` this process's current GPU (NCCL's collectives, a barrier included, run on the
+    current one); nothing on the CPU."""
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
 
 
 def distributed_backend(device: torch.device) -> str:

@@ -110,7 +110,6 @@ class PolicyRunner:
         import torch
 
         from srg.device import resolve_device
-
         from srg.perception import build_depth, build_detector
         from srg.perception.grasp import GraspPromptSmoother
 

@@ -36,8 +36,8 @@ from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
-from srg.device import (ddp_device_ids, describe, distributed_backend, forward_precision, resolve_device,
-                        rng_state, set_rng_state, to_device)
+from srg.device import (ddp_device_ids, describe, distributed_backend, forward_precision, make_current,
+                        resolve_device, rng_state, set_rng_state, to_device)
 from srg.training import (EMA, CheckpointError, deterministic, optimizer_step, read_config, read_state,
                           save_checkpoint, untimed, warmup_cosine)
 
@@ -183,6 +183,7 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     out = Path(out or layout.policy_run(sim, task, variant.name, seed))
     demo_dir = Path(demo_dir or layout.demos(sim, task))
     device = resolve_device(device)
+    make_current(device)
     rank, world = _distributed(device)
     ckpt = out / "checkpoint.pt"
     if resume and fresh:
