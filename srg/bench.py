@@ -616,19 +616,18 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
               "split": "val", "exposures_ms": exposures, "trials": trials, "episodes": episodes,
               "target_two_over_one": 1.9, "workers": {}}
-    steal = {}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             before = cpu_steal()
             r = sweep(task, sim, variant, preset, exposures=exposures, trials=trials, workers=workers,
                       out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout, split="val",
                       device=device)
-            steal[str(workers)] = _steal_share(before, cpu_steal())
+            steal = _steal_share(before, cpu_steal())
             rows = r.pop("seconds_by_part")
             result["workers"][str(workers)] = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),
                                                "steady_episodes_per_minute": r["episodes_per_minute"],
                                                "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"],
-                                               "cpu_steal": steal[str(workers)]}
+                                               "cpu_steal": steal}
             if workers == 1:
                 episode_seconds = sum(float(x["wall_seconds"]) for x in read_rows(Path(tmp) / "workers1.csv"))
                 parts = {k: v / episode_seconds for k, v in rows.items()}

@@ -17,7 +17,7 @@ training loop, the sweep and the perception models run the same code on both.
 from __future__ import annotations
 
 import os
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import torch
 
@@ -89,15 +89,12 @@ def forward_precision(precision: str, device: torch.device | str = "cpu"):
     if precision != "bf16":
         yield
         return
-    device_type = torch.device(device).type
-    with torch.autocast(device_type=device_type, dtype=torch.bfloat16):
-        if device_type != "cpu":
-            yield
-            return
-        from torch.nn.attention import SDPBackend, sdpa_kernel
+    from torch.nn.attention import SDPBackend, sdpa_kernel
 
-        with sdpa_kernel(SDPBackend.MATH):
-            yield
+    device_type = torch.device(device).type
+    attention = sdpa_kernel(SDPBackend.MATH) if device_type == "cpu" else nullcontext()
+    with torch.autocast(device_type=device_type, dtype=torch.bfloat16), attention:
+        yield
 
 
 def make_current(device: torch.device) -> None:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import torch
 
+from srg.device import synchronize
 from srg.files import atomic_open
 
 
@@ -62,8 +63,6 @@ class PhaseClock:
 
     @contextmanager
     def __call__(self, phase: str):
-        from srg.device import synchronize
-
         t0 = time.perf_counter()
         with torch.profiler.record_function(phase):
             yield

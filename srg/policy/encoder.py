@@ -126,8 +126,8 @@ class ConvStream(nn.Module):
         """float32: the default layout, the faster one at a batch of one frame pair. bfloat16 (a
         policy trained under bf16 autocast): the convolutional layers cast to it, in channels-last,
         the layout of oneDNN's AMX kernels, the faster one in bfloat16 (`srg bench policy` times
-        the chunk both ways). The input normalisation and the pools
-        stay float32 either way (as autocast ran the pools' softmax in training)."""
+        the chunk both ways). The input normalisation and the pools stay float32 either way (as
+        autocast ran the pools' softmax in training)."""
         self.conv_dtype = dtype
         self.memory_format = torch.channels_last if dtype == torch.bfloat16 else torch.contiguous_format
         for m in self.convolutions():
