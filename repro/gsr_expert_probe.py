@@ -35,7 +35,7 @@ DEVIATIONS = {
 def run(env, seed: int, **deviation) -> dict:
     env.reset(seed=seed)
     expert = env.task.expert(np.random.default_rng(seed), **deviation)
-    expert.reset(env.backend)
+    expert.reset(env.backend, env.initial_state.target)
     while True:
         _, _, terminated, truncated, info = env.step(expert.act(env.backend))
         if terminated or truncated:

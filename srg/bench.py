@@ -41,7 +41,7 @@ def _expert_episodes(env, episodes: int) -> dict:
     for seed in range(episodes):
         env.reset(seed=seed)
         expert = env.task.expert(np.random.default_rng(seed))
-        expert.reset(env.backend)
+        expert.reset(env.backend, env.initial_state.target)
         while True:
             t = time.perf_counter()
             _, _, term, trunc, _ = env.step(expert.act(env.backend))
@@ -207,7 +207,7 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
             fn = lambda: timed(lambda: model.estimate(frame, ["front"]))
         else:
             depth = torch.full((1, 1, H, W), 0.9, device=device)
-            fn = lambda: model.detect(frame, depth, 0)  # returns host arrays: it has waited
+            fn = lambda: model.detect(frame, depth, (0,))  # returns host arrays: it has waited
         fn()
         result[f"{name}_ms_per_frame"] = round(_median_ms(fn, 20), 2)
     demos = (layout or Layout(preset.name)).demos(sim, task)
@@ -320,7 +320,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
                     est = {c: depth.estimate(frames[c], [c]) for c in estimated_cameras}
             with clock("detector"):
                 if detector is not None:
-                    det = detector.detect(frames["front"], est["front"], 0)
+                    det = detector.detect(frames["front"], est["front"], (0,))
                     box = det.boxes[0] if det.detected[0] else ep["grasp_boxes"][0, 0]
                     prompt = grasp_pose_from_box(box, est["front"][0, 0].cpu().numpy(), K, ep["front_extrinsics"])[None]
             with clock("adapter"):

@@ -89,7 +89,7 @@ def cmd_expert(args) -> None:
         for seed in bar:
             env.reset(seed=seed)
             expert = env.task.expert(np.random.default_rng(np.random.SeedSequence([seed, 31])))
-            expert.reset(env.backend)
+            expert.reset(env.backend, env.initial_state.target)
             while True:
                 _, _, terminated, truncated, info = env.step(expert.act(env.backend))
                 if terminated or truncated:

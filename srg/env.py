@@ -103,7 +103,7 @@ class SrgEnv(gym.Env):
         self.q_target = HOME_Q.copy()
         self.finger_target = MAX_FINGER_WIDTH
         self.quat_target = top_down_quat(-np.pi / 2)
-        self.monitor = self.task.monitor(self.backend)
+        self.monitor = self.task.monitor(self.backend, self.initial_state)
         self.sensor_rng = np.random.default_rng(np.random.SeedSequence([self.episode_seed, 2]))
         self.steps = 0
         for shutter in self.shutters.values():
@@ -206,7 +206,8 @@ class SrgEnv(gym.Env):
     def _info(self, end_reason) -> dict:
         m = self.monitor
         return {
-            "seed": self.episode_seed, "placement": self.initial_state.placement, "steps": self.steps,
+            "seed": self.episode_seed, "placement": self.initial_state.placement,
+            "target": self.initial_state.target, "steps": self.steps,
             "end_reason": end_reason, "tsr": int(m.success), "grasp_attempts": m.grasp_attempts,
             "grasp_successes": m.grasp_successes, "air_closes": m.air_closes, "sim_seconds": self.backend.sim_time,
         }

@@ -127,7 +127,6 @@ class PolicyRunner:
         self.detector = build_detector(detector, perception_dir, device=str(self.device)) if detector else None
         self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
-        self.target_class = task.class_id(task.target)
         self.timings = {"perception": 0.0, "policy": 0.0}  # wall seconds, for `srg bench eval`
 
     def reset(self, seed: int) -> None:
@@ -137,9 +136,10 @@ class PolicyRunner:
         if self.smoother is not None:
             self.smoother.reset()
 
-    def _prompt(self, env, rgb, depth_front) -> np.ndarray:
-        """The 6-DoF grasp prompt of this frame; the last one is held while the detector sees
-        nothing (as the training prompts are held over frames where the target is hidden)."""
+    def _prompt(self, env, rgb, depth_front, task_prompt: str) -> np.ndarray:
+        """The 6-DoF grasp prompt of this frame, of what the task prompt asks for; the last one
+        is held while the detector sees nothing (as the training prompts are held over frames
+        where the target is hidden)."""
         from srg.geometry import wrap_half_turn
         from srg.perception.grasp import grasp_pose_from_box, grasp_quaternion
 
@@ -147,9 +147,9 @@ class PolicyRunner:
         if self.needs_segmentation:
             from srg.data.labels import grasp_labels
 
-            boxes, classes, _ = grasp_labels(self.task, env.backend, env.frames["front"].seg)
+            boxes, classes, _ = grasp_labels(self.task, env.backend, env.frames["front"].seg, env.initial_state.present)
             labels = np.concatenate([boxes, classes[:, None].astype(np.float32)], 1)[None]
-        det = self.detector.detect(rgb, depth_front, self.target_class, labels=labels)
+        det = self.detector.detect(rgb, depth_front, self.task.prompted_classes(task_prompt), labels=labels)
         K, world_T_cam = env.backend.camera_intrinsics("front"), env.backend.camera_pose("front")
         measurement = None
         if det.detected[0]:
@@ -178,7 +178,7 @@ class PolicyRunner:
             est = {c: self.depth.estimate(rgb[c], [c], oracle=oracle[c]) for c in self.estimated_cameras}
             depth = {c: est[c] for c in self.depth_cameras}
             if self.detector is not None:
-                grasp_prompt = self._prompt(env, rgb["front"], est["front"])[None]
+                grasp_prompt = self._prompt(env, rgb["front"], est["front"], obs["task_prompt"])[None]
         t1 = time.perf_counter()
         o = self.adapter(rgb=rgb, ee_pose=obs["ee_pose"][None], gripper=obs["gripper"][None],
                          prompt=obs["task_prompt"], depth=depth, grasp_prompt=grasp_prompt)
@@ -198,7 +198,7 @@ def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float) -> dic
     while not done:
         obs, _, terminated, truncated, info = env.step(runner.act(obs, env))
         done = terminated or truncated
-    return {"seed": seed, "placement": info["placement"], "tsr": info["tsr"],
+    return {"seed": seed, "placement": info["placement"], "target": info["target"], "tsr": info["tsr"],
             "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
             "air_closes": info["air_closes"], "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
             "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"],

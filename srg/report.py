@@ -104,7 +104,12 @@ class Table:
         self.outcomes: dict[tuple[str, str], dict[str, dict[int, dict]]] = {}
         self.end_reasons: dict[tuple[str, str], dict[str, int]] = {}  # (task, variant) -> reason -> episodes
         self.air_closes: dict[tuple[str, str], list[int]] = {}
+        # task -> trial -> the object the trial asks for (tasks whose episodes name one; the
+        # rows of a one-target task leave it empty)
+        self.targets: dict[str, dict[int, str]] = {}
         for r in rows:
+            if r["target"]:
+                self.targets.setdefault(r["task"], {})[int(r["trial"])] = r["target"]
             model = (r["task"], r["variant"])
             reasons = self.end_reasons.setdefault(model, {})
             reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
@@ -156,6 +161,19 @@ class Table:
         n_eff = n if metric != "GSR" else clustered_n_eff(
             k, n, sum(s * s for s, _ in outcomes), sum(a * s for s, a in outcomes), sum(a * a for _, a in outcomes))
         return Cell(k / n, wilson(k / n * n_eff, n_eff), k, n, n_eff, 1, est)
+
+    def by_target(self, task: str, variant: str, metric: str, target: str) -> Cell | None:
+        """A model's rate on the trials that ask for `target` (one cup, one item), pooled over the
+        exposures the model was swept at, with the trial-clustered interval."""
+        trials = {t for t, name in self.targets.get(task, {}).items() if name == target}
+        by_seed = {seed: {c: v for c, v in cells.items() if c[1] in trials}
+                   for seed, cells in self.outcomes.get((task, variant), {}).get(metric, {}).items()}
+        exposures = sorted({c[0] for cells in by_seed.values() for c in cells})
+        est = estimate(by_seed, exposures) if exposures else None
+        if est is None:
+            return None
+        outcomes = [v for cells in by_seed.values() for v in cells.values()]
+        return Cell.of(est, sum(k for k, _ in outcomes), sum(n for _, n in outcomes))
 
     def difference(self, task: str, a: str, b: str, metric: str = "TSR", exposures="AVG") -> tuple | None:
         """(a's cell, b's cell, a − b, low, high): the paired difference over the shared trials;
@@ -257,8 +275,38 @@ def table_markdown(table: Table, preset_obj=None) -> str:
                 cells = [_pct(table.get(task, v, m, t)) for t in EXPOSURES_MS]
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells)
                            + f" | {_avg_text(table.get(task, v, m, 'AVG'))} |")
-    return "\n".join(out) + "\n\n" + grasps_markdown(table) + "\n" + end_reasons_markdown(table) + "\n" \
-        + provenance_markdown(table)
+    return "\n".join(out) + "\n\n" + targets_markdown(table) + grasps_markdown(table) + "\n" \
+        + end_reasons_markdown(table) + "\n" + provenance_markdown(table)
+
+
+def targets_markdown(table: Table) -> str:
+    """Per object asked for, for the tasks whose trials ask for different ones (PickCup's
+    cups, the few-shot ones marked; PickGoods' items): TSR and GSR over all exposures. Empty
+    when no task has more than one."""
+    from srg.tasks import TASKS
+
+    task_name, variant_name, _ = _names()
+    tasks = [t for t in table.tasks if len(set(table.targets.get(t, {}).values())) > 1]
+    if not tasks:
+        return ""
+    out = ["## By target object", "",
+           "Each model on the trials that ask for one object, over all its exposures (mean of the exposures' rates, "
+           "trial-clustered 95% intervals). *few-shot*: training saw it in only a few demonstrations.", "",
+           "| Task | Model | object | trials | TSR | GSR |", "|---|---|---|---|---|---|"]
+    for task in tasks:
+        few_shot = set(TASKS.get(task).few_shot) if task in TASKS else set()
+        targets = table.targets[task]
+        order = list(dict.fromkeys(targets[t] for t in sorted(targets)))
+        for v in ordered_variants(table):
+            if (task, v) not in table.outcomes:
+                continue
+            for target in order:
+                n = sum(1 for name in targets.values() if name == target)
+                label = f"{target} *few-shot*" if target in few_shot else target
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {label} | {n} | "
+                           f"{_avg_text(table.by_target(task, v, 'TSR', target))} | "
+                           f"{_avg_text(table.by_target(task, v, 'GSR', target))} |")
+    return "\n".join(out) + "\n\n"
 
 
 def grasps_markdown(table: Table) -> str:

@@ -32,7 +32,7 @@ def exposure_strip(task: str, sim: str, out: Path, image_size=(120, 160), seed: 
         for t in EXPOSURES_MS:
             obs, _ = env.reset(seed=seed, options={"exposure_ms": t})
             expert = env.task.expert(np.random.default_rng(seed))
-            expert.reset(env.backend)
+            expert.reset(env.backend, env.initial_state.target)
             for shutter in env.shutters.values():
                 shutter.renders = 0
             for _ in range(expert_steps):

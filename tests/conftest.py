@@ -47,7 +47,7 @@ def run_expert(env, seed, expert_cls=None, **expert_kwargs):
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     expert = expert_cls(env.task, rng, **expert_kwargs) if expert_cls else env.task.expert(rng, **expert_kwargs)
-    expert.reset(env.backend)
+    expert.reset(env.backend, env.initial_state.target)
     while True:
         _, _, terminated, truncated, info = env.step(expert.act(env.backend))
         if terminated or truncated:

@@ -17,7 +17,7 @@ def rows(variant, successes_at, trials=20, attempts_at=None):
         for i in range(trials):
             ok = i < successes_at(t)
             attempts, grasped = attempts_at(t, ok) if attempts_at else (1, int(ok))
-            out.append({"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco", "variant": variant,
+            out.append({"task": "pickbig", "target": "", "sim": "mujoco", "train_sim": "mujoco", "variant": variant,
                         "train_seed": 0, "preset": "cpu", "split": "test", "air_closes": 0, "exposure_ms": f"{t:g}", "trial": i, "tsr": int(ok),
                         "grasp_attempts": attempts, "grasp_successes": grasped,
                         "end_reason": "success" if ok else "time_limit"})

@@ -75,14 +75,20 @@ def test_kalman_smoother_reduces_jitter_and_handles_the_wrap():
 
 def test_oracle_detector_noise_and_dropout():
     labels = np.array([[[50, 40, 8, 3, 0.2, 0], [90, 40, 6, 2, -0.3, 1]]] * 200, float)
-    det = OracleDetector().detect(None, None, 1, labels=labels)
+    det = OracleDetector().detect(None, None, (1,), labels=labels)
     assert np.allclose(det.boxes[:, :2], [90, 40]) and np.all(det.classes == 1) and det.detected.all()
-    noisy = OracleDetector(noise_px=2.0, dropout=0.25, seed=0).detect(None, None, 0, labels=labels)
+    noisy = OracleDetector(noise_px=2.0, dropout=0.25, seed=0).detect(None, None, (0,), labels=labels)
     assert 0.6 < noisy.detected.mean() < 0.9
     spread = np.nanstd(noisy.boxes[:, 0])
     assert spread > 1.0 and spread < 3.0
     with pytest.raises(ValueError):
-        OracleDetector().detect(None, None, 0)
+        OracleDetector().detect(None, None, (0,))
+    # asked for any of several classes (any cup), the one on the table is returned: an object
+    # parked off the table has no box
+    parked = labels[:1].copy()
+    parked[0, 0, :5] = np.nan
+    det = OracleDetector().detect(None, None, (0, 1), labels=parked)
+    assert det.classes[0] == 1 and np.allclose(det.boxes[0, :2], [90, 40])
 
 
 def test_centre_targets_decode_back_to_the_boxes():
@@ -91,9 +97,13 @@ def test_centre_targets_decode_back_to_the_boxes():
     heat, reg, mask = grasp_targets(boxes, np.array([0, 1]), np.ones((1, 2)), 2, 30, 40)
     logits = torch.logit(heat.clamp(1e-4, 1 - 1e-4))
     for c in (0, 1):
-        d = decode(logits, reg, c)
-        assert np.allclose(d.boxes[0, :4], boxes[0, c, :4], atol=1e-3)
+        d = decode(logits, reg, (c,))
+        assert np.allclose(d.boxes[0, :4], boxes[0, c, :4], atol=1e-3) and d.classes[0] == c
         assert abs(wrap_half_turn(d.boxes[0, 4] - boxes[0, c, 4])) < 1e-3
+    # asked for either class, the best box of the two is returned, with its class
+    logits[0, 0] -= 1.0
+    both = decode(logits, reg, (1, 0))
+    assert both.classes[0] == 1 and np.allclose(both.boxes[0, :2], boxes[0, 1, :2], atol=1e-3)
 
 
 def test_yolo_obb_is_optional_with_an_install_hint(tmp_path):

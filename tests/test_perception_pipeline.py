@@ -54,8 +54,8 @@ def test_the_frozen_perception_graphs_compute_what_the_networks_do(trained):
         with torch.no_grad():
             assert torch.allclose(estimated, torch.exp(depth.net(input_planes(batch, ["front"] * len(batch)))),
                                   rtol=1e-5)
-            eager = decode(*detector.net(detector_inputs(batch, estimated)), 0)
-        frozen = detector.detect(batch, estimated, 0)
+            eager = decode(*detector.net(detector_inputs(batch, estimated)), (0,))
+        frozen = detector.detect(batch, estimated, (0,))
         assert np.allclose(frozen.boxes, eager.boxes, atol=1e-4, equal_nan=True) and np.allclose(frozen.scores, eager.scores, atol=1e-5)
     assert len(depth.graphs) == len(detector.graphs) == 2
 

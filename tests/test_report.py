@@ -11,14 +11,14 @@ from srg.layout import Layout
 from srg.store import EPISODE_FIELDS
 from scipy import stats
 
-from srg.report import Table, report
+from srg.report import Table, report, table_markdown
 from srg.stats import clustered_n_eff, wilson
 from srg.store import StoreError
 
 
 def row(variant, exposure, trial, tsr, attempts, successes, sim="mujoco", train_sim=None, split="test", seed=0,
-        air_closes=0, commit="deadbeef"):
-    return {"task": "pickbig", "sim": sim, "train_sim": train_sim or sim, "variant": variant, "train_seed": seed,
+        air_closes=0, commit="deadbeef", task="pickbig", target=""):
+    return {"task": task, "target": target, "sim": sim, "train_sim": train_sim or sim, "variant": variant, "train_seed": seed,
             "preset": "cpu", "split": split, "exposure_ms": f"{exposure:g}", "trial": trial,
             "seed": 2_000_000 + trial, "placement": "big_left", "tsr": tsr, "grasp_attempts": attempts,
             "grasp_successes": successes, "air_closes": air_closes, "steps": 40, "sim_seconds": 4.0,
@@ -115,6 +115,24 @@ def test_report_writes_every_output(episodes, tmp_path):
     claims = (d / "claims.md").read_text()
     assert "not evaluated" in claims and out["avg"]["pickbig/dp/TSR"] == 95.0
     assert len(out["verdicts"]) == claims.count("| **")
+
+
+def test_rates_by_target_object_pool_each_objects_trials_and_mark_the_few_shot_ones(tmp_path):
+    """PickCup-like rows: trial i asks for cup i mod 2; the cup of even trials always succeeds,
+    the other (a few-shot cup) at one exposure of two."""
+    cups = ("mug", "green_mug")
+    rows = [row("full", t, i, int(i % 2 == 0 or t == 10), 1, int(i % 2 == 0 or t == 10), task="pickcup",
+                target=cups[i % 2]) for t in (10, 100) for i in range(6)]
+    table = Table(rows, "cpu", "mujoco")
+    mug, green = (table.by_target("pickcup", "full", "TSR", c) for c in cups)
+    assert (mug.rate, mug.n) == (1.0, 6) and (green.rate, green.k, green.n) == (0.5, 3, 6)
+    assert green.interval[0] < 0.5 < green.interval[1]
+    assert table.by_target("pickcup", "full", "TSR", "tumbler") is None  # no trial asked for it
+    md = table_markdown(table)
+    assert "## By target object" in md and "| PickCup | Ours | green_mug *few-shot* | 3 | 50 [" in md
+    assert "| PickCup | Ours | mug | 3 | 100 [" in md
+    # a task with one target (empty column) has no such section
+    assert "By target object" not in table_markdown(Table([row("dp", 10, 0, 1, 1, 1)], "cpu", "mujoco"))
 
 
 def test_a_paired_difference_on_shared_trials_by_hand():

@@ -74,7 +74,7 @@ def test_the_same_episode_records_the_same_images(sim_name):
         for _ in range(2):
             env.reset(seed=3)
             expert = env.task.expert(np.random.default_rng(3))
-            expert.reset(env.backend)
+            expert.reset(env.backend, env.initial_state.target)
             runs.append([env.step(expert.act(env.backend))[0]["wrist_rgb"] for _ in range(8)])
         assert all(np.array_equal(a, b) for a, b in zip(*runs))
     finally:

@@ -15,11 +15,35 @@ def task(request):
 
 
 def test_task_declares_what_the_harness_needs(task):
-    assert task.target in {o.name for o in task.objects}
-    assert set(task.grasps) == {o.name for o in task.objects}
-    assert len(task.classes) == len(task.objects) and task.prompt
-    for p in task.placements:
-        assert set(p.xy) == {o.name for o in task.objects}
+    names = {o.name for o in task.objects}
+    assert task.target in names and set(task.grasps) == names
+    assert len(task.classes) == len(set(task.classes)) == len(task.objects) and task.prompt
+    for seed in (0, 1, 2, 3, 1_000_000, 1_000_001, 2_000_003):
+        state = task.initial_state(seed)
+        assert set(state.object_poses) == names and state.target in state.present
+        assert state.placement in {p.name for p in task.placements}
+        prompt = task.prompt_for(state)
+        # the detector is asked for a set of classes that holds the target's
+        assert task.class_id(state.target) in task.prompted_classes(prompt)
+        for name in names - set(state.present):  # parked: off the table, out of reach
+            pos = state.object_poses[name][0]
+            assert np.linalg.norm(pos[:2]) > task.workspace_radius and pos[2] < 0
+
+
+def test_parked_objects_stay_out_of_both_cameras_view(sim_name):
+    """An episode that uses some of its task's objects shows only those: every object's pixels
+    in either camera belong to the objects on the table."""
+    for name in TASKS.names():
+        task = TASKS.get(name)
+        env = srg.make_env(name, sim_name, image_size=SMALL_IMAGE, record_segmentation=True)
+        try:
+            for seed in (0, 1_000_003):
+                env.reset(seed=seed)
+                seg = env.frames["front"].seg
+                seen = {o.name for o in task.objects if (seg == env.scene.seg_id(o.name)).any()}
+                assert seen <= set(env.initial_state.present), (name, seed, seen)
+        finally:
+            env.close()
 
 
 def test_pickbig_as_in_the_paper():
@@ -31,11 +55,12 @@ def test_pickbig_as_in_the_paper():
 
 
 def test_initial_state_is_seeded(task):
-    a, b, c = task.initial_state(11), task.initial_state(11), task.initial_state(12)
+    a, b = task.initial_state(11), task.initial_state(11)
     for name in a.object_poses:
         assert np.array_equal(a.object_poses[name][0], b.object_poses[name][0])
-    assert a.placement != c.placement
-    assert task.initial_state(3).placement == task.placements[3 % len(task.placements)].name
+    assert (a.target, a.present, a.placement) == (b.target, b.present, b.placement)
+    # consecutive seeds give different scenes, and a placement can be asked for by index
+    assert len({(s.placement, s.target) for s in map(task.initial_state, range(11, 15))}) > 1
     assert task.initial_state(3, placement=0).placement == task.placements[0].name
 
 
@@ -69,12 +94,16 @@ def test_expert_solves_the_task(task_name, sim_name):
 @pytest.mark.parametrize("task_name", TASKS.names())
 def test_picking_the_wrong_object_is_an_attempt_but_no_success(task_name, sim_name):
     task = TASKS.get(task_name)
-    wrong = next(o.name for o in task.objects if o.name != task.target)
+    seed = next((s for s in range(1, 40) if len(task.initial_state(s).present) > 1), None)
+    if seed is None:
+        pytest.skip(f"{task_name} never has a second object on the table")
+    state = task.initial_state(seed)
+    wrong = next(name for name in state.present if name != state.target)
     env = srg.make_env(task_name, sim_name, image_size=SMALL_IMAGE)
     try:
-        info = run_expert(env, 1, object_name=wrong)
-        assert info["tsr"] == 0 and info["end_reason"] == "time_limit"
-        assert info["grasp_attempts"] == 1 and info["grasp_successes"] == 0
+        info = run_expert(env, seed, object_name=wrong)
+        assert info["tsr"] == 0 and info["grasp_attempts"] == 1 and info["grasp_successes"] == 0
+        assert info["end_reason"] == ("wrong_object" if task.wrong_object_ends_episode else "time_limit")
     finally:
         env.close()
 

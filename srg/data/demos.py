@@ -59,9 +59,9 @@ def record_episode(env, expert, seed: int) -> dict:
     task, backend = env.task, env.backend
     steps = {k: [] for k in STEP_FIELDS}
     obs, info = env.reset(seed=seed)
-    expert.reset(backend)
+    expert.reset(backend, env.initial_state.target)
     while True:
-        boxes, classes, visible = grasp_labels(task, backend, env.frames["front"].seg)
+        boxes, classes, visible = grasp_labels(task, backend, env.frames["front"].seg, env.initial_state.present)
         action = expert.act(backend)
         steps["front_rgb"].append(env.frames["front"].rgb)
         steps["wrist_rgb"].append(env.frames["wrist"].rgb)
@@ -81,7 +81,7 @@ def record_episode(env, expert, seed: int) -> dict:
     arrays = {k: np.stack(v) for k, v in steps.items()}
     intr = [backend.camera_intrinsics(c) for c in ("front", "wrist")]
     arrays.update(
-        grasp_classes=classes, object_names=np.array([o.name for o in task.objects]), target=np.array(task.target),
+        grasp_classes=classes, object_names=np.array([o.name for o in task.objects]), target=np.array(info["target"]),
         task=np.array(env.task_name), sim=np.array(env.sim_name), seed=np.array(info["seed"]),
         placement=np.array(info["placement"]), prompt=np.array(env.prompt),
         intrinsics=np.array([[k.fx, k.fy, k.cx, k.cy] for k in intr], np.float64),

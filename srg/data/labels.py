@@ -5,7 +5,8 @@ The box is centred on the projected grasp point; w spans the object's width alon
 axis (between where the two finger pads touch it), h the finger pads' extent across it, and
 theta is the image angle of the closing axis in [-pi/2, pi/2) (a grasp and its half-turn are the
 same grasp). Whether the grasp is visible comes from the segmentation: the fraction of the
-box's pixels that show the object itself, so a box hidden by the arm is marked as such.
+box's pixels that show the object itself, so a box hidden by the arm is marked as such. An
+object parked off the table has no box (NaN) and nothing visible.
 """
 
 from __future__ import annotations
@@ -40,12 +41,18 @@ def box_pixel_mask(box, height: int, width: int) -> np.ndarray:
     return (np.abs(along) <= max(w, 1.0) / 2) & (np.abs(across) <= max(h, 1.0) / 2)
 
 
-def grasp_labels(task: Task, backend: SimBackend, front_seg: np.ndarray, camera: str = "front"):
-    """Boxes (n_obj, 5), class ids (n_obj,) and visible fractions (n_obj,) for every object."""
+def grasp_labels(task: Task, backend: SimBackend, front_seg: np.ndarray, present, camera: str = "front"):
+    """Boxes (n_obj, 5), class ids (n_obj,) and visible fractions (n_obj,) for every object of
+    the task; those not `present` on the table get NaN boxes, seen nowhere."""
     K = backend.camera_intrinsics(camera)
     T = backend.camera_pose(camera)
     boxes, classes, visible = [], [], []
     for o in task.objects:
+        if o.name not in present:
+            boxes.append(np.full(5, np.nan))
+            classes.append(task.class_id(o.name))
+            visible.append(0.0)
+            continue
         g = task.grasp(backend, o.name)
         box = grasp_box(K, T, g.position, g.closing_axis, g.width)
         mask = box_pixel_mask(box, K.height, K.width)

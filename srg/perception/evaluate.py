@@ -69,29 +69,36 @@ def evaluate_depth(frames, provider, rng_seed: int) -> list[dict]:
     return rows
 
 
-def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed: int) -> list[dict]:
+def evaluate_grasp(frames, detector, depth_provider, rng_seed: int) -> list[dict]:
     """Per exposure: detection rate, centre error (px), 3-D centre error after the 6-DoF
-    conversion and angle error, and the share of frames within 1 cm and 15 degrees. The 3-D
-    reference is the label's box converted with the renderer's depth. The detector's own error
-    uses the renderer's depth for the predicted box too (`*_oracle_depth`); the deployed
-    pipeline converts the predicted box with the depth provider's estimate."""
+    conversion and angle error, and the share of frames within 1 cm and 15 degrees, of the box
+    of each frame's target, the detector asked for what the frame's prompt asks for
+    (`Task.prompted_classes`), as in a rollout. The 3-D reference is the label's box converted
+    with the renderer's depth. The detector's own error uses the renderer's depth for the
+    predicted box too (`*_oracle_depth`); the deployed pipeline converts the predicted box with
+    the depth provider's estimate."""
+    from srg.tasks import TASKS
+
     fx, fy, cx, cy = frames.intrinsics[0]
     H, W = frames.rgb.shape[1:3]
     K = Intrinsics(fx, fy, cx, cy, W, H)
     T = frames.front_extrinsics
-    target = frames.target_index
+    target_boxes = frames.target_boxes()
     labels = np.concatenate([frames.boxes, np.broadcast_to(frames.classes[None, :, None].astype(float),
                                                            (*frames.boxes.shape[:2], 1))], axis=2)
     oracle_depth = torch.from_numpy(frames.depth).unsqueeze(1)
-    ref = np.array([grasp_pose_from_box(frames.boxes[i, target], frames.depth[i], K, T) for i in range(len(frames))])
+    ref = np.array([grasp_pose_from_box(target_boxes[i], frames.depth[i], K, T) for i in range(len(frames))])
+    task = TASKS.get(frames.task)
+    # frames are batched by prompt, so that each batch asks the detector one question
+    by_prompt = {p: np.flatnonzero(frames.prompt == p) for p in sorted(set(frames.prompt))}
     rows = []
     for t in _exposures("grasp"):
         rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 2]))
         px_err, mm_err, mm_err_oracle, ang_err, ok, ok_oracle, detected = [], [], [], [], [], [], []
-        for idx in _batches(len(frames)):
+        for prompt, idx in ((p, members[b]) for p, members in by_prompt.items() for b in _batches(len(members))):
             rgb = exposed_batch(frames, idx, rng, exposures_ms=t)
             est = depth_provider.estimate(rgb, ["front"] * len(idx), oracle=oracle_depth[idx]).cpu()
-            det = detector.detect(rgb, est, prompt_class, labels=labels[idx])
+            det = detector.detect(rgb, est, task.prompted_classes(prompt), labels=labels[idx])
             for j, i in enumerate(idx):
                 hit = bool(det.detected[j])
                 detected.append(hit)
@@ -100,8 +107,8 @@ def evaluate_grasp(frames, detector, depth_provider, prompt_class: int, rng_seed
                     ok_oracle.append(False)
                     continue
                 box = det.boxes[j]
-                px_err.append(float(np.hypot(*(box[:2] - frames.boxes[i, target, :2]))))
-                a = abs(float(wrap_half_turn(box[4] - frames.boxes[i, target, 4])))
+                px_err.append(float(np.hypot(*(box[:2] - target_boxes[i, :2]))))
+                a = abs(float(wrap_half_turn(box[4] - target_boxes[i, 4])))
                 ang_err.append(np.degrees(a))
                 e = np.linalg.norm(grasp_pose_from_box(box, est[j, 0].numpy(), K, T)[:3] - ref[i, :3])
                 e_o = np.linalg.norm(grasp_pose_from_box(box, frames.depth[i], K, T)[:3] - ref[i, :3])
@@ -158,9 +165,9 @@ def evaluate(kind: str, demo_dir: Path, perception_dir: Path, out: Path, preset,
         rows = evaluate_depth(frames, provider, seed)
     else:
         frames = load_frames(demo_dir, "eval", p.train_fraction, cameras=("front",), every=p.eval_every)
-        frames = frames.subset(np.flatnonzero(frames.visible[:, frames.target_index] >= MIN_VISIBLE))
+        frames = frames.subset(np.flatnonzero(frames.target_visible() >= MIN_VISIBLE))
         det = build_detector(detector, perception_dir, seed=seed, device=device)
-        rows = evaluate_grasp(frames, det, provider, int(frames.classes[frames.target_index]), seed)
+        rows = evaluate_grasp(frames, det, provider, seed)
     common = {"sim": sim, "preset": preset.name, "depth_provider": depth_provider}
     if kind == "grasp":
         common["detector"] = detector

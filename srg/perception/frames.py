@@ -26,12 +26,14 @@ class FrameSet:
     boxes: np.ndarray  # (N, n_obj, 5) front-camera grasp boxes (NaN for wrist frames)
     visible: np.ndarray  # (N, n_obj)
     classes: np.ndarray  # (n_obj,) class id of each object's grasp
-    target_index: int
+    target: np.ndarray  # (N,) index of the frame's episode's target among the objects
+    prompt: np.ndarray  # (N,) str: the frame's episode's instruction
     intrinsics: np.ndarray  # (2, 4): fx fy cx cy per camera
     front_extrinsics: np.ndarray  # (4, 4) world-from-front-camera
     episode: np.ndarray  # (N,) episode index within the demo set
     step: np.ndarray  # (N,) step index within the episode
     motion_px: np.ndarray  # (N, 2) image motion over one nominal exposure (wrist; zero for front)
+    task: str  # the demos' task, whose `prompted_classes` say what the detector is asked for
 
     def __len__(self) -> int:
         return len(self.rgb)
@@ -39,8 +41,15 @@ class FrameSet:
     def subset(self, idx) -> "FrameSet":
         idx = np.asarray(idx)
         return FrameSet(self.rgb[idx], self.depth[idx], self.camera[idx], self.boxes[idx], self.visible[idx],
-                        self.classes, self.target_index, self.intrinsics, self.front_extrinsics,
-                        self.episode[idx], self.step[idx], self.motion_px[idx])
+                        self.classes, self.target[idx], self.prompt[idx], self.intrinsics, self.front_extrinsics,
+                        self.episode[idx], self.step[idx], self.motion_px[idx], self.task)
+
+    def target_boxes(self) -> np.ndarray:
+        """(N, 5) each frame's box of its episode's target."""
+        return self.boxes[np.arange(len(self)), self.target]
+
+    def target_visible(self) -> np.ndarray:
+        return self.visible[np.arange(len(self)), self.target]
 
 
 def wrist_motion_px(ep: dict, steps: np.ndarray) -> np.ndarray:
@@ -76,7 +85,8 @@ def load_frames(demo_dir: Path, split: str, train_fraction: float = 0.8, cameras
     episodes = demos.episodes[:n_train] if split == "train" else demos.episodes[n_train:]
     if not episodes:
         raise ValueError(f"{demo_dir}: no {split} episodes with train_fraction={train_fraction}")
-    parts = {k: [] for k in ("rgb", "depth", "camera", "boxes", "visible", "episode", "step", "motion_px")}
+    parts = {k: [] for k in ("rgb", "depth", "camera", "boxes", "visible", "episode", "step", "motion_px", "target",
+                             "prompt")}
     first = episodes[0]
     for e_idx, ep in enumerate(episodes):
         steps = np.arange(0, len(ep["action"]), every)
@@ -90,11 +100,13 @@ def load_frames(demo_dir: Path, split: str, train_fraction: float = 0.8, cameras
             parts["visible"].append(vis)
             parts["episode"].append(np.full(len(steps), e_idx + (0 if split == "train" else n_train)))
             parts["step"].append(steps)
+            parts["target"].append(np.full(len(steps), ep["object_names"].index(ep["target"])))
+            parts["prompt"].append(np.full(len(steps), ep["prompt"]))
             parts["motion_px"].append(wrist_motion_px(ep, steps) if cam == "wrist" else np.zeros((len(steps), 2), np.float32))
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     return FrameSet(
         rgb=cat["rgb"], depth=cat["depth"], camera=cat["camera"], boxes=cat["boxes"], visible=cat["visible"],
-        classes=first["grasp_classes"], target_index=first["object_names"].index(first["target"]),
+        classes=first["grasp_classes"], target=cat["target"], prompt=cat["prompt"],
         intrinsics=first["intrinsics"], front_extrinsics=first["front_extrinsics"], episode=cat["episode"],
-        step=cat["step"], motion_px=cat["motion_px"],
+        step=cat["step"], motion_px=cat["motion_px"], task=first["task"],
     )

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, Sequence
 
 import numpy as np
 import torch
@@ -50,11 +50,11 @@ class Detection:
 class GraspDetector(Protocol):
     name: str
 
-    def detect(self, rgb: torch.Tensor, depth: torch.Tensor | None, prompt_class: int | None,
+    def detect(self, rgb: torch.Tensor, depth: torch.Tensor | None, prompt_classes: Sequence[int] | None,
                labels: np.ndarray | None = None) -> Detection:
-        """rgb (B, 3, H, W) in [0, 1]; depth (B, 1, H, W) metres or None; the prompted class,
-        or None for the best box of any class. `labels` (B, n_obj, 6: box + class) feed the
-        oracle only."""
+        """rgb (B, 3, H, W) in [0, 1]; depth (B, 1, H, W) metres or None; the best box of the
+        classes the prompt asks for (`Task.prompted_classes`: one item's, or any cup's), or of
+        any class for None. `labels` (B, n_obj, 6: box + class) feed the oracle only."""
 
 
 # ------------------------------------------------------------------------------ 6-DoF pose
@@ -161,7 +161,7 @@ class OracleDetector:
         self.noise_px, self.noise_deg, self.dropout = noise_px, noise_deg, dropout
         self.rng = np.random.default_rng(seed)
 
-    def detect(self, rgb, depth, prompt_class, labels=None) -> Detection:
+    def detect(self, rgb, depth, prompt_classes, labels=None) -> Detection:
         if labels is None:
             raise ValueError("the oracle detector needs the labels (labels=...)")
         B = len(labels)
@@ -169,7 +169,9 @@ class OracleDetector:
         classes = np.full(B, -1)
         scores = np.zeros(B)
         for i in range(B):
-            rows = labels[i] if prompt_class is None else labels[i][labels[i][:, 5] == prompt_class]
+            rows = labels[i][np.isfinite(labels[i][:, 0])]  # objects off the table have no box
+            if prompt_classes is not None:
+                rows = rows[np.isin(rows[:, 5], list(prompt_classes))]
             if len(rows) == 0 or self.rng.random() < self.dropout:
                 continue
             b = rows[0, :5].astype(float).copy()
@@ -208,15 +210,17 @@ class GraspNet(nn.Module):
         return self.heat(x), self.reg(x)
 
 
-def decode(heat: torch.Tensor, reg: torch.Tensor, prompt_class: int | None) -> Detection:
-    """The single best box per image (of the prompted class when given)."""
+def decode(heat: torch.Tensor, reg: torch.Tensor, prompt_classes: Sequence[int] | None) -> Detection:
+    """The single best box per image (of the prompted classes when given)."""
     B, C, h, w = heat.shape
     prob = torch.sigmoid(heat)
-    if prompt_class is not None:
-        prob = prob[:, prompt_class:prompt_class + 1]
+    ids = torch.arange(C, device=heat.device) if prompt_classes is None else torch.as_tensor(
+        list(prompt_classes), dtype=torch.long, device=heat.device)
+    if prompt_classes is not None:
+        prob = prob[:, ids]
     flat = prob.reshape(B, -1)
     score, idx = flat.max(1)
-    cls = (idx // (h * w)) if prompt_class is None else torch.full_like(idx, prompt_class)
+    cls = ids[idx // (h * w)]
     cell = idx % (h * w)
     gy, gx = (cell // w), (cell % w)
     r = reg.reshape(B, 6, -1).gather(2, cell.view(B, 1, 1).expand(B, 6, 1)).squeeze(2)
@@ -284,10 +288,10 @@ class LearnedDetector:
         self.graphs = FrozenGraphs()  # at a frame or two, eager is mostly operator dispatch
 
     @torch.no_grad()
-    def detect(self, rgb, depth, prompt_class, labels=None) -> Detection:
+    def detect(self, rgb, depth, prompt_classes, labels=None) -> Detection:
         inputs = detector_inputs(rgb.to(self.device), None if depth is None else depth.to(self.device))
         heat, reg = self.graphs.run("detector", self.net, inputs)
-        return decode(heat, reg, prompt_class)
+        return decode(heat, reg, prompt_classes)
 
 
 # ------------------------------------------------------------------------------ YOLO11-OBB
@@ -343,7 +347,7 @@ class YoloObbDetector:
         self.model = YOLO(str(weights), task="obb")
         self.device = device
 
-    def detect(self, rgb, depth, prompt_class, labels=None) -> Detection:
+    def detect(self, rgb, depth, prompt_classes, labels=None) -> Detection:
         images = [(im.permute(1, 2, 0).cpu().numpy()[..., ::-1] * 255).astype(np.uint8) for im in rgb]
         B = len(images)
         boxes, classes, scores = np.full((B, 5), np.nan), np.full(B, -1), np.zeros(B)
@@ -353,7 +357,7 @@ class YoloObbDetector:
             xywhr = r.obb.xywhr.cpu().numpy()
             cls = r.obb.cls.cpu().numpy().astype(int)
             conf = r.obb.conf.cpu().numpy()
-            keep = np.ones(len(cls), bool) if prompt_class is None else cls == prompt_class
+            keep = np.ones(len(cls), bool) if prompt_classes is None else np.isin(cls, list(prompt_classes))
             if keep.any():
                 j = np.flatnonzero(keep)[np.argmax(conf[keep])]
                 x, y, w, h, th = xywhr[j]

@@ -93,6 +93,9 @@ class BoxObject:
 
 
 PART_SHAPES = ("box", "cylinder")
+# PyBullet's shape arrays (createVisualShapeArray) crash the process beyond 16 shapes, so a
+# compound that both engines load has at most this many parts.
+MAX_COMPOUND_PARTS = 16
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,9 @@ class CompoundObject:
     def __post_init__(self):
         if not self.parts:
             raise ValueError(f"compound object {self.name!r} has no parts")
+        if len(self.parts) > MAX_COMPOUND_PARTS:
+            raise ValueError(f"compound object {self.name!r} has {len(self.parts)} parts; both engines load at most "
+                             f"{MAX_COMPOUND_PARTS} (PyBullet's shape arrays)")
 
     @property
     def size(self) -> tuple[float, float, float]:

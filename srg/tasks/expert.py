@@ -62,7 +62,7 @@ class ScriptedExpert:
         # the intended object grasped about another axis, or off its annotated point (metres in
         # the object's frame, x and y); the gripper snapped shut and open in the air during the
         # approach; a reopen-and-reclose of the gripper on the object.
-        self.object_name = object_name or task.target
+        self.object_name = object_name
         self.yaw_offset = yaw_offset
         self.grasp_shift = np.array([*grasp_shift, 0.0], dtype=float)
         self.air_snaps, self.chatter = int(air_snaps), bool(chatter)
@@ -70,7 +70,10 @@ class ScriptedExpert:
         self.dt = control_dt
         self.kin = panda_kinematics()
 
-    def reset(self, backend: SimBackend) -> None:
+    def reset(self, backend: SimBackend, target: str) -> None:
+        """A new episode that asks for `target` (the object it grasps, unless `object_name` said
+        another)."""
+        self.grasped = self.object_name or target
         T = self.kin.tcp_pose(backend.joint_positions()[:7])
         self.cmd_pos = T[:3, 3].copy()
         self.cmd_yaw = float(np.arctan2(T[1, 1], T[0, 1]))  # direction of the closing axis (TCP y)
@@ -80,12 +83,12 @@ class ScriptedExpert:
     def _waypoint(self, backend: SimBackend):
         """(waypoint, speed, gripper, next phase) of the current phase, and the grasp yaw."""
         s = self.style
-        g = self.task.grasp(backend, self.object_name)
+        g = self.task.grasp(backend, self.grasped)
         grasp_pos = g.position + s.grasp_offset
         if self.grasp_shift.any():
             from srg.geometry import quat_to_matrix
 
-            grasp_pos = grasp_pos + quat_to_matrix(backend.body_pose(self.object_name)[1]) @ self.grasp_shift
+            grasp_pos = grasp_pos + quat_to_matrix(backend.body_pose(self.grasped)[1]) @ self.grasp_shift
         # the grasp is symmetric under a half turn: take the yaw nearest the current one
         yaw = self.cmd_yaw + float(wrap_half_turn(g.yaw + self.yaw_offset - self.cmd_yaw))
         up = lambda h: np.array([0.0, 0.0, h])

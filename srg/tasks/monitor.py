@@ -9,13 +9,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from srg.geometry import invert_transform, make_transform
+from srg.geometry import invert_transform, make_transform, quat_to_matrix
 from srg.sim.base import SimBackend
 from srg.sim.robot import FINGER_LINKS, HAND_LINK, panda_kinematics
 
 # Every way an episode ends, in the order a reader asks: succeeded, ran out of time (set by the
-# env), lost an object (knocked or thrown off the table), the physics diverged.
-END_REASONS = ("success", "time_limit", "object_lost", "sim_unstable")
+# env), lifted an object the prompt did not ask for (where the task says that ends it), lost an
+# object (knocked or thrown off the table), the physics diverged.
+END_REASONS = ("success", "time_limit", "wrong_object", "object_lost", "sim_unstable")
 
 
 # How a closing of the gripper is read (control steps of 0.1 s; the fingers close 2 cm a step).
@@ -56,10 +57,11 @@ class EpisodeMonitor:
     or a wrong strategy ends it as a failure.
     """
 
-    def __init__(self, task, backend: SimBackend):
+    def __init__(self, task, backend: SimBackend, state):
         self.task = task
         self.backend = backend
-        self.rest_z = {o.name: backend.body_pose(o.name)[0][2] for o in task.objects}
+        self.target, self.present = state.target, state.present  # the parked objects take no part
+        self.rest_z = {name: backend.body_pose(name)[0][2] for name in self.present}
         self.grasp_attempts = 0
         self.grasp_successes = 0
         self.air_closes = 0
@@ -85,6 +87,11 @@ class EpisodeMonitor:
     def height_above_rest(self, name: str) -> float:
         return float(self.backend.body_pose(name)[0][2] - self.rest_z[name])
 
+    def tilt(self, name: str) -> float:
+        """The angle (radians) between the object's z axis and the world's."""
+        up = quat_to_matrix(self.backend.body_pose(name)[1])[2, 2]
+        return float(np.arccos(np.clip(up, -1.0, 1.0)))
+
     def hand_transform(self) -> np.ndarray:
         return make_transform(*self.backend.body_pose(HAND_LINK))
 
@@ -101,24 +108,24 @@ class EpisodeMonitor:
     def _object_near_fingers(self) -> str | None:
         """The object a finger touches, else the nearest one within ATTEMPT_DISTANCE of the TCP."""
         b = self.backend
-        for o in self.task.objects:
-            if any(b.in_contact(f, o.name) for f in FINGER_LINKS):
-                return o.name
+        for name in self.present:
+            if any(b.in_contact(f, name) for f in FINGER_LINKS):
+                return name
         tcp = self.tcp_transform()[:3, 3]
         best, best_d = None, ATTEMPT_DISTANCE
-        for o in self.task.objects:
-            p = (invert_transform(make_transform(*b.body_pose(o.name))) @ np.append(tcp, 1.0))[:3]
-            lo, hi = o.bounds
+        for name in self.present:
+            p = (invert_transform(make_transform(*b.body_pose(name))) @ np.append(tcp, 1.0))[:3]
+            lo, hi = self.task.object(name).bounds
             d = float(np.linalg.norm(p - np.clip(p, lo, hi)))
             if d <= best_d:
-                best, best_d = o.name, d
+                best, best_d = name, d
         return best
 
     def update(self, gripper_closed: bool) -> str | None:
         """Call once per control step after the physics; returns the end reason, if any."""
         b, task = self.backend, self.task
         self.steps += 1
-        positions = [b.body_pose(o.name)[0] for o in task.objects]
+        positions = [b.body_pose(name)[0] for name in self.present]
         if not b.is_finite() or not all(np.all(np.isfinite(p)) for p in positions):
             self.end_reason = "sim_unstable"  # the physics diverged
             return self.end_reason
@@ -147,7 +154,12 @@ class EpisodeMonitor:
                     c.settled_on_air = True
                     self.air_closes += 1
             if c.attempt and not c.done:
-                self._track(c, self.held(task.target), settled)
+                self._track(c, self.held(self.target), settled)
+        if task.wrong_object_ends_episode and any(
+                name != self.target and self.height_above_rest(name) >= task.grasp_lift and self.held(name)
+                for name in self.present):
+            self.end_reason = "wrong_object"
+            return self.end_reason
 
         self._condition_steps = self._condition_steps + 1 if task.success_condition(self) else 0
         if self._condition_steps >= task.hold_steps:
@@ -187,14 +199,14 @@ class EpisodeMonitor:
             if not settled:
                 return
             c.judged = True
-            c.strategy_ok = task.grasp_matches(self.backend, self.tcp_transform())
-            c.hand_T_obj = self.in_hand(task.target)
+            c.strategy_ok = task.grasp_matches(self.backend, self.tcp_transform(), self.target)
+            c.hand_T_obj = self.in_hand(self.target)
             if not c.strategy_ok:
                 c.done = True
             return
-        slip = np.linalg.norm(self.in_hand(task.target)[:3, 3] - c.hand_T_obj[:3, 3])
+        slip = np.linalg.norm(self.in_hand(self.target)[:3, 3] - c.hand_T_obj[:3, 3])
         if slip > task.slip_tolerance:
             c.done = True
-        elif self.height_above_rest(task.target) >= task.grasp_lift:
+        elif self.height_above_rest(self.target) >= task.grasp_lift:
             c.done = True
             self.grasp_successes += 1
