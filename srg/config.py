@@ -2,7 +2,7 @@
 
 `from_table(cls, table, where)` builds a (nested) dataclass from a TOML table: every key must
 be a field, every field without a default must be present, every value must have the field's
-type (an int is accepted for a float). Errors name the file, the section and the key, and list
+type (an int is accepted for a float; a `tuple[str, ...]` field takes an array of strings). Errors name the file, the section and the key, and list
 the valid keys.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import MISSING, fields, is_dataclass
 from pathlib import Path
-from typing import get_type_hints
+from typing import get_args, get_origin, get_type_hints
 
 
 class ConfigError(ValueError):
@@ -46,6 +46,12 @@ def from_table(cls, table: dict, where: str):
             if not isinstance(v, dict):
                 raise ConfigError(f"{where}: [{name}] must be a table")
             values[name] = from_table(typ, v, f"{where} [{name}]")
+            continue
+        if get_origin(typ) is tuple:
+            item = get_args(typ)[0]
+            if not isinstance(v, list) or not all(isinstance(x, item) for x in v):
+                raise ConfigError(f"{where}: key {name!r} must be an array of {item.__name__}, got {v!r}")
+            values[name] = tuple(v)
             continue
         if typ is float and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)

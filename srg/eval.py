@@ -355,7 +355,7 @@ def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None 
 
     layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
-    checkpoint = layout.checkpoint(train_sim, task, variant, seed=train_seed)
+    checkpoint = layout.checkpoint(train_sim, preset.training_tasks(task), variant, seed=train_seed)
     mine = [r for r in model_rows(read_rows(Path(out or layout.episodes(sim))),
                                   model_key(task, sim, variant, preset.name, train_sim, train_seed))
             if r["split"] == check_split(split)]
@@ -387,7 +387,7 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     workers = max(1, int(workers if workers is not None else preset.eval.workers))
     if not 1 <= trials <= MAX_TRIALS:
         raise EvalError(f"--trials must be between 1 and {MAX_TRIALS}, got {trials}")
-    checkpoint = layout.checkpoint(train_sim, task, variant, seed=train_seed)
+    checkpoint = layout.checkpoint(train_sim, preset.training_tasks(task), variant, seed=train_seed)
     seed_arg = f" --train-seed {train_seed}" if train_seed else ""
     if not checkpoint.exists():
         raise EvalError(f"no trained model at {checkpoint}; train it with `srg train --task {task} --sim {train_sim} "

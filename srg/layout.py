@@ -5,6 +5,7 @@
     layout.perception("mujoco", "pickbig")     # <root>/runs/cpu/mujoco/pickbig/perception
     layout.policy_run("mujoco", "pickbig", "full")           # <root>/runs/cpu/mujoco/pickbig/full
     layout.policy_run("mujoco", "pickbig", "full", seed=1)   # .../full/seed-1
+    layout.policy_run("mujoco", ("pickbig", "pickcup"), "dp")  # .../mujoco/pickbig+pickcup/dp: one policy, two tasks
     layout.episodes("mujoco")                  # <root>/results/cpu/mujoco/episodes.csv
     layout.perception_results("mujoco", "pickbig", "depth")  # .../results/cpu/mujoco/pickbig/perception_depth.csv
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 ROOT_ENV = "SRG_ROOT"
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
@@ -38,6 +40,13 @@ def set_root(root: Path) -> Path:
     root = Path(root).expanduser().resolve()
     os.environ[ROOT_ENV] = str(root)
     return root
+
+
+def tasks_key(tasks: str | Sequence[str]) -> str:
+    """The name of a training's task set: the task itself, or the sorted names joined by "+"."""
+    if isinstance(tasks, str):
+        return tasks
+    return "+".join(sorted(tasks))
 
 
 @dataclass(frozen=True)
@@ -59,14 +68,16 @@ class Layout:
         """The depth student and the grasp detector of one task in one simulator."""
         return self.task_runs(sim, task) / "perception"
 
-    def policy_run(self, sim: str, task: str, variant: str, seed: int = 0) -> Path:
-        """One trained policy: checkpoint.pt, config.json, train_log.csv. Training seed 0, the
-        default, is the variant's folder itself; seed N > 0 is its seed-N/ beside those files."""
-        run = self.task_runs(sim, task) / variant
+    def policy_run(self, sim: str, tasks: str | Sequence[str], variant: str, seed: int = 0) -> Path:
+        """One trained policy: checkpoint.pt, config.json, train_log.csv, under the task it
+        trained on, or for a policy trained over several tasks (`Preset.training_tasks`) under
+        their names joined by "+". Training seed 0, the default, is the variant's folder itself;
+        seed N > 0 is its seed-N/ beside those files."""
+        run = self.task_runs(sim, tasks_key(tasks)) / variant
         return run if int(seed) == 0 else run / f"seed-{int(seed)}"
 
-    def checkpoint(self, sim: str, task: str, variant: str, seed: int = 0) -> Path:
-        return self.policy_run(sim, task, variant, seed) / "checkpoint.pt"
+    def checkpoint(self, sim: str, tasks: str | Sequence[str], variant: str, seed: int = 0) -> Path:
+        return self.policy_run(sim, tasks, variant, seed) / "checkpoint.pt"
 
     def pipeline_logs(self) -> Path:
         return self.root / "runs" / self.preset / "pipeline"

@@ -345,7 +345,7 @@ def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str) -> Cal
     return done
 
 
-def _train_progress(layout: Layout, sim: str, task: str, variant: str, steps: int, seed: int):
+def _train_progress(layout: Layout, sim: str, task: str | Sequence[str], variant: str, steps: int, seed: int):
     def progress() -> tuple[int, int]:
         import csv
 
@@ -393,15 +393,20 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
     dev = ["--device", device]
     stages: list[Stage] = []
     targets: dict[str, list[str]] = {"table1": [], "demos": [], "perception": []}
+    # a policy trained over several tasks (`[policy] train_tasks`) needs all their demos, even
+    # those of tasks not asked for here
+    with_demos = list(dict.fromkeys([*tasks, *(t for task in tasks for t in preset.training_tasks(task))]))
     for sim in sims:
         sweeps = []
+        for task in with_demos:
+            demos = f"demos {sim}/{task}"
+            stages.append(Stage(demos, "demos", lambda n, at=["--task", task, "--sim", sim, "--preset", p, *root]:
+                                _srg("demos", *at), done=_demos_done(layout, sim, task, preset.data.demos_per_task)))
+            targets["demos"].append(demos)
         for task in tasks:
             at = ["--task", task, "--sim", sim, "--preset", p, *root]
             where = f"{sim}/{task}"
-            demos = f"demos {where}"
-            stages.append(Stage(demos, "demos", lambda n, at=at: _srg("demos", *at), done=_demos_done(
-                layout, sim, task, preset.data.demos_per_task)))
-            targets["demos"].append(demos)
+            demos = tuple(f"demos {sim}/{t}" for t in preset.training_tasks(task))
             perception = {}
             for kind, weights, action in (("depth", DEPTH_WEIGHTS["student"], "train-depth"),
                                           ("grasp", DETECTOR_WEIGHTS["learned"], "train-grasp")):
@@ -410,7 +415,7 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                 stages.append(Stage(name, "perception",
                                     lambda n, at=at, action=action: _srg("perception", action, *at, *dev,
                                                                          "--threads", str(n)),
-                                    deps=(demos,), done=lambda path=path: path.exists(), cores=(1, cores)))
+                                    deps=(f"demos {where}",), done=lambda path=path: path.exists(), cores=(1, cores)))
                 perception[kind] = name
             for kind, deps in (("depth", (perception["depth"],)), ("grasp", (perception["depth"], perception["grasp"]))):
                 name = f"perception-eval {where}/{kind}"
@@ -426,7 +431,7 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                                                             ("grasp", detector == "learned")) if used)
                 for seed in range(preset.policy.train_seeds):
                     sweeps.append(_model_stages(stages, layout, preset, [*at, *dev], sim, task, v, seed, order,
-                                                cores, (demos,), reads))
+                                                cores, demos, reads))
         report = f"report {sim}"
         stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", "--preset", p, "--sim", sim, *root),
                             deps=tuple(sweeps)))
@@ -437,11 +442,16 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
 def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], sim: str, task: str, variant: str,
                   seed: int, order: int, cores: int, train_deps: tuple[str, ...], sweep_deps: tuple[str, ...]) -> str:
     """Add the training and the test sweep of one model (variant, training seed) to `stages`;
-    returns the sweep's name."""
-    run = layout.policy_run(sim, task, variant, seed)
-    label = f"{sim}/{task}/{variant}" + (f"/seed-{seed}" if seed else "")
+    returns the sweep's name. A policy trained over several tasks is one training, which the
+    sweeps of all of them wait for."""
+    from srg.layout import tasks_key
+
+    trained_on = preset.training_tasks(task)
+    run = layout.policy_run(sim, trained_on, variant, seed)
+    suffix = f"/{variant}" + (f"/seed-{seed}" if seed else "")
+    label = f"{sim}/{task}{suffix}"
     seed_args = ["--train-seed", str(seed)] if seed else []
-    train = f"train {label}"
+    train = f"train {sim}/{tasks_key(trained_on)}{suffix}"
 
     def train_cmd(n):
         resume = ["--resume"] if (run / "checkpoint.pt").exists() else []
@@ -452,8 +462,10 @@ def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], si
 
         return trained_steps(run) >= preset.policy.steps
 
-    stages.append(Stage(train, "train", train_cmd, deps=train_deps, done=trained, cores=(1, cores),
-                        progress=_train_progress(layout, sim, task, variant, preset.policy.steps, seed), order=order))
+    if train not in {s.name for s in stages}:
+        stages.append(Stage(train, "train", train_cmd, deps=train_deps, done=trained, cores=(1, cores),
+                            progress=_train_progress(layout, sim, trained_on, variant, preset.policy.steps, seed),
+                            order=order))
     done, progress = _sweep_state(layout, preset, sim, task, variant, seed)
     sweep = f"sweep {label}"
     stages.append(Stage(sweep, "sweep",

@@ -75,6 +75,10 @@ class PolicySection:
     # Independent trainings of each variant (training seeds 0..N-1), each its own model and rows;
     # the report averages over them with the seed as the outer level of its intervals.
     train_seeds: int = 1
+    # Empty: one policy per (variant, task). A list of tasks: one policy per variant over all
+    # their demonstrations in each simulator, told apart by the task prompt (as the paper's
+    # policy is conditioned on one), which is then the model of each of those tasks.
+    train_tasks: tuple[str, ...] = ()
 
 
 PRECISIONS = ("fp32", "bf16")
@@ -100,6 +104,16 @@ class Preset:
     @property
     def image_size(self) -> tuple[int, int]:
         return (self.sim.image_height, self.sim.image_width)
+
+    def training_tasks(self, task: str) -> tuple[str, ...]:
+        """The tasks whose demonstrations train the model that `task` is evaluated with."""
+        shared = self.policy.train_tasks
+        if not shared:
+            return (task,)
+        if task not in shared:
+            raise ConfigError(f"preset {self.name!r} trains one policy over {', '.join(shared)}; {task!r} is not "
+                              "among them: add it to [policy] train_tasks, or use a preset that trains per task")
+        return shared
 
 
 def _preset_table(path: Path, children: tuple[str, ...] = ()) -> dict:
@@ -137,6 +151,12 @@ def load_preset(path: Path) -> Preset:
     if preset.perception.training_images not in TRAINING_IMAGES:
         raise ConfigError(f"{path}: [perception] training_images must be one of {', '.join(TRAINING_IMAGES)}, "
                           f"got {preset.perception.training_images!r}")
+    from srg.tasks import TASKS
+
+    unknown = [t for t in preset.policy.train_tasks if t not in TASKS]
+    if unknown or len(set(preset.policy.train_tasks)) != len(preset.policy.train_tasks):
+        raise ConfigError(f"{path}: [policy] train_tasks must name registered tasks once each "
+                          f"({', '.join(TASKS.names())}), got {list(preset.policy.train_tasks)}")
     if preset.policy.train_seeds < 1:
         raise ConfigError(f"{path}: [policy] train_seeds must be at least 1, got {preset.policy.train_seeds}")
     if preset.name != path.stem:

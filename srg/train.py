@@ -2,7 +2,9 @@
 
     srg train --task pickbig --sim mujoco --variant full --preset cpu [--resume]
 
-writes the run folder (`Layout.policy_run`, runs/<preset>/<sim>/<task>/<variant>/):
+writes the run folder (`Layout.policy_run`, runs/<preset>/<sim>/<task>/<variant>/; for a preset
+that trains one policy over several tasks, `[policy] train_tasks`, the policy of all of them,
+trained on all their demos, under runs/<preset>/<sim>/<task>+<task>+.../<variant>/):
 `checkpoint.pt` (state dicts: model with its normalisers, EMA, optimiser, scheduler,
 random-number states, step; and the policy's config and prompt vocabulary, so `load_policy`
 needs nothing else), `progress.json` (the checkpointed step), `config.json` (the resolved
@@ -31,7 +33,7 @@ import numpy as np
 import torch
 
 from srg.files import atomic_open, write_json_atomic
-from srg.layout import Layout
+from srg.layout import Layout, tasks_key
 from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
@@ -121,7 +123,7 @@ class PolicyTraining:
         return int(state["step"])
 
 
-def setup_training(variant, preset, demo_dir: Path, seed: int = 0, rank: int = 0, world: int = 1,
+def setup_training(variant, preset, demo_dir: Path | list[Path], seed: int = 0, rank: int = 0, world: int = 1,
                    device: torch.device | str = "cpu") -> PolicyTraining:
     p = preset.policy
     device = resolve_device(device)
@@ -171,17 +173,23 @@ def lock_run(out: Path):
 
 
 def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path | None = None, resume: bool = False,
-                 demo_dir: Path | None = None, progress: bool = True, stop_after: int | None = None,
+                 demo_dir: Path | list[Path] | None = None, progress: bool = True, stop_after: int | None = None,
                  layout: Layout | None = None, fresh: bool = False, device: str = "auto") -> dict:
-    """Train `variant` on the task's demos; `stop_after` ends the run early at that step (after
-    writing a checkpoint), which is how the resume test interrupts it. A folder that holds a
-    run is continued with `resume` or started again with `fresh`, never overwritten silently."""
+    """Train the model of `variant` that `task` is evaluated with: on the task's demos, or on
+    the demos of every task the preset trains one policy over (`Preset.training_tasks`).
+    `stop_after` ends the run early at that step (after writing a checkpoint), which is how the
+    resume test interrupts it. A folder that holds a run is continued with `resume` or started
+    again with `fresh`, never overwritten silently."""
     from tqdm import tqdm
 
     p = preset.policy
     layout = layout or Layout(preset.name)
-    out = Path(out or layout.policy_run(sim, task, variant.name, seed))
-    demo_dir = Path(demo_dir or layout.demos(sim, task))
+    tasks = preset.training_tasks(task)
+    out = Path(out or layout.policy_run(sim, tasks, variant.name, seed))
+    if demo_dir is None:
+        demo_dir = [layout.demos(sim, t) for t in tasks]
+    demo_dirs = [Path(demo_dir)] if isinstance(demo_dir, (str, Path)) else [Path(d) for d in demo_dir]
+    task = tasks_key(tasks)  # what the run is of: the task, or the tasks it serves
     device = resolve_device(device)
     make_current(device)
     rank, world = _distributed(device)
@@ -195,10 +203,11 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     if fresh and rank == 0:
         for name in RUN_FILES:
             (out / name).unlink(missing_ok=True)
-    run = setup_training(variant, preset, demo_dir, seed, rank, world, device)
+    run = setup_training(variant, preset, demo_dirs, seed, rank, world, device)
     step = 0
+    demos = str(demo_dirs[0]) if len(demo_dirs) == 1 else [str(d) for d in demo_dirs]
     config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
-              "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": str(demo_dir), "seed": seed,
+              "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": demos, "seed": seed,
               "world_size": world, **run.determinism, **describe(device)}
     if resume:
         if not ckpt.exists():

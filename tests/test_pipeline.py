@@ -205,6 +205,34 @@ def test_a_missing_cell_trains_and_sweeps_that_model_alone(tmp_path):
     assert not any(n.startswith(("train", "sweep")) and not n.endswith(f"{where}/{variant}") for n in todo)
 
 
+def test_a_policy_over_several_tasks_is_one_training_that_every_tasks_sweep_waits_for(tmp_path):
+    """With `[policy] train_tasks`, each variant trains once per simulator on every listed
+    task's demos (demos of a listed task not asked for included), and each task's sweep reads
+    that one model."""
+    import dataclasses
+
+    from srg.layout import tasks_key
+
+    shared = tuple(TASKS.names())
+    preset = dataclasses.replace(SMOKE, name="smoke-shared", policy=dataclasses.replace(SMOKE.policy, train_tasks=shared))
+    layout = Layout("smoke-shared", tmp_path)
+    sim, variant = SIMULATORS.names()[0], VARIANTS.names()[0]
+    stages, targets = table1_stages(preset, [sim], shared[:1], [variant], layout, cores=2)
+    by_name = {s.name: s for s in stages}
+    trains = [s for s in stages if s.kind == "train"]
+    assert [s.name for s in trains] == [f"train {sim}/{tasks_key(shared)}/{variant}"]
+    assert set(trains[0].deps) == {f"demos {sim}/{t}" for t in shared}
+    assert trains[0].deps[0] in by_name and all(d in by_name for d in trains[0].deps)
+    sweep = by_name[f"sweep {sim}/{shared[0]}/{variant}"]
+    assert trains[0].name in sweep.deps
+    assert layout.policy_run(sim, shared, variant) == layout.task_runs(sim, "+".join(sorted(shared))) / variant
+    stages, _ = table1_stages(preset, [sim], shared, [variant], layout, cores=2)
+    assert sum(s.kind == "train" for s in stages) == 1 and sum(s.kind == "sweep" for s in stages) == len(shared)
+    with pytest.raises(ValueError, match="not among them"):
+        dataclasses.replace(preset, policy=dataclasses.replace(preset.policy, train_tasks=shared[:1])) \
+            .training_tasks("a-task-not-listed")
+
+
 def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
     stage = fake(tmp_path, "train_x", seconds=0.0)
     stage.progress = lambda: (30, 100)

@@ -20,6 +20,9 @@ BAD_PRESETS = [
     ("[policy]", 'training_images = "test_exposures"\n\n[policy]',
      r"mine.toml.*training_images.*nominal, exposure_sweep"),
     ("train_seeds = 1", "train_seeds = 0", r"mine.toml.*train_seeds.*at least 1"),
+    ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = "pickbig"', r"train_tasks.*array of str"),
+    ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = ["pickbig", "nope"]', r"mine.toml.*train_tasks.*registered"),
+    ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = ["pickbig", "pickbig"]', r"train_tasks.*once each"),
     ('name = "mine"', 'name = "other"', "match the file name"),
 ]
 
@@ -56,3 +59,14 @@ def test_an_extending_preset_changes_only_what_it_sets(tmp_path):
     (tmp_path / "abl.toml").write_text('extends = "base"\nname = "abl"\ndescription = "x"\n[perception]\ndepth_stepz = 1\n')
     with pytest.raises(ConfigError, match="abl.toml.*depth_stepz"):
         load_preset(tmp_path / "abl.toml")
+
+
+def test_a_shared_policy_serves_every_task_it_lists():
+    from srg.tasks import TASKS
+
+    shared = PRESETS.get("cpu-multitask")
+    assert len(shared.policy.train_tasks) > 1 and set(shared.policy.train_tasks) <= set(TASKS.names())
+    for task in shared.policy.train_tasks:
+        assert shared.training_tasks(task) == shared.policy.train_tasks
+    assert PRESETS.get("cpu").training_tasks("pickbig") == ("pickbig",)
+

@@ -239,3 +239,39 @@ def test_the_phase_clock_times_every_phase_of_a_training_step(demos):
     run.step(0, clock)
     assert set(clock.seconds) == {"data", "augmentation", "forward", "backward", "optimiser", "ema"}
     assert all(t > 0 for t in clock.seconds.values())
+
+
+def test_a_policy_over_several_tasks_trains_on_all_their_demos_and_knows_each_prompt(demos, tmp_path):
+    """A preset with `[policy] train_tasks` trains one policy on every listed task's demos, under
+    their joined names, whichever of them `srg train --task` names; its prompt vocabulary holds
+    each task's prompts, so each task's episodes get their own embedding."""
+    import dataclasses
+    import shutil
+
+    from srg.layout import Layout
+    from srg.tasks import TASKS
+
+    other = next(t for t in TASKS.names() if t != "pickbig")
+    smoke = PRESETS.get("smoke")
+    preset = dataclasses.replace(smoke, name="smoke-shared",
+                                 policy=dataclasses.replace(smoke.policy, train_tasks=("pickbig", other)))
+    layout = Layout("smoke-shared", tmp_path)
+    shutil.copytree(demos, layout.demos("mujoco", "pickbig"))
+    record_demos(other, "mujoco", 1, layout.demos("mujoco", other), image_size=SMALL_IMAGE, progress=False)
+    r = train_policy(other, "mujoco", VARIANTS.get("dp"), preset, layout=layout, progress=False, device="cpu")
+    run_dir = layout.policy_run("mujoco", ("pickbig", other), "dp")
+    assert r["out"] == str(run_dir) and run_dir.name == "dp" and run_dir.parent.name == f"pickbig+{other}"
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["task"] == f"pickbig+{other}" and len(cfg["demos"]) == 2
+    policy = load_policy(run_dir / "checkpoint.pt")
+    expected = {ep_prompt for d in cfg["demos"] for ep_prompt in _prompts_of(d)}
+    assert set(policy.prompts) == expected and TASKS.get("pickbig").prompt in expected and len(expected) >= 2
+    adapter = policy.adapter()
+    ids = [adapter.prompt_id(p) for p in policy.prompts]
+    assert len(set(ids)) == len(ids) and 0 not in ids  # each known prompt its own embedding
+
+
+def _prompts_of(demo_dir):
+    from srg.data.demos import load_demos
+
+    return {ep["prompt"] for ep in load_demos(demo_dir).episodes}

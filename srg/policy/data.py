@@ -13,6 +13,7 @@ are brought to the policy's input size once, at load, with the encoder's own res
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -59,15 +60,18 @@ def _resized(frames: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
 
 
 class DemoWindows:
-    """Every (episode, step) window of a demo set's training episodes, in memory."""
+    """Every (episode, step) window of one or more demo sets' training episodes (the first
+    `train_fraction` of each), in memory; several sets (tasks) are told apart by their prompts."""
 
-    def __init__(self, demo_dir: Path, n_obs_steps: int, horizon: int, train_fraction: float = 1.0,
+    def __init__(self, demo_dirs: Path | Sequence[Path], n_obs_steps: int, horizon: int, train_fraction: float = 1.0,
                  use_depth: bool = False, use_prompt: bool = False, image_size: tuple[int, int] | None = None):
-        demos = load_demos(demo_dir)
-        if not demos.episodes:
-            raise FileNotFoundError(f"no demonstrations under {demo_dir}; record them with `srg demos`")
-        n = max(1, int(round(len(demos.episodes) * train_fraction)))
-        self.episodes = demos.episodes[:n]
+        self.episodes = []
+        for demo_dir in [demo_dirs] if isinstance(demo_dirs, (str, Path)) else demo_dirs:
+            demos = load_demos(demo_dir)
+            if not demos.episodes:
+                raise FileNotFoundError(f"no demonstrations under {demo_dir}; record them with `srg demos`")
+            n = max(1, int(round(len(demos.episodes) * train_fraction)))
+            self.episodes += demos.episodes[:n]
         self.To, self.Tp = n_obs_steps, horizon
         self.use_depth, self.use_prompt = use_depth, use_prompt
         self.prompts = sorted({ep["prompt"] for ep in self.episodes})
