@@ -138,4 +138,8 @@ CLAIMS = [
           full_holds_up_at_extremes),
     Claim("In PickBig the full model beats all four baselines by over 14 points in AVG TSR and GSR (Sec. V-D)",
           full_beats_baselines_by("pickbig", 0.14)),
+    Claim("In PickCup the full model raises AVG TSR over DP by about 55 points (82% against 27%, Sec. V-D)",
+          raises_by("pickcup", "full", 0.55)),
+    Claim("In PickGoods the prompt is followed: the full model raises AVG TSR over DP by about 40 points "
+          "(47% against 7%, Sec. V-D)", raises_by("pickgoods", "full", 0.40)),
 ]

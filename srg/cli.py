@@ -103,9 +103,19 @@ def cmd_expert(args) -> None:
     reasons = {}
     for r in rows:
         reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
+    by_target = {}
+    for r in rows:  # per object asked for: a task's cups or items, the few-shot ones among them
+        t = by_target.setdefault(r["target"], {"episodes": 0, "tsr": 0, "grasp_attempts": 0, "grasp_successes": 0})
+        t["episodes"] += 1
+        t["tsr"] += r["tsr"]
+        t["grasp_attempts"] += r["grasp_attempts"]
+        t["grasp_successes"] += r["grasp_successes"]
+    for t in by_target.values():
+        t["gsr"] = t["grasp_successes"] / t["grasp_attempts"] if t["grasp_attempts"] else None
+        t["tsr"] = t["tsr"] / t["episodes"]
     _emit({"task": args.task, "sim": args.sim, "episodes": len(rows), "tsr": sum(r["tsr"] for r in rows) / len(rows),
            "grasp_attempts": attempts, "grasp_successes": successes, "air_closes": sum(r["air_closes"] for r in rows),
-           "gsr": successes / attempts if attempts else None, "end_reasons": reasons,
+           "gsr": successes / attempts if attempts else None, "end_reasons": reasons, "by_target": by_target,
            "wall_seconds": round(time.perf_counter() - t0, 2), "provenance": prov})
 
 

@@ -1,4 +1,5 @@
-"""The two simulators build the same world: placements, cameras and intrinsics agree."""
+"""The two simulators build the same world: cameras and intrinsics agree (every task's poses and
+silhouettes: tests/test_task_contract.py)."""
 
 import numpy as np
 
@@ -8,18 +9,6 @@ from srg.tasks import TASKS
 from conftest import reset_to
 
 TASK = TASKS.get("pickbig")
-
-
-def test_same_seed_same_object_poses(pickbig_backends):
-    for seed in range(8):
-        poses = {}
-        for sim, b in pickbig_backends.items():
-            reset_to(b, TASK, seed)
-            poses[sim] = {o.name: b.body_pose(o.name) for o in TASK.objects}
-        (a, pa), (c, pc) = poses.items()
-        for o in TASK.objects:
-            assert np.linalg.norm(pa[o.name][0] - pc[o.name][0]) < 1e-3, (seed, o.name)
-            assert abs(abs(np.dot(pa[o.name][1], pc[o.name][1])) - 1) < 1e-5
 
 
 def test_known_points_land_on_the_same_pixel(pickbig_backends):

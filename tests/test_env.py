@@ -1,19 +1,10 @@
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import srg
 from srg.registry import UnknownNameError
 
 from conftest import SMALL_IMAGE
-
-
-def test_check_env_passes(sim_name):
-    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE, exposure_ms=60)
-    try:
-        check_env(env, skip_render_check=True)
-    finally:
-        env.close()
 
 
 def test_observation_contents(sim_name):

@@ -1,6 +1,6 @@
-"""The exposure sweep: every variant rolls out, rows are the same for 1 and 2 workers, a killed
-sweep resumes with every row exactly once, a changed checkpoint or perception model is not mixed
-in silently."""
+"""The exposure sweep: rows are the same for 1 and 2 workers, a killed sweep resumes with every
+row exactly once, a changed checkpoint or perception model is not mixed in silently (every
+variant's episode on every task: tests/test_task_contract.py)."""
 
 import csv
 import hashlib
@@ -12,20 +12,15 @@ import sys
 import time
 
 import pytest
-import torch
 
-from srg.env import make_env
-from srg.eval import EvalError, PolicyRunner, parse_exposures, run_episode, sweep
+from srg.eval import EvalError, parse_exposures, sweep
 from srg.layout import Layout
 from srg.perception.frames import load_frames
 from srg.perception.train import train_grasp
 from srg.presets import PRESETS
 from srg.store import EPISODE_FIELDS, StoreError, read_rows
-from srg.tasks import TASKS
-from srg.train import load_policy
-from srg.variants import VARIANTS
 
-from conftest import blank_row, SMALL_IMAGE
+from conftest import blank_row
 
 SMOKE = PRESETS.get("smoke")
 
@@ -38,21 +33,6 @@ def root(smoke_models):
 def rows_without_wall_time(path):
     return sorted(({k: v for k, v in r.items() if k != "wall_seconds"} for r in read_rows(path)),
                   key=lambda r: (float(r["exposure_ms"]), int(r["trial"])))
-
-
-@pytest.mark.parametrize("variant", VARIANTS.names())
-def test_every_variant_rolls_out_an_episode(root, variant):
-    torch.set_num_threads(1)
-    ckpt = root / "runs" / "smoke" / "mujoco" / "pickbig" / variant / "checkpoint.pt"
-    task = TASKS.get("pickbig")
-    runner = PolicyRunner(VARIANTS.get(variant), load_policy(ckpt), task, ckpt.parent.parent / "perception")
-    env = make_env("pickbig", "mujoco", image_size=SMALL_IMAGE, record_segmentation=runner.needs_segmentation)
-    row = run_episode(env, runner, seed=1_000_003, exposure_ms=40)
-    env.close()
-    assert row["seed"] == 1_000_003 and row["tsr"] in (0, 1)
-    assert 1 <= row["steps"] <= task.max_steps
-    assert row["end_reason"] in ("success", "time_limit", "object_lost", "sim_unstable")
-    assert row["grasp_successes"] <= row["grasp_attempts"]
 
 
 def test_one_and_two_workers_write_the_same_rows(root):
