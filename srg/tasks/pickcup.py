@@ -15,7 +15,8 @@ Which cup an episode shows is the seed's (the same in every simulator, variant a
 - evaluation seeds (at or above DEMO_SEED_LIMIT): trial i shows cup i mod 5 at position
   (i div 5) mod 4, so every run of 20 trials tries each cup at each position once;
 - demonstration seeds: the few-shot cups at the seeds listed in `FEW_SHOT_DEMO_SEEDS` (spread
-  over the four positions), the three training cups in turn at every other seed.
+  over the four positions), the three training cups in turn at the other seeds, at position
+  seed mod 4.
 """
 
 from __future__ import annotations
@@ -139,7 +140,9 @@ class PickCup(Task):
         for cup, seeds in FEW_SHOT_DEMO_SEEDS.items():
             if seed in seeds:
                 return cup, seed % len(self.placements)
-        return TRAINING_CUPS[seed % len(TRAINING_CUPS)], seed % len(self.placements)
+        # the k-th demonstration of a training cup takes them in turn, so each gets a third
+        k = seed - sum(s < seed for seeds in FEW_SHOT_DEMO_SEEDS.values() for s in seeds)
+        return TRAINING_CUPS[k % len(TRAINING_CUPS)], seed % len(self.placements)
 
     def initial_state(self, seed: int, placement: int | None = None):
         cup, position = self.cup_for(seed)
