@@ -139,8 +139,16 @@ def _demo_dir(args) -> Path:
     return args.demos or args.layout.demos(args.sim, args.task)
 
 
+def _training_demo_dirs(args) -> list[Path]:
+    """What the perception models `--task` reads train on: its demos, or those of every task the
+    preset trains them over."""
+    if args.demos:
+        return [args.demos]
+    return [args.layout.demos(args.sim, t) for t in args.preset_obj.perception_tasks(args.task)]
+
+
 def _perception_dir(args) -> Path:
-    return args.out or args.layout.perception(args.sim, args.task)
+    return args.out or args.layout.perception(args.sim, args.preset_obj.perception_tasks(args.task))
 
 
 def cmd_perception(args) -> None:
@@ -150,18 +158,22 @@ def cmd_perception(args) -> None:
 
     torch.set_num_threads(args.threads)
     p = args.preset_obj.perception
-    cfg = {"task": args.task, "sim": args.sim, "preset": args.preset, "demos": str(_demo_dir(args))}
+    demos = _training_demo_dirs(args)
+    cfg = {"task": args.task, "sim": args.sim, "preset": args.preset,
+           "demos": str(demos[0]) if len(demos) == 1 else [str(d) for d in demos]}
+    if len(demos) > 1:
+        cfg["tasks"] = list(args.preset_obj.perception_tasks(args.task))
     if args.action == "train-depth":
         from srg.perception.train import train_depth
 
-        frames = load_frames(_demo_dir(args), "train", p.train_fraction)
+        frames = load_frames(demos, "train", p.train_fraction)
         _emit(train_depth(frames, _perception_dir(args), steps=p.depth_steps, batch=p.depth_batch, lr=p.lr,
                           width=p.depth_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
                           training_images=p.training_images, precision=p.precision, device=args.device))
     elif args.action == "train-grasp":
         from srg.perception.train import train_grasp
 
-        frames = load_frames(_demo_dir(args), "train", p.train_fraction, cameras=("front",))
+        frames = load_frames(demos, "train", p.train_fraction, cameras=("front",))
         _emit(train_grasp(frames, _perception_dir(args), steps=p.grasp_steps, batch=p.grasp_batch, lr=p.lr,
                           width=p.grasp_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
                           training_images=p.training_images, precision=p.precision, device=args.device))

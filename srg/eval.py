@@ -141,7 +141,7 @@ class PolicyRunner:
         is held while the detector sees nothing (as the training prompts are held over frames
         where the target is hidden)."""
         from srg.geometry import wrap_half_turn
-        from srg.perception.grasp import grasp_pose_from_box, grasp_quaternion
+        from srg.perception.grasp import grasp_pose_from_box, grasp_quaternion, prompted_ids
 
         labels = None
         if self.needs_segmentation:
@@ -149,7 +149,7 @@ class PolicyRunner:
 
             boxes, classes, _ = grasp_labels(self.task, env.backend, env.frames["front"].seg, env.initial_state.present)
             labels = np.concatenate([boxes, classes[:, None].astype(np.float32)], 1)[None]
-        det = self.detector.detect(rgb, depth_front, self.task.prompted_classes(task_prompt), labels=labels)
+        det = self.detector.detect(rgb, depth_front, prompted_ids(self.detector, self.task, task_prompt), labels=labels)
         K, world_T_cam = env.backend.camera_intrinsics("front"), env.backend.camera_pose("front")
         measurement = None
         if det.detected[0]:
@@ -362,7 +362,8 @@ def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None 
     if not checkpoint.exists() or not mine:
         return 0
     try:
-        current = model_hash(checkpoint, VARIANTS.get(variant), layout.perception(train_sim, task))
+        current = model_hash(checkpoint, VARIANTS.get(variant),
+                             layout.perception(train_sim, preset.perception_tasks(task)))
     except StoreError:  # a perception model it reads is not on disk
         return 0
     return sum(r["checkpoint"] != current for r in mine)
@@ -403,8 +404,9 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     out = Path(out or layout.episodes(sim))
     model = model_key(task, sim, variant, preset.name, train_sim, train_seed)
     with model_lock(out, model):
-        return _sweep_locked(out, model, split, checkpoint, layout.perception(train_sim, task), exposures, trials,
-                             workers, preset, fresh, progress, repair, f"+partial{steps}" if partial else "",
+        perception_dir = layout.perception(train_sim, preset.perception_tasks(task))
+        return _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh,
+                             progress, repair, f"+partial{steps}" if partial else "",
                              tuple(str(d) for d in worker_devices(device)))
 
 

@@ -64,9 +64,11 @@ class Layout:
     def task_runs(self, sim: str, task: str) -> Path:
         return self.root / "runs" / self.preset / sim / task
 
-    def perception(self, sim: str, task: str) -> Path:
-        """The depth student and the grasp detector of one task in one simulator."""
-        return self.task_runs(sim, task) / "perception"
+    def perception(self, sim: str, tasks: str | Sequence[str]) -> Path:
+        """The depth student and the grasp detector of one task in one simulator, or of the
+        tasks they were trained over together (`Preset.perception_tasks`), under their joined
+        names."""
+        return self.task_runs(sim, tasks_key(tasks)) / "perception"
 
     def policy_run(self, sim: str, tasks: str | Sequence[str], variant: str, seed: int = 0) -> Path:
         """One trained policy: checkpoint.pt, config.json, train_log.csv, under the task it

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from srg.layout import Layout
+from srg.layout import Layout, tasks_key
 
 # What starts first among stages that are ready at the same time (lower first).
 PRIORITY = {"sweep": 0, "perception": 1, "train": 2, "perception-eval": 3, "demos": 4, "strip": 5, "report": 6}
@@ -320,7 +320,7 @@ def _demos_done(layout: Layout, sim: str, task: str, episodes: int) -> Callable[
     return done
 
 
-def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str) -> Callable[[], bool]:
+def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str, models: Path) -> Callable[[], bool]:
     """The results file exists and describes the weights on disk: the hash it recorded matches
     them, or (a file written before it recorded one) it is newer than them. Without the weights
     the committed results are taken as they are."""
@@ -331,7 +331,7 @@ def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str) -> Cal
         csv_path = layout.perception_results(sim, task, kind)
         if not csv_path.exists():
             return False
-        weights = weights_files("student", "learned" if kind == "grasp" else None, layout.perception(sim, task))
+        weights = weights_files("student", "learned" if kind == "grasp" else None, models)
         if not all(w.exists() for w in weights):
             return True
         meta_path = csv_path.with_suffix(".json")
@@ -340,7 +340,7 @@ def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str) -> Cal
         except ValueError as e:
             raise PipelineError(f"{meta_path}: not readable JSON ({e}); run `srg perception eval` again") from None
         if "weights_hash" in meta:
-            return meta["weights_hash"] == weights_hash(kind, layout.perception(sim, task))
+            return meta["weights_hash"] == weights_hash(kind, models)
         return all(csv_path.stat().st_mtime > w.stat().st_mtime for w in weights)
     return done
 
@@ -393,9 +393,10 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
     dev = ["--device", device]
     stages: list[Stage] = []
     targets: dict[str, list[str]] = {"table1": [], "demos": [], "perception": []}
-    # a policy trained over several tasks (`[policy] train_tasks`) needs all their demos, even
-    # those of tasks not asked for here
-    with_demos = list(dict.fromkeys([*tasks, *(t for task in tasks for t in preset.training_tasks(task))]))
+    # a policy or perception models trained over several tasks (`train_tasks`) need all their
+    # demos, even those of tasks not asked for here
+    with_demos = list(dict.fromkeys([*tasks, *(t for task in tasks for t in (*preset.training_tasks(task),
+                                                                             *preset.perception_tasks(task)))]))
     for sim in sims:
         sweeps = []
         for task in with_demos:
@@ -407,22 +408,29 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
             at = ["--task", task, "--sim", sim, "--preset", p, *root]
             where = f"{sim}/{task}"
             demos = tuple(f"demos {sim}/{t}" for t in preset.training_tasks(task))
+            # the perception models this task reads: its own, or those trained over several tasks
+            # (`[perception] train_tasks`), one training for all of them
+            seen_by = preset.perception_tasks(task)
+            models = layout.perception(sim, seen_by)
             perception = {}
             for kind, weights, action in (("depth", DEPTH_WEIGHTS["student"], "train-depth"),
                                           ("grasp", DETECTOR_WEIGHTS["learned"], "train-grasp")):
-                name = f"perception {where}/{kind}"
-                path = layout.perception(sim, task) / weights
-                stages.append(Stage(name, "perception",
-                                    lambda n, at=at, action=action: _srg("perception", action, *at, *dev,
-                                                                         "--threads", str(n)),
-                                    deps=(f"demos {where}",), done=lambda path=path: path.exists(), cores=(1, cores)))
+                name = f"perception {sim}/{tasks_key(seen_by)}/{kind}"
+                path = models / weights
+                if name not in {s.name for s in stages}:
+                    stages.append(Stage(name, "perception",
+                                        lambda n, at=at, action=action: _srg("perception", action, *at, *dev,
+                                                                             "--threads", str(n)),
+                                        deps=tuple(f"demos {sim}/{t}" for t in seen_by),
+                                        done=lambda path=path: path.exists(), cores=(1, cores)))
                 perception[kind] = name
             for kind, deps in (("depth", (perception["depth"],)), ("grasp", (perception["depth"], perception["grasp"]))):
                 name = f"perception-eval {where}/{kind}"
                 stages.append(Stage(name, "perception-eval",
                                     lambda n, at=at, kind=kind: _srg("perception", "eval", "--kind", kind, *at,
                                                                      *dev, "--threads", str(n)),
-                                    deps=deps, done=_perception_eval_done(layout, sim, task, kind), cores=(1, cores)))
+                                    deps=(f"demos {where}", *deps),
+                                    done=_perception_eval_done(layout, sim, task, kind, models), cores=(1, cores)))
                 targets["perception"].append(name)
                 targets["table1"].append(name)
             for order, v in enumerate(in_paper_order(variants)):
@@ -444,8 +452,6 @@ def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], si
     """Add the training and the test sweep of one model (variant, training seed) to `stages`;
     returns the sweep's name. A policy trained over several tasks is one training, which the
     sweeps of all of them wait for."""
-    from srg.layout import tasks_key
-
     trained_on = preset.training_tasks(task)
     run = layout.policy_run(sim, trained_on, variant, seed)
     suffix = f"/{variant}" + (f"/seed-{seed}" if seed else "")

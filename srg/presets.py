@@ -50,6 +50,10 @@ class PerceptionSection:
     # "bf16" runs the models' forward passes under torch.autocast in bfloat16 (losses, weights,
     # optimiser and EMA stay float32), as [policy] precision does
     precision: str = "fp32"
+    # Empty: a depth student and a detector per (simulator, task). A list of tasks: one of each
+    # per simulator over all their demos (the detector's classes: every listed task's
+    # strategies and items), which each of those tasks then reads.
+    train_tasks: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -106,14 +110,21 @@ class Preset:
         return (self.sim.image_height, self.sim.image_width)
 
     def training_tasks(self, task: str) -> tuple[str, ...]:
-        """The tasks whose demonstrations train the model that `task` is evaluated with."""
-        shared = self.policy.train_tasks
-        if not shared:
-            return (task,)
-        if task not in shared:
-            raise ConfigError(f"preset {self.name!r} trains one policy over {', '.join(shared)}; {task!r} is not "
-                              "among them: add it to [policy] train_tasks, or use a preset that trains per task")
-        return shared
+        """The tasks whose demonstrations train the policy that `task` is evaluated with."""
+        return _served_by(self.name, "policy", self.policy.train_tasks, task)
+
+    def perception_tasks(self, task: str) -> tuple[str, ...]:
+        """The tasks whose demonstrations train the perception models `task` reads."""
+        return _served_by(self.name, "perception", self.perception.train_tasks, task)
+
+
+def _served_by(preset: str, section: str, shared: tuple[str, ...], task: str) -> tuple[str, ...]:
+    if not shared:
+        return (task,)
+    if task not in shared:
+        raise ConfigError(f"preset {preset!r} trains one {section} model over {', '.join(shared)}; {task!r} is not "
+                          f"among them: add it to [{section}] train_tasks, or use a preset that trains per task")
+    return shared
 
 
 def _preset_table(path: Path, children: tuple[str, ...] = ()) -> dict:
@@ -153,10 +164,11 @@ def load_preset(path: Path) -> Preset:
                           f"got {preset.perception.training_images!r}")
     from srg.tasks import TASKS
 
-    unknown = [t for t in preset.policy.train_tasks if t not in TASKS]
-    if unknown or len(set(preset.policy.train_tasks)) != len(preset.policy.train_tasks):
-        raise ConfigError(f"{path}: [policy] train_tasks must name registered tasks once each "
-                          f"({', '.join(TASKS.names())}), got {list(preset.policy.train_tasks)}")
+    for section in ("perception", "policy"):
+        shared = getattr(preset, section).train_tasks
+        if any(t not in TASKS for t in shared) or len(set(shared)) != len(shared):
+            raise ConfigError(f"{path}: [{section}] train_tasks must name registered tasks once each "
+                              f"({', '.join(TASKS.names())}), got {list(shared)}")
     if preset.policy.train_seeds < 1:
         raise ConfigError(f"{path}: [policy] train_seeds must be at least 1, got {preset.policy.train_seeds}")
     if preset.name != path.stem:

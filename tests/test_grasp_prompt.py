@@ -129,7 +129,7 @@ def test_yolo_obb_label_export(tmp_path):
 
     frames = Frames(rgb=np.zeros((1, 120, 160, 3), np.uint8), camera=np.array([0]),
                              boxes=np.array([[[80, 60, 20, 10, 0.0]]]), visible=np.array([[1.0]]),
-                             classes=np.array([0]), episode=np.array([3]), step=np.array([7]))
+                             classes=np.array([[0]]), episode=np.array([3]), step=np.array([7]))
     assert export_yolo_obb(frames, tmp_path) == 1
     line = (tmp_path / "labels" / "e00003_s0007.txt").read_text().split()
     corners = np.array(line[1:], float).reshape(4, 2) * [160, 120]

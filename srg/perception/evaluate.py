@@ -77,6 +77,9 @@ def evaluate_grasp(frames, detector, depth_provider, rng_seed: int) -> list[dict
     with the renderer's depth. The detector's own error uses the renderer's depth for the
     predicted box too (`*_oracle_depth`); the deployed pipeline converts the predicted box with
     the depth provider's estimate."""
+    from types import SimpleNamespace
+
+    from srg.perception.grasp import prompted_ids
     from srg.tasks import TASKS
 
     fx, fy, cx, cy = frames.intrinsics[0]
@@ -84,21 +87,24 @@ def evaluate_grasp(frames, detector, depth_provider, rng_seed: int) -> list[dict
     K = Intrinsics(fx, fy, cx, cy, W, H)
     T = frames.front_extrinsics
     target_boxes = frames.target_boxes()
-    labels = np.concatenate([frames.boxes, np.broadcast_to(frames.classes[None, :, None].astype(float),
-                                                           (*frames.boxes.shape[:2], 1))], axis=2)
+    labels = np.concatenate([frames.boxes, frames.classes[:, :, None].astype(float)], axis=2)
     oracle_depth = torch.from_numpy(frames.depth).unsqueeze(1)
     ref = np.array([grasp_pose_from_box(target_boxes[i], frames.depth[i], K, T) for i in range(len(frames))])
-    task = TASKS.get(frames.task)
-    # frames are batched by prompt, so that each batch asks the detector one question
-    by_prompt = {p: np.flatnonzero(frames.prompt == p) for p in sorted(set(frames.prompt))}
+    # frames are batched by task and prompt, so that each batch asks the detector one question, in
+    # its label set (the frames' own, which the oracle's labels use, unless it has one)
+    names = getattr(detector, "class_names", ()) or frames.class_names
+    asked = SimpleNamespace(class_names=names)
+    by_prompt = {(t, p): np.flatnonzero((frames.task == t) & (frames.prompt == p))
+                 for t, p in sorted(set(zip(frames.task, frames.prompt)))}
     rows = []
     for t in _exposures("grasp"):
         rng = np.random.default_rng(np.random.SeedSequence([rng_seed, int(t), 2]))
         px_err, mm_err, mm_err_oracle, ang_err, ok, ok_oracle, detected = [], [], [], [], [], [], []
-        for prompt, idx in ((p, members[b]) for p, members in by_prompt.items() for b in _batches(len(members))):
+        for (task, prompt), idx in ((k, members[b]) for k, members in by_prompt.items()
+                                    for b in _batches(len(members))):
             rgb = exposed_batch(frames, idx, rng, exposures_ms=t)
             est = depth_provider.estimate(rgb, ["front"] * len(idx), oracle=oracle_depth[idx]).cpu()
-            det = detector.detect(rgb, est, task.prompted_classes(prompt), labels=labels[idx])
+            det = detector.detect(rgb, est, prompted_ids(asked, TASKS.get(task), prompt), labels=labels[idx])
             for j, i in enumerate(idx):
                 hit = bool(det.detected[j])
                 detected.append(hit)

@@ -2,14 +2,18 @@
 
 Each frame is one camera's raw render at the nominal exposure, its renderer depth, and (front
 camera) the grasp boxes of every object. Episodes are split by index: the first
-`train_fraction` of a demo set trains, the rest is held out for evaluation, so no evaluated
-frame comes from an episode the model saw.
+`train_fraction` of each demo set trains, the rest is held out for evaluation, so no evaluated
+frame comes from an episode the model saw. Frames may come from several demo sets (the tasks a
+simulator's perception models serve, `[perception] train_tasks`): their objects' classes are
+then ids into one label set (`class_names`, the tasks' `Task.classes` in turn), and a set with
+fewer objects is padded (NaN boxes, class -1).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -25,7 +29,8 @@ class FrameSet:
     camera: np.ndarray  # (N,) int: index into CAMERAS
     boxes: np.ndarray  # (N, n_obj, 5) front-camera grasp boxes (NaN for wrist frames)
     visible: np.ndarray  # (N, n_obj)
-    classes: np.ndarray  # (n_obj,) class id of each object's grasp
+    classes: np.ndarray  # (N, n_obj) each object's grasp class, an index into class_names (-1: padding)
+    class_names: tuple[str, ...]  # the label set: "object/strategy" of every task the frames are of
     target: np.ndarray  # (N,) index of the frame's episode's target among the objects
     prompt: np.ndarray  # (N,) str: the frame's episode's instruction
     intrinsics: np.ndarray  # (2, 4): fx fy cx cy per camera
@@ -33,7 +38,7 @@ class FrameSet:
     episode: np.ndarray  # (N,) episode index within the demo set
     step: np.ndarray  # (N,) step index within the episode
     motion_px: np.ndarray  # (N, 2) image motion over one nominal exposure (wrist; zero for front)
-    task: str  # the demos' task, whose `prompted_classes` say what the detector is asked for
+    task: np.ndarray  # (N,) str: the frame's task, whose `prompted_classes` say what a detector is asked for
 
     def __len__(self) -> int:
         return len(self.rgb)
@@ -41,8 +46,8 @@ class FrameSet:
     def subset(self, idx) -> "FrameSet":
         idx = np.asarray(idx)
         return FrameSet(self.rgb[idx], self.depth[idx], self.camera[idx], self.boxes[idx], self.visible[idx],
-                        self.classes, self.target[idx], self.prompt[idx], self.intrinsics, self.front_extrinsics,
-                        self.episode[idx], self.step[idx], self.motion_px[idx], self.task)
+                        self.classes[idx], self.class_names, self.target[idx], self.prompt[idx], self.intrinsics,
+                        self.front_extrinsics, self.episode[idx], self.step[idx], self.motion_px[idx], self.task[idx])
 
     def target_boxes(self) -> np.ndarray:
         """(N, 5) each frame's box of its episode's target."""
@@ -73,40 +78,62 @@ def wrist_motion_px(ep: dict, steps: np.ndarray) -> np.ndarray:
     return out
 
 
-def load_frames(demo_dir: Path, split: str, train_fraction: float = 0.8, cameras=CAMERAS,
-                every: int = 1) -> FrameSet:
-    """Frames of the `split` ("train" or "eval") episodes, every `every`-th step."""
+def load_frames(demo_dirs: Path | Sequence[Path], split: str, train_fraction: float = 0.8, cameras=CAMERAS,
+                every: int = 1, class_names: Sequence[str] | None = None) -> FrameSet:
+    """Frames of the `split` ("train" or "eval") episodes of each demo set, every `every`-th
+    step; their classes index `class_names` (default: the classes of the sets' tasks, in turn)."""
+    from srg.tasks import TASKS, class_names_of
+
     if split not in ("train", "eval"):
         raise ValueError(f"split must be 'train' or 'eval', got {split!r}")
-    demos = load_demos(demo_dir)
-    if not demos.episodes:
-        raise FileNotFoundError(f"no demonstrations under {demo_dir}; record them with `srg demos`")
-    n_train = int(round(len(demos.episodes) * train_fraction))
-    episodes = demos.episodes[:n_train] if split == "train" else demos.episodes[n_train:]
-    if not episodes:
-        raise ValueError(f"{demo_dir}: no {split} episodes with train_fraction={train_fraction}")
-    parts = {k: [] for k in ("rgb", "depth", "camera", "boxes", "visible", "episode", "step", "motion_px", "target",
-                             "prompt")}
-    first = episodes[0]
-    for e_idx, ep in enumerate(episodes):
-        steps = np.arange(0, len(ep["action"]), every)
-        for c, cam in enumerate(cameras):
-            parts["rgb"].append(ep[f"{cam}_rgb"][steps])
-            parts["depth"].append(ep[f"{cam}_depth"][steps])
-            parts["camera"].append(np.full(len(steps), CAMERAS.index(cam)))
-            boxes = ep["grasp_boxes"][steps] if cam == "front" else np.full_like(ep["grasp_boxes"][steps], np.nan)
-            vis = ep["grasp_visible"][steps] if cam == "front" else np.zeros_like(ep["grasp_visible"][steps])
-            parts["boxes"].append(boxes)
-            parts["visible"].append(vis)
-            parts["episode"].append(np.full(len(steps), e_idx + (0 if split == "train" else n_train)))
-            parts["step"].append(steps)
-            parts["target"].append(np.full(len(steps), ep["object_names"].index(ep["target"])))
-            parts["prompt"].append(np.full(len(steps), ep["prompt"]))
-            parts["motion_px"].append(wrist_motion_px(ep, steps) if cam == "wrist" else np.zeros((len(steps), 2), np.float32))
+    demo_dirs = [demo_dirs] if isinstance(demo_dirs, (str, Path)) else list(demo_dirs)
+    sets = []
+    for demo_dir in demo_dirs:
+        demos = load_demos(demo_dir)
+        if not demos.episodes:
+            raise FileNotFoundError(f"no demonstrations under {demo_dir}; record them with `srg demos`")
+        n_train = int(round(len(demos.episodes) * train_fraction))
+        episodes = demos.episodes[:n_train] if split == "train" else demos.episodes[n_train:]
+        if not episodes:
+            raise ValueError(f"{demo_dir}: no {split} episodes with train_fraction={train_fraction}")
+        sets.append((episodes, 0 if split == "train" else n_train))
+    tasks = list(dict.fromkeys(episodes[0]["task"] for episodes, _ in sets))
+    class_names = tuple(class_names) if class_names is not None else class_names_of(tasks)
+    n_obj = max(len(episodes[0]["object_names"]) for episodes, _ in sets)
+    parts = {k: [] for k in ("rgb", "depth", "camera", "boxes", "visible", "classes", "episode", "step", "motion_px",
+                             "target", "prompt", "task")}
+    first = sets[0][0][0]
+    episode_offset = 0
+    for episodes, first_index in sets:
+        task = TASKS.get(episodes[0]["task"])
+        missing = [c for c in task.classes if c not in class_names]
+        if missing:
+            raise ValueError(f"the label set {list(class_names)} lacks {task.name}'s classes {missing}")
+        ids = np.array([class_names.index(task.classes[c]) for c in episodes[0]["grasp_classes"]])
+        pad = n_obj - len(ids)
+        for e_idx, ep in enumerate(episodes):
+            steps = np.arange(0, len(ep["action"]), every)
+            for cam in cameras:
+                boxes = ep["grasp_boxes"][steps] if cam == "front" else np.full_like(ep["grasp_boxes"][steps], np.nan)
+                vis = ep["grasp_visible"][steps] if cam == "front" else np.zeros_like(ep["grasp_visible"][steps])
+                parts["rgb"].append(ep[f"{cam}_rgb"][steps])
+                parts["depth"].append(ep[f"{cam}_depth"][steps])
+                parts["camera"].append(np.full(len(steps), CAMERAS.index(cam)))
+                parts["boxes"].append(np.pad(boxes, ((0, 0), (0, pad), (0, 0)), constant_values=np.nan))
+                parts["visible"].append(np.pad(vis, ((0, 0), (0, pad))))
+                parts["classes"].append(np.tile(np.pad(ids, (0, pad), constant_values=-1), (len(steps), 1)))
+                parts["episode"].append(np.full(len(steps), episode_offset + first_index + e_idx))
+                parts["step"].append(steps)
+                parts["target"].append(np.full(len(steps), ep["object_names"].index(ep["target"])))
+                parts["prompt"].append(np.full(len(steps), ep["prompt"]))
+                parts["task"].append(np.full(len(steps), task.name))
+                parts["motion_px"].append(wrist_motion_px(ep, steps) if cam == "wrist"
+                                          else np.zeros((len(steps), 2), np.float32))
+        episode_offset += 1_000_000  # episode ids stay apart between demo sets
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     return FrameSet(
         rgb=cat["rgb"], depth=cat["depth"], camera=cat["camera"], boxes=cat["boxes"], visible=cat["visible"],
-        classes=first["grasp_classes"], target=cat["target"], prompt=cat["prompt"],
+        classes=cat["classes"], class_names=class_names, target=cat["target"], prompt=cat["prompt"],
         intrinsics=first["intrinsics"], front_extrinsics=first["front_extrinsics"], episode=cat["episode"],
-        step=cat["step"], motion_px=cat["motion_px"], task=first["task"],
+        step=cat["step"], motion_px=cat["motion_px"], task=cat["task"],
     )

@@ -235,15 +235,18 @@ def decode(heat: torch.Tensor, reg: torch.Tensor, prompt_classes: Sequence[int] 
 
 def grasp_targets(boxes: np.ndarray, classes: np.ndarray, visible: np.ndarray, n_classes: int, h: int, w: int,
                   min_visible: float = 0.3):
-    """CenterNet targets on the stride-4 grid for a batch of label sets (B, n_obj, 5)."""
+    """CenterNet targets on the stride-4 grid for a batch of label sets (B, n_obj, 5) with their
+    classes ((B, n_obj), or (n_obj,) for all; -1 for a padded slot)."""
     B = len(boxes)
+    classes = np.broadcast_to(np.asarray(classes), boxes.shape[:2])
     heat = np.zeros((B, n_classes, h, w), np.float32)
     reg = np.zeros((B, 6, h, w), np.float32)
     mask = np.zeros((B, h, w), np.float32)
     yy, xx = np.mgrid[0:h, 0:w]
     for b in range(B):
         for o in range(boxes.shape[1]):
-            if not np.isfinite(boxes[b, o, 0]) or visible[b, o] < min_visible:
+            c = int(classes[b, o])
+            if c < 0 or not np.isfinite(boxes[b, o, 0]) or visible[b, o] < min_visible:
                 continue
             x, y, bw, bh, th = boxes[b, o]
             gx, gy = (x - (STRIDE - 1) / 2) / STRIDE, (y - (STRIDE - 1) / 2) / STRIDE
@@ -252,8 +255,8 @@ def grasp_targets(boxes: np.ndarray, classes: np.ndarray, visible: np.ndarray, n
                 continue
             sigma = max(0.7, 0.25 * max(bw, bh) / STRIDE)
             g = np.exp(-((xx - gx) ** 2 + (yy - gy) ** 2) / (2 * sigma ** 2))
-            heat[b, classes[o]] = np.maximum(heat[b, classes[o]], g)
-            heat[b, classes[o], iy, ix] = 1.0
+            heat[b, c] = np.maximum(heat[b, c], g)
+            heat[b, c, iy, ix] = 1.0
             reg[b, :, iy, ix] = [gx - ix, gy - iy, np.log(max(bw, 0.5)), np.log(max(bh, 0.5)),
                                  np.sin(2 * th), np.cos(2 * th)]
             mask[b, iy, ix] = 1.0
@@ -283,6 +286,9 @@ class LearnedDetector:
 
         state, cfg = load_checkpoint(checkpoint, "train-grasp", device)
         self.net = GraspNet(cfg["n_classes"], cfg["width"]).to(device).eval()
+        # its label set, where it was trained over several tasks' classes (empty: one task's
+        # own class ids, as detectors trained before the label set was recorded)
+        self.class_names = tuple(cfg.get("class_names") or ())
         self.net.load_state_dict(state["ema"])
         self.device = device
         self.graphs = FrozenGraphs()  # at a frame or two, eager is mostly operator dispatch
@@ -292,6 +298,22 @@ class LearnedDetector:
         inputs = detector_inputs(rgb.to(self.device), None if depth is None else depth.to(self.device))
         heat, reg = self.graphs.run("detector", self.net, inputs)
         return decode(heat, reg, prompt_classes)
+
+
+def prompted_ids(detector, task, prompt: str) -> tuple[int, ...]:
+    """The class ids to ask `detector` for, for what `prompt` asks of `task`: the task's own
+    class ids, or their places in the detector's label set where it has one (a detector
+    trained over several tasks)."""
+    local = task.prompted_classes(prompt)
+    names = getattr(detector, "class_names", ())
+    if not names:
+        return local
+    wanted = [task.classes[c] for c in local]
+    missing = [n for n in wanted if n not in names]
+    if missing:
+        raise ValueError(f"the grasp detector was not trained on {', '.join(missing)} ({task.name}); train it over "
+                         f"that task's demos too")
+    return tuple(names.index(n) for n in wanted)
 
 
 # ------------------------------------------------------------------------------ YOLO11-OBB
@@ -328,7 +350,7 @@ def export_yolo_obb(frames, out_dir: Path, min_visible: float = 0.3) -> int:
         for o in range(frames.boxes.shape[1]):
             if frames.visible[i, o] >= min_visible:
                 corners = box_corners(frames.boxes[i, o]) / [W, H]
-                lines.append(" ".join([str(int(frames.classes[o]))] + [f"{v:.6f}" for v in corners.reshape(-1)]))
+                lines.append(" ".join([str(int(frames.classes[i, o]))] + [f"{v:.6f}" for v in corners.reshape(-1)]))
         (out_dir / "labels" / f"{name}.txt").write_text("\n".join(lines) + ("\n" if lines else ""))
         n += 1
     return n

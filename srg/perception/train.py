@@ -177,7 +177,7 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
     from srg.perception.grasp import GraspNet, detector_inputs, detector_loss, grasp_targets
 
     device = resolve_device(device)
-    n_classes = int(frames.classes.max()) + 1
+    n_classes = len(frames.class_names)
     deterministic(seed)  # the initial weights too: torch's own seed differs in every process
     model = GraspNet(n_classes, width).to(device)
     H, W = frames.rgb.shape[1:3]
@@ -194,14 +194,15 @@ def train_grasp(frames: FrameSet, out_dir: Path, *, steps: int, batch: int, lr: 
         with clock("augmentation"):
             rgb = augment(rgb, augment_prob, rng, gen)
         with clock("data"):
-            heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes, frames.visible[idx], n_classes, h, w)
+            heat_t, reg_t, mask = grasp_targets(frames.boxes[idx], frames.classes[idx], frames.visible[idx], n_classes,
+                                                h, w)
             b = to_device({"depth": depth[idx], "heat": heat_t, "reg": reg_t, "mask": mask}, device)
         with clock("forward"):
             with forward_precision(precision, device):
                 heat, reg = model(detector_inputs(rgb, b["depth"]))
             return detector_loss(heat.float(), reg.float(), b["heat"], b["reg"], b["mask"])
 
-    cfg = {"kind": "grasp_detector", "n_classes": n_classes, "width": width, "steps": steps, "batch": batch,
+    cfg = {"kind": "grasp_detector", "n_classes": n_classes, "class_names": list(frames.class_names), "width": width, "steps": steps, "batch": batch,
            "lr": lr, "augment_prob": augment_prob, "training_images": training_images, "precision": precision,
            "train_frames": int(len(useful)), **describe(device), **(config or {})}
     return fit(model, loss_fn, steps=steps, lr=lr, out_dir=out_dir, name="grasp_detector", config=cfg, seed=seed,

@@ -46,5 +46,10 @@ def load_task_modules() -> None:
 
 load_task_modules()
 
+
+def class_names_of(tasks) -> tuple[str, ...]:
+    """One detector's label set over several tasks: each task's `classes` in turn, each once."""
+    return tuple(dict.fromkeys(c for t in tasks for c in TASKS.get(t).classes))
+
 __all__ = ["TASKS", "Task", "Placement", "InitialState", "register_task", "EpisodeMonitor", "ScriptedExpert",
-           "END_REASONS", "load_task_modules"]
+           "END_REASONS", "load_task_modules", "class_names_of"]
