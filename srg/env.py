@@ -47,8 +47,9 @@ class SrgEnv(gym.Env):
 
     def __init__(self, task: str, sim: str, seed: int | None = None, exposure_ms: float | None = None,
                  image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, record_segmentation: bool = False,
-                 render_mode: str | None = None, render_profile: str = "harness"):
+                 render_mode: str | None = None, render_profile: str = "harness", max_steps: int | None = None):
         self.task = TASKS.get(task)
+        self.max_steps = int(max_steps or self.task.max_steps)  # control steps before the time limit
         self.task_name, self.sim_name = task, sim
         self.exposure_ms = None if exposure_ms is None else check_exposure(exposure_ms)
         self.image_size = tuple(int(v) for v in image_size)
@@ -153,7 +154,7 @@ class SrgEnv(gym.Env):
         self.timings["physics"] += t2 - t1 - subframe_seconds
         self.timings["subframes"] += subframe_seconds
         self.timings["checks"] += t3 - t2
-        truncated = end is None and self.steps >= self.task.max_steps
+        truncated = end is None and self.steps >= self.max_steps
         end_reason = end or ("time_limit" if truncated else None)
         return self._observe(), float(self.monitor.success), end is not None, truncated, self._info(end_reason)
 

@@ -223,6 +223,7 @@ class ModelSpec:
     perception_dir: str
     image_size: tuple[int, int]
     devices: tuple[str, ...] = ("cpu",)  # the workers spread over these, one each in turn
+    max_steps: int = 0  # an episode's length (0: the task's own; `[eval] max_steps`)
 
 
 _WORKER: dict = {}
@@ -262,7 +263,8 @@ def _worker_init(spec: ModelSpec, devices) -> None:
     from srg.env import make_env
 
     runner = build_runner(spec, devices.get())
-    env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation)
+    env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation,
+                   max_steps=spec.max_steps or None)
     _WORKER.update(env=env, runner=runner, spec=spec)
 
 
@@ -438,7 +440,7 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
     if not cells:
         return {**summary, "wall_seconds": 0.0}
     spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint), str(perception_dir),
-                     preset.image_size, devices)
+                     preset.image_size, devices, preset.eval.max_steps)
     commit = git_commit()
     t0 = time.perf_counter()
     successes = 0

@@ -92,6 +92,10 @@ PRECISIONS = ("fp32", "bf16")
 class EvalSection:
     trials: int  # episodes per (task, variant, exposure) cell
     workers: int  # spawn processes of the sweep, one simulator and renderer each
+    # An episode's length in control steps: 0 for each task's own (`Task.max_steps`). The
+    # smoke preset cuts its episodes short: its policies never finish a pick, and a shorter
+    # episode proves the same pipeline.
+    max_steps: int = 0
 
 
 @dataclass(frozen=True)
@@ -169,6 +173,9 @@ def load_preset(path: Path) -> Preset:
         if any(t not in TASKS for t in shared) or len(set(shared)) != len(shared):
             raise ConfigError(f"{path}: [{section}] train_tasks must name registered tasks once each "
                               f"({', '.join(TASKS.names())}), got {list(shared)}")
+    if preset.eval.max_steps < 0:
+        raise ConfigError(f"{path}: [eval] max_steps must be 0 (each task's own) or a number of control steps, "
+                          f"got {preset.eval.max_steps}")
     if preset.policy.train_seeds < 1:
         raise ConfigError(f"{path}: [policy] train_seeds must be at least 1, got {preset.policy.train_seeds}")
     if preset.name != path.stem:

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 import srg
+from srg.sim.robot import top_down_quat
 from srg.registry import UnknownNameError
 
 from conftest import SMALL_IMAGE
@@ -64,3 +65,17 @@ def test_rendering_and_torch_training_share_a_process():
             "m = torch.nn.Linear(2, 2); torch.optim.AdamW(m.parameters()); print('ok')")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stdout.strip().endswith("ok"), p.stderr[-2000:]
+
+
+def test_an_episode_can_be_cut_to_fewer_steps_than_the_tasks_own(sim_name):
+    """`max_steps` (a preset's `[eval] max_steps`) ends an episode at that step with the time limit."""
+    env = srg.make_env("pickbig", sim_name, image_size=SMALL_IMAGE, max_steps=3)
+    try:
+        env.reset(seed=0)
+        hover = np.concatenate([[0.45, 0.0, 0.3], top_down_quat(0.0), [0.0]])
+        outcomes = [env.step(hover) for _ in range(3)]
+        assert [o[3] for o in outcomes] == [False, False, True] and outcomes[-1][4]["end_reason"] == "time_limit"
+        assert env.max_steps == 3 < env.task.max_steps
+    finally:
+        env.close()
+

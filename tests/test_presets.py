@@ -20,6 +20,7 @@ BAD_PRESETS = [
     ("[policy]", 'training_images = "test_exposures"\n\n[policy]',
      r"mine.toml.*training_images.*nominal, exposure_sweep"),
     ("train_seeds = 1", "train_seeds = 0", r"mine.toml.*train_seeds.*at least 1"),
+    ("max_steps = 20", "max_steps = -1", r"mine.toml.*max_steps"),
     ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = "pickbig"', r"train_tasks.*array of str"),
     ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = ["pickbig", "nope"]', r"mine.toml.*train_tasks.*registered"),
     ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = ["pickbig", "pickbig"]', r"train_tasks.*once each"),
