@@ -148,7 +148,7 @@ class PickCup(Task):
         cup, position = self.cup_for(seed)
         p = self.placements[position if placement is None else placement]
         p = Placement(p.name, p.xy, {cup: NOMINAL_YAW})
-        return self.place(seed, p, {cup: p.xy["cup"]}, cup, self.scene_rng(seed))
+        return self.place(seed, p, {cup: p.xy["cup"]}, cup)
 
     def prompted_objects(self, prompt: str) -> tuple[str, ...]:
         return self.cups  # one cup stands on the table: whichever it is

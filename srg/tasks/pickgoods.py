@@ -106,7 +106,7 @@ class PickGoods(Task):
         seed = int(seed)
         target = self.items[seed % len(self.items)]
         p = self.placements[(seed // len(self.items)) % len(self.placements) if placement is None else placement]
-        return self.place(seed, p, p.xy, target, self.scene_rng(seed))
+        return self.place(seed, p, p.xy, target)
 
     def prompt_for(self, state) -> str:
         return f"pick up the {ITEM_NAMES[state.target]}"

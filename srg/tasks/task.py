@@ -9,9 +9,10 @@ classes a prompt asks for (`prompted_classes`), and how the privileged expert do
 the fixed target with its annotated grasp, lift it `lift_height` and hold it while the other
 objects stay down. A task whose episodes use some of its objects (one cup of five) parks the
 others off the table, out of every camera's view (`parked_pose`), since a simulator's scene is
-built once and reused for every episode. A task module subclasses `Task`, overrides what differs and registers itself where it is
-defined with `@register_task`; `srg.tasks` imports every module in this package (and those
-named in `SRG_TASKS`), so adding a task is adding one module.
+built once and reused for every episode. A task module subclasses `Task`, overrides what
+differs and registers itself where it is defined with `@register_task`; `srg.tasks` imports
+every module in this package (and those named in `SRG_TASKS`), so adding a task is adding one
+module.
 
 A task never imports a physics engine: it reads poses and contacts through the SimBackend
 protocol, by body name.
@@ -112,18 +113,14 @@ class Task:
     def initial_state(self, seed: int, placement: int | None = None) -> InitialState:
         """Seed -> placement (seed mod the number of placements, unless given) and jitter.
         The same seed gives the same scene in every simulator, variant and exposure."""
-        rng = self.scene_rng(seed)
         p = self.placements[int(seed) % len(self.placements) if placement is None else placement]
-        return self.place(seed, p, {o.name: p.xy[o.name] for o in self.objects}, self.target, rng)
+        return self.place(seed, p, {o.name: p.xy[o.name] for o in self.objects}, self.target)
 
-    @staticmethod
-    def scene_rng(seed: int) -> np.random.Generator:
-        return np.random.default_rng(np.random.SeedSequence([int(seed), 7919]))
-
-    def place(self, seed: int, placement: Placement, xy: dict[str, tuple[float, float]], target: str,
-              rng: np.random.Generator) -> InitialState:
-        """The state with the objects in `xy` on the table at their nominal spots (jittered,
-        yawed as the placement says) and every other object parked."""
+    def place(self, seed: int, placement: Placement, xy: dict[str, tuple[float, float]], target: str) -> InitialState:
+        """The state of `seed` with the objects in `xy` on the table at their nominal spots
+        (jittered, yawed as the placement says, from the seed's own stream) and every other
+        object parked."""
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7919]))
         poses = {}
         for o in self.objects:
             if o.name in xy:
