@@ -28,6 +28,18 @@ def pickbig_backends():
         b.close()
 
 
+def load_repro_script(name: str):
+    """A script of repro/ as a module, for the tests of its functions."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "repro" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def reset_to(backend, task, seed, q=HOME_Q, settle=100):
     state = task.initial_state(seed)
     backend.reset(q, MAX_FINGER_WIDTH, state.object_poses)

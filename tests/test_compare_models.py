@@ -1,21 +1,9 @@
 """repro/compare_models.py: two models' rates on their shared trials, the paired difference and
 McNemar's test, per target object where a task asks for several."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-from conftest import blank_row
-
-SCRIPT = Path(__file__).resolve().parents[1] / "repro" / "compare_models.py"
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("compare_models", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from conftest import blank_row, load_repro_script
 
 
 def _rows(preset, successes, cups=("mug", "green_mug")):
@@ -26,7 +14,7 @@ def _rows(preset, successes, cups=("mug", "green_mug")):
 
 
 def test_the_comparison_is_paired_on_the_shared_trials():
-    compare = _load().compare
+    compare = load_repro_script("compare_models").compare
     a = _rows("cpu", [1, 1, 1, 1, 0, 1, 1, 1, 1, 1])
     b = _rows("cpu-multitask", [1, 0, 1, 0, 0, 1, 0, 1, 1, 1] + [1])  # an 11th trial only b has
     out = compare(a, b)

@@ -1,7 +1,6 @@
 """repro/pipeline_time.py adds up the times the stages logged, and says which stages left none."""
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
@@ -9,14 +8,11 @@ import pytest
 
 from srg.variants import VARIANTS
 
-SCRIPT = Path(__file__).resolve().parents[1] / "repro" / "pipeline_time.py"
+from conftest import load_repro_script
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("pipeline_time", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_repro_script("pipeline_time")
 
 
 def _write(path: Path, header: list[str], rows: list[list]) -> None:
