@@ -9,14 +9,13 @@ run folder (`Layout.policy_run`, through `Preset.training_tasks`). Writes, over 
 asked for: each model's TSR and GSR with Wilson 95% intervals, the paired TSR difference on the
 shared trials (`srg.stats.paired_difference`) and the exact McNemar test on the trials where
 exactly one succeeded (scipy's binomial test), each model's TSR per target object where the task's
-trials ask for several, and what each training cost (its logged steps and seconds). Nothing here
+trials ask for several, and what each training cost (`srg.train.logged_training`). Nothing here
 chooses: the choice and its reasons go in the issue note, made on validation rows only.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
@@ -27,6 +26,7 @@ def model_rows(spec: str, split: str, exposures: list[float], layout_root: Path 
     from srg.layout import Layout
     from srg.presets import PRESETS
     from srg.store import model_key, model_rows as rows_of, read_rows
+    from srg.train import logged_training
 
     parts = spec.split("/")
     if len(parts) not in (4, 5):
@@ -40,19 +40,7 @@ def model_rows(spec: str, split: str, exposures: list[float], layout_root: Path 
                                                                           train_seed=seed))
             if r["split"] == split and float(r["exposure_ms"]) in wanted]
     run = layout.policy_run(sim, preset.training_tasks(task), variant, seed)
-    return {"model": spec, "run": str(run), "training": training_cost(run)}, rows
-
-
-def training_cost(run: Path) -> dict | None:
-    """Steps logged and their seconds (batch / samples per second, summed), from train_log.csv."""
-    log = Path(run) / "train_log.csv"
-    config = Path(run) / "config.json"
-    if not log.exists() or not config.exists():
-        return None
-    batch = json.loads(config.read_text())["preset"]["policy"]["batch"]
-    with open(log, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if float(r["samples_per_s"]) > 0]
-    return {"steps": len(rows), "seconds": round(sum(batch / float(r["samples_per_s"]) for r in rows), 1)}
+    return {"model": spec, "run": str(run), "training": logged_training(run)}, rows
 
 
 def compare(a_rows: list[dict], b_rows: list[dict]) -> dict:

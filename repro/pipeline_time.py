@@ -9,7 +9,7 @@ resumes), so one wall clock does not time it. This adds up what each stage logge
 - perception: the last `seconds` of each model's train log;
 - policy training: batch / samples_per_s summed over the steps kept in train_log.csv (a resumed
   run drops the rows of redone steps, so their time is not counted twice, nor at all); a step
-  that took over PAUSED times the run's median was stopped, not computing (SIGSTOP while a
+  that took over `srg.train.PAUSED` times the run's median was stopped, not computing (SIGSTOP while a
   sweep had the cores, a suspended machine: 53 min in one step of PyBullet +GraspPrompt) and
   counts as a median step;
 - sweep: the episodes' wall_seconds in episodes.csv, divided by the preset's workers, since
@@ -29,21 +29,12 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import statistics
 from pathlib import Path
 
 from srg.layout import Layout
 from srg.presets import PRESETS
+from srg.train import logged_training
 from srg.variants import VARIANTS
-
-
-PAUSED = 20  # one run's steps differ by ~3x at most (a neighbour, host steal); its pauses ran 180-1800x
-
-
-def training_seconds(step_seconds: list[float]) -> float:
-    """The steps' time with each paused step (over PAUSED times the median) counted as a median one."""
-    median = statistics.median(step_seconds)
-    return sum(median if s > PAUSED * median else s for s in step_seconds)
 
 
 def _rows(path: Path) -> list[dict]:
@@ -54,22 +45,18 @@ def _rows(path: Path) -> list[dict]:
 def stage_seconds(preset: str, sim: str, task: str, root: Path | None = None) -> dict[str, float | None]:
     """Seconds per stage; None where the stage has left no log (not run, or its files are gone)."""
     layout = Layout(preset, root) if root is not None else Layout(preset)
+    p = PRESETS.get(preset)
     out: dict[str, float | None] = {}
     manifest = layout.demos(sim, task) / "manifest.csv"
     out["demos"] = sum(float(r["wall_seconds"]) for r in _rows(manifest)) if manifest.exists() else None
     for model in ("depth_student", "grasp_detector"):
-        log = layout.perception(sim, task) / f"{model}_train_log.csv"
+        log = layout.perception(sim, p.perception_tasks(task)) / f"{model}_train_log.csv"
         out[f"perception/{model}"] = float(_rows(log)[-1]["seconds"]) if log.exists() else None
     for name in VARIANTS.names():
-        run = layout.policy_run(sim, task, name)
-        log, cfg = run / "train_log.csv", run / "config.json"
-        if log.exists() and cfg.exists():
-            batch = json.loads(cfg.read_text())["preset"]["policy"]["batch"]  # the batch it trained with
-            out[f"train/{name}"] = training_seconds([batch / float(r["samples_per_s"]) for r in _rows(log)])
-        else:
-            out[f"train/{name}"] = None
+        logged = logged_training(layout.policy_run(sim, p.training_tasks(task), name))
+        out[f"train/{name}"] = logged["seconds"] if logged else None
     episodes = layout.episodes(sim)
-    workers = PRESETS.get(preset).eval.workers
+    workers = p.eval.workers
     rows = [r for r in _rows(episodes) if r["task"] == task] if episodes.exists() else []
     for name in VARIANTS.names():
         mine = [float(r["wall_seconds"]) for r in rows if r["variant"] == name and r["train_sim"] == sim]

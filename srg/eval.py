@@ -149,7 +149,8 @@ class PolicyRunner:
 
             boxes, classes, _ = grasp_labels(self.task, env.backend, env.frames["front"].seg, env.initial_state.present)
             labels = np.concatenate([boxes, classes[:, None].astype(np.float32)], 1)[None]
-        det = self.detector.detect(rgb, depth_front, prompted_ids(self.detector, self.task, task_prompt), labels=labels)
+        asked = prompted_ids(getattr(self.detector, "class_names", ()), self.task, task_prompt)
+        det = self.detector.detect(rgb, depth_front, asked, labels=labels)
         K, world_T_cam = env.backend.camera_intrinsics("front"), env.backend.camera_pose("front")
         measurement = None
         if det.detected[0]:

@@ -274,6 +274,35 @@ def trained_steps(run_dir: Path) -> int:
     return int(read_state(run_dir / "checkpoint.pt", mmap=True)["step"])
 
 
+# A run's steps differ by ~3x at most (a neighbour, host steal); a step logged over this many
+# times the median was stopped, not computing (SIGSTOP while a sweep had the cores, a suspended
+# machine: pauses of 180-1800x were seen).
+PAUSED = 20
+
+
+def training_seconds(step_seconds: list[float]) -> float:
+    """The steps' time with each paused step (over PAUSED times the median) counted as a median one."""
+    import statistics
+
+    median = statistics.median(step_seconds)
+    return sum(median if s > PAUSED * median else s for s in step_seconds)
+
+
+def logged_training(run_dir: Path) -> dict | None:
+    """What a run's training cost, from its train_log.csv: the steps logged and their seconds
+    (batch / samples per second each, a resumed run's redone steps dropped by the log itself,
+    paused steps as median ones); None without a log."""
+    import json
+
+    log, config = Path(run_dir) / "train_log.csv", Path(run_dir) / "config.json"
+    if not log.exists() or not config.exists():
+        return None
+    batch = json.loads(config.read_text())["preset"]["policy"]["batch"]  # the batch it trained with
+    with open(log, newline="") as f:
+        steps = [batch / float(r["samples_per_s"]) for r in csv.DictReader(f)]
+    return {"steps": len(steps), "seconds": training_seconds(steps) if steps else 0.0}
+
+
 def augment_windows(augment, frames: torch.Tensor, prob: float, gen: torch.Generator) -> torch.Tensor:
     """(B, To, 3, H, W) -> the same shape: each window is augmented with probability `prob`,
     all its To frames with one draw of the augmentation (AugFusion on windows). In a rollout

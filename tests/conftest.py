@@ -66,26 +66,30 @@ def run_expert(env, seed, expert_cls=None, **expert_kwargs):
             return info
 
 
-@pytest.fixture(scope="session")
-def smoke_models(tmp_path_factory):
-    """A root with runs/smoke/mujoco/pickbig/: toy perception models and every variant trained
-    at the smoke preset on two demos (in demos/). Tests that change files copy what they change."""
-    from srg.data.demos import record_demos
+def train_toy_models(task: str, demos, task_dir) -> dict:
+    """Toy perception models (2 steps) in task_dir/perception and every variant trained at the
+    smoke preset on `demos` into task_dir/<variant>; returns each variant's training summary."""
     from srg.perception.frames import load_frames
     from srg.perception.train import train_depth, train_grasp
     from srg.presets import PRESETS
     from srg.train import train_policy
     from srg.variants import VARIANTS
 
+    toy = dict(steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
+    train_depth(load_frames(demos, "train", 0.5, every=3), task_dir / "perception", **toy)
+    train_grasp(load_frames(demos, "train", 0.5, cameras=("front",), every=3), task_dir / "perception", **toy)
+    return {name: train_policy(task, "mujoco", VARIANTS.get(name), PRESETS.get("smoke"), out=task_dir / name,
+                               demo_dir=demos, progress=False) for name in VARIANTS.names()}
+
+
+@pytest.fixture(scope="session")
+def smoke_models(tmp_path_factory):
+    """A root with runs/smoke/mujoco/pickbig/: toy perception models and every variant trained
+    at the smoke preset on two demos (in demos/). Tests that change files copy what they change."""
+    from srg.data.demos import record_demos
+
     root = tmp_path_factory.mktemp("smoke_models")
     demos = root / "demos"
     record_demos("pickbig", "mujoco", 2, demos, image_size=SMALL_IMAGE, progress=False)
-    task_dir = root / "runs" / "smoke" / "mujoco" / "pickbig"
-    frames = load_frames(demos, "train", 0.5, every=3)
-    train_depth(frames, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
-    front = load_frames(demos, "train", 0.5, cameras=("front",), every=3)
-    train_grasp(front, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
-    for name in VARIANTS.names():
-        train_policy("pickbig", "mujoco", VARIANTS.get(name), PRESETS.get("smoke"), out=task_dir / name,
-                     demo_dir=demos, progress=False)
+    train_toy_models("pickbig", demos, root / "runs" / "smoke" / "mujoco" / "pickbig")
     return root

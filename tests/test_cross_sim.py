@@ -17,7 +17,6 @@ def test_known_points_land_on_the_same_pixel(pickbig_backends):
     points = np.array([[0.5, 0.0, 0.0], [0.65, 0.15, 0.0], [0.4, -0.2, 0.1], [0.55, 0.05, 0.3]])
     uvs, centroids = {}, {}
     for sim, b in pickbig_backends.items():
-        reset_to(b, TASK, seed=0)  # the shared backends may hold another test's state (a diverged one)
         uvs[sim], _ = project_points(b.camera_intrinsics("front"), b.camera_pose("front"), points)
         centroids[sim] = []
         for seed in range(8):

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from srg.train import training_seconds
 from srg.variants import VARIANTS
 
 from conftest import load_repro_script
@@ -58,4 +59,4 @@ def test_total_counts_the_perception_models_once_they_train_side_by_side():
 def test_a_paused_step_counts_as_a_median_step():
     # a training stopped (SIGSTOP) for an hour logs that hour as one step's time
     steps = [1.0, 1.2, 0.9, 3600.0, 2.5]  # 2.5 s: a slow step beside a neighbour still counts
-    assert _load().training_seconds(steps) == pytest.approx(1.0 + 1.2 + 0.9 + 1.2 + 2.5)  # median 1.2
+    assert training_seconds(steps) == pytest.approx(1.0 + 1.2 + 0.9 + 1.2 + 2.5)  # median 1.2

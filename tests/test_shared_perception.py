@@ -10,7 +10,7 @@ import pytest
 from srg.data.demos import record_demos
 from srg.layout import Layout, tasks_key
 from srg.perception.frames import load_frames
-from srg.perception.grasp import LearnedDetector, OracleDetector, prompted_ids
+from srg.perception.grasp import LearnedDetector, prompted_ids
 from srg.presets import PRESETS
 from srg.tasks import TASKS, class_names_of
 
@@ -63,16 +63,15 @@ def test_a_detector_over_several_tasks_is_asked_for_each_tasks_classes_in_its_la
         task = TASKS.get(task_name)
         state = task.initial_state(1_000_001)
         prompt = task.prompt_for(state)
-        ids = prompted_ids(det, task, prompt)
+        ids = prompted_ids(det.class_names, task, prompt)
         assert [det.class_names[i] for i in ids] == [task.classes[c] for c in task.prompted_classes(prompt)]
-    # a detector without a label set (one task's, or the oracle on a task's own labels) takes
-    # the task's own ids; a task the detector never saw is an error naming it
+    # a detector without a label set (one task's, or the oracle on a task's own labels) is asked
+    # in the task's own ids; a task the detector never saw is an error naming it
     task = TASKS.get(OTHER)
     prompt = task.prompt_for(task.initial_state(1_000_001))
-    assert prompted_ids(OracleDetector(), task, prompt) == task.prompted_classes(prompt)
-    only_big = type("Det", (), {"class_names": TASKS.get("pickbig").classes})()
+    assert prompted_ids((), task, prompt) == task.prompted_classes(prompt)
     with pytest.raises(ValueError, match="not trained on"):
-        prompted_ids(only_big, task, prompt)
+        prompted_ids(TASKS.get("pickbig").classes, task, prompt)
 
 
 def test_the_pipeline_trains_shared_perception_once_for_all_its_tasks(tmp_path):

@@ -14,7 +14,7 @@ from srg.sim import SIMULATORS, make_backend
 from srg.tasks import TASKS
 from srg.variants import VARIANTS
 
-from conftest import SMALL_IMAGE, reset_to
+from conftest import SMALL_IMAGE, reset_to, train_toy_models
 
 # seeds of both kinds: demonstrations (below the evaluation splits) and validation trials
 SEEDS = (0, 1, 3, 1_000_000, 1_000_001, 1_000_002, 1_000_003, 1_000_004)
@@ -108,21 +108,8 @@ def test_demos_load_back_with_the_tasks_labels(task_name, demo_dirs, sim_name):
 def trained(task_name, demo_dirs, tmp_path_factory):
     """Toy perception models and every variant trained at the smoke preset on the task's two
     MuJoCo demos."""
-    from srg.perception.frames import load_frames
-    from srg.perception.train import train_depth, train_grasp
-    from srg.presets import PRESETS
-    from srg.train import train_policy
-
     root = tmp_path_factory.mktemp(f"trained_{task_name}")
-    demos = demo_dirs["mujoco"]
-    perception = root / "perception"
-    train_depth(load_frames(demos, "train", 0.5, every=3), perception, steps=2, batch=2, lr=1e-3, width=4,
-                augment_prob=0.5, progress=False)
-    train_grasp(load_frames(demos, "train", 0.5, cameras=("front",), every=3), perception, steps=2, batch=2,
-                lr=1e-3, width=4, augment_prob=0.5, progress=False)
-    results = {name: train_policy(task_name, "mujoco", VARIANTS.get(name), PRESETS.get("smoke"), out=root / name,
-                                  demo_dir=demos, progress=False, device="cpu") for name in VARIANTS.names()}
-    return root, results
+    return root, train_toy_models(task_name, demo_dirs["mujoco"], root)
 
 
 @pytest.mark.parametrize("variant", VARIANTS.names())

@@ -48,9 +48,9 @@ def grasp_labels(task: Task, backend: SimBackend, front_seg: np.ndarray, present
     T = backend.camera_pose(camera)
     boxes, classes, visible = [], [], []
     for o in task.objects:
+        classes.append(task.class_id(o.name))
         if o.name not in present:
             boxes.append(np.full(5, np.nan))
-            classes.append(task.class_id(o.name))
             visible.append(0.0)
             continue
         g = task.grasp(backend, o.name)
@@ -59,6 +59,5 @@ def grasp_labels(task: Task, backend: SimBackend, front_seg: np.ndarray, present
         n = int(mask.sum())
         seen = float((front_seg[mask] == backend.scene.seg_id(o.name)).sum() / n) if n else 0.0
         boxes.append(box)
-        classes.append(task.class_id(o.name))
         visible.append(seen)
     return np.array(boxes, np.float32), np.array(classes, np.int16), np.array(visible, np.float32)

@@ -77,8 +77,6 @@ def evaluate_grasp(frames, detector, depth_provider, rng_seed: int) -> list[dict
     with the renderer's depth. The detector's own error uses the renderer's depth for the
     predicted box too (`*_oracle_depth`); the deployed pipeline converts the predicted box with
     the depth provider's estimate."""
-    from types import SimpleNamespace
-
     from srg.perception.grasp import prompted_ids
     from srg.tasks import TASKS
 
@@ -93,7 +91,6 @@ def evaluate_grasp(frames, detector, depth_provider, rng_seed: int) -> list[dict
     # frames are batched by task and prompt, so that each batch asks the detector one question, in
     # its label set (the frames' own, which the oracle's labels use, unless it has one)
     names = getattr(detector, "class_names", ()) or frames.class_names
-    asked = SimpleNamespace(class_names=names)
     by_prompt = {(t, p): np.flatnonzero((frames.task == t) & (frames.prompt == p))
                  for t, p in sorted(set(zip(frames.task, frames.prompt)))}
     rows = []
@@ -104,7 +101,7 @@ def evaluate_grasp(frames, detector, depth_provider, rng_seed: int) -> list[dict
                                     for b in _batches(len(members))):
             rgb = exposed_batch(frames, idx, rng, exposures_ms=t)
             est = depth_provider.estimate(rgb, ["front"] * len(idx), oracle=oracle_depth[idx]).cpu()
-            det = detector.detect(rgb, est, prompted_ids(asked, TASKS.get(task), prompt), labels=labels[idx])
+            det = detector.detect(rgb, est, prompted_ids(names, TASKS.get(task), prompt), labels=labels[idx])
             for j, i in enumerate(idx):
                 hit = bool(det.detected[j])
                 detected.append(hit)

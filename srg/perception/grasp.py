@@ -300,20 +300,19 @@ class LearnedDetector:
         return decode(heat, reg, prompt_classes)
 
 
-def prompted_ids(detector, task, prompt: str) -> tuple[int, ...]:
-    """The class ids to ask `detector` for, for what `prompt` asks of `task`: the task's own
-    class ids, or their places in the detector's label set where it has one (a detector
-    trained over several tasks)."""
+def prompted_ids(class_names: Sequence[str], task, prompt: str) -> tuple[int, ...]:
+    """The class ids to ask a detector for, for what `prompt` asks of `task`: the task's own
+    class ids when the detector has no label set of its own (empty `class_names`: the oracle, a
+    detector of one task), else their places in its label set (one trained over several tasks)."""
     local = task.prompted_classes(prompt)
-    names = getattr(detector, "class_names", ())
-    if not names:
+    if not class_names:
         return local
     wanted = [task.classes[c] for c in local]
-    missing = [n for n in wanted if n not in names]
+    missing = [n for n in wanted if n not in class_names]
     if missing:
         raise ValueError(f"the grasp detector was not trained on {', '.join(missing)} ({task.name}); train it over "
                          f"that task's demos too")
-    return tuple(names.index(n) for n in wanted)
+    return tuple(class_names.index(n) for n in wanted)
 
 
 # ------------------------------------------------------------------------------ YOLO11-OBB

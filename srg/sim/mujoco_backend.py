@@ -101,6 +101,9 @@ class MujocoBackend:
         self._add_world(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
+        # poses are derived quantities: computed now, a fresh backend's cameras and bodies are
+        # where the model puts them (as PyBullet's are), not at the origin until the first step
+        mujoco.mj_forward(self.model, self.data)
         m = self.model
         jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
         self._arm_qadr = np.array([m.jnt_qposadr[jid(n)] for n in ARM_JOINTS])
