@@ -597,47 +597,62 @@ PHASES = ("data", "augmentation", "forward", "backward", "optimiser", "ema")
 
 
 def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", trials: int | None = None,
-               exposures: list[float] | None = None, layout: Layout | None = None, device: str = "cpu") -> dict:
+               exposures: list[float] | None = None, layout: Layout | None = None, device: str = "cpu",
+               backend: str = "local", address: str | None = None) -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells: by default a trained
     model's whole validation sweep (every exposure, the preset's trials at each), as `make table1`
     runs it. Episodes per minute on the wall clock of the whole sweep (the parent's model check,
     workers' start-up and first episodes included: the figure the targets are on), and after each
     worker's first episode (steady state); and where an episode's time goes (from the one-worker
-    run)."""
+    run). With `backend="ray"`, the same cells once more on two Ray actors (a local Ray, or the
+    cluster at `address`), beside the two-worker local pool, and whether its rows are the pool's."""
     import tempfile
 
     from srg.camera import EXPOSURES_MS
+    from srg.cluster import check_backend
     from srg.eval import sweep
     from srg.store import read_rows
 
+    check_backend(backend)
     trials = trials or preset.eval.trials
     exposures = list(exposures or EXPOSURES_MS)  # as `srg eval --exposures` parses them
     episodes = trials * len(exposures)
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
               "split": "val", "exposures_ms": exposures, "trials": trials, "episodes": episodes,
               "target_two_over_one": 1.9, "workers": {}}
+    runs = [("local", 1), ("local", 2)] + ([("ray", 2)] if backend == "ray" else [])
     with tempfile.TemporaryDirectory() as tmp:
-        for workers in (1, 2):
+        for run_backend, workers in runs:
+            out = Path(tmp) / f"{run_backend}{workers}.csv"
             before = cpu_steal()
-            r = sweep(task, sim, variant, preset, exposures=exposures, trials=trials, workers=workers,
-                      out=Path(tmp) / f"workers{workers}.csv", progress=False, layout=layout, split="val",
-                      device=device)
+            r = sweep(task, sim, variant, preset, exposures=exposures, trials=trials, workers=workers, out=out,
+                      progress=False, layout=layout, split="val", device=device, backend=run_backend,
+                      address=address)
             steal = _steal_share(before, cpu_steal())
             rows = r.pop("seconds_by_part")
-            result["workers"][str(workers)] = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),
-                                               "steady_episodes_per_minute": r["episodes_per_minute"],
-                                               "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"],
-                                               "cpu_steal": steal}
+            figures = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),
+                       "steady_episodes_per_minute": r["episodes_per_minute"],
+                       "wall_seconds": r["wall_seconds"], "tsr": r["tsr_of_ran"], "cpu_steal": steal}
+            if run_backend == "ray":
+                same = lambda path: sorted(tuple(sorted((k, v) for k, v in x.items() if k != "wall_seconds"))
+                                           for x in read_rows(path))
+                result["ray"] = {**figures, "workers": workers, "address": address or "local",
+                                 "rows_equal_local": same(out) == same(Path(tmp) / "local2.csv")}
+                continue
+            result["workers"][str(workers)] = figures
             if workers == 1:
-                episode_seconds = sum(float(x["wall_seconds"]) for x in read_rows(Path(tmp) / "workers1.csv"))
+                episode_seconds = sum(float(x["wall_seconds"]) for x in read_rows(out))
                 parts = {k: v / episode_seconds for k, v in rows.items()}
                 parts["other"] = max(0.0, 1.0 - sum(parts.values()))
                 result["share_of_episode_time"] = {k: round(v, 3) for k, v in parts.items()}
                 result["seconds_per_episode"] = round(episode_seconds / episodes, 3)
+            result["devices"] = r["devices"]
     one, two = (result["workers"][w]["episodes_per_minute"] for w in ("1", "2"))
     result["two_over_one"] = round(two / one, 2)
     one, two = (result["workers"][w]["steady_episodes_per_minute"] for w in ("1", "2"))
     result["two_over_one_steady"] = round(two / one, 2) if one and two else None
-    result["devices"] = r["devices"]
+    if "ray" in result:
+        result["ray_over_local_two_workers"] = round(result["ray"]["episodes_per_minute"] /
+                                                     result["workers"]["2"]["episodes_per_minute"], 2)
     result["provenance"] = provenance(preset=preset.name, sim=sim, task=task, variant=variant, device=device)
     return result

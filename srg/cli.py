@@ -55,6 +55,8 @@ def _validate(args) -> None:
         from srg.variants import VARIANTS
 
         VARIANTS.get(args.variant)
+    if getattr(args, "address", None) and getattr(args, "backend", "local") != "ray":
+        raise ValueError("--address names a Ray cluster; it needs --backend ray")
 
 
 def cmd_list(args) -> None:
@@ -214,7 +216,17 @@ def cmd_eval(args) -> None:
     _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
                 trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh,
                 layout=args.layout, repair=args.repair, allow_partial=args.allow_partial, split=args.split,
-                train_seed=args.train_seed, device=args.device))
+                train_seed=args.train_seed, device=args.device, backend=args.backend, address=args.address,
+                record=args.record))
+
+
+def cmd_viz(args) -> None:
+    from srg.recording import record_episode
+
+    result = record_episode(args.episode, args.preset_obj, args.layout, split=args.split, train_sim=args.train_sim,
+                            train_seed=args.train_seed, out=args.out, device=args.device)
+    print(f"recording: {result['recording']} (open it with `rerun {result['recording']}`)", file=sys.stderr)
+    _emit(result)
 
 
 def cmd_report(args) -> None:
@@ -261,7 +273,8 @@ def cmd_bench(args) -> None:
         from srg.eval import parse_exposures
 
         result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, trials=args.episodes,
-                            exposures=parse_exposures(args.exposures), layout=args.layout, device=args.device)
+                            exposures=parse_exposures(args.exposures), layout=args.layout, device=args.device,
+                            backend=args.backend, address=args.address)
     name = "train_profile" if args.what == "train" and args.profile else args.what
     write_json_atomic(args.out or args.layout.bench(name), result)
     _emit(result)
@@ -353,7 +366,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="trial seeds: test (default) for the tables alone, val for whatever chooses")
     p.add_argument("--exposures", default=None, help="comma-separated ms (default: the ten of the paper)")
     p.add_argument("--trials", type=int, default=None, help="episodes per exposure (default: the preset's)")
-    p.add_argument("--workers", type=int, default=None, help="spawn processes (default: the preset's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="spawn processes, or Ray actors with --backend ray (default: the preset's)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="local: spawn processes here; ray: Ray actors (pip install -e '.[cluster]')")
+    p.add_argument("--address", default=None,
+                   help="--backend ray: the cluster to join (auto, or host:port); default a local Ray")
     p.add_argument("--train-sim", default=None, help="evaluate the model trained in this simulator (cross-sim)")
     p.add_argument("--device", default="auto", help=DEVICE_HELP + "; auto spreads the workers over the GPUs")
     p.add_argument("--fresh", action="store_true", help="replace this model's rows of the split from another checkpoint")
@@ -363,7 +381,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="drop rows of episodes.csv that do not parse (a backup of the file is kept beside it)")
     p.add_argument("--allow-partial", action="store_true",
                    help="sweep a checkpoint short of its preset's steps (its rows' checkpoint reads <hash>+partial<step>)")
+    p.add_argument("--record", type=int, default=0, metavar="N",
+                   help="keep the first N trials of every exposure as rerun recordings, under recordings/ beside the rows")
     p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("viz", help="re-run one evaluation episode from its seed into a rerun recording (.rrd)")
+    _add_common(p, task=False, sim=False, seed=False, out=True)
+    p.add_argument("--episode", required=True, help="task,sim,variant,exposure_ms,trial (e.g. pickcup,mujoco,full,100,3)")
+    p.add_argument("--split", choices=["test", "val"], default="test", help="the trial's seed range")
+    p.add_argument("--train-sim", default=None, help="the model trained in this simulator (default: the episode's)")
+    p.add_argument("--train-seed", type=_train_seed, default=0, help="which training of the variant (default 0)")
+    p.add_argument("--device", default="cpu", help=DEVICE_HELP)
+    p.set_defaults(func=cmd_viz, task=None, sim=None, variant=None)
 
     p = sub.add_parser("report", help="Table 1, its comparison with the paper, plots and claims from episodes.csv")
     _add_common(p, task=False, seed=False)
@@ -400,6 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
     p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")
     p.add_argument("--threads", type=int, default=None, help="`bench train --profile`: torch threads (default: all cores)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="`bench eval`: ray also sweeps the cells on two Ray actors, beside the local pool")
+    p.add_argument("--address", default=None, help="`bench eval --backend ray`: the cluster (default a local Ray)")
     p.add_argument("--device", default="cpu",
                    help=DEVICE_HELP + "; `bench policy|perception|eval|train --profile` (default cpu)")
     p.set_defaults(func=cmd_bench, task=None, sim=None)
@@ -407,6 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from srg.cluster import ClusterError
     from srg.config import ConfigError
     from srg.data.demos import DemoLoadError
     from srg.pipeline import PipelineError
@@ -419,7 +452,7 @@ def main(argv=None) -> int:
         _validate(args)
         args.func(args)
     except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, StoreError, ConfigError,
-            PipelineError, DemoLoadError) as e:
+            PipelineError, DemoLoadError, ClusterError) as e:
         print(f"srg {args.command}: error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -3,6 +3,7 @@
     srg eval --task pickbig --sim mujoco --variant full --preset cpu [--split test|val]
              [--train-seed 0] [--exposures 10,100] [--trials 20] [--workers 2]
              [--train-sim pybullet] [--fresh] [--out FILE] [--check] [--repair] [--allow-partial]
+             [--backend local|ray] [--address ADDRESS]
 
 Every (exposure, trial) cell of a split is one episode. Trial i starts from the same scene (seed
 `trial_seed(i, split)`: placement and jitter) and the same sensor-noise stream for every variant,
@@ -20,7 +21,8 @@ silently: a row's `checkpoint` is the hash of the policy checkpoint and of the p
 the variant reads (`model_hash`), and when it changes the command stops and asks for `--fresh`
 (drop that model's old rows) or another `--out`. Workers are spawn processes (OpenGL contexts
 do not survive a fork), each with its own simulator, renderer and models on one torch thread,
-so a cell's row does not depend on how many workers ran the sweep.
+so a cell's row does not depend on how many workers ran the sweep. `--backend ray` runs the
+same workers as Ray actors, on a cluster (`srg.cluster`), with the same rows.
 
 What can go wrong stops with a named error, never a wait without end: the model (policy and the
 perception weights it reads) is loaded once in the parent before any worker starts; a worker
@@ -128,11 +130,14 @@ class PolicyRunner:
         self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
         self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
         self.timings = {"perception": 0.0, "policy": 0.0}  # wall seconds, for `srg bench eval`
+        self.tracing = False  # set while an episode is recorded: `trace` then holds each step's outputs
+        self.trace: dict = {}
 
     def reset(self, seed: int) -> None:
         self.policy.reset()
         self.generator = self.torch.Generator().manual_seed(int(seed))
         self.last_prompt = None
+        self.trace = {}
         if self.smoother is not None:
             self.smoother.reset()
 
@@ -151,6 +156,8 @@ class PolicyRunner:
             labels = np.concatenate([boxes, classes[:, None].astype(np.float32)], 1)[None]
         asked = prompted_ids(getattr(self.detector, "class_names", ()), self.task, task_prompt)
         det = self.detector.detect(rgb, depth_front, asked, labels=labels)
+        if self.tracing:
+            self.trace["box"] = det.boxes[0] if det.detected[0] else None
         K, world_T_cam = env.backend.camera_intrinsics("front"), env.backend.camera_pose("front")
         measurement = None
         if det.detected[0]:
@@ -178,6 +185,8 @@ class PolicyRunner:
                                self.device)
             est = {c: self.depth.estimate(rgb[c], [c], oracle=oracle[c]) for c in self.estimated_cameras}
             depth = {c: est[c] for c in self.depth_cameras}
+            if self.tracing:
+                self.trace["depth"] = {c: d[0, 0].float().cpu().numpy() for c, d in est.items()}
             if self.detector is not None:
                 grasp_prompt = self._prompt(env, rgb["front"], est["front"], obs["task_prompt"])[None]
         t1 = time.perf_counter()
@@ -186,19 +195,31 @@ class PolicyRunner:
         action = self.policy.select_action(to_device(o, self.device), self.generator).cpu().numpy()
         self.timings["perception"] += t1 - t0
         self.timings["policy"] += time.perf_counter() - t1
+        if self.tracing:
+            chunk = self.policy.last_chunk
+            self.trace.update(prompt=None if grasp_prompt is None else grasp_prompt[0],
+                              chunk=None if chunk is None else chunk.float().cpu().numpy())
         return action
 
 
-def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float) -> dict:
-    """One evaluation episode; returns its outcome fields (the row without the model's keys)."""
+def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float, recorder=None) -> dict:
+    """One evaluation episode; returns its outcome fields (the row without the model's keys).
+    `recorder` (srg.recording.EpisodeRecorder) logs every step; it is closed by the caller."""
     t0 = time.perf_counter()
     before = {**env.timings, **runner.timings}
     obs, info = env.reset(seed=seed, options={"exposure_ms": exposure_ms})
     runner.reset(seed * 1000 + int(round(exposure_ms)))
-    done = False
+    runner.tracing = recorder is not None
+    done, step = False, 0
     while not done:
-        obs, _, terminated, truncated, info = env.step(runner.act(obs, env))
+        action = runner.act(obs, env)
+        seen = obs
+        obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
+        if recorder is not None:
+            recorder.log_step(step, seen, runner.trace, action, info)
+        step += 1
+    runner.tracing = False
     return {"seed": seed, "placement": info["placement"], "target": info["target"], "tsr": info["tsr"],
             "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
             "air_closes": info["air_closes"], "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
@@ -225,6 +246,9 @@ class ModelSpec:
     image_size: tuple[int, int]
     devices: tuple[str, ...] = ("cpu",)  # the workers spread over these, one each in turn
     max_steps: int = 0  # an episode's length (0: the task's own; `[eval] max_steps`)
+    train_seed: int = 0
+    record_trials: int = 0  # trials below this are recorded (srg.recording), at every exposure
+    episodes_out: str = ""  # the episodes.csv the rows go to; recordings/ lies beside it
 
 
 _WORKER: dict = {}
@@ -255,24 +279,49 @@ def check_model(spec: ModelSpec) -> None:
         torch.set_num_threads(threads)
 
 
+def build_worker(spec: ModelSpec, device: str) -> dict:
+    """What a sweep worker holds, local process or Ray actor alike: the model on `device` and
+    its simulator (which renders where the simulator renders)."""
+    from srg.env import make_env
+
+    runner = build_runner(spec, device)
+    env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation,
+                   max_steps=spec.max_steps or None)
+    return dict(env=env, runner=runner, spec=spec)
+
+
+def run_cell(worker: dict, cell: tuple[float, int]) -> tuple[float, int, dict]:
+    """One cell's episode, recorded when its trial is among the spec's recorded ones."""
+    exposure_ms, trial = cell
+    spec = worker["spec"]
+    recorder = None
+    if trial < spec.record_trials:
+        from srg.recording import EpisodeRecorder, recording_path
+
+        model = dict(task=spec.task, sim=spec.sim, train_sim=spec.train_sim, variant=spec.variant,
+                     train_seed=spec.train_seed)
+        recorder = EpisodeRecorder(recording_path(Path(spec.episodes_out), model, spec.split, exposure_ms, trial),
+                                   {**model, "preset": spec.preset, "split": spec.split, "exposure_ms": exposure_ms,
+                                    "trial": trial, "checkpoint": spec.checkpoint})
+    outcome = None
+    try:
+        outcome = run_episode(worker["env"], worker["runner"], trial_seed(trial, spec.split), exposure_ms, recorder)
+    finally:
+        if recorder is not None:
+            recorder.close(outcome)
+    return exposure_ms, trial, outcome
+
+
 def _worker_init(spec: ModelSpec, devices) -> None:
-    """A worker's model, on the device it takes from the pool's queue, and its simulator (which
-    renders where the simulator renders)."""
+    """A local worker's model, on the device it takes from the pool's queue."""
     import torch
 
     torch.set_num_threads(1)  # one core per worker; and a row must not depend on the thread count
-    from srg.env import make_env
-
-    runner = build_runner(spec, devices.get())
-    env = make_env(spec.task, spec.sim, image_size=spec.image_size, record_segmentation=runner.needs_segmentation,
-                   max_steps=spec.max_steps or None)
-    _WORKER.update(env=env, runner=runner, spec=spec)
+    _WORKER.update(build_worker(spec, devices.get()))
 
 
 def _worker_run(cell: tuple[float, int]) -> tuple[float, int, dict]:
-    exposure_ms, trial = cell
-    spec = _WORKER["spec"]
-    return exposure_ms, trial, run_episode(_WORKER["env"], _WORKER["runner"], trial_seed(trial, spec.split), exposure_ms)
+    return run_cell(_WORKER, cell)
 
 
 MAX_POOL_RESTARTS = 3  # a worker killed from outside (the OOM killer): its episodes run again
@@ -375,14 +424,20 @@ def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None 
 def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
           progress: bool = True, layout: Layout | None = None, repair: bool = False,
-          allow_partial: bool = False, split: str = "test", train_seed: int = 0, device: str = "auto") -> dict:
+          allow_partial: bool = False, split: str = "test", train_seed: int = 0, device: str = "auto",
+          backend: str = "local", address: str | None = None, record: int = 0) -> dict:
     """Run every missing (exposure, trial) cell of one model on one split, the workers' networks
-    on `device` (auto: spread over the visible GPUs, else the CPU); returns a summary."""
+    on `device` (auto: spread over the visible GPUs, else the CPU), in spawn processes here
+    (`backend="local"`) or in Ray actors (`"ray"`, on the cluster at `address`, else a local
+    one: `srg.cluster`); the first `record` trials of every exposure are kept as rerun recordings
+    beside the episodes file (`srg.recording`); returns a summary."""
+    from srg.cluster import check_backend
     from srg.device import worker_devices
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
     check_split(split)
+    check_backend(backend)
     layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
     SIMULATORS.get(train_sim)
@@ -408,13 +463,17 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     model = model_key(task, sim, variant, preset.name, train_sim, train_seed)
     with model_lock(out, model):
         perception_dir = layout.perception(train_sim, preset.perception_tasks(task))
+        # on Ray the actors take the cluster's GPUs; the driver, which need not have one, checks
+        # the model on its CPU
+        devices = ("cpu",) if backend == "ray" else tuple(str(d) for d in worker_devices(device))
         return _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh,
-                             progress, repair, f"+partial{steps}" if partial else "",
-                             tuple(str(d) for d in worker_devices(device)))
+                             progress, repair, f"+partial{steps}" if partial else "", devices,
+                             dict(backend=backend, address=address, device=device, record=int(record),
+                                  train_seed=int(train_seed)))
 
 
 def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress,
-                  repair, mark, devices) -> dict:
+                  repair, mark, devices, options) -> dict:
     from tqdm import tqdm
 
     from srg.provenance import git_commit
@@ -437,11 +496,12 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
     cells = cells_left(mine, exposures, trials, split)
     summary = {**model, "split": split, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
                "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers,
-               "devices": list(devices)}
+               "backend": options["backend"], "devices": list(devices)}
     if not cells:
         return {**summary, "wall_seconds": 0.0}
     spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint), str(perception_dir),
-                     preset.image_size, devices, preset.eval.max_steps)
+                     preset.image_size, devices, preset.eval.max_steps, options["train_seed"], options["record"],
+                     str(out))
     commit = git_commit()
     t0 = time.perf_counter()
     successes = 0
@@ -462,7 +522,12 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
         bar.set_postfix(tsr=f"{successes / summary['ran']:.2f}")
 
     try:
-        run_cells(spec, cells, workers, record)
+        if options["backend"] == "ray":
+            from srg.cluster import run_cells_ray
+
+            run_cells_ray(spec, cells, workers, record, address=options["address"], device=options["device"])
+        else:
+            run_cells(spec, cells, workers, record)
     finally:
         bar.close()
     # throughput after each worker's first episode, i.e. without spawn start-up and model loading

@@ -141,6 +141,7 @@ class DiffusionPolicy(nn.Module):
     def reset(self) -> None:
         self._obs: deque = deque(maxlen=self.cfg.encoder.n_obs_steps)
         self._actions: deque = deque()
+        self.last_chunk: torch.Tensor | None = None  # (n_action_steps, Da), for recordings
 
     @torch.no_grad()
     def select_action(self, obs: dict, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -152,6 +153,7 @@ class DiffusionPolicy(nn.Module):
             stacked = {k: torch.stack([o[k] for o in self._obs], dim=1) for k in obs if k != "prompt_id"}
             stacked["prompt_id"] = obs["prompt_id"]
             chunk = self.predict_action_chunk(stacked, generator)
+            self.last_chunk = chunk[0]
             self._actions.extend(chunk[0])
         return self._actions.popleft()
 

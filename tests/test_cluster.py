@@ -1,0 +1,66 @@
+"""The Ray backend of the sweep (srg/cluster.py): on a local Ray it writes the rows the local
+spawn pool writes for the same seeds; bad inputs get their errors."""
+
+import builtins
+
+import pytest
+
+from srg.cluster import ClusterError, check_backend, import_ray
+from srg.eval import sweep
+from srg.layout import Layout
+from srg.presets import PRESETS
+from srg.store import read_rows
+
+SMOKE = PRESETS.get("smoke")
+TIMING_FIELDS = {"wall_seconds"}
+
+
+def rows_by_cell(path):
+    return {(r["exposure_ms"], r["trial"]): {k: v for k, v in r.items() if k not in TIMING_FIELDS}
+            for r in read_rows(path)}
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_rows_equal_the_local_pools(smoke_models, local_ray):
+    once = dict(exposures=[10, 100], trials=2, workers=2, progress=False, layout=Layout("smoke", smoke_models))
+    local = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "local.csv", **once)
+    on_ray = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "ray.csv", backend="ray", **once)
+    assert local["ran"] == on_ray["ran"] == 4 and on_ray["backend"] == "ray"
+    assert rows_by_cell(smoke_models / "ray.csv") == rows_by_cell(smoke_models / "local.csv")
+    # the Ray sweep resumes from its own rows like the local one
+    again = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "ray.csv", backend="ray", **once)
+    assert again["ran"] == 0 and again["already_done"] == 4
+    assert local_ray.is_initialized()  # a session the caller started is left running
+
+
+def test_an_unknown_backend_is_an_error():
+    with pytest.raises(ValueError, match="--backend must be one of"):
+        check_backend("slurm")
+
+
+def test_a_missing_ray_says_how_to_install_it(monkeypatch):
+    real_import = builtins.__import__
+
+    def no_ray(name, *args, **kwargs):
+        if name == "ray":
+            raise ImportError("No module named 'ray'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_ray)
+    with pytest.raises(ClusterError, match=r"pip install -e '\.\[cluster\]'"):
+        import_ray()
+
+
+def test_address_without_the_ray_backend_is_an_error(capsys):
+    from srg.cli import main
+
+    assert main(["eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp", "--preset", "smoke",
+                 "--address", "auto"]) == 2
+    assert "--address names a Ray cluster" in capsys.readouterr().err

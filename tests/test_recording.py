@@ -1,0 +1,63 @@
+"""Episode recordings (srg/recording.py): a sweep's recorded episode reads back with rerun's own
+loader and holds every step of what the policy saw and did; recording changes no row; `srg viz`
+re-runs an episode from its seed to the outcome of its logged row."""
+
+import pytest
+
+from srg.eval import sweep
+from srg.layout import Layout
+from srg.presets import PRESETS
+from srg.recording import parse_episode, read_recording, record_episode, recording_path
+from srg.store import read_rows
+
+SMOKE = PRESETS.get("smoke")
+VARIANT = "full"  # every stream: the estimated depth, the detector's box and the grasp prompt
+
+
+@pytest.fixture(scope="module")
+def recorded(smoke_models):
+    out = smoke_models / "results" / "smoke" / "mujoco" / "episodes.csv"
+    once = dict(exposures=[100], trials=2, workers=1, progress=False, layout=Layout("smoke", smoke_models))
+    summary = sweep("pickbig", "mujoco", VARIANT, SMOKE, out=out, record=1, **once)
+    plain = sweep("pickbig", "mujoco", VARIANT, SMOKE, out=smoke_models / "unrecorded.csv", **once)
+    return smoke_models, out, summary, plain
+
+
+def test_a_recorded_episode_reads_back_step_by_step(recorded):
+    root, out, summary, _ = recorded
+    assert summary["ran"] == 2
+    model = dict(task="pickbig", sim="mujoco", train_sim="mujoco", variant=VARIANT, train_seed=0)
+    first = recording_path(out, model, "test", 100, 0)
+    assert first.exists() and not recording_path(out, model, "test", 100, 1).exists()  # only trial 0 is kept
+    assert not list(first.parent.glob("*.tmp*"))
+    steps = int(next(r for r in read_rows(out) if r["trial"] == "0")["steps"])
+    counts = read_recording(first)
+    for entity in ("/cameras/front/rgb", "/cameras/wrist/rgb", "/cameras/front/depth", "/world/tcp",
+                   "/gripper/opening", "/gripper/command", "/cameras/front/rgb/grasp_box"):
+        assert counts.get(entity) == steps, entity
+    assert counts.get("/world/action_chunk", 0) >= 1
+    assert counts.get("/events", 0) >= 1  # at least the episode's end
+    assert counts.get("/episode") == 1
+
+
+def test_recording_changes_no_row(recorded):
+    _, out, _, plain = recorded
+    strip = lambda rows: sorted(({k: v for k, v in r.items() if k != "wall_seconds"} for r in rows),
+                                key=lambda r: int(r["trial"]))
+    assert strip(read_rows(out)) == strip(read_rows(plain["out"]))
+
+
+def test_viz_reruns_an_episode_to_its_logged_outcome(recorded, tmp_path):
+    root, _, _, _ = recorded
+    result = record_episode(f"pickbig,mujoco,{VARIANT},100,1", SMOKE, Layout("smoke", root), out=tmp_path / "e.rrd")
+    assert result["logged_row_agrees"] is True
+    assert read_recording(tmp_path / "e.rrd")["/cameras/front/rgb"] == result["outcome"]["steps"]
+
+
+@pytest.mark.parametrize("text, message", [("pickbig,mujoco,full,100", "task,sim,variant"),
+                                           ("pickbig,mujoco,full,100,-1", "whole number"),
+                                           ("pickbig,mujoco,full,fast,0", "--episode"),
+                                           ("nope,mujoco,full,100,0", "nope")])
+def test_a_bad_episode_is_an_error(text, message):
+    with pytest.raises(Exception, match=message):
+        parse_episode(text)
