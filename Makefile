@@ -23,7 +23,7 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 PIPELINE = $(PY) -m srg pipeline --preset $(PRESET) --sims "$(SIMS)" --tasks "$(TASKS)" --variants "$(VARIANTS)" \
 	--device $(DEVICE) $(if $(CORES),--cores $(CORES)) $(if $(ALLOW_DIRTY),--allow-dirty)
 
-.PHONY: venv test table1 demos perception strips bench clean-venv
+.PHONY: venv test table1 crosssim demos perception strips bench clean-venv
 
 $(STAMP): pyproject.toml requirements.lock
 	@rm -f $(VENV)/.installed-*
@@ -41,6 +41,12 @@ test: $(STAMP)
 # demos -> perception models -> every variant trained -> exposure sweep -> report, per simulator
 table1: $(STAMP)
 	$(PIPELINE) table1
+
+# table1's stages in both simulators, and every model swept in the other one as soon as it is
+# trained, the floors and ceilings, the pixel comparison and results/<preset>/crosssim.{md,csv}
+crosssim: SIMS = mujoco pybullet
+crosssim: $(STAMP)
+	$(PIPELINE) crosssim
 
 demos: $(STAMP)
 	$(PIPELINE) demos

@@ -52,7 +52,7 @@ def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) ->
     return verdict, f"{task}: {a} {_pct(ca.rate)} vs {b} {_pct(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
 
 
-def _combine(results: list[tuple[str, str]]) -> tuple[str, str]:
+def combine_verdicts(results: list[tuple[str, str]]) -> tuple[str, str]:
     """A claim over several tasks holds if it holds in each evaluated one; fails if it fails in any."""
     evaluated = [r for r in results if r[0] != NOT_EVALUATED]
     numbers = "; ".join(dict.fromkeys(r[1] for r in results))  # each distinct fact once
@@ -69,8 +69,8 @@ def full_is_best(metric: str) -> Callable[[Table], tuple[str, str]]:
         for task in table.tasks:
             others = [v for v in table.variants if v != "full"]
             parts = [_greater(table, task, "full", v, metric)[:2] for v in others]
-            results.append(_combine(parts) if parts else (NOT_EVALUATED, f"{task}: no other variant"))
-        return _combine(results) if results else (NOT_EVALUATED, "no tasks")
+            results.append(combine_verdicts(parts) if parts else (NOT_EVALUATED, f"{task}: no other variant"))
+        return combine_verdicts(results) if results else (NOT_EVALUATED, "no tasks")
     return check
 
 
@@ -106,7 +106,7 @@ def dp_collapses_at_extremes(table: Table) -> tuple[str, str]:
         verdict = "fails" if "fails" in parts else "inconclusive" if "inconclusive" in parts else "holds"
         results.append((verdict, f"{task}: DP best {_pct(3 * bound)}, a third {_pct(bound)}; "
                                  f"10 ms {_pct(row[10].rate)}, 170 ms {_pct(row[170].rate)}"))
-    return _combine(results) if results else (NOT_EVALUATED, "no tasks")
+    return combine_verdicts(results) if results else (NOT_EVALUATED, "no tasks")
 
 
 def full_beats_baselines_by(task: str, margin: float):
@@ -115,13 +115,13 @@ def full_beats_baselines_by(task: str, margin: float):
             return NOT_EVALUATED, f"{task} has no results here"
         parts = [_greater(table, task, "full", v, m, by=margin)[:2]
                  for m in ("TSR", "GSR") for v in ("dp", "depth", "augfusion", "graspprompt") if v in table.variants]
-        return _combine(parts) if parts else (NOT_EVALUATED, f"{task}: no baselines")
+        return combine_verdicts(parts) if parts else (NOT_EVALUATED, f"{task}: no baselines")
     return check
 
 
 def full_holds_up_at_extremes(table: Table) -> tuple[str, str]:
     results = [_greater(table, task, "full", "dp", "TSR", EXTREME_EXPOSURES)[:2] for task in table.tasks]
-    return _combine(results) if results else (NOT_EVALUATED, "no tasks")
+    return combine_verdicts(results) if results else (NOT_EVALUATED, "no tasks")
 
 
 CLAIMS = [

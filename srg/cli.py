@@ -43,7 +43,7 @@ def _validate(args) -> None:
 
     if getattr(args, "task", None) is not None:
         TASKS.get(args.task)
-    for name in ("sim", "train_sim"):
+    for name in ("sim", "train_sim", "source_sim"):
         if getattr(args, name, None) is not None:
             SIMULATORS.get(getattr(args, name))
     if getattr(args, "root", None) is not None:
@@ -232,10 +232,30 @@ def cmd_viz(args) -> None:
 def cmd_report(args) -> None:
     from srg.report import report
 
+    if args.crosssim:
+        from srg.crosssim import crosssim_report
+
+        result = crosssim_report(args.preset, args.layout, split=args.split)
+        print(f"cross-simulator report: {result['report']}", file=sys.stderr)
+        _emit(result)
+        return
     result = report(args.preset, args.sim, episodes=args.episodes, preset_obj=args.preset_obj, layout=args.layout,
                     split=args.split)
     print(f"table: {result['table']}", file=sys.stderr)
     _emit(result)
+
+
+def cmd_bounds(args) -> None:
+    from srg.crosssim import bounds
+
+    _emit(bounds(args.task, args.sim, args.source_sim or args.sim, args.preset_obj, args.layout, trials=args.trials,
+                 split=args.split))
+
+
+def cmd_pixels(args) -> None:
+    from srg.crosssim import pixel_difference
+
+    _emit(pixel_difference(args.task, args.preset_obj, args.layout, trials=args.trials, split=args.split))
 
 
 def cmd_bench(args) -> None:
@@ -304,9 +324,12 @@ def cmd_pipeline(args) -> None:
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
 
+    from srg.pipeline import SweepBackend
+
     result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
                           _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
-                          allow_dirty=args.allow_dirty, device=args.device)
+                          allow_dirty=args.allow_dirty, device=args.device,
+                          backend=SweepBackend(args.backend, args.address, args.workers))
     _emit(result)
     if result.get("failed"):
         print(f"srg pipeline: failed: {', '.join(result['failed'])}; see the logs in {result['logs']}", file=sys.stderr)
@@ -399,10 +422,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=Path, default=None, help="default: results/<preset>/<sim>/episodes.csv")
     p.add_argument("--split", choices=["test", "val"], default="test",
                    help="the rows a table is made of (a table never mixes splits); val writes to val/")
+    p.add_argument("--crosssim", action="store_true",
+                   help="the cross-simulator report of every simulator's rows: results/<preset>/crosssim.{md,csv}")
     p.set_defaults(func=cmd_report, task=None)
 
+    p = sub.add_parser("bounds", help="floor and ceiling of a task in a simulator: demonstrations replayed open loop")
+    _add_common(p, seed=False)
+    p.add_argument("--source-sim", default=None, help="where the demonstrations are recorded (default: --sim)")
+    p.add_argument("--trials", type=int, default=None, help="trials of the split (default: the preset's)")
+    p.add_argument("--split", choices=["test", "val"], default="test")
+    p.set_defaults(func=cmd_bounds)
+
+    p = sub.add_parser("pixels", help="MuJoCo's and PyBullet's first frames of the same scenes, compared")
+    _add_common(p, sim=False, seed=False)
+    p.add_argument("--trials", type=int, default=None, help="trials of the split (default: the preset's)")
+    p.add_argument("--split", choices=["test", "val"], default="test")
+    p.set_defaults(func=cmd_pixels, sim=None)
+
     p = sub.add_parser("pipeline", help="the stage graph behind `make table1|demos|perception|strips`")
-    p.add_argument("goal", choices=["table1", "demos", "perception", "strips"])
+    p.add_argument("goal", choices=["table1", "demos", "perception", "strips", "crosssim"])
     _add_common(p, task=False, sim=False, seed=False)
     p.add_argument("--sims", default="mujoco", help="simulators, comma- or space-separated (default mujoco)")
     p.add_argument("--tasks", default="", help="tasks (default: every registered task)")
@@ -412,6 +450,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-dirty", action="store_true",
                    help="train and sweep from uncommitted code (for development; rows read <commit>+dirty)")
     p.add_argument("--device", default="auto", help=DEVICE_HELP + " (for every stage that runs a network)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="where the sweep stages run their episodes: spawn workers here, or Ray actors")
+    p.add_argument("--address", default=None, help="--backend ray: the cluster to join (auto, or host:port)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="--backend ray: actors per sweep (default: the preset's [eval] workers)")
     p.set_defaults(func=cmd_pipeline, task=None, sim=None)
 
     p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")

@@ -210,6 +210,8 @@ def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float, record
     obs, info = env.reset(seed=seed, options={"exposure_ms": exposure_ms})
     runner.reset(seed * 1000 + int(round(exposure_ms)))
     runner.tracing = recorder is not None
+    if recorder is not None:
+        recorder.log_scene(env)
     done, step = False, 0
     while not done:
         action = runner.act(obs, env)

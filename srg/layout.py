@@ -8,6 +8,7 @@
     layout.policy_run("mujoco", ("pickbig", "pickcup"), "dp")  # .../mujoco/pickbig+pickcup/dp: one policy, two tasks
     layout.episodes("mujoco")                  # <root>/results/cpu/mujoco/episodes.csv
     layout.perception_results("mujoco", "pickbig", "depth")  # .../results/cpu/mujoco/pickbig/perception_depth.csv
+    layout.crosssim()                          # <root>/results/cpu/crosssim(.md, .csv, /): both simulators
 
 The root holds `data/` and `runs/` (working files, not in git) and `results/` (what the harness
 reports, committed). It is `--root` or `$SRG_ROOT` when given; otherwise the checkout the code
@@ -98,6 +99,19 @@ class Layout:
 
     def perception_results(self, sim: str, task: str, kind: str) -> Path:
         return self.results(sim) / task / f"perception_{kind}.csv"
+
+    def bounds(self, sim: str) -> Path:
+        """The floor and ceiling episodes evaluated in `sim` (`srg bounds`)."""
+        return self.results(sim) / "bounds.csv"
+
+    def crosssim(self) -> Path:
+        """The cross-simulator report, by stem: crosssim.md and crosssim.csv, and beside them
+        the folder crosssim/ with its claims, plots and the simulators' pixel comparison of each
+        task (pixels_<task>.csv)."""
+        return self.root / "results" / self.preset / "crosssim"
+
+    def pixels(self, task: str) -> Path:
+        return self.crosssim() / f"pixels_{task}.csv"
 
     def bench(self, what: str) -> Path:
         return self.root / "results" / "bench" / f"{what}.json"

@@ -29,6 +29,7 @@ killed pipeline, run again, continues where it stopped.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import subprocess
@@ -41,7 +42,8 @@ from typing import Callable, Sequence
 from srg.layout import Layout, tasks_key
 
 # What starts first among stages that are ready at the same time (lower first).
-PRIORITY = {"sweep": 0, "perception": 1, "train": 2, "perception-eval": 3, "demos": 4, "strip": 5, "report": 6}
+PRIORITY = {"sweep": 0, "crosssim-sweep": 0, "perception": 1, "train": 2, "perception-eval": 3, "demos": 4,
+            "bounds": 5, "pixels": 5, "strip": 5, "report": 6}
 
 
 @dataclass
@@ -62,6 +64,26 @@ class Stage:
 
 class PipelineError(RuntimeError):
     pass
+
+
+@dataclass(frozen=True)
+class SweepBackend:
+    """Where the sweep stages run their episodes: spawn workers on the cores the scheduler
+    grants (`local`), or Ray actors on a cluster (`ray`: the stage holds one local core, for
+    its driver, and runs `workers` actors, by default the preset's `[eval] workers`)."""
+
+    name: str = "local"
+    address: str | None = None
+    workers: int | None = None
+
+    def args(self, granted: int) -> list[str]:
+        if self.name == "local":
+            return ["--workers", str(granted)]
+        return ["--backend", "ray", *(["--address", self.address] if self.address else []),
+                "--workers", str(self.workers or granted)]
+
+    def cores(self, preset) -> tuple[int, int]:
+        return (1, max(1, preset.eval.workers)) if self.name == "local" else (1, 1)
 
 
 @dataclass
@@ -358,9 +380,10 @@ def _train_progress(layout: Layout, sim: str, task: str | Sequence[str], variant
     return progress
 
 
-def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str, seed: int):
-    """(done, progress) of one model's test sweep: done when every cell is written and, where
-    the model is on disk, by it (`srg eval --check`'s test)."""
+def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str, seed: int, train_sim: str | None = None):
+    """(done, progress) of one model's test sweep in `sim` (the model trained in `train_sim`,
+    by default `sim` itself): done when every cell is written and, where the model is on disk,
+    by it (`srg eval --check`'s test)."""
     from srg.camera import EXPOSURES_MS
 
     cells = len(EXPOSURES_MS) * preset.eval.trials
@@ -368,20 +391,22 @@ def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str, seed
     def done() -> bool:
         from srg.eval import missing_cells, stale_rows
 
-        return not (missing_cells(task, sim, variant, preset, layout=layout, train_seed=seed)
-                    or stale_rows(task, sim, variant, preset, layout=layout, train_seed=seed))
+        return not (missing_cells(task, sim, variant, preset, layout=layout, train_seed=seed, train_sim=train_sim)
+                    or stale_rows(task, sim, variant, preset, layout=layout, train_seed=seed, train_sim=train_sim))
 
     def progress() -> tuple[int, int]:
         from srg.store import model_key, model_rows, read_rows
 
-        rows = model_rows(read_rows(layout.episodes(sim)), model_key(task, sim, variant, preset.name, train_seed=seed))
+        rows = model_rows(read_rows(layout.episodes(sim)),
+                          model_key(task, sim, variant, preset.name, train_sim=train_sim, train_seed=seed))
         return min(sum(r["split"] == "test" for r in rows), cells), cells
 
     return done, progress
 
 
 def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str], layout: Layout,
-                  cores: int, device: str = "auto") -> tuple[list[Stage], dict[str, list[str]]]:
+                  cores: int, device: str = "auto",
+                  backend: SweepBackend = SweepBackend()) -> tuple[list[Stage], dict[str, list[str]]]:
     """Every stage of Table 1 for these simulators, tasks and variants, and the targets of each
     make goal (`table1`, `demos`, `perception`); the stages that run networks run them on
     `device` (`srg ... --device`)."""
@@ -439,7 +464,7 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                                                             ("grasp", detector == "learned")) if used)
                 for seed in range(preset.policy.train_seeds):
                     sweeps.append(_model_stages(stages, layout, preset, [*at, *dev], sim, task, v, seed, order,
-                                                cores, demos, reads))
+                                                cores, demos, reads, backend))
         report = f"report {sim}"
         stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", "--preset", p, "--sim", sim, *root),
                             deps=tuple(sweeps)))
@@ -448,7 +473,8 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
 
 
 def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], sim: str, task: str, variant: str,
-                  seed: int, order: int, cores: int, train_deps: tuple[str, ...], sweep_deps: tuple[str, ...]) -> str:
+                  seed: int, order: int, cores: int, train_deps: tuple[str, ...], sweep_deps: tuple[str, ...],
+                  backend: SweepBackend = SweepBackend()) -> str:
     """Add the training and the test sweep of one model (variant, training seed) to `stages`;
     returns the sweep's name. A policy trained over several tasks is one training, which the
     sweeps of all of them wait for."""
@@ -476,8 +502,8 @@ def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], si
     sweep = f"sweep {label}"
     stages.append(Stage(sweep, "sweep",
                         lambda n: _srg("eval", *at, "--variant", variant, *seed_args, "--split", "test",
-                                       "--workers", str(n)),
-                        deps=(train, *sweep_deps), done=done, cores=(1, max(1, preset.eval.workers)),
+                                       *backend.args(n)),
+                        deps=(train, *sweep_deps), done=done, cores=backend.cores(preset),
                         progress=progress, order=order))
     return sweep
 
@@ -490,17 +516,91 @@ def strip_stages(preset, sims: Sequence[str], tasks: Sequence[str], layout: Layo
             for sim in sims for task in tasks]
 
 
-GOALS = ("table1", "demos", "perception", "strips")
-PRODUCING = ("demos", "perception", "perception-eval", "train", "sweep")  # the stages whose outputs a result rests on
+def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
+                    layout: Layout, device: str = "auto", backend: SweepBackend = SweepBackend()) -> list[str]:
+    """Add to Table 1's `stages` (which train every model) what the cross-simulator report needs:
+    every model swept in each other simulator (a sweep that waits only for its model and the
+    perception models it reads, so it runs as soon as the model is trained, beside the model's
+    own sweep), the floor and ceiling of every task for each (source, evaluating) simulator
+    pair, the simulators' pixel comparison of every task, and the report; returns the targets."""
+    from srg.variants import VARIANTS, in_paper_order, perception_used
+
+    if len(sims) != 2:
+        raise PipelineError(f"the cross-simulator goal takes two simulators, got {', '.join(sims) or 'none'} "
+                            "(make crosssim SIMS=\"mujoco pybullet\")")
+    p, root, dev = preset.name, ["--root", str(layout.root)], ["--device", device]
+    names = {s.name for s in stages}
+    deps = [s.name for s in stages if s.kind in ("sweep", "report")]
+    for train_sim, sim in itertools.permutations(sims, 2):
+        for task in tasks:
+            at = ["--task", task, "--sim", sim, "--train-sim", train_sim, "--preset", p, *root, *dev]
+            for order, v in enumerate(in_paper_order(variants)):
+                depth, detector = perception_used(VARIANTS.get(v))
+                seen_by = tasks_key(preset.perception_tasks(task))
+                reads = tuple(f"perception {train_sim}/{seen_by}/{k}" for k, used in
+                              (("depth", depth == "student"), ("grasp", detector == "learned")) if used)
+                for seed in range(preset.policy.train_seeds):
+                    suffix = f"/{v}" + (f"/seed-{seed}" if seed else "")
+                    train = f"train {train_sim}/{tasks_key(preset.training_tasks(task))}{suffix}"
+                    seed_args = ["--train-seed", str(seed)] if seed else []
+                    done, progress = _sweep_state(layout, preset, sim, task, v, seed, train_sim=train_sim)
+                    name = f"crosssim-sweep {sim}/{task}{suffix}/from-{train_sim}"
+                    stages.append(Stage(name, "crosssim-sweep",
+                                        lambda n, at=at, v=v, seed_args=seed_args: _srg(
+                                            "eval", *at, "--variant", v, *seed_args, "--split", "test",
+                                            *backend.args(n)),
+                                        deps=(train, *(r for r in reads if r in names)), done=done,
+                                        cores=backend.cores(preset), progress=progress, order=order))
+                    deps.append(name)
+    for task in tasks:
+        for source, sim in itertools.product(sims, sims):
+            name = f"bounds {sim}/{task}/from-{source}"
+            stages.append(Stage(name, "bounds", lambda n, task=task, sim=sim, source=source: _srg(
+                "bounds", "--task", task, "--sim", sim, "--source-sim", source, "--preset", p, *root),
+                done=_bounds_done(layout, preset, task, sim, source)))
+            deps.append(name)
+        name = f"pixels {task}"
+        stages.append(Stage(name, "pixels", lambda n, task=task: _srg("pixels", "--task", task, "--preset", p, *root),
+                            done=_pixels_done(layout, preset, task)))
+        deps.append(name)
+    report = "report crosssim"
+    stages.append(Stage(report, "report", lambda n: _srg("report", "--crosssim", "--preset", p, *root),
+                        deps=tuple(deps)))
+    return [report]
+
+
+def _bounds_done(layout: Layout, preset, task: str, sim: str, source: str) -> Callable[[], bool]:
+    def done() -> bool:
+        from srg.crosssim import BOUND_POLICIES, read_csv
+
+        have = {(r["policy"], r["trial"]) for r in read_csv(layout.bounds(sim))
+                if (r["task"], r["source_sim"], r["preset"], r["split"]) == (task, source, preset.name, "test")}
+        return all((pol, str(t)) in have for pol in BOUND_POLICIES for t in range(preset.eval.trials))
+    return done
+
+
+def _pixels_done(layout: Layout, preset, task: str) -> Callable[[], bool]:
+    def done() -> bool:
+        from srg.crosssim import read_csv
+
+        rows = read_csv(layout.pixels(task))
+        return {int(r["trial"]) for r in rows if r["split"] == "test"} >= set(range(preset.eval.trials))
+    return done
+
+
+GOALS = ("table1", "demos", "perception", "strips", "crosssim")
+PRODUCING = ("demos", "perception", "perception-eval", "train", "sweep", "crosssim-sweep",
+             "bounds", "pixels")  # the stages whose outputs a result rests on
 
 
 def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
                  layout: Layout, cores: int | None = None, dry_run: bool = False, progress: bool = True,
-                 allow_dirty: bool = False, source_root: Path | None = None, device: str = "auto") -> dict:
-    """Run `goal`'s stages. Stages that make what a result rests on (demos, perception,
-    training, sweeps) run only from committed code: with code or configs changed since the
-    commit the run stops and names the files, unless `allow_dirty` (every row it writes then
-    carries '<commit>+dirty')."""
+                 allow_dirty: bool = False, source_root: Path | None = None, device: str = "auto",
+                 backend: SweepBackend = SweepBackend()) -> dict:
+    """Run `goal`'s stages, the sweeps' episodes on `backend`. Stages that make what a result
+    rests on (demos, perception, training, sweeps) run only from committed code: with code or
+    configs changed since the commit the run stops and names the files, unless `allow_dirty`
+    (every row it writes then carries '<commit>+dirty')."""
     from srg.layout import SOURCE_ROOT
     from srg.provenance import changed_files
 
@@ -512,8 +612,9 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
         stages = strip_stages(preset, sims, tasks, layout)
         targets = [s.name for s in stages]
     else:
-        stages, goals = table1_stages(preset, sims, tasks, variants, layout, cores, device)
-        targets = goals[goal]
+        stages, goals = table1_stages(preset, sims, tasks, variants, layout, cores, device, backend)
+        targets = goals["table1"] + crosssim_stages(stages, preset, sims, tasks, variants, layout, device, backend) \
+            if goal == "crosssim" else goals[goal]
     todo, done = plan(stages, targets)
     changed = changed_files(source_root or SOURCE_ROOT) or []
     if dry_run:

@@ -8,6 +8,7 @@ On the `step` timeline (one per 10 Hz control step) a recording holds:
   cameras/front/rgb, cameras/wrist/rgb   the images after the camera sensor model, as the policy gets them
   cameras/front/depth (and wrist)       the variant's estimated depth, where it estimates one
   cameras/front/rgb/grasp_box            the detector's oriented box of the prompted object
+  world/objects                          the objects on the table at the start (the target green)
   world/tcp                              the TCP trajectory so far, in the robot base frame (metres)
   world/grasp_prompt                     the 6-DoF grasp prompt: its position and closing axis
   world/action_chunk                     the positions of the action chunk the policy last predicted
@@ -47,6 +48,25 @@ def recording_path(episodes_csv: Path, model: dict, split: str, exposure_ms: flo
     return Path(episodes_csv).parent / "recordings" / model["task"] / run / name
 
 
+def viewer_layout():
+    """How the viewer lays a recording out when it opens: the cameras on the left (the front
+    image with the detector's box, its estimated depth, the wrist image), the 3D scene, the
+    gripper and the events on the right."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial2DView(origin="cameras/front/rgb", name="front (sensor model) + grasp box"),
+                         rrb.Spatial2DView(origin="cameras/front/depth", name="front: estimated depth"),
+                         rrb.Spatial2DView(origin="cameras/wrist/rgb", name="wrist (sensor model)")),
+            rrb.Vertical(rrb.Spatial3DView(origin="world", name="TCP, grasp prompt, action chunk"),
+                         rrb.TimeSeriesView(origin="gripper", name="gripper"),
+                         rrb.TextLogView(origin="events", name="events"),
+                         row_shares=[3, 1, 1]),
+            column_shares=[2, 3]),
+        collapse_panels=True)
+
+
 class EpisodeRecorder:
     """Logs one episode to `path` (through a temporary file, renamed by `close`)."""
 
@@ -58,11 +78,22 @@ class EpisodeRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = self.path.with_name(self.path.name + f".tmp{os.getpid()}")
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.path.stem)
-        self.rec.save(str(self.tmp))
+        self.rec.save(str(self.tmp), default_blueprint=viewer_layout())
         self.description = dict(description)
         self.tcp: list[np.ndarray] = []
         self.counts = {"grasp_attempts": 0, "grasp_successes": 0}
         self.chunk_id = None
+
+    def log_scene(self, env) -> None:
+        """The objects on the table where the episode starts (the target marked), in 3D."""
+        rr = self.rr
+        names = list(env.initial_state.present)
+        points = np.array([env.backend.body_pose(n)[0] for n in names])
+        target = env.initial_state.target
+        self.rec.set_time("step", sequence=0)
+        self.rec.log("world/objects", rr.Points3D(points, radii=0.012, labels=names,
+                                                  colors=[(60, 220, 90) if n == target else (170, 170, 170)
+                                                          for n in names]))
 
     def log_step(self, step: int, obs: dict, trace: dict, action: np.ndarray, info: dict) -> None:
         """The observation the policy acted on at `step`, what its runner made of it (`trace`:

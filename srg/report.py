@@ -84,9 +84,11 @@ class Table:
     several training seeds, and every difference use the trial-clustered estimate of
     `srg.stats` (the seed as the outer level)."""
 
-    def __init__(self, rows: list[dict], preset: str, sim: str):
-        self.preset, self.sim = preset, sim
-        rows = [r for r in rows if r["preset"] == preset and r["sim"] == sim and r["train_sim"] == sim]
+    def __init__(self, rows: list[dict], preset: str, sim: str, train_sim: str | None = None):
+        """The rows of models trained in `train_sim` (default: `sim` itself; another simulator
+        for the cross-simulator report) and evaluated in `sim`."""
+        self.preset, self.sim, self.train_sim = preset, sim, train_sim or sim
+        rows = [r for r in rows if r["preset"] == preset and r["sim"] == sim and r["train_sim"] == self.train_sim]
         splits = sorted({r["split"] for r in rows})
         if len(splits) > 1:
             raise StoreError(f"rows of the splits {', '.join(splits)} in one table of {preset}/{sim}: a table is made "

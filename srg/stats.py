@@ -191,3 +191,19 @@ def paired_difference(a: Estimate, b: Estimate) -> tuple[float, float, float]:
     lo = d - math.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * rho * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
     hi = d + math.sqrt(max(0.0, (u1 - p1) ** 2 - 2 * rho * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2))
     return d, lo, hi
+
+
+def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[float, float, float]:
+    """Σ w_i · estimate_i and its 95% interval, for rates measured on the same trials (a
+    difference of differences: how much more one model drops than another). The per-trial
+    pseudo-values are combined trial by trial, so every correlation the shared trials carry is
+    kept; the variance is their spread over the trials (s² / N, Student's t at N − 1). A seed
+    part of several training seeds is not in it: with one seed per model, as the presets train,
+    there is none."""
+    value = float(sum(w * e.value for w, e in zip(weights, estimates)))
+    common = sorted(set.intersection(*(set(e.trial_values) for e in estimates)))
+    if len(common) < 2:
+        return value, -math.inf, math.inf
+    y = np.array([sum(w * e.trial_values[i] for w, e in zip(weights, estimates)) for i in common])
+    half = float(stats.t.ppf(0.975, len(common) - 1)) * float(y.std(ddof=1)) / math.sqrt(len(common))
+    return value, value - half, value + half

@@ -277,12 +277,13 @@ def model_lock(path: Path, model: dict):
         yield
 
 
-def append_row(path: Path, row: dict) -> None:
+def append_row(path: Path, row: dict, fields: list[str] = EPISODE_FIELDS) -> None:
     """Add one row to `path` under its lock and flush it. The file is opened for each row, so a
     rewrite by `drop_model_rows` is never written past, and a torn line that another writer left
-    when it was killed is dropped first."""
+    when it was killed is dropped first. `fields`: the file's columns (an episodes file's by
+    default)."""
     line = io.StringIO(newline="")
-    writer = csv.DictWriter(line, EPISODE_FIELDS)
+    writer = csv.DictWriter(line, fields)
     with _file_lock(path), open(path, "a+b") as f:
         _drop_torn_tail(f)
         f.seek(0, os.SEEK_END)

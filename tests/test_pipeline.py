@@ -284,3 +284,40 @@ def test_each_training_seed_is_a_model_with_its_own_training_and_sweep(tmp_path)
         assert ("--train-seed" in argv) == bool(seed)
     assert layout.policy_run(sim, task, variant, 1) == layout.policy_run(sim, task, variant) / "seed-1"
     assert {f"sweep {where}", f"sweep {where}/seed-1"} <= set(by_name[f"report {sim}"].deps)
+
+
+def test_the_crosssim_goal_sweeps_each_model_in_the_other_simulator_once_it_is_trained(tmp_path):
+    """Every model trained in one simulator is swept in the other as soon as its training (and
+    the perception models of its own simulator that it reads) are done, not after the table;
+    the report waits for those sweeps, the own sweeps, the bounds and the pixels."""
+    import itertools
+
+    from srg.pipeline import SweepBackend, crosssim_stages
+
+    layout = Layout("smoke", tmp_path)
+    sims = SIMULATORS.names()
+    if len(sims) != 2:
+        pytest.skip("the cross-simulator goal compares two simulators")
+    stages, targets = table1_stages(SMOKE, sims, TASKS.names(), VARIANTS.names(), layout, cores=2)
+    report = crosssim_stages(stages, SMOKE, sims, TASKS.names(), VARIANTS.names(), layout)
+    by_name = {s.name: s for s in stages}
+    assert len({s.name for s in stages}) == len(stages)
+    cross = [s for s in stages if s.kind == "crosssim-sweep"]
+    assert len(cross) == 2 * len(TASKS.names()) * len(VARIANTS.names()) * SMOKE.policy.train_seeds
+    for (train_sim, sim), task, variant in itertools.product(itertools.permutations(sims, 2), TASKS.names(),
+                                                             VARIANTS.names()):
+        s = by_name[f"crosssim-sweep {sim}/{task}/{variant}/from-{train_sim}"]
+        assert s.deps[0] == f"train {train_sim}/{task}/{variant}"
+        assert all(d.startswith((f"train {train_sim}/", f"perception {train_sim}/")) for d in s.deps)
+        argv = s.command(1)
+        assert argv[argv.index("--sim") + 1] == sim and argv[argv.index("--train-sim") + 1] == train_sim
+    final = by_name[report[0]]
+    assert {s.name for s in cross} <= set(final.deps)
+    assert {s.name for s in stages if s.kind in ("sweep", "bounds", "pixels")} <= set(final.deps)
+    todo, _ = plan(stages, targets["table1"] + report)
+    assert {s.kind for s in todo} >= {"crosssim-sweep", "bounds", "pixels", "report"}
+    with pytest.raises(PipelineError, match="two simulators"):
+        crosssim_stages(stages, SMOKE, sims[:1], TASKS.names(), VARIANTS.names(), layout)
+    ray = SweepBackend("ray", "auto", 16)
+    assert ray.args(1) == ["--backend", "ray", "--address", "auto", "--workers", "16"] and ray.cores(SMOKE) == (1, 1)
+    assert SweepBackend().args(2) == ["--workers", "2"]

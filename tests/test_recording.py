@@ -37,7 +37,7 @@ def test_a_recorded_episode_reads_back_step_by_step(recorded):
         assert counts.get(entity) == steps, entity
     assert counts.get("/world/action_chunk", 0) >= 1
     assert counts.get("/events", 0) >= 1  # at least the episode's end
-    assert counts.get("/episode") == 1
+    assert counts.get("/episode") == 1 and counts.get("/world/objects") == 1
 
 
 def test_recording_changes_no_row(recorded):

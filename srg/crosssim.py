@@ -1,0 +1,531 @@
+"""Does a result survive a change of simulator?
+
+    srg eval --sim pybullet --train-sim mujoco ...   # a model swept in the other simulator
+    srg bounds --task pickcup --sim pybullet --source-sim mujoco --preset cpu
+    srg pixels --task pickcup --preset cpu
+    srg report --crosssim --preset cpu               # results/<preset>/crosssim.{md,csv} and crosssim/
+
+Three kinds of evidence, each from its own file, read by the report:
+
+- The cross-simulator sweeps: every model trained in one simulator evaluated in the other, on
+  the same test trials (the same scenes: a trial's seed fixes the placement in both), its rows
+  in the evaluating simulator's episodes.csv with `train_sim` set. The drop of a model from its
+  own simulator to the other is paired over those trials (`srg.stats.paired_difference`), and
+  the paper's argument (spatial inputs generalise) predicts the full model drops least: a
+  claim checked with the difference of drops (`srg.stats.paired_contrast`).
+- Whether the two simulators rank the variants alike (each variant trained and evaluated in
+  one simulator against the same in the other), with the real-to-sim literature's metrics
+  (SimplerEnv): Pearson r of the variants' AVG TSR, and MMRV, the mean over variants of the
+  largest TSR gap (in the reference simulator, the first by name) to a variant whose order the
+  other simulator flips; per task and over all cells, with percentile bootstrap intervals over
+  scenes (scipy.stats.bootstrap, the trials of each task resampled).
+- Floor and ceiling per task and simulator pair (`srg bounds`, results/<preset>/<sim>/bounds.csv),
+  as RoboVerse's benchmark places its policies: the expert's demonstration of each test seed,
+  recorded in the source simulator, replayed open loop in the evaluating one (`replay`, the
+  ceiling: what the actions alone achieve there) and a policy that holds the demonstration's
+  first action (`hold_first`, the floor).
+- The simulators' images of the same scenes (`srg pixels`): the mean absolute difference of
+  MuJoCo's and PyBullet's frames of each test seed, noise-free at the nominal exposure and
+  after the camera sensor model at 100 ms (the same noise stream in both), per camera.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+
+from srg.camera import EXPOSURES_MS
+from srg.layout import Layout
+
+BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
+                 "grasp_successes", "steps", "end_reason", "git_commit"]
+BOUND_POLICIES = ("replay", "hold_first")
+BOUNDS_IMAGE_SIZE = (48, 64)  # the bounds' policies never look: the smallest render keeps them cheap
+PIXEL_FIELDS = ["task", "sim_a", "sim_b", "split", "trial", "seed", "camera", "nominal_mad", "exposed_mad",
+                "exposure_ms"]
+PIXEL_EXPOSURE_MS = 100.0
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 0
+
+
+class CrossSimError(ValueError):
+    pass
+
+
+# -------------------------------------------------------------------- floor and ceiling
+
+
+def expert_actions(env, seed: int) -> tuple[list[np.ndarray], dict]:
+    """The expert's episode of `seed` in `env` (its actions and outcome), with the expert's
+    random stream of `srg expert` and the demonstrations."""
+    env.reset(seed=seed)
+    expert = env.task.expert(np.random.default_rng(np.random.SeedSequence([seed, 31])))
+    expert.reset(env.backend, env.initial_state.target)
+    actions = []
+    while True:
+        action = np.asarray(expert.act(env.backend), np.float64)
+        actions.append(action)
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return actions, info
+
+
+def play_open_loop(env, seed: int, actions: list[np.ndarray]) -> dict:
+    """`actions` in order from the scene of `seed`, the last one held once they run out, until
+    the episode ends."""
+    env.reset(seed=seed)
+    step = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(actions[min(step, len(actions) - 1)])
+        step += 1
+        if terminated or truncated:
+            return info
+
+
+def bounds(task: str, sim: str, source_sim: str, preset, layout: Layout | None = None, trials: int | None = None,
+           split: str = "test", progress: bool = True) -> dict:
+    """The floor and ceiling of `task` in `sim` from the demonstrations of `source_sim` on the
+    split's trials: one row per (policy, trial) appended to `Layout.bounds(sim)`, skipping the
+    rows already there (a killed run resumes)."""
+    from tqdm import tqdm
+
+    from srg.env import make_env
+    from srg.eval import check_split, trial_seed
+    from srg.provenance import git_commit
+    from srg.sim import SIMULATORS
+    from srg.store import append_row
+    from srg.tasks import TASKS
+
+    TASKS.get(task), SIMULATORS.get(sim), SIMULATORS.get(source_sim), check_split(split)
+    layout = layout or Layout(preset.name)
+    trials = int(trials if trials is not None else preset.eval.trials)
+    out = layout.bounds(sim)
+    done = {(r["policy"], int(r["trial"])) for r in read_csv(out)
+            if (r["task"], r["source_sim"], r["preset"], r["split"]) == (task, source_sim, preset.name, split)}
+    left = [t for t in range(trials) if any((p, t) not in done for p in BOUND_POLICIES)]
+    summary = {"task": task, "sim": sim, "source_sim": source_sim, "split": split, "trials": trials,
+               "out": str(out), "ran": 0}
+    if not left:
+        return summary
+    make = lambda s: make_env(task, s, image_size=BOUNDS_IMAGE_SIZE, max_steps=preset.eval.max_steps or None)
+    source = make(source_sim)
+    target = source if source_sim == sim else make(sim)
+    commit = git_commit()
+    try:
+        for trial in tqdm(left, desc=f"bounds {task} {source_sim}->{sim}", unit="trial", disable=not progress):
+            seed = trial_seed(trial, split)
+            actions, _ = expert_actions(source, seed)
+            for policy in BOUND_POLICIES:
+                if (policy, trial) in done:
+                    continue
+                info = play_open_loop(target, seed, actions if policy == "replay" else actions[:1])
+                append_row(out, {"task": task, "sim": sim, "source_sim": source_sim, "policy": policy,
+                                 "preset": preset.name, "split": split, "trial": trial, "seed": seed,
+                                 "tsr": info["tsr"], "grasp_attempts": info["grasp_attempts"],
+                                 "grasp_successes": info["grasp_successes"], "steps": info["steps"],
+                                 "end_reason": info["end_reason"], "git_commit": commit}, BOUNDS_FIELDS)
+                summary["ran"] += 1
+    finally:
+        source.close()
+        if target is not source:
+            target.close()
+    return summary
+
+
+def read_csv(path: Path) -> list[dict]:
+    if not Path(path).exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# --------------------------------------------------------------------------- the pixels
+
+
+def pixel_difference(task: str, preset, layout: Layout | None = None, trials: int | None = None,
+                     split: str = "test", sims: tuple[str, str] | None = None) -> dict:
+    """The two simulators' first frames of the split's trials, compared pixel by pixel (mean
+    absolute difference of the 8-bit images, per camera), noise-free at the nominal exposure
+    and after the sensor model at PIXEL_EXPOSURE_MS; written whole to `Layout.pixels(task)`."""
+    from srg.env import make_env
+    from srg.eval import check_split, trial_seed
+    from srg.files import write_text_atomic
+    from srg.sim import SIMULATORS
+
+    layout = layout or Layout(preset.name)
+    check_split(split)
+    sims = tuple(sims or SIMULATORS.names())
+    if len(sims) != 2:
+        raise CrossSimError(f"the pixel comparison takes two simulators, got {', '.join(sims)}")
+    trials = int(trials if trials is not None else preset.eval.trials)
+    envs = {s: make_env(task, s, image_size=preset.image_size) for s in sims}
+    rows = []
+    try:
+        for trial in range(trials):
+            seed = trial_seed(trial, split)
+            frames = {}
+            for exposure in (None, PIXEL_EXPOSURE_MS):
+                frames[exposure] = {s: envs[s].reset(seed=seed, options={"exposure_ms": exposure})[0] for s in sims}
+            for cam in ("front", "wrist"):
+                mad = {e: float(np.abs(f[sims[0]][f"{cam}_rgb"].astype(np.float32)
+                                       - f[sims[1]][f"{cam}_rgb"].astype(np.float32)).mean())
+                       for e, f in frames.items()}
+                rows.append({"task": task, "sim_a": sims[0], "sim_b": sims[1], "split": split, "trial": trial,
+                             "seed": seed, "camera": cam, "nominal_mad": round(mad[None], 3),
+                             "exposed_mad": round(mad[PIXEL_EXPOSURE_MS], 3), "exposure_ms": PIXEL_EXPOSURE_MS})
+    finally:
+        for env in envs.values():
+            env.close()
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, PIXEL_FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(layout.pixels(task), text.getvalue())
+    means = {cam: {k: round(float(np.mean([r[k] for r in rows if r["camera"] == cam])), 2)
+                   for k in ("nominal_mad", "exposed_mad")} for cam in ("front", "wrist")}
+    return {"task": task, "sims": list(sims), "trials": trials, "out": str(layout.pixels(task)), "mean": means}
+
+
+# ------------------------------------------------------------------- ranking agreement
+
+
+def pearson(x, y) -> float:
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 2 or x.std() == 0 or y.std() == 0:
+        return math.nan
+    return float(np.corrcoef(x, y)[0, 1])
+
+
+def mmrv(reference, other) -> float:
+    """Mean maximum rank violation (SimplerEnv): over variants i, the largest |R_i − R_j| of the
+    reference rates over the variants j whose order the other simulator's rates flip."""
+    r, o = np.asarray(reference, float), np.asarray(other, float)
+    n = len(r)
+    if n < 2:
+        return math.nan
+    worst = [max((abs(r[i] - r[j]) for j in range(n) if (r[i] < r[j]) != (o[i] < o[j])), default=0.0)
+             for i in range(n)]
+    return float(np.mean(worst))
+
+
+def trial_matrix(table, task: str, variant: str) -> np.ndarray | None:
+    """(exposures, trials) TSR of a model, averaged over its training seeds; None unless every
+    exposure of every trial is there."""
+    by_seed = table.outcomes.get((task, variant), {}).get("TSR", {})
+    if not by_seed:
+        return None
+    trials = sorted({i for cells in by_seed.values() for _, i in cells})
+    out = np.zeros((len(EXPOSURES_MS), len(trials)))
+    for cells in by_seed.values():
+        for a, e in enumerate(EXPOSURES_MS):
+            for b, i in enumerate(trials):
+                if (float(e), i) not in cells:
+                    return None
+                out[a, b] += cells[(float(e), i)][0] / len(by_seed)
+    return out
+
+
+def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: list[str]) -> dict:
+    """Pearson r and MMRV between the simulators' same-simulator AVG TSR of the variants, per task
+    and over all (r: every (task, variant, exposure) cell; MMRV: the tasks' mean), each with a
+    95% percentile bootstrap interval over the trials (scenes) of each task."""
+    from scipy.stats import bootstrap
+
+    a, b = sorted(tables)
+    data, used = {}, {}
+    for task in tasks:
+        mats = {v: (trial_matrix(tables[a], task, v), trial_matrix(tables[b], task, v)) for v in variants}
+        ok = [v for v, (x, y) in mats.items() if x is not None and y is not None and x.shape == y.shape]
+        if len(ok) >= 2:
+            data[task] = (np.stack([mats[v][0] for v in ok]), np.stack([mats[v][1] for v in ok]))
+            used[task] = ok
+    if not data:
+        return {"reference": a, "other": b, "tasks": {}, "all": None}
+
+    def per_task(xa, xb, idx):
+        ra, rb = xa[:, :, idx].mean((1, 2)), xb[:, :, idx].mean((1, 2))
+        return pearson(ra, rb), mmrv(ra, rb)
+
+    def interval(statistic, samples):
+        if all(len(s) < 2 for s in samples):
+            return [math.nan, math.nan]
+        res = bootstrap(samples, statistic, vectorized=False, paired=False, n_resamples=BOOTSTRAP_RESAMPLES,
+                        method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED))
+        return [round(float(res.confidence_interval.low), 3), round(float(res.confidence_interval.high), 3)]
+
+    out = {"reference": a, "other": b, "tasks": {}}
+    for task, (xa, xb) in data.items():
+        full = np.arange(xa.shape[2])
+        r, m = per_task(xa, xb, full)
+        stat = lambda i, k: np.nan_to_num(per_task(xa, xb, np.asarray(i, int))[k], nan=0.0)
+        out["tasks"][task] = {"variants": used[task], "pearson_r": round(r, 3), "mmrv": round(m, 3),
+                              "pearson_r_ci": interval(lambda i: stat(i, 0), (full,)),
+                              "mmrv_ci": interval(lambda i: stat(i, 1), (full,))}
+    order = list(data)
+
+    def overall(*idxs):
+        cells_a = np.concatenate([data[t][0][:, :, np.asarray(i, int)].mean(2).ravel() for t, i in zip(order, idxs)])
+        cells_b = np.concatenate([data[t][1][:, :, np.asarray(i, int)].mean(2).ravel() for t, i in zip(order, idxs)])
+        mm = np.nanmean([per_task(*data[t], np.asarray(i, int))[1] for t, i in zip(order, idxs)])
+        return pearson(cells_a, cells_b), float(mm)
+
+    samples = tuple(np.arange(data[t][0].shape[2]) for t in order)
+    r, m = overall(*samples)
+    out["all"] = {"pearson_r": round(r, 3), "mmrv": round(m, 3),
+                  "pearson_r_ci": interval(lambda *i: np.nan_to_num(overall(*i)[0], nan=0.0), samples),
+                  "mmrv_ci": interval(lambda *i: overall(*i)[1], samples)}
+    return out
+
+
+# ------------------------------------------------------------------------------ the report
+
+CROSSSIM_FIELDS = ["task", "variant", "train_sim", "eval_sim", "metric", "avg", "low", "high", "trials",
+                   "drop", "drop_low", "drop_high"]
+
+
+def _pct(x) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f}"
+
+
+def _interval(lo, hi) -> str:
+    return f"[{100 * lo:+.0f}, {100 * hi:+.0f}]"
+
+
+def drops(tables: dict[tuple[str, str], object], task: str, variant: str, metric: str = "TSR") -> dict:
+    """(train_sim, eval_sim) -> (the model's AVG cell there, and for eval ≠ train its drop from
+    its own simulator: (d, low, high), paired over the shared trials)."""
+    from srg.stats import paired_difference
+
+    out = {}
+    for (train, evaluated), table in tables.items():
+        cell = table.get(task, variant, metric, "AVG")
+        if cell is None:
+            continue
+        drop = None
+        if evaluated != train:
+            own = tables.get((train, train))
+            own_cell = own.get(task, variant, metric, "AVG") if own is not None else None
+            if own_cell is not None:
+                drop = paired_difference(own_cell.estimate, cell.estimate)
+        out[(train, evaluated)] = (cell, drop)
+    return out
+
+
+def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
+    """The paper's argument predicts that the full model, whose spatial inputs (depth, the grasp
+    prompt) do not depend on how a simulator shades a scene, loses least TSR when moved to the
+    other simulator: for every other variant, its drop minus the full model's, paired over the
+    trials, is above zero."""
+    from srg.claims import NOT_EVALUATED, combine_verdicts
+    from srg.stats import paired_contrast
+
+    results = []
+    for task in tasks:
+        for (train, evaluated) in sorted(k for k in tables if k[0] != k[1]):
+            own, cross = tables.get((train, train)), tables[(train, evaluated)]
+            if own is None:
+                continue
+            cells = {v: (own.get(task, v, "TSR", "AVG"), cross.get(task, v, "TSR", "AVG")) for v in variants}
+            if any(c is None for c in cells.get("full", (None, None))):
+                results.append((NOT_EVALUATED, f"{task} {train}→{evaluated}: no complete full model"))
+                continue
+            others = [v for v in variants if v != "full" and None not in cells[v]]
+            if not others:
+                results.append((NOT_EVALUATED, f"{task} {train}→{evaluated}: no other variant"))
+                continue
+            fo, fc = cells["full"]
+            parts, verdicts = [], []
+            for v in others:
+                vo, vc = cells[v]
+                d, lo, hi = paired_contrast([vo.estimate, vc.estimate, fo.estimate, fc.estimate], [1, -1, -1, 1])
+                verdicts.append("holds" if lo > 0 else "fails" if hi < 0 else "inconclusive")
+                parts.append(f"{v} {100 * d:+.0f} {_interval(lo, hi)}")
+            verdict = "fails" if "fails" in verdicts else "holds" if set(verdicts) == {"holds"} else "inconclusive"
+            results.append((verdict, f"{task} {train}→{evaluated}: full drops {100 * (fo.rate - fc.rate):+.0f}; "
+                                     f"others' drop minus full's: {', '.join(parts)}"))
+    return combine_verdicts(results) if results else (NOT_EVALUATED, "no cross-simulator rows")
+
+
+def _bounds_summary(layout: Layout, preset: str, sims: list[str], split: str) -> dict:
+    """(task, source_sim, sim, policy) -> (successes, episodes)."""
+    out: dict[tuple, list[int]] = {}
+    for sim in sims:
+        for r in read_csv(layout.bounds(sim)):
+            if r["preset"] != preset or r["split"] != split:
+                continue
+            k = out.setdefault((r["task"], r["source_sim"], r["sim"], r["policy"]), [0, 0])
+            k[0] += int(r["tsr"])
+            k[1] += 1
+    return {k: tuple(v) for k, v in out.items()}
+
+
+def _pixels_summary(layout: Layout, tasks: list[str]) -> dict:
+    """task -> camera -> (mean nominal MAD, mean exposed MAD, trials)."""
+    out = {}
+    for task in tasks:
+        rows = read_csv(layout.pixels(task))
+        for cam in ("front", "wrist"):
+            mine = [r for r in rows if r["camera"] == cam]
+            if mine:
+                out.setdefault(task, {})[cam] = (float(np.mean([float(r["nominal_mad"]) for r in mine])),
+                                                 float(np.mean([float(r["exposed_mad"]) for r in mine])), len(mine))
+    return out
+
+
+def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path) -> None:
+    """AVG TSR of each variant for each (train → eval) pair, with intervals; the floor and the
+    ceiling of each evaluating simulator as lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from srg.files import atomic_path
+
+    pairs = sorted(tables)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(variants), 3.4))
+    width = 0.8 / max(1, len(pairs))
+    for k, (train, evaluated) in enumerate(pairs):
+        xs, ys, errs = [], [], [[], []]
+        for i, v in enumerate(variants):
+            c = tables[(train, evaluated)].get(task, v, "TSR", "AVG")
+            if c is None:
+                continue
+            xs.append(i + (k - (len(pairs) - 1) / 2) * width)
+            ys.append(100 * c.rate)
+            errs[0].append(100 * (c.rate - c.interval[0]))
+            errs[1].append(100 * (c.interval[1] - c.rate))
+        ax.bar(xs, ys, width, yerr=errs, capsize=2, label=f"{train} → {evaluated}",
+               hatch="" if train == evaluated else "//", alpha=0.9)
+    styles = {"replay": "-", "hold_first": ":"}
+    for (t, source, sim, policy), (k, n) in sorted(bounds_by.items()):
+        if t == task and n:
+            ax.axhline(100 * k / n, ls=styles[policy], lw=1, color="grey")
+            ax.annotate(f"{policy} {source}→{sim}", (len(variants) - 0.5, 100 * k / n), fontsize=6, ha="right",
+                        va="bottom", color="grey")
+    ax.set_xticks(range(len(variants)), variants)
+    ax.set_ylabel("AVG TSR (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"{task}: trained in one simulator, evaluated in each")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+
+
+def crosssim_report(preset: str, layout: Layout | None = None, split: str = "test") -> dict:
+    """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
+    simulators' episodes.csv, bounds.csv and pixel files."""
+    from srg.files import write_text_atomic
+    from srg.report import Table, ordered_variants
+    from srg.sim import SIMULATORS
+    from srg.store import read_rows
+
+    layout = layout or Layout(preset)
+    rows = {s: [r for r in read_rows(layout.episodes(s)) if r["split"] == split]
+            for s in SIMULATORS.names() if layout.episodes(s).exists()}
+    sims = sorted(rows)
+    tables = {}
+    for train, evaluated in itertools.product(sims, sims):
+        table = Table(rows[evaluated], preset, evaluated, train_sim=train)
+        if table.n_rows:
+            tables[(train, evaluated)] = table
+    if not any(t != e for t, e in tables):
+        raise FileNotFoundError(f"no cross-simulator {split} rows of preset {preset!r} in "
+                                f"{', '.join(str(layout.episodes(s)) for s in sims) or 'any episodes.csv'}; run "
+                                f"`make crosssim PRESET={preset}` (or `srg eval --train-sim ...`) first")
+    tasks = sorted({t for table in tables.values() for t in table.tasks})
+    variants = list(dict.fromkeys(v for table in tables.values() for v in ordered_variants(table)))
+    bounds_by = _bounds_summary(layout, preset, sims, split)
+    pixels = _pixels_summary(layout, tasks)
+    same = {s: tables[(s, s)] for s in sims if (s, s) in tables}
+    ranking = ranking_agreement(same, tasks, variants) if len(same) == 2 else None
+
+    csv_rows, md = [], [f"# Cross-simulator results ({preset}, {split} split)", "",
+                        "Each model trained in one simulator, evaluated in its own and in the other on the same "
+                        "trials (scenes). AVG over the ten exposures, % with 95% trial-clustered intervals; the drop "
+                        "is own-simulator minus other-simulator, paired over the trials. Floor (`hold_first`: the "
+                        "demonstration's first action held) and ceiling (`replay`: the demonstration of the same "
+                        "seed, recorded in the source simulator, replayed open loop) per (source → evaluating) "
+                        "simulator.", ""]
+    if split == "val":
+        md += ["**Validation seeds: not held-out results.**", ""]
+    if preset == "smoke":
+        md += ["**Smoke preset: these numbers mean nothing.**", ""]
+    pairs = sorted(tables)
+    for task in tasks:
+        md += [f"## {task}", "", "| Variant | " + " | ".join(f"{t}→{e} TSR" for t, e in pairs) + " | "
+               + " | ".join(f"drop {t}→{e}" for t, e in pairs if t != e) + " | "
+               + " | ".join(f"{t}→{e} GSR" for t, e in pairs) + " |",
+               "|---|" + "---|" * (2 * len(pairs) + sum(t != e for t, e in pairs))]
+        for v in variants:
+            tsr, gsr = drops(tables, task, v, "TSR"), drops(tables, task, v, "GSR")
+            if not tsr:
+                continue
+            line = [v]
+            line += [f"{_pct(tsr[p][0].rate)} [{_pct(tsr[p][0].interval[0])}, {_pct(tsr[p][0].interval[1])}]"
+                     if p in tsr else "—" for p in pairs]
+            line += [(f"{100 * tsr[p][1][0]:+.0f} {_interval(*tsr[p][1][1:])}" if p in tsr and tsr[p][1] else "—")
+                     for p in pairs if p[0] != p[1]]
+            line += [_pct(gsr[p][0].rate) if p in gsr else "—" for p in pairs]
+            md.append("| " + " | ".join(line) + " |")
+            for metric, found in (("TSR", tsr), ("GSR", gsr)):
+                for (train, evaluated), (cell, drop) in found.items():
+                    csv_rows.append({"task": task, "variant": v, "train_sim": train, "eval_sim": evaluated,
+                                     "metric": metric, "avg": round(cell.rate, 4),
+                                     "low": round(cell.interval[0], 4), "high": round(cell.interval[1], 4),
+                                     "trials": cell.estimate.trials,
+                                     "drop": "" if drop is None else round(drop[0], 4),
+                                     "drop_low": "" if drop is None else round(drop[1], 4),
+                                     "drop_high": "" if drop is None else round(drop[2], 4)})
+        bound_lines = [f"{policy} {source}→{sim}: {_pct(k / n)} ({k}/{n})"
+                       for (t, source, sim, policy), (k, n) in sorted(bounds_by.items()) if t == task and n]
+        md += ["", "Floor and ceiling (TSR): " + ("; ".join(bound_lines) if bound_lines else "not measured"
+                                                  f" (`srg bounds --task {task}`)")]
+        if task in pixels:
+            md += ["Pixels, the two simulators' images of the same scenes (mean absolute difference of 8-bit values, first frames of "
+                   f"{next(iter(pixels[task].values()))[2]} test scenes): " + "; ".join(
+                       f"{cam} {nom:.1f} noise-free, {exp:.1f} after the sensor model at {PIXEL_EXPOSURE_MS:g} ms"
+                       for cam, (nom, exp, _) in pixels[task].items())]
+        else:
+            md += [f"Pixels: not measured (`srg pixels --task {task}`)"]
+        md.append("")
+        plot_crosssim(tables, bounds_by, task, variants, layout.crosssim() / "plots" / f"{task}.png")
+        md += [f"![{task}](crosssim/plots/{task}.png)", ""]
+    if ranking is not None:
+        md += ["## Do the simulators rank the variants alike?", "",
+               f"Each variant trained and evaluated in {ranking['reference']} against the same in {ranking['other']}: "
+               f"Pearson r of the variants' AVG TSR, and MMRV (SimplerEnv; the TSR gaps in {ranking['reference']}, "
+               "0 when the order agrees), 95% bootstrap intervals over the scenes.", "",
+               "| Task | Variants | Pearson r | MMRV |", "|---|---|---|---|"]
+        for task, r in ranking["tasks"].items():
+            md.append(f"| {task} | {len(r['variants'])} | {r['pearson_r']:.2f} [{r['pearson_r_ci'][0]:.2f}, "
+                      f"{r['pearson_r_ci'][1]:.2f}] | {r['mmrv']:.3f} [{r['mmrv_ci'][0]:.3f}, {r['mmrv_ci'][1]:.3f}] |")
+        if ranking["all"]:
+            a = ranking["all"]
+            md.append(f"| all cells | | {a['pearson_r']:.2f} [{a['pearson_r_ci'][0]:.2f}, {a['pearson_r_ci'][1]:.2f}]"
+                      f" | {a['mmrv']:.3f} [{a['mmrv_ci'][0]:.3f}, {a['mmrv_ci'][1]:.3f}] |")
+        md.append("")
+    verdict, numbers = full_drops_least(tables, tasks, variants)
+    claims = "\n".join([f"# The paper's argument across simulators, checked ({preset}, {split} split)", "",
+                        "| # | Claim | Verdict | Numbers |", "|---|---|---|---|",
+                        "| 1 | The full model drops least when moved to the other simulator (spatial inputs "
+                        f"generalise; Introduction, Method) | **{verdict}** | {numbers} |", ""])
+    md += ["## Claim", "", f"The full model drops least: **{verdict}** ({numbers}). See crosssim/claims.md.", ""]
+    stem = layout.crosssim()
+    write_text_atomic(stem.with_suffix(".md"), "\n".join(md))
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, CROSSSIM_FIELDS)
+    writer.writeheader()
+    writer.writerows(csv_rows)
+    write_text_atomic(stem.with_suffix(".csv"), text.getvalue())
+    write_text_atomic(stem / "claims.md", claims)
+    return {"preset": preset, "split": split, "report": str(stem.with_suffix(".md")), "pairs": [list(p) for p in pairs],
+            "ranking": ranking, "claim": verdict, "bounds": {"/".join(k): v for k, v in bounds_by.items()},
+            "pixels": pixels}

@@ -1,0 +1,137 @@
+"""The cross-simulator report (srg/crosssim.py) on hand-made rows: drops paired over the trials,
+rank agreement (Pearson r, MMRV) with bootstrap intervals, the claim that the full model drops
+least, floors and ceilings, the pixel comparison; and the metrics on known inputs."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from srg.camera import EXPOSURES_MS
+from srg.crosssim import BOUNDS_FIELDS, crosssim_report, mmrv, pearson
+from srg.layout import Layout
+from srg.store import EPISODE_FIELDS, format_exposure
+
+from conftest import blank_row
+
+TRIALS = 20
+# (train_sim, eval_sim) -> variant -> TSR of every cell; a model's own simulator first
+RATES = {("mujoco", "mujoco"): {"dp": 0.5, "depth": 0.6, "full": 0.9},
+         ("pybullet", "pybullet"): {"dp": 0.4, "depth": 0.55, "full": 0.85},
+         ("mujoco", "pybullet"): {"dp": 0.1, "depth": 0.15, "full": 0.85},
+         ("pybullet", "mujoco"): {"dp": 0.05, "depth": 0.15, "full": 0.8}}
+
+
+def rows_for(train_sim, sim, variant, rate, task="pickbig"):
+    successes = round(rate * TRIALS)
+    return [blank_row(task=task, sim=sim, train_sim=train_sim, variant=variant, preset="cpu", split="test",
+                      exposure_ms=format_exposure(e), trial=str(i), tsr=str(int(i < successes)),
+                      grasp_attempts="1", grasp_successes=str(int(i < successes)), end_reason="time_limit",
+                      checkpoint="c", git_commit="g")
+            for e in EXPOSURES_MS for i in range(TRIALS)]
+
+
+def write_rows(path, rows, fields):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fields)
+        w.writeheader()
+        w.writerows(rows)
+
+
+@pytest.fixture
+def root(tmp_path):
+    layout = Layout("cpu", tmp_path)
+    for sim in ("mujoco", "pybullet"):
+        rows = [r for (train, evaluated), rates in RATES.items() if evaluated == sim
+                for v, rate in rates.items() for r in rows_for(train, sim, v, rate)]
+        write_rows(layout.episodes(sim), rows, EPISODE_FIELDS)
+        bounds = [{"task": "pickbig", "sim": sim, "source_sim": src, "policy": pol, "preset": "cpu", "split": "test",
+                   "trial": i, "seed": i, "tsr": int(pol == "replay" and (src == sim or i < 15)), "grasp_attempts": 1,
+                   "grasp_successes": 1, "steps": 50, "end_reason": "lifted", "git_commit": "g"}
+                  for src in ("mujoco", "pybullet") for pol in ("replay", "hold_first") for i in range(TRIALS)]
+        write_rows(layout.bounds(sim), bounds, BOUNDS_FIELDS)
+    pixels = [{"task": "pickbig", "sim_a": "mujoco", "sim_b": "pybullet", "split": "test", "trial": i, "seed": i,
+               "camera": cam, "nominal_mad": 4.0, "exposed_mad": 6.0, "exposure_ms": 100} for i in range(3)
+              for cam in ("front", "wrist")]
+    from srg.crosssim import PIXEL_FIELDS
+
+    write_rows(layout.pixels("pickbig"), pixels, PIXEL_FIELDS)
+    return layout
+
+
+def test_the_report_gives_each_pair_its_rates_and_paired_drops(root):
+    result = crosssim_report("cpu", root)
+    assert sorted(map(tuple, result["pairs"])) == sorted(RATES)
+    with open(root.crosssim().with_suffix(".csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    by = {(r["variant"], r["train_sim"], r["eval_sim"]): r for r in rows if r["metric"] == "TSR"}
+    for (train, evaluated), rates in RATES.items():
+        for v, rate in rates.items():
+            r = by[(v, train, evaluated)]
+            assert float(r["avg"]) == pytest.approx(rate)
+            assert float(r["low"]) <= rate <= float(r["high"])
+            if train != evaluated:
+                drop = RATES[(train, train)][v] - rate
+                assert float(r["drop"]) == pytest.approx(drop)
+                assert float(r["drop_low"]) <= drop <= float(r["drop_high"])
+            else:
+                assert r["drop"] == ""
+    text = root.crosssim().with_suffix(".md").read_text()
+    assert "replay mujoco→pybullet: 75 (15/20)" in text and "hold_first" in text
+    assert "the two simulators' images" in text and "front 4.0 noise-free, 6.0 after the sensor model" in text
+    assert (root.crosssim() / "plots" / "pickbig.png").stat().st_size > 0
+
+
+def test_the_full_model_dropping_least_is_a_claim_that_holds_here(root):
+    result = crosssim_report("cpu", root)
+    assert result["claim"] == "holds"
+    assert "**holds**" in (root.crosssim() / "claims.md").read_text()
+
+
+def test_the_claim_fails_when_full_drops_most(tmp_path):
+    layout = Layout("cpu", tmp_path)
+    rates = {("mujoco", "mujoco"): {"dp": 0.5, "full": 0.9}, ("mujoco", "pybullet"): {"dp": 0.5, "full": 0.1}}
+    for sim in ("mujoco", "pybullet"):
+        write_rows(layout.episodes(sim), [r for (t, e), rs in rates.items() if e == sim for v, x in rs.items()
+                                         for r in rows_for(t, sim, v, x)], EPISODE_FIELDS)
+    assert crosssim_report("cpu", layout)["claim"] == "fails"
+
+
+def test_ranking_agreement_of_same_order_and_its_intervals(root):
+    ranking = crosssim_report("cpu", root)["ranking"]
+    task = ranking["tasks"]["pickbig"]
+    assert task["variants"] == ["dp", "depth", "full"]
+    assert task["pearson_r"] == pytest.approx(pearson([0.5, 0.6, 0.9], [0.4, 0.55, 0.85]), abs=1e-3)
+    assert task["mmrv"] == 0.0  # the same order in both simulators
+    lo, hi = task["pearson_r_ci"]
+    assert lo <= task["pearson_r"] <= hi
+    assert ranking["all"]["mmrv"] == 0.0
+
+
+def test_no_cross_simulator_rows_is_an_error(tmp_path):
+    layout = Layout("cpu", tmp_path)
+    write_rows(layout.episodes("mujoco"), rows_for("mujoco", "mujoco", "dp", 0.5), EPISODE_FIELDS)
+    with pytest.raises(FileNotFoundError, match="no cross-simulator"):
+        crosssim_report("cpu", layout)
+
+
+def test_mmrv_and_pearson_on_known_rates():
+    assert mmrv([0.1, 0.5, 0.9], [0.2, 0.4, 0.8]) == 0.0
+    # swapping the top two in the other simulator: each of them is 0.4 from the one it flips with
+    assert mmrv([0.1, 0.5, 0.9], [0.2, 0.8, 0.4]) == pytest.approx((0 + 0.4 + 0.4) / 3)
+    assert pearson([1, 2, 3], [2, 4, 6]) == pytest.approx(1.0)
+    assert math.isnan(pearson([1, 1, 1], [1, 2, 3]))
+    assert math.isnan(mmrv([0.5], [0.5]))
+
+
+def test_a_contrast_of_paired_estimates_covers_its_value():
+    from srg.stats import estimate, paired_contrast
+
+    rng = np.random.default_rng(0)
+    cells = lambda p: {0: {(100.0, i): (int(rng.random() < p), 1) for i in range(40)}}
+    ests = [estimate(cells(p), [100.0]) for p in (0.8, 0.3, 0.9, 0.85)]
+    d, lo, hi = paired_contrast(ests, [1, -1, -1, 1])
+    assert lo < d < hi
+    assert d == pytest.approx(ests[0].value - ests[1].value - ests[2].value + ests[3].value)
