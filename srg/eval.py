@@ -196,9 +196,10 @@ class PolicyRunner:
         self.timings["perception"] += t1 - t0
         self.timings["policy"] += time.perf_counter() - t1
         if self.tracing:
-            chunk = self.policy.last_chunk
-            self.trace.update(prompt=None if grasp_prompt is None else grasp_prompt[0],
-                              chunk=None if chunk is None else chunk.float().cpu().numpy())
+            self.trace["prompt"] = None if grasp_prompt is None else grasp_prompt[0]
+            if self.trace.get("chunk_index") != self.policy.chunks_predicted:  # a new chunk this step
+                self.trace.update(chunk_index=self.policy.chunks_predicted,
+                                  chunk=self.policy.last_chunk.float().cpu().numpy())
         return action
 
 

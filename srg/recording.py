@@ -6,7 +6,8 @@
 
 On the `step` timeline (one per 10 Hz control step) a recording holds:
   cameras/front/rgb, cameras/wrist/rgb   the images after the camera sensor model, as the policy gets them
-  cameras/front/depth (and wrist)       the variant's estimated depth, where it estimates one
+  cameras/front/depth (and wrist)       the variant's estimated depth, where it estimates one (at most
+                                         DEPTH_MAX_WIDTH pixels wide)
   cameras/front/rgb/grasp_box            the detector's oriented box of the prompted object
   world/objects                          the objects on the table at the start (the target green)
   world/tcp                              the TCP trajectory so far, in the robot base frame (metres)
@@ -29,7 +30,10 @@ from pathlib import Path
 import numpy as np
 
 APPLICATION_ID = "srg"
-DEPTH_UNITS_PER_METRE = 1000  # depth logged as uint16 millimetres: a quarter of float32's bytes
+DEPTH_UNITS_PER_METRE = 1000  # depth logged as uint16 millimetres: half of float32's bytes
+# Depth is logged at most this wide (area-averaged): at the cpu preset's 160 px, two cameras'
+# full depth would make a 10 s episode ~7 MiB, at 80 px ~2 MiB with the images
+DEPTH_MAX_WIDTH = 80
 JPEG_QUALITY = 85
 
 
@@ -82,7 +86,7 @@ class EpisodeRecorder:
         self.description = dict(description)
         self.tcp: list[np.ndarray] = []
         self.counts = {"grasp_attempts": 0, "grasp_successes": 0}
-        self.chunk_id = None
+        self.chunk_index = None
 
     def log_scene(self, env) -> None:
         """The objects on the table where the episode starts (the target marked), in 3D."""
@@ -103,7 +107,14 @@ class EpisodeRecorder:
         for cam in ("front", "wrist"):
             rec.log(f"cameras/{cam}/rgb", rr.Image(np.ascontiguousarray(obs[f"{cam}_rgb"])).compress(JPEG_QUALITY))
         for cam, depth in trace.get("depth", {}).items():
-            mm = np.clip(np.asarray(depth) * DEPTH_UNITS_PER_METRE, 0, 65535).astype(np.uint16)
+            depth = np.asarray(depth, np.float32)
+            factor = -(-depth.shape[1] // DEPTH_MAX_WIDTH)
+            if factor > 1:
+                import cv2
+
+                size = (depth.shape[1] // factor, depth.shape[0] // factor)
+                depth = cv2.resize(depth, size, interpolation=cv2.INTER_AREA)
+            mm = np.clip(depth * DEPTH_UNITS_PER_METRE, 0, 65535).astype(np.uint16)
             rec.log(f"cameras/{cam}/depth", rr.DepthImage(mm, meter=DEPTH_UNITS_PER_METRE))
         box = trace.get("box")
         if box is not None:
@@ -125,8 +136,8 @@ class EpisodeRecorder:
             rec.log("world/grasp_prompt", rr.Arrows3D(origins=[p[:3] - axis], vectors=[2 * axis],
                                                       colors=[(255, 60, 200)]))
         chunk = trace.get("chunk")
-        if chunk is not None and id(chunk) != self.chunk_id:
-            self.chunk_id = id(chunk)
+        if chunk is not None and trace.get("chunk_index") != self.chunk_index:  # logged once per chunk
+            self.chunk_index = trace.get("chunk_index")
             rec.log("world/action_chunk", rr.Points3D(np.asarray(chunk)[:, :3], colors=[(255, 170, 0)], radii=0.004))
         rec.log("gripper/opening", rr.Scalars([float(obs["gripper"][0])]))
         rec.log("gripper/command", rr.Scalars([float(action[7] >= 0.5)]))

@@ -35,7 +35,7 @@ def test_a_recorded_episode_reads_back_step_by_step(recorded):
     for entity in ("/cameras/front/rgb", "/cameras/wrist/rgb", "/cameras/front/depth", "/world/tcp",
                    "/gripper/opening", "/gripper/command", "/cameras/front/rgb/grasp_box"):
         assert counts.get(entity) == steps, entity
-    assert counts.get("/world/action_chunk", 0) >= 1
+    assert 1 <= counts.get("/world/action_chunk", 0) < steps  # once per predicted chunk, not per step
     assert counts.get("/events", 0) >= 1  # at least the episode's end
     assert counts.get("/episode") == 1 and counts.get("/world/objects") == 1
 
@@ -61,3 +61,35 @@ def test_viz_reruns_an_episode_to_its_logged_outcome(recorded, tmp_path):
 def test_a_bad_episode_is_an_error(text, message):
     with pytest.raises(Exception, match=message):
         parse_episode(text)
+
+
+def test_wide_depth_is_logged_at_most_depth_max_width(tmp_path):
+    import numpy as np
+    from rerun.chunk import RrdReader
+
+    from srg.recording import DEPTH_MAX_WIDTH, EpisodeRecorder
+
+    H, W = 120, 2 * DEPTH_MAX_WIDTH
+    rec = EpisodeRecorder(tmp_path / "wide.rrd", {})
+    obs = {"front_rgb": np.zeros((H, W, 3), np.uint8), "wrist_rgb": np.zeros((H, W, 3), np.uint8),
+           "ee_pose": np.array([0.5, 0, 0.3, 0, 0, 0, 1], np.float32), "gripper": np.array([0.08], np.float32)}
+    trace = {"depth": {"front": np.full((H, W), 0.7, np.float32)}, "box": np.array([50, 40, 20, 10, 0.3]),
+             "prompt": np.array([0.5, 0, 0.1, 0, 0, 0, 1, 0.05], np.float32), "chunk": np.zeros((8, 8)),
+             "chunk_index": 1}
+    for step in range(3):
+        rec.log_step(step, obs, trace, np.zeros(8), {"grasp_attempts": step, "grasp_successes": 0})
+    assert rec.close({"tsr": 0, "end_reason": "time_limit"}) == tmp_path / "wide.rrd"
+    counts = read_recording(tmp_path / "wide.rrd")
+    assert counts["/world/action_chunk"] == 1 and counts["/events"] == 3  # two new attempts and the end
+    depth = next(c for c in RrdReader(tmp_path / "wide.rrd").stream().to_chunks()
+                 if c.entity_path == "/cameras/front/depth").to_record_batch()
+    size = depth.column("DepthImage:format").to_pylist()[0][0]  # the first row's one format
+    assert (size["width"], size["height"]) == (DEPTH_MAX_WIDTH, H // 2)
+
+
+def test_an_episode_that_does_not_finish_leaves_no_recording(tmp_path):
+    from srg.recording import EpisodeRecorder
+
+    rec = EpisodeRecorder(tmp_path / "cut.rrd", {})
+    assert rec.close(None) is None
+    assert not list(tmp_path.iterdir())

@@ -142,6 +142,7 @@ class DiffusionPolicy(nn.Module):
         self._obs: deque = deque(maxlen=self.cfg.encoder.n_obs_steps)
         self._actions: deque = deque()
         self.last_chunk: torch.Tensor | None = None  # (n_action_steps, Da), for recordings
+        self.chunks_predicted = 0
 
     @torch.no_grad()
     def select_action(self, obs: dict, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -154,6 +155,7 @@ class DiffusionPolicy(nn.Module):
             stacked["prompt_id"] = obs["prompt_id"]
             chunk = self.predict_action_chunk(stacked, generator)
             self.last_chunk = chunk[0]
+            self.chunks_predicted += 1
             self._actions.extend(chunk[0])
         return self._actions.popleft()
 
