@@ -15,7 +15,9 @@ what failed.
 
 Ray is an optional extra (`pip install -e '.[cluster]'`), imported only here and only when the
 backend is asked for. Every node needs this package installed (the same commit) and a headless
-renderer (MUJOCO_GL, passed on to the actors).
+renderer (MUJOCO_GL, passed on to the actors). A local Ray started here runs its workers at
+normal priority; a cluster's nodes keep what `ray start` gave them (Ray's default niceness is
+15: start the nodes with RAY_worker_niceness=0 where other work shares them).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import os
 BACKENDS = ("local", "ray")
 INSTALL_HINT = "the ray backend needs Ray: pip install -e '.[cluster]'"
 RENDER_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM")  # what a node's actors render with
+WORKER_NICENESS_ENV = "RAY_worker_niceness"  # read by the raylet a local Ray starts
 
 
 class ClusterError(RuntimeError):
@@ -58,6 +61,9 @@ def connect(address: str | None = None, num_cpus: int | None = None):
         if address:
             ray.init(address=address, **kwargs)
         else:
+            # Ray runs its workers at niceness 15, as background work; here they are the work, and
+            # beside any busy process (a training) they would all but stop
+            os.environ.setdefault(WORKER_NICENESS_ENV, "0")
             ray.init(num_cpus=num_cpus, **kwargs)
     except (ConnectionError, RuntimeError, ValueError) as e:
         raise ClusterError(f"cannot start or reach Ray{f' at {address}' if address else ''}: {e}") from e
@@ -106,11 +112,11 @@ def run_cells_ray(spec, cells: list, workers: int, on_outcome, address: str | No
     ray, started = connect(address, num_cpus=workers)
     from ray.exceptions import RayActorError, RayTaskError
 
+    actors = []  # every actor started, killed at the end
     try:
         gpu = gpu_share(ray, device, workers)
         actor_device = "cuda" if gpu else "cpu"  # Ray makes an actor's GPU its cuda:0
         worker_class = _actor_class(ray).options(num_cpus=1, num_gpus=gpu, max_restarts=0)
-        actors = []  # every actor started, killed at the end
 
         def new_actor():
             actors.append(worker_class.remote(spec, actor_device))
@@ -145,7 +151,7 @@ def run_cells_ray(spec, cells: list, workers: int, on_outcome, address: str | No
             idle.append(actor)
             on_outcome(exposure_ms, trial, outcome)
     finally:
-        for actor in locals().get("actors", ()):
+        for actor in actors:
             ray.kill(actor)
         if started:
             ray.shutdown()

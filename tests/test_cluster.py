@@ -22,10 +22,13 @@ def rows_by_cell(path):
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    from srg.cluster import connect
+
+    pytest.importorskip("ray")
+    ray, started = connect(num_cpus=2)  # as `srg eval --backend ray` starts one
     yield ray
-    ray.shutdown()
+    if started:
+        ray.shutdown()
 
 
 def test_ray_rows_equal_the_local_pools(smoke_models, local_ray):
@@ -38,6 +41,16 @@ def test_ray_rows_equal_the_local_pools(smoke_models, local_ray):
     again = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "ray.csv", backend="ray", **once)
     assert again["ran"] == 0 and again["already_done"] == 4
     assert local_ray.is_initialized()  # a session the caller started is left running
+
+
+def test_a_local_ray_runs_its_actors_at_normal_priority(local_ray):
+    @local_ray.remote(num_cpus=1)
+    def niceness():
+        import os
+
+        return os.nice(0)
+
+    assert local_ray.get(niceness.remote()) == 0
 
 
 def test_an_unknown_backend_is_an_error():
@@ -64,3 +77,31 @@ def test_address_without_the_ray_backend_is_an_error(capsys):
     assert main(["eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp", "--preset", "smoke",
                  "--address", "auto"]) == 2
     assert "--address names a Ray cluster" in capsys.readouterr().err
+
+
+def _spec(root, image_size=(60, 80)):
+    from srg.eval import ModelSpec
+
+    task = root / "runs" / "smoke" / "mujoco" / "pickbig"
+    return ModelSpec("pickbig", "mujoco", "mujoco", "dp", "smoke", "test", str(task / "dp" / "checkpoint.pt"),
+                     str(task / "perception"), image_size)
+
+
+def test_actors_that_cannot_start_stop_the_sweep_with_a_named_error(smoke_models, local_ray):
+    from srg.cluster import run_cells_ray
+    from srg.eval import EvalError
+
+    written = []
+    with pytest.raises(EvalError, match="Ray actors died"):  # no actor can build its renderer
+        run_cells_ray(_spec(smoke_models, (-1, -1)), [(100.0, 0)], 1, lambda *a: written.append(a))
+    assert written == []
+
+
+def test_an_episode_that_raises_on_ray_is_retried_then_named(smoke_models, local_ray):
+    from srg.cluster import run_cells_ray
+    from srg.eval import MAX_TRIALS, EvalError
+
+    written = []
+    with pytest.raises(EvalError, match=f"trial {MAX_TRIALS} failed 2 times on Ray"):
+        run_cells_ray(_spec(smoke_models), [(100.0, 0), (100.0, MAX_TRIALS)], 1, lambda *a: written.append(a))
+    assert [(e, t) for e, t, _ in written] == [(100.0, 0)]  # the good episode is reported before the stop
