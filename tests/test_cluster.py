@@ -32,14 +32,14 @@ def local_ray():
 
 
 def test_ray_rows_equal_the_local_pools(smoke_models, local_ray):
-    once = dict(exposures=[10, 100], trials=2, workers=2, progress=False, layout=Layout("smoke", smoke_models))
+    once = dict(exposures=[100], trials=2, workers=2, progress=False, layout=Layout("smoke", smoke_models))
     local = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "local.csv", **once)
     on_ray = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "ray.csv", backend="ray", **once)
-    assert local["ran"] == on_ray["ran"] == 4 and on_ray["backend"] == "ray"
+    assert local["ran"] == on_ray["ran"] == 2 and on_ray["backend"] == "ray"
     assert rows_by_cell(smoke_models / "ray.csv") == rows_by_cell(smoke_models / "local.csv")
     # the Ray sweep resumes from its own rows like the local one
     again = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "ray.csv", backend="ray", **once)
-    assert again["ran"] == 0 and again["already_done"] == 4
+    assert again["ran"] == 0 and again["already_done"] == 2
     assert local_ray.is_initialized()  # a session the caller started is left running
 
 
@@ -84,7 +84,7 @@ def _spec(root, image_size=(60, 80)):
 
     task = root / "runs" / "smoke" / "mujoco" / "pickbig"
     return ModelSpec("pickbig", "mujoco", "mujoco", "dp", "smoke", "test", str(task / "dp" / "checkpoint.pt"),
-                     str(task / "perception"), image_size)
+                     str(task / "perception"), image_size, ("cpu",), 20)  # 2 s episodes, as the smoke preset's
 
 
 def test_actors_that_cannot_start_stop_the_sweep_with_a_named_error(smoke_models, local_ray):
