@@ -2,7 +2,8 @@
 
 `from_table(cls, table, where)` builds a (nested) dataclass from a TOML table: every key must
 be a field, every field without a default must be present, every value must have the field's
-type (an int is accepted for a float; a `tuple[str, ...]` field takes an array of strings). Errors name the file, the section and the key, and list
+type (an int is accepted for a float; a `tuple[str, ...]` field takes an array of strings, a
+`dict[str, int]` field a table of integers). Errors name the file, the section and the key, and list
 the valid keys.
 """
 
@@ -52,6 +53,13 @@ def from_table(cls, table: dict, where: str):
             if not isinstance(v, list) or not all(isinstance(x, item) for x in v):
                 raise ConfigError(f"{where}: key {name!r} must be an array of {item.__name__}, got {v!r}")
             values[name] = tuple(v)
+            continue
+        if get_origin(typ) is dict:
+            key_type, value_type = get_args(typ)
+            if not isinstance(v, dict) or not all(isinstance(k, key_type) and isinstance(x, value_type)
+                                                  and not isinstance(x, bool) for k, x in v.items()):
+                raise ConfigError(f"{where}: key {name!r} must be a table of {value_type.__name__} values, got {v!r}")
+            values[name] = dict(v)
             continue
         if typ is float and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)

@@ -7,7 +7,7 @@
 Stages (per simulator and task): demos -> perception models (depth student, grasp detector) ->
 their evaluation across the exposures; demos -> train(variant, training seed) -> its sweep on the
 test seeds, a sweep also waiting for the perception models its variant reads (one training
-and sweep per seed of the preset's `[policy] train_seeds`); every sweep of a simulator -> its
+and sweep per seed of the preset's `[policy] train_seeds`, or of `train_seeds_of` for the models it names); every sweep of a simulator -> its
 report.
 Each stage is one `srg` command in its own process, with its output in a log of its own
 (`Layout.pipeline_logs()`), and knows whether its outputs are complete (`done`) from the same
@@ -462,7 +462,7 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                 depth, detector = perception_used(VARIANTS.get(v))
                 reads = tuple(perception[k] for k, used in (("depth", depth == "student"),
                                                             ("grasp", detector == "learned")) if used)
-                for seed in range(preset.policy.train_seeds):
+                for seed in range(preset.swept_seeds(task, v)):
                     sweeps.append(_model_stages(stages, layout, preset, [*at, *dev], sim, task, v, seed, order,
                                                 cores, demos, reads, backend))
         report = f"report {sim}"
@@ -539,7 +539,7 @@ def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Seq
                 seen_by = tasks_key(preset.perception_tasks(task))
                 reads = tuple(f"perception {train_sim}/{seen_by}/{k}" for k, used in
                               (("depth", depth == "student"), ("grasp", detector == "learned")) if used)
-                for seed in range(preset.policy.train_seeds):
+                for seed in range(preset.swept_seeds(task, v)):
                     suffix = f"/{v}" + (f"/seed-{seed}" if seed else "")
                     train = f"train {train_sim}/{tasks_key(preset.training_tasks(task))}{suffix}"
                     seed_args = ["--train-seed", str(seed)] if seed else []

@@ -11,7 +11,7 @@ differ; its runs and results live under its own name, beside the preset it exten
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from srg.config import ConfigError, from_table, read_toml
@@ -79,6 +79,10 @@ class PolicySection:
     # Independent trainings of each variant (training seeds 0..N-1), each its own model and rows;
     # the report averages over them with the seed as the outer level of its intervals.
     train_seeds: int = 1
+    # Models trained with another number of seeds than train_seeds: "task/variant" (one task's
+    # model) or "variant" (every task's) -> seeds, e.g. {"pickbig/dp" = 3} to see how much a
+    # training run's luck moves PickBig's DP without paying for three of every model.
+    train_seeds_of: dict[str, int] = field(default_factory=dict)
     # Empty: one policy per (variant, task). A list of tasks: one policy per variant over all
     # their demonstrations in each simulator, told apart by the task prompt (as the paper's
     # policy is conditioned on one), which is then the model of each of those tasks.
@@ -120,6 +124,12 @@ class Preset:
     def perception_tasks(self, task: str) -> tuple[str, ...]:
         """The tasks whose demonstrations train the perception models `task` reads."""
         return _served_by(self.name, "perception", self.perception.train_tasks, task)
+
+    def swept_seeds(self, task: str, variant: str) -> int:
+        """How many trainings of `variant` are swept on `task` (seeds 0..n-1)."""
+        seeds = self.policy.train_seeds_of
+        return seeds.get(f"{task}/{variant}", seeds.get(variant, self.policy.train_seeds))
+
 
 
 def _served_by(preset: str, section: str, shared: tuple[str, ...], task: str) -> tuple[str, ...]:
@@ -178,6 +188,14 @@ def load_preset(path: Path) -> Preset:
                           f"got {preset.eval.max_steps}")
     if preset.policy.train_seeds < 1:
         raise ConfigError(f"{path}: [policy] train_seeds must be at least 1, got {preset.policy.train_seeds}")
+    from srg.variants import VARIANTS
+
+    for key, seeds in preset.policy.train_seeds_of.items():
+        task, _, variant = key.rpartition("/")
+        if (task and task not in TASKS) or variant not in VARIANTS or seeds < 1:
+            raise ConfigError(f"{path}: [policy] train_seeds_of takes \"task/variant\" or \"variant\" keys of "
+                              f"registered tasks ({', '.join(TASKS.names())}) and variants "
+                              f"({', '.join(VARIANTS.names())}) with at least 1 seed, got {key!r} = {seeds}")
     if preset.name != path.stem:
         raise ConfigError(f"{path}: name {preset.name!r} must match the file name {path.stem!r}")
     return preset

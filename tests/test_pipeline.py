@@ -286,6 +286,36 @@ def test_each_training_seed_is_a_model_with_its_own_training_and_sweep(tmp_path)
     assert {f"sweep {where}", f"sweep {where}/seed-1"} <= set(by_name[f"report {sim}"].deps)
 
 
+def test_train_seeds_of_gives_the_named_models_their_own_number_of_trainings(tmp_path):
+    """`train_seeds_of` trains and sweeps the models it names that many times, in the table and
+    across simulators, and leaves every other model at train_seeds."""
+    from dataclasses import replace
+
+    from srg.pipeline import crosssim_stages
+
+    sims, tasks, variants = SIMULATORS.names(), TASKS.names(), VARIANTS.names()
+    named_task, named_variant = tasks[0], variants[-1]
+    preset = replace(SMOKE, policy=replace(SMOKE.policy, train_seeds=1,
+                                           train_seeds_of={f"{named_task}/{named_variant}": 3}))
+    layout = Layout("smoke", tmp_path)
+    stages, _ = table1_stages(preset, sims, tasks, variants, layout, cores=2)
+    if len(sims) == 2:
+        crosssim_stages(stages, preset, sims, tasks, variants, layout)
+    trains = {s.name for s in stages if s.kind == "train"}
+    sweeps = [s.name for s in stages if s.kind in ("sweep", "crosssim-sweep")]
+    for sim in sims:
+        for task in tasks:
+            for v in variants:
+                seeds = 3 if (task, v) == (named_task, named_variant) else 1
+                where = f"{sim}/{task}/{v}"
+                assert {f"train {where}"} | {f"train {where}/seed-{k}" for k in range(1, seeds)} == \
+                    {t for t in trains if t == f"train {where}" or t.startswith(f"train {where}/seed-")}
+                own = [s for s in sweeps if s == f"sweep {where}" or s.startswith(f"sweep {where}/seed-")]
+                assert len(own) == seeds
+                if len(sims) == 2:
+                    assert len([s for s in sweeps if s.startswith(f"crosssim-sweep {where}")]) == seeds
+
+
 def test_the_crosssim_goal_sweeps_each_model_in_the_other_simulator_once_it_is_trained(tmp_path):
     """Every model trained in one simulator is swept in the other as soon as its training (and
     the perception models of its own simulator that it reads) are done, not after the table;

@@ -20,6 +20,10 @@ BAD_PRESETS = [
     ("[policy]", 'training_images = "test_exposures"\n\n[policy]',
      r"mine.toml.*training_images.*nominal, exposure_sweep"),
     ("train_seeds = 1", "train_seeds = 0", r"mine.toml.*train_seeds.*at least 1"),
+    ("train_seeds = 1", 'train_seeds = 1\ntrain_seeds_of = {"pickbig/nope" = 3}', r"train_seeds_of.*'pickbig/nope'"),
+    ("train_seeds = 1", 'train_seeds = 1\ntrain_seeds_of = {"nope/dp" = 3}', r"train_seeds_of.*'nope/dp'"),
+    ("train_seeds = 1", 'train_seeds = 1\ntrain_seeds_of = {"dp" = 0}', r"train_seeds_of.*at least 1"),
+    ("train_seeds = 1", 'train_seeds = 1\ntrain_seeds_of = {"dp" = "3"}', r"train_seeds_of.*table of int"),
     ("max_steps = 20", "max_steps = -1", r"mine.toml.*max_steps"),
     ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = "pickbig"', r"train_tasks.*array of str"),
     ("train_seeds = 1", 'train_seeds = 1\ntrain_tasks = ["pickbig", "nope"]', r"mine.toml.*train_tasks.*registered"),
@@ -71,3 +75,21 @@ def test_a_shared_policy_serves_every_task_it_lists():
         assert shared.training_tasks(task) == shared.policy.train_tasks
     assert PRESETS.get("cpu").training_tasks("pickbig") == ("pickbig",)
 
+
+
+def test_train_seeds_of_names_one_tasks_model_or_every_tasks():
+    from dataclasses import replace
+
+    from srg.tasks import TASKS
+    from srg.variants import VARIANTS
+
+    base = PRESETS.get("smoke")
+    task, other_task = TASKS.names()[0], TASKS.names()[-1]
+    v, other = VARIANTS.names()[0], VARIANTS.names()[-1]
+    preset = replace(base, policy=replace(base.policy, train_seeds=1,
+                                          train_seeds_of={v: 2, f"{task}/{v}": 3}))
+    assert preset.swept_seeds(task, v) == 3  # the task's own key wins over the variant's
+    if other_task != task:
+        assert preset.swept_seeds(other_task, v) == 2
+    if other != v:
+        assert preset.swept_seeds(task, other) == 1
