@@ -178,12 +178,21 @@ def _fmt_seconds(s: float | None) -> str:
     return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
+# How often the event log says the run is still going: a run killed with its machine (a session's
+# end) writes no "end", and its last "alive" bounds its wall time to within this.
+ALIVE_SECONDS = 300.0
+
+
 class Scheduler:
-    """Runs a plan's stages as processes, at most `cores` cores at a time."""
+    """Runs a plan's stages as processes, at most `cores` cores at a time. Its event log
+    (`pipeline.log`, appended) is what `repro/pipeline_time.py` times a run from: "plan" opens
+    an invocation (with the commit it runs at), "start"/"done"/"failed"/"stopped" bound each
+    stage, "alive" marks a running invocation every ALIVE_SECONDS, "end" closes it."""
 
     def __init__(self, stages: Sequence[Stage], cores: int, log_dir: Path, poll_seconds: float = 0.2,
-                 show_progress: bool = True, status_seconds: float = 2.0):
+                 show_progress: bool = True, status_seconds: float = 2.0, alive_seconds: float = ALIVE_SECONDS):
         self.stages = list(stages)
+        self.alive_seconds = alive_seconds
         self.cores = max(1, int(cores))
         self.log_dir = Path(log_dir)
         self.poll = poll_seconds
@@ -200,14 +209,17 @@ class Scheduler:
         result = RunResult(skipped_done=done)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self._event_log = open(self.log_dir / "pipeline.log", "a", buffering=1)
+        from srg.provenance import git_commit
+
         self._event("plan", f"{len(todo)} to run, {len(done)} done: {', '.join(done) or '-'}")
+        self._event("commit", git_commit())
         self._took: dict[str, list[float]] = {}  # seconds of the finished stages, by kind, for the ETA
         pending = {s.name: s for s in todo}
         finished: set[str] = set(done)
         running: dict[str, _Running] = {}
         bar = tqdm(total=len(todo), desc="pipeline", unit="stage", disable=not self.show_progress,
                    bar_format="{desc} {n_fmt}/{total_fmt} stages {elapsed}{postfix}", file=sys.stderr)
-        last_status = 0.0
+        last_status, last_alive = 0.0, time.perf_counter()
         try:
             while pending or running:
                 for name, r in list(running.items()):
@@ -243,6 +255,9 @@ class Scheduler:
                     del pending[stage.name]
                 if pending and not running and not ready:  # cannot happen in a graph plan() accepted
                     raise PipelineError(f"stages wait on each other: {sorted(pending)}")
+                if time.perf_counter() - last_alive >= self.alive_seconds:
+                    self._event("alive", ", ".join(running) or "-")
+                    last_alive = time.perf_counter()
                 if time.perf_counter() - last_status >= self.status_seconds:
                     bar.set_postfix_str(self._status(running, pending), refresh=True)
                     last_status = time.perf_counter()

@@ -60,3 +60,51 @@ def test_a_paused_step_counts_as_a_median_step():
     # a training stopped (SIGSTOP) for an hour logs that hour as one step's time
     steps = [1.0, 1.2, 0.9, 3600.0, 2.5]  # 2.5 s: a slow step beside a neighbour still counts
     assert training_seconds(steps) == pytest.approx(1.0 + 1.2 + 0.9 + 1.2 + 2.5)  # median 1.2
+
+
+def test_events_time_a_scheduler_run_from_its_own_log(tmp_path):
+    import sys
+
+    from srg.pipeline import Scheduler, Stage
+
+    def sleeper(name, kind, seconds):
+        marker = tmp_path / name
+        return Stage(name, kind, lambda n: [sys.executable, "-c",
+                                            f"import time, pathlib; time.sleep({seconds}); pathlib.Path({str(marker)!r}).touch()"],
+                     done=marker.exists)
+
+    stages = [sleeper("train a/x", "train", 1.0), sleeper("sweep a/x", "sweep", 0.5)]
+    Scheduler(stages, 1, tmp_path / "logs", poll_seconds=0.02, show_progress=False,
+              alive_seconds=0.2).run(["train a/x", "sweep a/x"])
+    log = (tmp_path / "logs" / "pipeline.log").read_text()
+    assert " alive " in log and " commit " in log
+    times = _load().event_times(tmp_path / "logs" / "pipeline.log")
+    [run] = times["invocations"]
+    assert run["ended"] and run["commit"]
+    # one core: the stages ran one after the other, inside the invocation's wall time (the log
+    # has one-second resolution)
+    assert times["kind_seconds"]["train"] == pytest.approx(1.0, abs=1.0)
+    assert times["kind_seconds"]["sweep"] == pytest.approx(0.5, abs=1.0)
+    assert times["wall_seconds"] + 1 >= sum(times["kind_seconds"].values()) - 1
+
+
+def test_events_end_a_killed_invocation_at_its_last_event(tmp_path):
+    log = tmp_path / "pipeline.log"
+    log.write_text(
+        "2026-12-17T10:00:00 plan     2 to run, 0 done: -\n"
+        "2026-12-17T10:00:00 commit   abc123\n"
+        "2026-12-17T10:00:00 start    train mujoco/pickbig/dp on 1 core(s): srg train ...\n"
+        "2026-12-17T10:00:10 start    demos mujoco/pickcup on 1 core(s): srg demos ...\n"
+        "2026-12-17T10:01:10 done     demos mujoco/pickcup (1m0s)\n"
+        "2026-12-17T10:05:00 alive    train mujoco/pickbig/dp\n"          # then the machine went
+        "2026-12-17T12:00:00 plan     1 to run, 1 done: demos mujoco/pickcup\n"
+        "2026-12-17T12:00:00 commit   abc123\n"
+        "2026-12-17T12:00:01 start    train mujoco/pickbig/dp on 2 core(s): srg train ... --resume\n"
+        "2026-12-17T12:30:01 done     train mujoco/pickbig/dp (30m0s)\n"
+        "2026-12-17T12:30:02 end      {}\n")
+    times = _load().event_times(log)
+    assert [r["seconds"] for r in times["invocations"]] == [300.0, 1802.0]
+    assert [r["ended"] for r in times["invocations"]] == [False, True]
+    assert times["wall_seconds"] == 2102.0 and times["commits"] == ["abc123"]
+    assert times["stage_seconds"]["train mujoco/pickbig/dp"] == 300.0 + 1800.0
+    assert times["kind_seconds"] == {"demos": 60.0, "train": 2100.0}
