@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from srg.camera import EXPOSURES_MS
+from srg.files import read_csv
 from srg.layout import Layout
 
 BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
@@ -135,13 +136,6 @@ def bounds(task: str, sim: str, source_sim: str, preset, layout: Layout | None =
         if target is not source:
             target.close()
     return summary
-
-
-def read_csv(path: Path) -> list[dict]:
-    if not Path(path).exists():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 # --------------------------------------------------------------------------- the pixels

@@ -1,10 +1,12 @@
 """Writing a file so that a reader never sees half of it: everything the harness writes whole
 (checkpoints, tables, JSON, episode files, plots) goes to a temporary file beside the target,
 is flushed to disk, and is renamed over the target in one step. A run killed mid-write leaves
-the old file (or none) and a temporary file that the next write replaces."""
+the old file (or none) and a temporary file that the next write replaces. `read_csv` is the
+reading side for the small CSV files the harness writes whole."""
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import secrets
@@ -76,3 +78,11 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def write_json_atomic(path: Path, obj) -> None:
     write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def read_csv(path: Path) -> list[dict]:
+    """A CSV file's rows as dicts; no rows when the file is not there (yet)."""
+    if not Path(path).exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))

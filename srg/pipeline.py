@@ -586,7 +586,8 @@ def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Seq
 
 def _bounds_done(layout: Layout, preset, task: str, sim: str, source: str) -> Callable[[], bool]:
     def done() -> bool:
-        from srg.crosssim import BOUND_POLICIES, read_csv
+        from srg.crosssim import BOUND_POLICIES
+        from srg.files import read_csv
 
         have = {(r["policy"], r["trial"]) for r in read_csv(layout.bounds(sim))
                 if (r["task"], r["source_sim"], r["preset"], r["split"]) == (task, source, preset.name, "test")}
@@ -596,7 +597,7 @@ def _bounds_done(layout: Layout, preset, task: str, sim: str, source: str) -> Ca
 
 def _pixels_done(layout: Layout, preset, task: str) -> Callable[[], bool]:
     def done() -> bool:
-        from srg.crosssim import read_csv
+        from srg.files import read_csv
 
         rows = read_csv(layout.pixels(task))
         return {int(r["trial"]) for r in rows if r["split"] == "test"} >= set(range(preset.eval.trials))

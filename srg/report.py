@@ -18,8 +18,10 @@ Rows of models trained in another simulator (cross-sim) are left to their own re
 
 Writes table1.md (with the grasp detail, end reasons and, per model, the commits and models its
 rows came from), table1.csv (the paper's layout, percent), table1_cells.csv (every cell with n,
-interval and seeds), table1.tex, table1_vs_paper.md, plots/<task>.png and claims.md, each to a
-temporary file renamed into place.
+interval and seeds), table1.tex, table1_vs_paper.md, plots/<task>.png (a panel per model and
+metric, against the paper's), plots/perception_<task>.png (the perception models' held-out
+curves, where `srg perception eval` wrote them) and claims.md, each to a temporary file renamed
+into place.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from srg.camera import EXPOSURES_MS
-from srg.files import atomic_path, write_text_atomic
+from srg.files import atomic_path, read_csv, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.stats import Estimate, clustered_n_eff, estimate, paired_difference, wilson
 from srg.store import StoreError, duplicate_cells, is_v1, read_rows
@@ -461,37 +463,96 @@ def vs_paper_markdown(table: Table, paper: dict) -> str:
 
 
 def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
+    """Small multiples: a column per model and a row per metric, each panel with two curves
+    (this simulation with its per-exposure interval, and the paper's) and this AVG, so that no
+    panel holds more lines than a reader follows; the caption says what the bands are."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     task_name, variant_name, _ = _names()
-    fig, axes = plt.subplots(1, 2, figsize=(12.5, 4), sharey=True)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, m in zip(axes, METRICS):
-        for i, v in enumerate(ordered_variants(table)):
-            color = colors[i % len(colors)]
-            pts = [(t, table.get(task, v, m, t)) for t in EXPOSURES_MS]
-            pts = [(t, c) for t, c in pts if c is not None]
+    variants = [v for v in ordered_variants(table) if (task, v) in table.outcomes]
+    fig, axes = plt.subplots(len(METRICS), len(variants), figsize=(2.9 * len(variants) + 0.8, 6.4),
+                             sharex=True, sharey=True, squeeze=False)
+    for col, v in enumerate(variants):
+        for row, m in enumerate(METRICS):
+            ax = axes[row][col]
+            pts = [(t, c) for t in EXPOSURES_MS if (c := table.get(task, v, m, t)) is not None]
             if pts:
                 xs = [t for t, _ in pts]
-                ax.plot(xs, [100 * c.rate for _, c in pts], "o-", color=color, label=variant_name(v), lw=1.8, ms=4)
                 ax.fill_between(xs, [100 * c.interval[0] for _, c in pts], [100 * c.interval[1] for _, c in pts],
-                                color=color, alpha=0.12, lw=0)
+                                color="C0", alpha=0.18, lw=0)
+                ax.plot(xs, [100 * c.rate for _, c in pts], "o-", color="C0", lw=1.8, ms=3.5,
+                        label=f"{table.sim} (95% band)")
+            avg = table.get(task, v, m, "AVG")
+            if avg is not None:
+                ax.axhline(100 * avg.rate, color="C0", ls=":", lw=1.2, label=f"{table.sim} AVG")
             ref = paper.get((task_name(task), variant_name(v), m))
             if ref is not None:
-                ax.plot(list(EXPOSURES_MS), [ref[f"{t:g}"] for t in EXPOSURES_MS], "--", color=color, lw=1, alpha=0.8)
-        ax.set_title(f"{task_name(task)} — {m} ({table.sim}, preset {table.preset})")
+                ax.plot(list(EXPOSURES_MS), [ref[f"{t:g}"] for t in EXPOSURES_MS], "--", color="0.35", lw=1.2,
+                        label="paper")
+            title = f"{variant_name(v)} {m}: AVG {_pct(avg)}"
+            if ref is not None and "AVG" in ref:
+                title += f" (paper {ref['AVG']:.0f})"
+            ax.set_title(title, fontsize=9)
+            ax.set_ylim(-3, 103)
+            ax.grid(alpha=0.3)
+            # 160 and 170 ms sit 10 ms apart on a 10-170 axis: rotated labels keep them apart
+            ax.set_xticks(list(EXPOSURES_MS), [f"{t:g}" for t in EXPOSURES_MS], rotation=90, fontsize=7)
+            if row == len(METRICS) - 1:
+                ax.set_xlabel("exposure (ms)", fontsize=8)
+            if col == 0:
+                ax.set_ylabel(f"{m} (%)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", fontsize=8, ncol=3)
+    fig.suptitle(f"{task_name(task)}, {table.sim}, preset {table.preset}", x=0.01, ha="left", fontsize=11)
+    fig.text(0.01, 0.005, "Solid: this simulation; band: its 95% interval at each exposure (Wilson, TSR at the "
+             "episodes, GSR at its attempts' effective size with an episode's attempts as one cluster); dotted: its "
+             "AVG, the mean of the ten exposures; dashed: the paper's Table 1. Missing points: no episodes (or, for "
+             "GSR, no attempt) at that exposure.", fontsize=7.5, wrap=True, va="bottom")
+    fig.tight_layout(rect=(0, 0.05, 1, 0.95))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, grasp_csv: Path | None,
+                    path: Path) -> None:
+    """The perception models' held-out curves across exposure (`srg perception eval`): the
+    depth student's AbsRel per camera, and the detector's detection rate and prompts within
+    tolerance (with the student's depth and with the oracle's)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    task_name, _, _ = _names()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
+    if depth_csv is not None:
+        rows = read_csv(depth_csv)
+        for i, camera in enumerate(sorted({r["camera"] for r in rows})):
+            pts = sorted((float(r["exposure_ms"]), float(r["abs_rel"])) for r in rows if r["camera"] == camera)
+            left.plot(*zip(*pts), "o-", color=f"C{i}", ms=3.5, label=f"{camera} camera")
+        left.legend(fontsize=8)
+    left.set_title("depth student: AbsRel (lower is better)", fontsize=9)
+    if grasp_csv is not None:
+        rows = sorted(read_csv(grasp_csv), key=lambda r: float(r["exposure_ms"]))
+        xs = [float(r["exposure_ms"]) for r in rows]
+        for i, (key, label) in enumerate((("detection_rate", "detected"),
+                                          ("within_tol", "prompt within tolerance"),
+                                          ("within_tol_oracle_depth", "within tolerance, oracle depth"))):
+            if rows and key in rows[0]:
+                right.plot(xs, [100 * float(r[key]) for r in rows], "o-", color=f"C{i + 2}", ms=3.5, label=label)
+        right.set_ylim(-3, 103)
+        right.legend(fontsize=8)
+    right.set_title("grasp detector on held-out demo frames (%)", fontsize=9)
+    left.set_ylim(bottom=0)
+    for ax in (left, right):
+        ax.set_xticks(list(EXPOSURES_MS), [f"{t:g}" for t in EXPOSURES_MS], rotation=90, fontsize=7)
         ax.set_xlabel("exposure (ms)")
-        # 160 and 170 ms sit 10 ms apart on a 10-170 axis: rotated labels keep them apart
-        ax.set_xticks(list(EXPOSURES_MS), [f"{t:g}" for t in EXPOSURES_MS], rotation=45)
-        ax.set_ylim(-3, 103)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("success rate (%)")
-    axes[1].plot([], [], "k--", lw=1, label="paper (dashed)")
-    # outside the axes, where it hides no curve
-    axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0)
+    fig.suptitle(f"{task_name(task)} perception, {sim}, preset {preset}", x=0.01, ha="left", fontsize=11)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
@@ -557,6 +618,11 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
     for task in table.tasks:
         plot_task(table, task, paper, out / "plots" / f"{task}.png")
         plots.append(str(out / "plots" / f"{task}.png"))
+        found = {kind: layout.perception_results(sim, task, kind) for kind in ("depth", "grasp")}
+        if any(p.exists() for p in found.values()):
+            plot_perception(sim, preset, task, *(p if p.exists() else None for p in found.values()),
+                            out / "plots" / f"perception_{task}.png")
+            plots.append(str(out / "plots" / f"perception_{task}.png"))
     claims = CLAIMS
     _write(out / "claims.md", claims_markdown(table, claims))
     avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)

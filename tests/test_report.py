@@ -117,6 +117,21 @@ def test_report_writes_every_output(episodes, tmp_path):
     assert len(out["verdicts"]) == claims.count("| **")
 
 
+def test_report_plots_the_perception_curves_of_each_task_that_has_them(episodes, tmp_path):
+    layout = Layout("cpu", tmp_path)
+    assert not any("perception_" in p for p in report("cpu", "mujoco", layout=layout)["plots"])
+    depth = layout.perception_results("mujoco", "pickbig", "depth")
+    depth.parent.mkdir(parents=True, exist_ok=True)
+    with open(depth, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["sim", "preset", "depth_provider", "camera", "exposure_ms", "abs_rel", "delta1"])
+        for t in EXPOSURES_MS:
+            w.writerows([["mujoco", "cpu", "student", cam, t, 0.02, 0.97] for cam in ("front", "wrist")])
+    plots = report("cpu", "mujoco", layout=layout)["plots"]  # the detector's file is not there: depth alone
+    assert str(episodes.parent / "plots" / "perception_pickbig.png") in plots
+    assert (episodes.parent / "plots" / "perception_pickbig.png").stat().st_size > 0
+
+
 def test_rates_by_target_object_pool_each_objects_trials_and_mark_the_few_shot_ones(tmp_path):
     """PickCup-like rows: trial i asks for cup i mod 2; the cup of even trials always succeeds,
     the other (a few-shot cup) at one exposure of two."""
