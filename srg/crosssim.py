@@ -372,42 +372,59 @@ def _pixels_summary(layout: Layout, tasks: list[str]) -> dict:
 
 
 def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path) -> None:
-    """AVG TSR of each variant for each (train → eval) pair, with intervals; the floor and the
-    ceiling of each evaluating simulator as lines."""
+    """A panel per evaluating simulator: each variant's AVG TSR there when trained there (solid)
+    and when trained in the other simulator (hatched), with intervals, and that simulator's
+    floor and ceiling as lines named in the legend."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from srg.files import atomic_path
+    from srg.tasks import TASKS
+    from srg.variants import VARIANTS
 
-    pairs = sorted(tables)
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(variants), 3.4))
-    width = 0.8 / max(1, len(pairs))
-    for k, (train, evaluated) in enumerate(pairs):
-        xs, ys, errs = [], [], [[], []]
-        for i, v in enumerate(variants):
-            c = tables[(train, evaluated)].get(task, v, "TSR", "AVG")
-            if c is None:
+    evaluated_in = sorted({e for _, e in tables})
+    fig, axes = plt.subplots(1, len(evaluated_in), figsize=(1.2 + 1.5 * len(variants) * len(evaluated_in), 5.0),
+                             sharey=True, squeeze=False)
+    names = [VARIANTS.get(v).display_name if v in VARIANTS else v for v in variants]
+    for ax, evaluated in zip(axes[0], evaluated_in):
+        pairs = sorted((t for t, e in tables if e == evaluated), key=lambda t: t != evaluated)  # own first
+        width = 0.8 / max(1, len(pairs))
+        for k, train in enumerate(pairs):
+            xs, ys, errs = [], [], [[], []]
+            for i, v in enumerate(variants):
+                c = tables[(train, evaluated)].get(task, v, "TSR", "AVG")
+                if c is None:
+                    continue
+                xs.append(i + (k - (len(pairs) - 1) / 2) * width)
+                ys.append(100 * c.rate)
+                errs[0].append(100 * (c.rate - c.interval[0]))
+                errs[1].append(100 * (c.interval[1] - c.rate))
+            own = train == evaluated
+            ax.bar(xs, ys, width, yerr=errs, capsize=2, color="C0" if own else "C1", hatch="" if own else "//",
+                   edgecolor="white" if own else "0.3", label=f"trained in {train}")
+        for (t, source, sim, policy), (k, n) in sorted(bounds_by.items()):
+            if t != task or sim != evaluated or not n:
                 continue
-            xs.append(i + (k - (len(pairs) - 1) / 2) * width)
-            ys.append(100 * c.rate)
-            errs[0].append(100 * (c.rate - c.interval[0]))
-            errs[1].append(100 * (c.interval[1] - c.rate))
-        ax.bar(xs, ys, width, yerr=errs, capsize=2, label=f"{train} → {evaluated}",
-               hatch="" if train == evaluated else "//", alpha=0.9)
-    styles = {"replay": "-", "hold_first": ":"}
-    for (t, source, sim, policy), (k, n) in sorted(bounds_by.items()):
-        if t == task and n:
-            ax.axhline(100 * k / n, ls=styles[policy], lw=1, color="grey")
-            ax.annotate(f"{policy} {source}→{sim}", (len(variants) - 0.5, 100 * k / n), fontsize=6, ha="right",
-                        va="bottom", color="grey")
-    ax.set_xticks(range(len(variants)), variants)
-    ax.set_ylabel("AVG TSR (%)")
-    ax.set_ylim(0, 105)
-    ax.set_title(f"{task}: trained in one simulator, evaluated in each")
-    ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
+            style = {"replay": "-", "hold_first": ":"}[policy]
+            what = (f"ceiling: {source}'s demos replayed" if policy == "replay"
+                    else f"floor: holds the first action ({source}'s demos)")
+            ax.axhline(100 * k / n, ls=style, lw=1.2, color="0.2" if source != evaluated else "0.6",
+                       label=f"{what}: {100 * k / n:.0f}%")
+        ax.set_xticks(range(len(variants)), names)
+        ax.set_title(f"evaluated in {evaluated}", fontsize=10)
+        ax.set_ylim(0, 105)
+        ax.grid(axis="y", alpha=0.3)
+        # below the axes, where it hides no bar
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, frameon=False)
+    axes[0][0].set_ylabel("AVG TSR (%)")
+    task_name = TASKS.get(task).display_name if task in TASKS else task
+    fig.suptitle(f"{task_name}: each model in its own simulator and in the other", x=0.01, ha="left", fontsize=11)
+    fig.text(0.01, 0.01, "Bars: AVG TSR (the mean of the ten exposures) on the same test trials, with its 95% "
+             "trial-clustered interval; hatched: the model trained in the other simulator. Lines: the evaluating "
+             "simulator's floor and ceiling (srg bounds).", fontsize=7.5, wrap=True, va="bottom")
+    fig.tight_layout(rect=(0, 0.05, 1, 0.94))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120)
     plt.close(fig)
