@@ -7,7 +7,10 @@ With `--run`, first runs `srg pipeline perception` under `--root` for the `cpu` 
 student and the grasp detector train on the demos' nominal 100 ms frames with AugFusion) and for
 `cpu-exposure-sweep` (the same, but every training frame goes through the sensor model at an
 exposure drawn from 8-190 ms: the range the sweep tests). Stages already done are skipped.
-`--presets` compares other presets the same way (cpu,cpu-perception-bf16: the forward precision).
+`--presets` compares other presets the same way (cpu,cpu-perception-bf16: the forward precision;
+cpu,cpu-shared-perception: models per task against one of each over all tasks' demos, with
+`--no-first-camera`, since the committed per-task results of PickCup and PickGoods are not the
+first camera's). Each series carries its models' logged training seconds (the cost).
 
 Then reads both presets' perception results from `--root`, and the committed ones of the first
 camera model (results/cpu/<sim>/<task>/, trained on the exposure sweep before the shutter and the
@@ -27,7 +30,8 @@ import sys
 from pathlib import Path
 
 SOURCE = Path(__file__).resolve().parents[1]
-LABELS = {"cpu": "nominal (100 ms frames)", "cpu-exposure-sweep": "exposure_sweep (8-190 ms frames)"}
+LABELS = {"cpu": "nominal (100 ms frames)", "cpu-exposure-sweep": "exposure_sweep (8-190 ms frames)",
+          "cpu-shared-perception": "nominal, one model over all tasks' demos"}
 
 
 def _label(preset_name: str) -> str:
@@ -61,7 +65,13 @@ def _series(results: Path, label: str, runs: Path | None = None, known_regime: s
         train_commits = sorted({m["provenance"]["git_commit"] for m in models.values()})
     else:
         regime, regime_from, train_commits = known_regime, "known: no training records kept", []
+    train_seconds = {}
+    for model in ("depth_student", "grasp_detector"):
+        log = runs / f"{model}_train_log.csv" if runs is not None else None
+        if log is not None and log.exists():
+            train_seconds[model] = float(list(csv.DictReader(open(log)))[-1]["seconds"])
     return {"label": label, "preset": preset, "training_images": regime, "training_images_from": regime_from,
+            "train_seconds": train_seconds,
             "train_commits": train_commits, "eval_commit": meta["depth"]["provenance"]["git_commit"],
             "depth_abs_rel_front": curve(depth_rows, "abs_rel", camera="front"),
             "depth_abs_rel_wrist": curve(depth_rows, "abs_rel", camera="wrist"),
@@ -121,6 +131,8 @@ def main() -> None:
     ap.add_argument("--task", default="pickbig")
     ap.add_argument("--presets", default="cpu,cpu-exposure-sweep", help="the presets compared")
     ap.add_argument("--cores", type=int, default=2)
+    ap.add_argument("--no-first-camera", action="store_true",
+                    help="leave out the committed results/cpu series (the first camera model's, for PickBig)")
     ap.add_argument("--out", type=Path, default=SOURCE / "results" / "checks" / "perception_regimes")
     args = ap.parse_args()
     sims = [s for s in args.sims.replace(",", " ").split() if s]
@@ -139,20 +151,22 @@ def main() -> None:
 
     summary = {"what": __doc__.split("\n")[0], "task": args.task, "presets": presets, "sims": {},
                "command": f"python repro/perception_regimes.py --root DIR --run --sims {','.join(sims)} "
-                          f"--task {args.task} --presets {','.join(presets)}"}
+                          f"--task {args.task} --presets {','.join(presets)}"
+                          + (" --no-first-camera" if args.no_first_camera else "")}
     for sim in sims:
         series = []
         for preset in presets:
             layout = Layout(preset, args.root)
             results = layout.perception_results(sim, args.task, "depth").parent
-            series.append(_series(results, _label(preset), runs=layout.perception(sim, args.task),
+            runs = layout.perception(sim, PRESETS.get(preset).perception_tasks(args.task))
+            series.append(_series(results, _label(preset), runs=runs,
                                   known_regime=PRESETS.get(preset).perception.training_images))
             copy = args.out / preset / sim / args.task
             copy.mkdir(parents=True, exist_ok=True)
             for f in sorted(results.glob("perception_*")):
                 shutil.copyfile(f, copy / f.name)
         first = Layout("cpu", SOURCE).perception_results(sim, args.task, "depth").parent
-        if (first / "perception_depth.csv").exists():
+        if not args.no_first_camera and (first / "perception_depth.csv").exists():
             series.append(_series(first, "first camera, exposure_sweep (results/cpu)", known_regime="exposure_sweep"))
         summary["sims"][sim] = series
     summary["at_10_100_170_ms"] = {
