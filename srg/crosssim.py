@@ -380,7 +380,7 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from srg.files import atomic_path
+    from srg.files import save_figure
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
 
@@ -420,14 +420,10 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, frameon=False)
     axes[0][0].set_ylabel("AVG TSR (%)")
     task_name = TASKS.get(task).display_name if task in TASKS else task
-    fig.suptitle(f"{task_name}: each model in its own simulator and in the other", x=0.01, ha="left", fontsize=11)
-    fig.text(0.01, 0.01, "Bars: AVG TSR (the mean of the ten exposures) on the same test trials, with its 95% "
-             "trial-clustered interval; hatched: the model trained in the other simulator. Lines: the evaluating "
-             "simulator's floor and ceiling (srg bounds).", fontsize=7.5, wrap=True, va="bottom")
-    fig.tight_layout(rect=(0, 0.05, 1, 0.94))
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, f"{task_name}: each model in its own simulator and in the other",
+                "Bars: AVG TSR (the mean of the ten exposures) on the same test trials, with its 95% trial-clustered "
+                "interval; hatched: the model trained in the other simulator. Lines: the evaluating simulator's floor "
+                "and ceiling (srg bounds).", dpi=120)
 
 
 def crosssim_report(preset: str, layout: Layout | None = None, split: str = "test") -> dict:

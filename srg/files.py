@@ -2,7 +2,7 @@
 (checkpoints, tables, JSON, episode files, plots) goes to a temporary file beside the target,
 is flushed to disk, and is renamed over the target in one step. A run killed mid-write leaves
 the old file (or none) and a temporary file that the next write replaces. `read_csv` is the
-reading side for the small CSV files the harness writes whole."""
+reading side for the small CSV files the harness writes whole; `save_figure` writes a plot."""
 
 from __future__ import annotations
 
@@ -86,3 +86,17 @@ def read_csv(path: Path) -> list[dict]:
         return []
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def save_figure(fig, path: Path, title: str, caption: str = "", dpi: int = 110) -> None:
+    """Title a matplotlib figure at its top left, put `caption` (what its marks mean) under it,
+    and write it whole to `path`."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title, x=0.01, ha="left", fontsize=11)
+    if caption:
+        fig.text(0.01, 0.005, caption, fontsize=7.5, wrap=True, va="bottom")
+    fig.tight_layout(rect=(0, 0.05 if caption else 0, 1, 0.94))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)

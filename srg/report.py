@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from srg.camera import EXPOSURES_MS
-from srg.files import atomic_path, read_csv, write_text_atomic
+from srg.files import read_csv, save_figure, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.stats import Estimate, clustered_n_eff, estimate, paired_difference, wilson
 from srg.store import StoreError, duplicate_cells, is_v1, read_rows
@@ -506,15 +506,11 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
                 ax.set_ylabel(f"{m} (%)")
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper right", fontsize=8, ncol=3)
-    fig.suptitle(f"{task_name(task)}, {table.sim}, preset {table.preset}", x=0.01, ha="left", fontsize=11)
-    fig.text(0.01, 0.005, "Solid: this simulation; band: its 95% interval at each exposure (Wilson, TSR at the "
-             "episodes, GSR at its attempts' effective size with an episode's attempts as one cluster); dotted: its "
-             "AVG, the mean of the ten exposures; dashed: the paper's Table 1. Missing points: no episodes (or, for "
-             "GSR, no attempt) at that exposure.", fontsize=7.5, wrap=True, va="bottom")
-    fig.tight_layout(rect=(0, 0.05, 1, 0.95))
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, f"{task_name(task)}, {table.sim}, preset {table.preset}",
+                "Solid: this simulation; band: its 95% interval at each exposure (Wilson, TSR at the episodes, GSR "
+                "at its attempts' effective size with an episode's attempts as one cluster); dotted: its AVG, the "
+                "mean of the ten exposures; dashed: the paper's Table 1. Missing points: no episodes (or, for GSR, "
+                "no attempt) at that exposure.")
 
 
 def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, grasp_csv: Path | None,
@@ -552,11 +548,9 @@ def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, gr
         ax.set_xticks(list(EXPOSURES_MS), [f"{t:g}" for t in EXPOSURES_MS], rotation=90, fontsize=7)
         ax.set_xlabel("exposure (ms)")
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{task_name(task)} perception, {sim}, preset {preset}", x=0.01, ha="left", fontsize=11)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, f"{task_name(task)} perception, {sim}, preset {preset}",
+                "Held-out demonstration frames (the episodes after the training fraction) through the sensor model "
+                "at each exposure (`srg perception eval`).")
 
 
 # --------------------------------------------------------------------------------- claims
