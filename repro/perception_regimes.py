@@ -172,6 +172,11 @@ def main() -> None:
     summary["at_10_100_170_ms"] = {
         sim: {s["label"]: {k: [round(s[k][t], 4) for t in AT_MS] for k, _ in PANELS + (("grasp_centre_err_mm", ""),)}
               for s in series} for sim, series in summary["sims"].items()}
+    keys = [k for k, _ in PANELS] + ["grasp_within_tol_oracle_depth", "grasp_centre_err_mm"]
+    summary["mean_over_exposures"] = {
+        sim: {s["label"]: {**{k: round(sum(s[k].values()) / len(s[k]), 4) for k in keys if s[k]},
+                           "train_seconds": s["train_seconds"], "train_commits": s["train_commits"]}
+              for s in series} for sim, series in summary["sims"].items()}
     args.out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(args.out / "summary.json", summary)
     plot(summary, args.out / "curves.png")
