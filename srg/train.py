@@ -353,8 +353,11 @@ def _run_identity(c: dict) -> dict:
     before a field existed still resumes: a run written before `augmentation.prob` augmented
     every window (1.0), one written before `depth_cameras` read both cameras' depth; and an
     augmentation probability without an augmentation, or depth cameras without a depth stream,
-    do not make two runs differ."""
+    do not make two runs differ. How many trainings a preset makes of each model
+    (`train_seeds`, `train_seeds_of`) is not part of one training."""
     variant, encoder = c["variant"], c["policy"]["encoder"]
+    for key in ("train_seeds", "train_seeds_of"):
+        c["schedule"].pop(key, None)
     variant["augmentation"].setdefault("prob", 1.0)
     variant["inputs"].setdefault("wrist_depth", True)
     encoder.setdefault("depth_cameras", ["front", "wrist"])

@@ -71,6 +71,22 @@ def test_resume_of_a_complete_run_is_a_no_op_and_another_config_is_refused(demos
     assert again["up_to_date"] and (tmp_path / "dp" / "checkpoint.pt").read_bytes() == before
     with pytest.raises(ValueError, match="different policy, variant"):
         run(demos, tmp_path / "dp", variant="full", resume=True)
+    # how many trainings the preset makes of each model is not part of this one, nor is a field
+    # that a run's saved config predates
+    import dataclasses
+
+    smoke = PRESETS.get("smoke")
+    more = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, train_seeds=3,
+                                                                 train_seeds_of={"pickbig/dp": 5}))
+    config = json.loads((tmp_path / "dp" / "config.json").read_text())
+    del config["preset"]["policy"]["train_seeds_of"]
+    (tmp_path / "dp" / "config.json").write_text(json.dumps(config))
+    assert train_policy("pickbig", "mujoco", VARIANTS.get("dp"), more, seed=3, out=tmp_path / "dp", demo_dir=demos,
+                        progress=False, resume=True)["up_to_date"]
+    longer = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, steps=smoke.policy.steps + 1))
+    with pytest.raises(ValueError, match="different .*schedule"):
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), longer, seed=3, out=tmp_path / "dp", demo_dir=demos,
+                     progress=False, resume=True)
 
 
 def test_bf16_autocast_trains_float32_weights(demos, tmp_path):
