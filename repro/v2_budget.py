@@ -92,8 +92,9 @@ def main() -> None:
     args = ap.parse_args()
     costs = unit_costs()
     plans = [plan("per task, 4000 steps, perception per task", costs, False, 4000, False),
+             plan("multi-task, 8000 steps, perception per task", costs, True, 8000, False),
+             plan("multi-task, 4000 steps, perception per task", costs, True, 4000, False),
              plan("per task, 4000 steps, shared perception", costs, False, 4000, True),
-             plan("multi-task, 8000 steps, shared perception", costs, True, 8000, True),
              plan("multi-task, 4000 steps, shared perception", costs, True, 4000, True)]
     if args.json:
         print(json.dumps({"unit_costs": costs, "plans": plans}, indent=1))
