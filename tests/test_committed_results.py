@@ -11,22 +11,19 @@ results/<preset>/crosssim.csv), so a new reproduction is checked as soon as it i
 
 from __future__ import annotations
 
-import csv
 from collections import defaultdict
 from pathlib import Path
 
 import pytest
 
+from srg.files import read_csv
 from srg.presets import PRESETS
 from srg.store import read_rows  # the file format's reader (older files' columns get their defaults)
+from srg.tasks import TASKS
+from srg.variants import VARIANTS
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 EXPOSURES = (10.0, 20.0, 40.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 170.0)
-
-
-def _read(path: Path) -> list[dict]:
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def _table_dirs() -> list[Path]:
@@ -82,15 +79,15 @@ def _own_rows(table_dir: Path) -> list[dict]:
     return rows
 
 
-METRIC_NAMES = {"TSR": "TSR", "GSR": "GSR", "GSR per trial": "GSR per trial"}
+METRICS = ("TSR", "GSR", "GSR per trial")
 
 
 @pytest.mark.parametrize("table_dir", _table_dirs(), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_every_cell_recomputes_from_episodes(table_dir):
     rows = _own_rows(table_dir)
     assert rows, f"{table_dir}/episodes.csv has no rows of its own preset and simulator"
-    by_metric = {m: _model_rates(rows, m) for m in METRIC_NAMES}
-    cells = _read(table_dir / "table1_cells.csv")
+    by_metric = {m: _model_rates(rows, m) for m in METRICS}
+    cells = read_csv(table_dir / "table1_cells.csv")
     seen = set()
     for c in cells:
         model = (c["task"], c["variant"])
@@ -118,13 +115,10 @@ def test_table1_csv_is_the_cells_in_percent(table_dir):
     """table1.csv (what a reader copies) says what the recomputed rates say, to one decimal."""
     rows = _own_rows(table_dir)
     by_metric = {m: _model_rates(rows, m) for m in ("TSR", "GSR")}
-    names = {}
-    from srg.tasks import TASKS
-    from srg.variants import VARIANTS
-    names.update({TASKS.get(t).display_name: t for t in TASKS.names()})
+    names = {TASKS.get(t).display_name: t for t in TASKS.names()}
     models = {VARIANTS.get(v).display_name: v for v in VARIANTS.names()}
     header = ["task", "model", "metric", *(f"{e:g}" for e in EXPOSURES), "AVG"]
-    lines = _read(table_dir / "table1.csv")
+    lines = read_csv(table_dir / "table1.csv")
     assert lines and list(lines[0]) == header
     for line in lines:
         by_seed = by_metric[line["metric"]][(names[line["task"]], models[line["model"]])]
@@ -152,7 +146,9 @@ def test_crosssim_cells_recompute_from_episodes(path):
         for (train, evaluated), some in grouped.items():
             for model, by_seed in _model_rates(some, metric).items():
                 avgs[(*model, train, evaluated, metric)] = _rate(by_seed, EXPOSURES)
-    for c in _read(path):
+    cells = read_csv(path)
+    assert cells, f"{path} has no cells"
+    for c in cells:
         key = (c["task"], c["variant"], c["train_sim"], c["eval_sim"], c["metric"])
         assert avgs.get(key) is not None, f"{key}: a cross-simulator cell without complete episodes"
         assert float(c["avg"]) == pytest.approx(avgs[key], abs=5e-5), key
