@@ -3,7 +3,8 @@
     python repro/pipeline_time.py --preset cpu --sim mujoco [--task pickbig] [--json]
     python repro/pipeline_time.py --preset cpu --events [--root R] [--json]
 
-`--events` reads the pipeline's own event log (`runs/<preset>/pipeline/pipeline.log`) instead:
+`--events` reads the pipeline's own event log (`runs/<preset>/pipeline/pipeline.log`, parsed by
+`srg.pipeline.read_event_log`) instead:
 the measured wall time of every `srg pipeline` invocation (from its "plan" to its last event;
 an invocation killed with its machine ends at its last "alive", written every few minutes)
 and their sum, the commits they ran at, and per stage kind the seconds its stages ran (start to
@@ -36,12 +37,10 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import re
-from collections import defaultdict
-from datetime import datetime
 from pathlib import Path
 
 from srg.layout import Layout
+from srg.pipeline import read_event_log
 from srg.presets import PRESETS
 from srg.train import logged_training
 from srg.variants import VARIANTS
@@ -81,64 +80,6 @@ def scheduled_total(stages: dict[str, float | None]) -> float:
     return max(perception, default=0.0) + sum(v for k, v in logged.items() if not k.startswith("perception/"))
 
 
-_START = re.compile(r"^(?P<name>.*) on \d+ core\(s\): ")
-_DONE = re.compile(r"^(?P<name>.*) \([0-9hms]+\)$")
-_FAILED = re.compile(r"^(?P<name>.*) exit -?\d+; log ")
-
-
-def _events(path: Path):
-    for line in path.read_text(errors="replace").splitlines():
-        if len(line) < 20 or line[19] != " ":
-            continue
-        rest = line[20:]
-        what = "not run" if rest.startswith("not run") else rest.split(" ", 1)[0]
-        yield datetime.fromisoformat(line[:19]), what, rest[8:].strip() if len(rest) > 8 else ""
-
-
-def event_times(path: Path) -> dict:
-    """Wall time per invocation and in all, and seconds per stage and per stage kind, from a
-    pipeline event log."""
-    invocations, stages = [], defaultdict(float)
-    open_stages: dict[str, datetime] = {}
-
-    def close_all(at: datetime) -> None:
-        for name, since in open_stages.items():
-            stages[name] += (at - since).total_seconds()
-        open_stages.clear()
-
-    for at, what, text in _events(path):
-        if what == "plan":
-            if invocations:
-                close_all(invocations[-1]["last"])
-            invocations.append({"first": at, "last": at, "commit": None, "ended": False})
-            continue
-        if not invocations:
-            continue
-        current = invocations[-1]
-        current["last"] = at
-        if what == "commit":
-            current["commit"] = text
-        elif what == "end":
-            current["ended"] = True
-        elif what == "start" and (m := _START.match(text)):
-            open_stages[m["name"]] = at
-        elif what in ("done", "failed", "stopped"):
-            m = _DONE.match(text) if what == "done" else _FAILED.match(text) if what == "failed" else None
-            name = m["name"] if m else text
-            if name in open_stages:
-                stages[name] += (at - open_stages.pop(name)).total_seconds()
-    if invocations:
-        close_all(invocations[-1]["last"])
-    kinds = defaultdict(float)
-    for name, seconds in stages.items():
-        kinds[name.split(" ", 1)[0]] += seconds
-    runs = [{"started": i["first"].isoformat(), "seconds": (i["last"] - i["first"]).total_seconds(),
-             "commit": i["commit"], "ended": i["ended"]} for i in invocations]
-    return {"invocations": runs, "wall_seconds": sum(r["seconds"] for r in runs),
-            "commits": sorted({r["commit"] for r in runs if r["commit"]}),
-            "stage_seconds": dict(sorted(stages.items())), "kind_seconds": dict(sorted(kinds.items()))}
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="cpu")
@@ -150,7 +91,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.events:
         layout = Layout(args.preset, args.root) if args.root else Layout(args.preset)
-        times = event_times(layout.pipeline_logs() / "pipeline.log")
+        times = read_event_log(layout.pipeline_logs() / "pipeline.log")
         if args.json:
             print(json.dumps({"preset": args.preset, **times}))
             return

@@ -32,10 +32,13 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import re
 import subprocess
 import sys
 import time
+from collections import defaultdict
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -185,9 +188,11 @@ ALIVE_SECONDS = 300.0
 
 class Scheduler:
     """Runs a plan's stages as processes, at most `cores` cores at a time. Its event log
-    (`pipeline.log`, appended) is what `repro/pipeline_time.py` times a run from: "plan" opens
-    an invocation (with the commit it runs at), "start"/"done"/"failed"/"stopped" bound each
-    stage, "alive" marks a running invocation every ALIVE_SECONDS, "end" closes it."""
+    (`pipeline.log`, appended; `read_event_log` parses it) is what a run is timed from: "plan"
+    opens an invocation (with the commit it runs at), "start"/"done"/"failed"/"stopped" bound
+    each stage, "alive" marks a running invocation every ALIVE_SECONDS, "end" closes it. The
+    ETA guesses a stage's time from the stages of its kind that finished, in this invocation
+    or in earlier ones of the same log (a resumed stage counts with its earlier segments)."""
 
     def __init__(self, stages: Sequence[Stage], cores: int, log_dir: Path, poll_seconds: float = 0.2,
                  show_progress: bool = True, status_seconds: float = 2.0, alive_seconds: float = ALIVE_SECONDS):
@@ -208,12 +213,20 @@ class Scheduler:
         todo, done = planned or plan(self.stages, targets)
         result = RunResult(skipped_done=done)
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        self._event_log = open(self.log_dir / "pipeline.log", "a", buffering=1)
+        log_path = self.log_dir / "pipeline.log"
+        earlier = read_event_log(log_path) if log_path.exists() else None
+        self._event_log = open(log_path, "a", buffering=1)
         from srg.provenance import git_commit
 
         self._event("plan", f"{len(todo)} to run, {len(done)} done: {', '.join(done) or '-'}")
         self._event("commit", git_commit())
-        self._took: dict[str, list[float]] = {}  # seconds of the finished stages, by kind, for the ETA
+        kinds = {s.name: s.kind for s in self.stages}
+        # seconds a stage ran in earlier invocations, and those of the finished stages by kind
+        self._earlier: dict[str, float] = dict(earlier["stage_seconds"]) if earlier else {}
+        self._took: dict[str, list[float]] = {}
+        for name in earlier["finished"] if earlier else ():
+            if name in kinds:
+                self._took.setdefault(kinds[name], []).append(self._earlier[name])
         pending = {s.name: s for s in todo}
         finished: set[str] = set(done)
         running: dict[str, _Running] = {}
@@ -229,10 +242,10 @@ class Scheduler:
                     r.log.close()
                     seconds = time.perf_counter() - r.started
                     result.seconds[name] = seconds
-                    self._took.setdefault(r.stage.kind, []).append(seconds)
                     del running[name]
                     bar.update()
                     if code == 0:
+                        self._took.setdefault(r.stage.kind, []).append(self._earlier.get(name, 0.0) + seconds)
                         finished.add(name)
                         result.ran.append(name)
                         self._event("done", f"{name} ({_fmt_seconds(seconds)})")
@@ -284,7 +297,8 @@ class Scheduler:
         return self.log_dir / f"{stage.slug}.log"
 
     def _event(self, what: str, text: str) -> None:
-        self._event_log.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {what:8s} {text}\n")
+        one_line = text.replace("\n", "\\n")  # one event per line, whatever a command's argv holds
+        self._event_log.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {what:8s} {one_line}\n")
 
     def _start(self, stage: Stage, cores: int) -> _Running:
         argv = stage.command(cores)
@@ -326,7 +340,7 @@ class Scheduler:
                         eta = (total - now) * elapsed / gained
                     text += f" {now}/{total} ETA {_fmt_seconds(eta)}"
             if eta is None and self._typical(r.stage.kind) is not None:
-                eta = max(0.0, self._typical(r.stage.kind) - elapsed)
+                eta = max(0.0, self._typical(r.stage.kind) - self._earlier.get(name, 0.0) - elapsed)
             unknown |= eta is None
             core_seconds += (eta or 0.0) * r.cores
             parts.append(text + "]")
@@ -336,8 +350,77 @@ class Scheduler:
             core_seconds += typical or 0.0
         if pending:
             parts.append(f"{len(pending)} waiting")
-        parts.append(f"run ETA {_fmt_seconds(core_seconds / self.cores)}{'+' if unknown else ''}")
+        if unknown and not core_seconds:
+            parts.append("run ETA unknown until a stage of each kind finishes")
+        else:
+            parts.append(f"run ETA {_fmt_seconds(core_seconds / self.cores)}{'+' if unknown else ''}")
         return "; ".join(parts)
+
+
+_START = re.compile(r"^(?P<name>.*) on \d+ core\(s\): ")
+_DONE = re.compile(r"^(?P<name>.*) \([0-9hms]+\)$")
+_FAILED = re.compile(r"^(?P<name>.*) exit -?\d+; log ")
+
+
+def _events(path: Path):
+    for line in path.read_text(errors="replace").splitlines():
+        try:
+            at = datetime.fromisoformat(line[:19])
+        except ValueError:  # not an event (a line someone added by hand)
+            continue
+        rest = line[20:]
+        what = "not run" if rest.startswith("not run") else rest.split(" ", 1)[0]
+        yield at, what, rest[8:].strip() if len(rest) > 8 else ""
+
+
+def read_event_log(path: Path) -> dict:
+    """A Scheduler's event log, added up: the wall time of every invocation (from its "plan" to
+    its last event, so one killed with its machine ends at its last "alive") and in all, the
+    commits they ran at, the seconds each stage ran summed over invocations (start to
+    done/failed/stopped, or to its invocation's last event) and per stage kind (stages run side
+    by side, so these add up to more than the wall time), and the stages that finished."""
+    invocations, stages, finished = [], defaultdict(float), set()
+    open_stages: dict[str, datetime] = {}
+
+    def close_all(at: datetime) -> None:
+        for name, since in open_stages.items():
+            stages[name] += (at - since).total_seconds()
+        open_stages.clear()
+
+    for at, what, text in _events(path):
+        if what == "plan":
+            if invocations:
+                close_all(invocations[-1]["last"])
+            invocations.append({"first": at, "last": at, "commit": None, "ended": False})
+            continue
+        if not invocations:
+            continue
+        current = invocations[-1]
+        current["last"] = at
+        if what == "commit":
+            current["commit"] = text
+        elif what == "end":
+            current["ended"] = True
+        elif what == "start" and (m := _START.match(text)):
+            open_stages[m["name"]] = at
+        elif what in ("done", "failed", "stopped"):
+            m = _DONE.match(text) if what == "done" else _FAILED.match(text) if what == "failed" else None
+            name = m["name"] if m else text
+            if name in open_stages:
+                stages[name] += (at - open_stages.pop(name)).total_seconds()
+            if what == "done":
+                finished.add(name)
+    if invocations:
+        close_all(invocations[-1]["last"])
+    kinds = defaultdict(float)
+    for name, seconds in stages.items():
+        kinds[name.split(" ", 1)[0]] += seconds
+    runs = [{"started": i["first"].isoformat(), "seconds": (i["last"] - i["first"]).total_seconds(),
+             "commit": i["commit"], "ended": i["ended"]} for i in invocations]
+    return {"invocations": runs, "wall_seconds": sum(r["seconds"] for r in runs),
+            "commits": sorted({r["commit"] for r in runs if r["commit"]}),
+            "stage_seconds": dict(sorted(stages.items())), "kind_seconds": dict(sorted(kinds.items())),
+            "finished": sorted(finished)}
 
 
 # ----------------------------------------------------------------------------- the graph

@@ -16,7 +16,7 @@ import pytest
 
 from srg.camera import EXPOSURES_MS
 from srg.layout import Layout
-from srg.pipeline import PipelineError, Scheduler, Stage, grant_cores, plan, table1_stages
+from srg.pipeline import PipelineError, Scheduler, Stage, grant_cores, plan, read_event_log, table1_stages
 from srg.presets import PRESETS
 from srg.sim import SIMULATORS
 from srg.store import EPISODE_FIELDS
@@ -246,6 +246,66 @@ def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
     line = sched._status(running, {"waiting": fake(tmp_path, "w")})
     assert "train_x [1c 0m30s 30/100 ETA 1m10s]" in line  # 30 units in 30 s, 70 to go
     assert "1 waiting" in line and line.endswith("run ETA 1m05s")  # (70 s + 60 s) over 2 cores
+
+
+def test_events_time_a_scheduler_run_from_its_own_log(tmp_path):
+    def sleeper(name, kind, seconds):
+        marker = tmp_path / name
+        return Stage(name, kind, lambda n: [sys.executable, "-c",
+                                            f"import time, pathlib; time.sleep({seconds}); pathlib.Path({str(marker)!r}).touch()"],
+                     done=marker.exists)
+
+    stages = [sleeper("train a/x", "train", 1.0), sleeper("sweep a/x", "sweep", 0.5)]
+    Scheduler(stages, 1, tmp_path / "logs", poll_seconds=0.02, show_progress=False,
+              alive_seconds=0.2).run(["train a/x", "sweep a/x"])
+    log = (tmp_path / "logs" / "pipeline.log").read_text()
+    assert " alive " in log and " commit " in log
+    times = read_event_log(tmp_path / "logs" / "pipeline.log")
+    [run] = times["invocations"]
+    assert run["ended"] and run["commit"]
+    # one core: the stages ran one after the other, inside the invocation's wall time (the log
+    # has one-second resolution)
+    assert times["kind_seconds"]["train"] == pytest.approx(1.0, abs=1.0)
+    assert times["kind_seconds"]["sweep"] == pytest.approx(0.5, abs=1.0)
+    assert times["wall_seconds"] + 1 >= sum(times["kind_seconds"].values()) - 1
+
+
+def test_events_end_a_killed_invocation_at_its_last_event(tmp_path):
+    log = tmp_path / "pipeline.log"
+    log.write_text(
+        "2026-12-17T10:00:00 plan     2 to run, 0 done: -\n"
+        "2026-12-17T10:00:00 commit   abc123\n"
+        "2026-12-17T10:00:00 start    train mujoco/pickbig/dp on 1 core(s): srg train ...\n"
+        "2026-12-17T10:00:10 start    demos mujoco/pickcup on 1 core(s): srg demos ...\n"
+        "2026-12-17T10:01:10 done     demos mujoco/pickcup (1m0s)\n"
+        "2026-12-17T10:05:00 alive    train mujoco/pickbig/dp\n"          # then the machine went
+        "2026-12-17T12:00:00 plan     1 to run, 1 done: demos mujoco/pickcup\n"
+        "2026-12-17T12:00:00 commit   abc123\n"
+        "2026-12-17T12:00:01 start    train mujoco/pickbig/dp on 2 core(s): srg train ... --resume\n"
+        "2026-12-17T12:30:01 done     train mujoco/pickbig/dp (30m0s)\n"
+        "2026-12-17T12:30:02 end      {}\n")
+    times = read_event_log(log)
+    assert [r["seconds"] for r in times["invocations"]] == [300.0, 1802.0]
+    assert [r["ended"] for r in times["invocations"]] == [False, True]
+    assert times["wall_seconds"] == 2102.0 and times["commits"] == ["abc123"]
+    assert times["stage_seconds"]["train mujoco/pickbig/dp"] == 300.0 + 1800.0
+    assert times["kind_seconds"] == {"demos": 60.0, "train": 2100.0}
+
+    assert times["finished"] == ["demos mujoco/pickcup", "train mujoco/pickbig/dp"]
+
+
+def test_the_eta_guesses_from_stages_finished_in_an_earlier_invocation(tmp_path):
+    logs = tmp_path / "logs"
+    first = fake(tmp_path, "train a", seconds=0.0)
+    Scheduler([first], 1, logs, poll_seconds=0.02, show_progress=False).run(["train a"])
+    fresh = Scheduler([fake(tmp_path, "train b")], 1, tmp_path / "other_logs", show_progress=False)
+    fresh.run([])  # no earlier invocation in its log: a training's time is unknown
+    assert fresh._status({}, {"train b": fake(tmp_path, "train b")}).endswith("run ETA unknown until a stage of each kind finishes")
+    again = Scheduler([first, fake(tmp_path, "train b")], 1, logs, show_progress=False)
+    again.run([])
+    assert again._took == {"train": [read_event_log(logs / "pipeline.log")["stage_seconds"]["train a"]]}
+    assert again._status({}, {"train b": fake(tmp_path, "train b")}).startswith("1 waiting; run ETA ")
+    assert "unknown" not in again._status({}, {"train b": fake(tmp_path, "train b")})
 
 
 def test_a_changed_tree_is_refused_for_what_results_rest_on(tmp_path):
