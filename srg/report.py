@@ -16,10 +16,11 @@ and exposure runs on the same trials, so the trial is what is resampled, and the
 above it. A cell with no episodes is missing ("—"), never zero; so is a GSR with no attempt.
 Rows of models trained in another simulator (cross-sim) are left to their own report.
 
-Writes table1.md (with the grasp detail, end reasons and, per model, the commits and models its
-rows came from), table1.csv (the paper's layout, percent), table1_cells.csv (every cell with n,
-interval and seeds), table1.tex, table1_vs_paper.md, plots/<task>.png (a panel per model and
-metric, against the paper's), plots/perception_<task>.png (the perception models' held-out
+Writes table1.md (with each training seed's AVG where a model has several, the grasp detail,
+end reasons and, per model, the commits and models its rows came from), table1.csv (the
+paper's layout, percent), table1_cells.csv (every cell with n, interval and seeds),
+table1_seeds.csv (every training seed's AVG), table1.tex, table1_vs_paper.md,
+plots/<task>.png (a panel per model and metric, against the paper's), plots/perception_<task>.png (the perception models' held-out
 curves, where `srg perception eval` wrote them) and claims.md, each to a temporary file renamed
 into place.
 """
@@ -166,6 +167,19 @@ class Table:
             k, n, sum(s * s for s, _ in outcomes), sum(a * s for s, a in outcomes), sum(a * a for _, a in outcomes))
         return Cell(k / n, wilson(k / n * n_eff, n_eff), k, n, n_eff, 1, est)
 
+    def seed_cell(self, task: str, variant: str, metric: str, seed: int, exposures=EXPOSURES_MS) -> Cell | None:
+        """One training seed's mean over `exposures` (all must be there), with its trial-clustered
+        interval: what a reproduction with that one training would have reported."""
+        exposures = tuple(float(e) for e in exposures)
+        cells = self._cells(task, variant, metric, exposures).get(seed)
+        est = estimate({seed: cells}, exposures) if cells else None
+        if est is None:
+            return None
+        return Cell.of(est, sum(k for k, _ in cells.values()), sum(n for _, n in cells.values()))
+
+    def train_seeds(self, task: str, variant: str) -> list[int]:
+        return sorted(self.outcomes.get((task, variant), {}).get("TSR", {}))
+
     def by_target(self, task: str, variant: str, metric: str, target: str) -> Cell | None:
         """A model's rate on the trials that ask for `target` (one cup, one item), pooled over the
         exposures the model was swept at, with the trial-clustered interval."""
@@ -279,7 +293,7 @@ def table_markdown(table: Table, preset_obj=None) -> str:
                 cells = [_pct(table.get(task, v, m, t)) for t in EXPOSURES_MS]
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells)
                            + f" | {_avg_text(table.get(task, v, m, 'AVG'))} |")
-    return "\n".join(out) + "\n\n" + targets_markdown(table) + grasps_markdown(table) + "\n" \
+    return "\n".join(out) + "\n\n" + seeds_markdown(table) + targets_markdown(table) + grasps_markdown(table) + "\n" \
         + end_reasons_markdown(table) + "\n" + provenance_markdown(table)
 
 
@@ -311,6 +325,54 @@ def targets_markdown(table: Table) -> str:
                            f"{_avg_text(table.by_target(task, v, 'TSR', target))} | "
                            f"{_avg_text(table.by_target(task, v, 'GSR', target))} |")
     return "\n".join(out) + "\n\n"
+
+
+def seeds_markdown(table: Table) -> str:
+    """For the models trained with several seeds: each training's AVG, their range, and the
+    spread between trainings that the pooled interval carries (σ_seed: the seeds' standard
+    deviation beyond what the trials' noise explains, from the same two-way decomposition as the
+    interval; 0 when the seeds differ no more than resampling the trials would make them).
+    Empty when every model has one training."""
+    task_name, variant_name, _ = _names()
+    models = [(t, v) for t in table.tasks for v in ordered_variants(table) if table.seeds(t, v) > 1]
+    if not models:
+        return ""
+    out = ["## Training seeds", "",
+           "How much one training run's luck moves an AVG: each training seed's AVG (its own trial-clustered 95% "
+           "interval, on the same trials), the range between the seeds, and σ_seed, the between-seed standard "
+           "deviation beyond the trials' noise that the pooled AVG's interval includes.", "",
+           "| Task | Model | Metric | " + "per seed AVG | range (points) | σ_seed (points) | pooled AVG |",
+           "|---|---|---|---|---|---|---|"]
+    for task, v in models:
+        for m in METRICS:
+            per_seed = {seed: table.seed_cell(task, v, m, seed) for seed in table.train_seeds(task, v)}
+            pooled = table.get(task, v, m, "AVG")
+            done = [c.rate for c in per_seed.values() if c is not None]
+            spread = f"{100 * (max(done) - min(done)):.0f}" if len(done) > 1 else "—"
+            sigma = "—" if pooled is None or pooled.estimate is None else \
+                f"{100 * (pooled.estimate.var_seed * pooled.seeds) ** 0.5:.0f}"
+            seeds = "; ".join(f"{seed}: {_avg_text(c)}" for seed, c in per_seed.items())
+            out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | {seeds} | {spread} | {sigma} | "
+                       f"{_avg_text(pooled)} |")
+    return "\n".join(out) + "\n\n"
+
+
+def seeds_csv(table: Table) -> str:
+    """Every training seed's AVG per model and metric (one row per seed, all models)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["task", "variant", "metric", "train_seed", "avg", "successes", "trials", "low", "high"])
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            for m in ALL_METRICS:
+                for seed in table.train_seeds(task, v):
+                    c = table.seed_cell(task, v, m, seed)
+                    if c is None:
+                        w.writerow([task, v, m, seed, "", "", "", "", ""])
+                    else:
+                        w.writerow([task, v, m, seed, f"{c.rate:.4f}", int(c.k), int(c.n), f"{c.interval[0]:.4f}",
+                                    f"{c.interval[1]:.4f}"])
+    return buf.getvalue()
 
 
 def grasps_markdown(table: Table) -> str:
@@ -606,6 +668,7 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
     _write(out / "table1.md", table_markdown(table, preset_obj))
     _write(out / "table1.csv", table_csv(table))
     _write(out / "table1_cells.csv", cells_csv(table))
+    _write(out / "table1_seeds.csv", seeds_csv(table))
     _write(out / "table1.tex", table_tex(table, preset_obj))
     _write(out / "table1_vs_paper.md", vs_paper_markdown(table, paper))
     plots = []

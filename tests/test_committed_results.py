@@ -111,6 +111,28 @@ def test_every_cell_recomputes_from_episodes(table_dir):
 
 
 @pytest.mark.parametrize("table_dir", _table_dirs(), ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_every_training_seeds_avg_recomputes_from_episodes(table_dir):
+    """table1_seeds.csv (tables written before the report had it have none): one row per model,
+    metric and training seed, each the mean over the ten exposures of that seed's rates."""
+    rows = _own_rows(table_dir)
+    by_metric = {m: _model_rates(rows, m) for m in METRICS}
+    lines = read_csv(table_dir / "table1_seeds.csv")
+    for line in lines:
+        cells = by_metric[line["metric"]][(line["task"], line["variant"])][int(line["train_seed"])]
+        expected = _rate({0: cells}, EXPOSURES)
+        where = f"{table_dir.name} {line['task']}/{line['variant']} seed {line['train_seed']} {line['metric']}"
+        if expected is None:
+            assert line["avg"] == "", where
+            continue
+        assert float(line["avg"]) == pytest.approx(expected, abs=5e-5), where
+        assert float(line["low"]) <= float(line["avg"]) <= float(line["high"]), where
+    if lines:
+        expected_keys = {(task, variant, m, str(seed)) for m in METRICS
+                         for (task, variant), by_seed in by_metric[m].items() for seed in by_seed}
+        assert {(r["task"], r["variant"], r["metric"], r["train_seed"]) for r in lines} == expected_keys
+
+
+@pytest.mark.parametrize("table_dir", _table_dirs(), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_table1_csv_is_the_cells_in_percent(table_dir):
     """table1.csv (what a reader copies) says what the recomputed rates say, to one decimal."""
     rows = _own_rows(table_dir)

@@ -194,6 +194,34 @@ def test_pooled_training_seeds_and_provenance_are_shown(tmp_path):
     assert prov[0]["dirty_rows"] == 0 and prov[1]["dirty_rows"] == 60 and prov[1]["commits"] == {"c0ffee": 60}
 
 
+def test_each_training_seeds_avg_and_the_spread_between_them(tmp_path):
+    # seed 0 succeeds on all six trials, seed 1 on every other one, at every exposure
+    rows = [row("dp", t, i, 1 if s == 0 else i % 2, 1, 1, seed=s) for s in (0, 1) for t in EXPOSURES_MS
+            for i in range(6)]
+    rows += [row("full", t, i, 1, 1, 1) for t in EXPOSURES_MS for i in range(6)]  # one seed: no section row
+    table = Table(rows, "cpu", "mujoco")
+    assert table.train_seeds("pickbig", "dp") == [0, 1]
+    assert table.seed_cell("pickbig", "dp", "TSR", 0).rate == 1.0
+    one = table.seed_cell("pickbig", "dp", "TSR", 1)
+    assert one.rate == 0.5 and one.n == 60 and one.interval[0] < 0.5 < one.interval[1]
+    assert table.seed_cell("pickbig", "dp", "TSR", 1, exposures=(10.0, 5.0)) is None  # 5 ms never swept
+    # two-way decomposition by hand: MS_seed = 6·(0.25² + 0.25²) = 0.75, MS_resid = 12·0.25² / 5 = 0.15,
+    # var_seed = (0.75 − 0.15) / 12 = 0.05, σ_seed = √(0.05 · 2) ≈ 0.316
+    pooled = table.get("pickbig", "dp", "TSR", "AVG")
+    assert (pooled.estimate.var_seed * 2) ** 0.5 == pytest.approx(0.1 ** 0.5)
+    md = table_markdown(table)
+    section = md.split("## Training seeds")[1].split("##")[0]
+    assert "| PickBig | DP | TSR | 0: 100 [" in section and "; 1: 50 [" in section and "| 50 | 32 |" in section
+    body = [line for line in section.splitlines() if line.startswith("| PickBig")]
+    assert len(body) == 2  # DP's TSR and GSR; the single-seed full model has no row
+    from srg.report import seeds_csv
+
+    lines = list(csv.DictReader(seeds_csv(table).splitlines()))
+    assert [(r["variant"], r["train_seed"], r["avg"]) for r in lines if r["metric"] == "TSR"] == \
+        [("dp", "0", "1.0000"), ("dp", "1", "0.5000"), ("full", "0", "1.0000")]
+    assert "## Training seeds" not in table_markdown(Table([r for r in rows if r["train_seed"] == 0], "cpu", "mujoco"))
+
+
 def test_report_without_episodes_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="srg eval"):
         report("cpu", "mujoco", layout=Layout("cpu", tmp_path / "elsewhere"))
