@@ -74,7 +74,8 @@ class PolicySection:
     checkpoint_every: int
     # "bf16" runs the training forward pass under torch.autocast in bfloat16 (the weights, the
     # optimiser and the EMA stay float32): on CPUs with AMX/AVX-512 BF16 a step is ~1.7x faster.
-    # Training only: a rollout runs float32, which is faster at a batch of one.
+    # A rollout runs the encoder's convolutions in the precision the policy trained in and the
+    # denoiser float32 (DiffusionPolicy.freeze_for_inference; results/checks/inference_precision).
     precision: str = "fp32"
     # Independent trainings of each variant (training seeds 0..N-1), each its own model and rows;
     # the report averages over them with the seed as the outer level of its intervals.
