@@ -28,7 +28,7 @@ class Inputs:
     # depth as well, +Depth at the cpu preset leaned on it as a clock (how far the hand is above
     # the table says which phase of the grasp comes next): holding the wrist depth at its first
     # frame during a rollout took it from 7/20 to 0/20, holding the front depth changed nothing,
-    # and it closed its fingers over empty table (results/cpu/mujoco/probes/README.md).
+    # and it closed its fingers over empty table (results/checks/policy_probes/README.md).
     wrist_depth: bool = False
     grasp_prompt: bool = False
 
