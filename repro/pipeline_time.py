@@ -1,7 +1,7 @@
 """How long each stage of `make table1` took, from the logs the stages already write.
 
     python repro/pipeline_time.py --preset cpu --sim mujoco [--task pickbig] [--json]
-    python repro/pipeline_time.py --preset cpu --events [--root R] [--json]
+    python repro/pipeline_time.py --preset cpu --events [--root R | --log FILE] [--json]
 
 `--events` reads the pipeline's own event log (`runs/<preset>/pipeline/pipeline.log`, parsed by
 `srg.pipeline.read_event_log`) instead:
@@ -88,10 +88,12 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     ap.add_argument("--events", action="store_true", help="time the run from the pipeline's event log")
     ap.add_argument("--root", type=Path, default=None, help="the run root (default: the layout's)")
+    ap.add_argument("--log", type=Path, default=None,
+                    help="an event log itself (a collected run's results/<preset>/pipeline_events.log)")
     args = ap.parse_args()
     if args.events:
         layout = Layout(args.preset, args.root) if args.root else Layout(args.preset)
-        times = read_event_log(layout.pipeline_logs() / "pipeline.log")
+        times = read_event_log(args.log or layout.pipeline_logs() / "pipeline.log")
         if args.json:
             print(json.dumps({"preset": args.preset, **times}))
             return

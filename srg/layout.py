@@ -86,9 +86,13 @@ class Layout:
         return self.root / "runs" / self.preset / "pipeline"
 
     # ------------------------------------------------------------------------- results
+    def preset_results(self) -> Path:
+        """Everything this preset's reproduction reports: a folder per simulator and crosssim."""
+        return self.root / "results" / self.preset
+
     def results(self, sim: str) -> Path:
         """The report of one simulator: table1.*, plots/, claims.md and episodes.csv."""
-        return self.root / "results" / self.preset / sim
+        return self.preset_results() / sim
 
     def episodes(self, sim: str) -> Path:
         return self.results(sim) / "episodes.csv"
@@ -108,7 +112,7 @@ class Layout:
         """The cross-simulator report, by stem: crosssim.md and crosssim.csv, and beside them
         the folder crosssim/ with its claims, plots and the simulators' pixel comparison of each
         task (pixels_<task>.csv)."""
-        return self.root / "results" / self.preset / "crosssim"
+        return self.preset_results() / "crosssim"
 
     def pixels(self, task: str) -> Path:
         return self.crosssim() / f"pixels_{task}.csv"

@@ -378,7 +378,9 @@ def read_event_log(path: Path) -> dict:
     its last event, so one killed with its machine ends at its last "alive") and in all, the
     commits they ran at, the seconds each stage ran summed over invocations (start to
     done/failed/stopped, or to its invocation's last event) and per stage kind (stages run side
-    by side, so these add up to more than the wall time), and the stages that finished."""
+    by side, so these add up to more than the wall time), and the stages that finished. Each
+    invocation also counts the stages its plan had to run and those that finished or failed:
+    one that ended with every planned stage done (or had none to run) found the goal complete."""
     invocations, stages, finished = [], defaultdict(float), set()
     open_stages: dict[str, datetime] = {}
 
@@ -391,7 +393,9 @@ def read_event_log(path: Path) -> dict:
         if what == "plan":
             if invocations:
                 close_all(invocations[-1]["last"])
-            invocations.append({"first": at, "last": at, "commit": None, "ended": False})
+            to_run = text.split(" ", 1)[0]
+            invocations.append({"first": at, "last": at, "commit": None, "ended": False,
+                                "to_run": int(to_run) if to_run.isdigit() else None, "done": 0, "failed": 0})
             continue
         if not invocations:
             continue
@@ -410,13 +414,17 @@ def read_event_log(path: Path) -> dict:
                 stages[name] += (at - open_stages.pop(name)).total_seconds()
             if what == "done":
                 finished.add(name)
+                current["done"] += 1
+            elif what == "failed":
+                current["failed"] += 1
     if invocations:
         close_all(invocations[-1]["last"])
     kinds = defaultdict(float)
     for name, seconds in stages.items():
         kinds[name.split(" ", 1)[0]] += seconds
     runs = [{"started": i["first"].isoformat(), "seconds": (i["last"] - i["first"]).total_seconds(),
-             "commit": i["commit"], "ended": i["ended"]} for i in invocations]
+             "commit": i["commit"], "ended": i["ended"], "to_run": i["to_run"], "done": i["done"],
+             "failed": i["failed"]} for i in invocations]
     return {"invocations": runs, "wall_seconds": sum(r["seconds"] for r in runs),
             "commits": sorted({r["commit"] for r in runs if r["commit"]}),
             "stage_seconds": dict(sorted(stages.items())), "kind_seconds": dict(sorted(kinds.items())),

@@ -6,11 +6,14 @@ TSR = successful episodes / episodes; GSR = Σ successful grasps / Σ attempts; 
 episodes with a successful grasp / episodes with an attempt; a model's rate at one exposure is
 the mean over its training seeds of each seed's rate; AVG is the mean over the ten exposures.
 It runs over whatever preset folders `results/` holds (results/<preset>/<sim>/ and
-results/<preset>/crosssim.csv), so a new reproduction is checked as soon as it is committed.
+results/<preset>/crosssim.csv), so a new reproduction is checked as soon as it is committed;
+a preset with a run.json (a run brought in by repro/collect_run.py) also has every row checked
+against the commit it names.
 """
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -177,3 +180,13 @@ def test_crosssim_cells_recompute_from_episodes(path):
         if c["drop"]:
             own = avgs[(c["task"], c["variant"], c["train_sim"], c["train_sim"], c["metric"])]
             assert float(c["drop"]) == pytest.approx(own - avgs[key], abs=5e-5), key
+
+
+@pytest.mark.parametrize("run_file", sorted(RESULTS.glob("*/run.json")), ids=lambda p: p.parent.name)
+def test_every_row_of_a_collected_run_is_of_its_commit_the_test_split_and_todays_columns(run_file):
+    """results/<preset>/run.json (written by repro/collect_run.py) names the run's commit and the
+    models re-run at another one; every episodes.csv row under it must agree."""
+    from conftest import load_repro_script
+
+    run = json.loads(run_file.read_text())
+    assert load_repro_script("collect_run").row_problems(run_file.parent, run) == []

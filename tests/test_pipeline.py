@@ -287,6 +287,7 @@ def test_events_end_a_killed_invocation_at_its_last_event(tmp_path):
     times = read_event_log(log)
     assert [r["seconds"] for r in times["invocations"]] == [300.0, 1802.0]
     assert [r["ended"] for r in times["invocations"]] == [False, True]
+    assert [(r["to_run"], r["done"], r["failed"]) for r in times["invocations"]] == [(2, 1, 0), (1, 1, 0)]
     assert times["wall_seconds"] == 2102.0 and times["commits"] == ["abc123"]
     assert times["stage_seconds"]["train mujoco/pickbig/dp"] == 300.0 + 1800.0
     assert times["kind_seconds"] == {"demos": 60.0, "train": 2100.0}
