@@ -23,8 +23,8 @@ order, perception evaluation) and each gets as many cores as the ready stages af
 free, so two trainings run side by side on one thread each (`srg bench train`: more steps per
 second than one training on both cores) and a lone training gets every core. A sweep starts
 as soon as its model is trained, beside the trainings still running. Every command resumes
-what it finds (`srg train --resume`, the sweep's written cells, the recorded demos), so a
-killed pipeline, run again, continues where it stopped.
+what it finds (`srg train --resume`, a perception training's resume state, the sweep's
+written cells, the recorded demos), so a killed pipeline, run again, continues where it stopped.
 """
 
 from __future__ import annotations

@@ -119,3 +119,42 @@ def test_perception_trains_under_bf16_autocast_with_float32_weights(tmp_path):
     state = torch.load(tmp_path / "p" / "depth_student.pt", weights_only=True)
     assert all(t.dtype == torch.float32 for t in state["model"].values() if t.is_floating_point())
     assert json.loads((tmp_path / "p" / "depth_student.json").read_text())["precision"] == "bf16"
+
+
+def test_a_killed_perception_training_resumes_to_the_weights_of_an_uninterrupted_one(tmp_path, monkeypatch):
+    import srg.perception.train as training
+
+    demos = tmp_path / "demos"
+    record_demos("pickbig", "mujoco", 1, demos, image_size=SMALL_IMAGE, progress=False)
+    frames = load_frames(demos, "train", 1.0, every=3)
+    toy = dict(steps=7, batch=2, lr=1e-3, width=4, augment_prob=0.5, seed=3, progress=False)
+    monkeypatch.setattr(training, "RESUME_EVERY", 2)
+    whole = train_depth(frames, tmp_path / "whole", **toy)
+    assert whole["resumed_from_step"] == 0 and not (tmp_path / "whole" / "depth_student.resume.pt").exists()
+
+    real_step = training.optimizer_step
+
+    def killed_at_5(loss, model, opt, sched, ema, what, step, clock):
+        if step == 5:
+            raise KeyboardInterrupt  # the machine goes away mid-training
+        return real_step(loss, model, opt, sched, ema, what, step, clock)
+
+    monkeypatch.setattr(training, "optimizer_step", killed_at_5)
+    with pytest.raises(KeyboardInterrupt):
+        train_depth(frames, tmp_path / "killed", **toy)
+    assert (tmp_path / "killed" / "depth_student.resume.pt").exists()
+    assert not (tmp_path / "killed" / "depth_student.pt").exists()  # the pipeline sees it not done
+    monkeypatch.setattr(training, "optimizer_step", real_step)
+    resumed = train_depth(frames, tmp_path / "killed", **toy)
+    assert resumed["resumed_from_step"] == 4  # the last state, after steps 0-3
+    assert (tmp_path / "killed" / "depth_student.pt").read_bytes() == (tmp_path / "whole" / "depth_student.pt").read_bytes()
+    assert not (tmp_path / "killed" / "depth_student.resume.pt").exists()
+    logs = {n: [r["step"] for r in csv.DictReader(open(tmp_path / n / "depth_student_train_log.csv"))]
+            for n in ("whole", "killed")}
+    assert logs["killed"] == logs["whole"]  # no step logged twice
+
+    with pytest.raises(KeyboardInterrupt):  # a state left by another training is not continued
+        monkeypatch.setattr(training, "optimizer_step", killed_at_5)
+        train_depth(frames, tmp_path / "other", **toy)
+    monkeypatch.setattr(training, "optimizer_step", real_step)
+    assert train_depth(frames, tmp_path / "other", **{**toy, "lr": 2e-3})["resumed_from_step"] == 0

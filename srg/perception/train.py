@@ -9,12 +9,17 @@ the first regime for an ablation: the sensor model at a random exposure, log-uni
 8-190 ms, which is the very range the sweep tests (so a front end trained that way has seen
 the test conditions, and DP, which has no front end, has not). Checkpoints are state dicts (model and its
 EMA) written to a temporary file and renamed, next to a JSON of the resolved config and its
-provenance; `train_log.csv` gets a row every `log_every` steps, flushed.
+provenance; `train_log.csv` gets a row every `log_every` steps, flushed. Every RESUME_EVERY
+steps the whole training state (weights, EMA, optimiser, schedule, random streams, losses) goes
+to `<name>.resume.pt`: a killed training started again with the same config continues from
+there and ends with the weights an uninterrupted one ends with; the file goes once the model
+is written.
 """
 
 from __future__ import annotations
 
 import csv
+import sys
 import time
 from pathlib import Path
 from typing import Callable
@@ -23,15 +28,16 @@ import numpy as np
 import torch
 
 from srg.camera import NOMINAL_EXPOSURE_MS, expose
-from srg.device import describe, forward_precision, resolve_device, to_device
+from srg.device import describe, forward_precision, resolve_device, rng_state, set_rng_state, to_device
 from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
 from srg.provenance import provenance
-from srg.training import EMA, deterministic, optimizer_step, save_checkpoint, untimed, warmup_cosine
+from srg.training import EMA, CheckpointError, deterministic, optimizer_step, read_state, save_checkpoint, untimed, warmup_cosine
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)  # the "exposure_sweep" regime's
 TRAINING_IMAGES = ("nominal", "exposure_sweep")
+RESUME_EVERY = 250  # steps between the states a killed training continues from (~1 min on the cpu preset)
 
 
 def training_exposures(regime: str, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -63,30 +69,48 @@ def exposed_batch(frames: FrameSet, idx: np.ndarray, rng: np.random.Generator, e
 
 def fit(model: torch.nn.Module, loss_fn: Callable[..., torch.Tensor], *,
         steps: int, lr: float, out_dir: Path, name: str, config: dict, seed: int, log_every: int = 25,
-        ema_decay: float = 0.995, progress: bool = True, clock=untimed) -> dict:
+        ema_decay: float = 0.995, progress: bool = True, clock=untimed, resume_every: int | None = None) -> dict:
     """The perception models' training loop: AdamW, cosine schedule with warm-up, EMA weights,
-    gradient clipping, a NaN guard, a progress bar, a CSV log and an atomic checkpoint.
-    `loss_fn(rng, gen, clock)` draws a batch and returns its loss; `clock` times the phases of
-    every step (`srg bench perception`)."""
+    gradient clipping, a NaN guard, a progress bar, a CSV log, an atomic checkpoint, and a
+    resume state every `resume_every` (RESUME_EVERY) steps that a killed run with the same config continues
+    from. `loss_fn(rng, gen, clock)` draws a batch and returns its loss; `clock` times the
+    phases of every step (`srg bench perception`)."""
     from tqdm import tqdm
 
     config = {**config, **deterministic(seed)}
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
+    device = next(model.parameters()).device
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     # fused: one kernel over all the tensors, several times faster on CPU than the per-tensor loop
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4, fused=True)
     sched = warmup_cosine(opt, steps // 20, steps)
     ema = EMA(model, ema_decay)
+    resume_path = out_dir / f"{name}.resume.pt"
+    resume_every = resume_every or RESUME_EVERY
+    start, seconds_before, losses = 0, 0.0, []
+    state = _resume_state(resume_path, config)
+    if state is not None:
+        model.load_state_dict(state["model"])
+        ema.model.load_state_dict(state["ema"])
+        ema.updates = state["ema_updates"]
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        rng.bit_generator.state = state["rng"]["numpy"]
+        set_rng_state(device, state["rng"])
+        gen.set_state(state["rng"]["augment"])
+        start, seconds_before, losses = int(state["step"]), float(state["seconds"]), list(state["losses"])
     write_json_atomic(out_dir / f"{name}.json", {**config, "provenance": provenance(**config, seed=seed)})
     log_path = out_dir / f"{name}_train_log.csv"
-    t0 = time.perf_counter()
-    losses = []
+    kept = _log_rows_before(log_path, start) if start else []
+    t0 = time.perf_counter() - seconds_before
     with open(log_path, "w", newline="") as f:
         log = csv.writer(f)
         log.writerow(["step", "loss", "lr", "seconds"])
-        bar = tqdm(range(steps), desc=f"train {name}", disable=not progress, unit="step")
+        log.writerows(kept)
+        bar = tqdm(range(start, steps), desc=f"train {name}", disable=not progress, unit="step", initial=start,
+                   total=steps)
         for step in bar:
             model.train()
             losses.append(optimizer_step(loss_fn(rng, gen, clock), model, opt, sched, ema, name, step, clock))
@@ -95,10 +119,45 @@ def fit(model: torch.nn.Module, loss_fn: Callable[..., torch.Tensor], *,
                 log.writerow([step, f"{recent:.5f}", f"{sched.get_last_lr()[0]:.3g}", f"{time.perf_counter() - t0:.1f}"])
                 f.flush()
                 bar.set_postfix(loss=f"{recent:.4f}")
+            if (step + 1) % resume_every == 0 and step + 1 < steps:
+                save_checkpoint(resume_path, {
+                    "config": config, "step": step + 1, "seconds": time.perf_counter() - t0, "losses": losses,
+                    "model": model.state_dict(), "ema": ema.model.state_dict(), "ema_updates": ema.updates,
+                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                    "rng": {"numpy": rng.bit_generator.state, **rng_state(device), "augment": gen.get_state()}})
     save_checkpoint(out_dir / f"{name}.pt", {"model": model.state_dict(), "ema": ema.model.state_dict()})
-    return {"name": name, "steps": steps, "first_loss": float(np.mean(losses[:log_every])),
-            "final_loss": float(np.mean(losses[-log_every:])), "wall_seconds": round(time.perf_counter() - t0, 1),
-            "checkpoint": str(out_dir / f"{name}.pt")}
+    resume_path.unlink(missing_ok=True)
+    return {"name": name, "steps": steps, "resumed_from_step": start,
+            "first_loss": float(np.mean(losses[:log_every])), "final_loss": float(np.mean(losses[-log_every:])),
+            "wall_seconds": round(time.perf_counter() - t0, 1), "checkpoint": str(out_dir / f"{name}.pt")}
+
+
+def _resume_state(path: Path, config: dict) -> dict | None:
+    """The state a killed training left, if it was the same training (same config); a damaged
+    one, or one of another config, is set aside and the training starts over."""
+    if not path.exists():
+        return None
+    try:
+        state = read_state(path)
+    except CheckpointError as e:
+        print(f"{e}; starting over", file=sys.stderr)
+        return None
+    if state.get("config") != config:
+        diff = sorted(k for k in set(config) | set(state.get("config", {}))
+                      if config.get(k) != state.get("config", {}).get(k))
+        print(f"{path}: a resume state of another training (differs in {', '.join(diff)}); starting over",
+              file=sys.stderr)
+        return None
+    return state
+
+
+def _log_rows_before(path: Path, step: int) -> list[list[str]]:
+    """The log's rows of the steps before `step` (those a resumed run does not redo)."""
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    return [r for r in rows if r and r[0].isdigit() and int(r[0]) < step]
 
 
 def augment(x: torch.Tensor, prob: float, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
