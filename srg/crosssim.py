@@ -5,7 +5,10 @@
     srg pixels --task pickcup --preset cpu
     srg report --crosssim --preset cpu               # results/<preset>/crosssim.{md,csv} and crosssim/
 
-Three kinds of evidence, each from its own file, read by the report:
+The evidence, each from its own file, read by the report:
+
+- Table 1's claims (`srg.claims.CLAIMS`) checked on each simulator's own table, side by side:
+  whether each verdict is the same in both simulators.
 
 - The cross-simulator sweeps: every model trained in one simulator evaluated in the other, on
   the same test trials (the same scenes: a trial's seed fixes the placement in both), its rows
@@ -426,6 +429,33 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
                 "and ceiling (srg bounds).", dpi=120)
 
 
+def across_simulators(verdicts: dict[str, str]) -> str:
+    """What one of Table 1's claims does across the simulators, from its verdict in each."""
+    from srg.claims import NOT_EVALUATED
+
+    if not verdicts:
+        return NOT_EVALUATED
+    if len(set(verdicts.values())) == 1:
+        return f"{next(iter(verdicts.values()))} in {'both' if len(verdicts) == 2 else 'every simulator'}"
+    missing = [sim for sim, v in verdicts.items() if v == NOT_EVALUATED]
+    if missing:
+        return f"not evaluated in {', '.join(missing)}"
+    return "differs: " + ", ".join(f"{v} in {sim}" for sim, v in verdicts.items())
+
+
+def claims_by_simulator(same: dict[str, object]) -> list[dict]:
+    """Every claim of `srg.claims.CLAIMS` checked on each simulator's own table (models trained
+    and evaluated there), with what it does across them."""
+    from srg.claims import CLAIMS
+
+    out = []
+    for i, claim in enumerate(CLAIMS, start=1):
+        checked = {sim: claim.check(table) for sim, table in sorted(same.items())}
+        out.append({"index": i, "claim": claim.text, "checked": checked,
+                    "across": across_simulators({sim: v for sim, (v, _) in checked.items()})})
+    return out
+
+
 def crosssim_report(preset: str, layout: Layout | None = None, split: str = "test") -> dict:
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
     simulators' episodes.csv, bounds.csv and pixel files."""
@@ -520,11 +550,20 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
                       f" | {a['mmrv']:.3f} [{a['mmrv_ci'][0]:.3f}, {a['mmrv_ci'][1]:.3f}] |")
         md.append("")
     verdict, numbers = full_drops_least(tables, tasks, variants)
+    by_sim = claims_by_simulator(same)
+    survive = [f"## Table 1's claims in each simulator ({split} split)", "",
+               "Each claim of `<sim>/claims.md`, checked on the models trained and evaluated in that simulator "
+               "(the numbers behind each verdict are there); the last column says whether the verdict survives "
+               "the change of simulator.", "",
+               "| # | Claim | " + " | ".join(same) + " | across the simulators |", "|---|---|" + "---|" * (len(same) + 1)]
+    survive += [f"| {c['index']} | {c['claim']} | " + " | ".join(f"**{v}**" for v, _ in c["checked"].values())
+                + f" | {c['across']} |" for c in by_sim]
     claims = "\n".join([f"# The paper's argument across simulators, checked ({preset}, {split} split)", "",
                         "| # | Claim | Verdict | Numbers |", "|---|---|---|---|",
                         "| 1 | The full model drops least when moved to the other simulator (spatial inputs "
-                        f"generalise; Introduction, Method) | **{verdict}** | {numbers} |", ""])
-    md += ["## Claim", "", f"The full model drops least: **{verdict}** ({numbers}). See crosssim/claims.md.", ""]
+                        f"generalise; Introduction, Method) | **{verdict}** | {numbers} |", "", *survive, ""])
+    md += ["## Claim", "", f"The full model drops least: **{verdict}** ({numbers}). See crosssim/claims.md.", "",
+           *survive, ""]
     stem = layout.crosssim()
     write_text_atomic(stem.with_suffix(".md"), "\n".join(md))
     text = io.StringIO(newline="")
@@ -534,5 +573,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     write_text_atomic(stem.with_suffix(".csv"), text.getvalue())
     write_text_atomic(stem / "claims.md", claims)
     return {"preset": preset, "split": split, "report": str(stem.with_suffix(".md")), "pairs": [list(p) for p in pairs],
-            "ranking": ranking, "claim": verdict, "bounds": {"/".join(k): v for k, v in bounds_by.items()},
+            "ranking": ranking, "claim": verdict,
+            "table1_claims": [{"claim": c["claim"], "across": c["across"],
+                               **{sim: v for sim, (v, _) in c["checked"].items()}} for c in by_sim],
+            "bounds": {"/".join(k): v for k, v in bounds_by.items()},
             "pixels": pixels}

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from srg.camera import EXPOSURES_MS
-from srg.crosssim import BOUNDS_FIELDS, crosssim_report, mmrv, pearson
+from srg.crosssim import BOUNDS_FIELDS, across_simulators, crosssim_report, mmrv, pearson
 from srg.layout import Layout
 from srg.store import EPISODE_FIELDS, format_exposure
 
@@ -135,3 +135,29 @@ def test_a_contrast_of_paired_estimates_covers_its_value():
     d, lo, hi = paired_contrast(ests, [1, -1, -1, 1])
     assert lo < d < hi
     assert d == pytest.approx(ests[0].value - ests[1].value - ests[2].value + ests[3].value)
+
+
+def test_table1s_claims_are_checked_in_each_simulator_side_by_side(root):
+    from srg.claims import CLAIMS
+    from srg.report import Table
+    from srg.store import read_rows
+
+    result = crosssim_report("cpu", root)
+    assert [c["claim"] for c in result["table1_claims"]] == [c.text for c in CLAIMS]
+    for sim in ("mujoco", "pybullet"):
+        own = Table(read_rows(root.episodes(sim)), "cpu", sim)
+        assert [c[sim] for c in result["table1_claims"]] == [c.check(own)[0] for c in CLAIMS]
+    best = result["table1_claims"][0]  # the full model has the highest AVG TSR: 90 and 85 against at most 60
+    assert (best["mujoco"], best["pybullet"], best["across"]) == ("holds", "holds", "holds in both")
+    text = root.crosssim().with_suffix(".md").read_text()
+    assert "## Table 1's claims in each simulator" in text and "| across the simulators |" in text
+    assert "## Table 1's claims in each simulator" in (root.crosssim() / "claims.md").read_text()
+
+
+def test_what_a_claim_does_across_simulators():
+    assert across_simulators({"mujoco": "holds", "pybullet": "holds"}) == "holds in both"
+    assert across_simulators({"mujoco": "holds", "pybullet": "fails"}) == "differs: holds in mujoco, fails in pybullet"
+    assert across_simulators({"mujoco": "fails", "pybullet": "not evaluated"}) == "not evaluated in pybullet"
+    assert across_simulators({"mujoco": "not evaluated", "pybullet": "not evaluated"}) == "not evaluated in both"
+    assert across_simulators({"a": "inconclusive", "b": "inconclusive", "c": "inconclusive"}) == \
+        "inconclusive in every simulator"
