@@ -1,7 +1,7 @@
 """How long each stage of `make table1` took, from the logs the stages already write.
 
     python repro/pipeline_time.py --preset cpu --sim mujoco [--task pickbig] [--json]
-    python repro/pipeline_time.py --preset cpu --events [--root R | --log FILE] [--json]
+    python repro/pipeline_time.py --preset cpu --events [--stages] [--root R | --log FILE] [--json]
 
 `--events` reads the pipeline's own event log (`runs/<preset>/pipeline/pipeline.log`, parsed by
 `srg.pipeline.read_event_log`) instead:
@@ -87,6 +87,7 @@ def main() -> None:
     ap.add_argument("--task", default="pickbig")
     ap.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     ap.add_argument("--events", action="store_true", help="time the run from the pipeline's event log")
+    ap.add_argument("--stages", action="store_true", help="with --events: every stage's minutes too")
     ap.add_argument("--root", type=Path, default=None, help="the run root (default: the layout's)")
     ap.add_argument("--log", type=Path, default=None,
                     help="an event log itself (a collected run's results/<preset>/pipeline_events.log)")
@@ -101,6 +102,10 @@ def main() -> None:
               f"{times['wall_seconds'] / 3600:.2f} h wall\n\n| stage kind | hours (side by side) |\n|---|---:|")
         for kind, seconds in times["kind_seconds"].items():
             print(f"| {kind} | {seconds / 3600:.2f} |")
+        if args.stages:
+            print("\n| stage | minutes | finished |\n|---|---:|---|")
+            for name, seconds in times["stage_seconds"].items():
+                print(f"| {name} | {seconds / 60:.1f} | {'yes' if name in times['finished'] else 'no'} |")
         return
     stages = stage_seconds(args.preset, args.sim, args.task, root=args.root)
     total = scheduled_total(stages)

@@ -60,3 +60,19 @@ def test_a_paused_step_counts_as_a_median_step():
     # a training stopped (SIGSTOP) for an hour logs that hour as one step's time
     steps = [1.0, 1.2, 0.9, 3600.0, 2.5]  # 2.5 s: a slow step beside a neighbour still counts
     assert training_seconds(steps) == pytest.approx(1.0 + 1.2 + 0.9 + 1.2 + 2.5)  # median 1.2
+
+
+def test_events_mode_prints_each_kind_and_with_stages_each_stage(tmp_path, monkeypatch, capsys):
+    import sys
+
+    log = tmp_path / "pipeline.log"
+    log.write_text("2026-12-17T10:00:00 plan     1 to run, 0 done: -\n"
+                   "2026-12-17T10:00:00 commit   abc123\n"
+                   "2026-12-17T10:00:00 start    train mujoco/pickbig/dp on 1 core(s): srg train ...\n"
+                   "2026-12-17T10:30:00 done     train mujoco/pickbig/dp (30m0s)\n"
+                   "2026-12-17T10:30:00 end      {}\n")
+    monkeypatch.setattr(sys, "argv", ["pipeline_time.py", "--events", "--stages", "--log", str(log)])
+    _load().main()
+    out = capsys.readouterr().out
+    assert "1 invocation(s) at abc123: 0.50 h wall" in out and "| train | 0.50 |" in out
+    assert "| train mujoco/pickbig/dp | 30.0 | yes |" in out
