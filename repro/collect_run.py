@@ -29,6 +29,7 @@ import sys
 import time
 from pathlib import Path
 
+from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.pipeline import read_event_log
 from srg.store import EPISODE_FIELDS, read_rows
@@ -123,24 +124,23 @@ def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURC
     if dry_run:
         return summary
 
-    dest = Layout(preset, dest_root).preset_results()
-    staging = dest.with_name(f".{dest.name}.collect")
-    shutil.rmtree(staging, ignore_errors=True)
-    shutil.copytree(source.preset_results(), staging)
-    shutil.copyfile(event_log, staging / "pipeline_events.log")
-    (staging / "pipeline_time.json").write_text(json.dumps({"command": "read_event_log(pipeline_events.log)",
-                                                            **times}, indent=1) + "\n")
-    run_file = {**run, "report_commit": report_commit, "run_root": str(root),
-                "collected_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                "command": "python repro/collect_run.py " + " ".join(sys.argv[1:])}
-    (staging / "run.json").write_text(json.dumps(run_file, indent=1) + "\n")
-    shutil.rmtree(dest, ignore_errors=True)
-    staging.rename(dest)
+    # the copy is assembled under a staging root and moved into place whole
+    layout = Layout(preset, dest_root)
+    staging = Layout(preset, dest_root / "results" / f".{preset}.collect")
+    shutil.rmtree(staging.root, ignore_errors=True)
+    shutil.copytree(source.preset_results(), staging.preset_results())
+    shutil.copyfile(event_log, staging.run_events())
+    write_json_atomic(staging.run_times(), {"command": f"read_event_log({layout.run_events().name})", **times})
+    write_json_atomic(staging.run_record(), {**run, "report_commit": report_commit, "run_root": str(root),
+                                             "collected_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                                             "command": "python repro/collect_run.py " + " ".join(sys.argv[1:])})
+    shutil.rmtree(layout.preset_results(), ignore_errors=True)
+    staging.preset_results().rename(layout.preset_results())
+    shutil.rmtree(staging.root)
 
     from srg.crosssim import crosssim_report
     from srg.report import report
 
-    layout = Layout(preset, dest_root)
     summary["reports"] = [report(preset, sim, layout=layout)["table"] for sim in sims]
     if len(sims) > 1:
         summary["reports"].append(crosssim_report(preset, layout)["report"])

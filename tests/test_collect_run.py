@@ -61,7 +61,7 @@ def test_a_complete_run_is_copied_with_its_commit_event_log_times_and_reports(tm
     (dest / "results" / "cpu" / "old").mkdir(parents=True)  # the previous results leave
     summary = collect(root, "cpu", [], dest_root=dest, report_commit="c" * 40)
     out = dest / "results" / "cpu"
-    assert not (out / "old").exists()
+    assert not (out / "old").exists() and sorted(p.name for p in (dest / "results").iterdir()) == ["cpu"]
     run = json.loads((out / "run.json").read_text())
     assert run["commit"] == RUN and run["reruns"] == [] and run["report_commit"] == "c" * 40
     assert (out / "pipeline_events.log").read_text() == (root / "runs/cpu/pipeline/pipeline.log").read_text()
