@@ -473,15 +473,14 @@ def trunk_reference(preset, threads: int, device="cpu"):
     (2 cameras x To x batch at the policy's input size), in the preset's precision, on
     `device`. A function that runs it once (and waits for the device)."""
     import torch
-    import torchvision
 
     from srg.device import forward_precision, resolve_device, synchronize
-    from srg.policy.encoder import _group_norm
+    from srg.policy.encoder import resnet_backbone
 
     p = preset.policy
     device = resolve_device(device)
     torch.set_num_threads(threads)
-    net = getattr(torchvision.models, p.backbone)(norm_layer=_group_norm)
+    net = resnet_backbone(p.backbone)
     trunk = torch.nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1, net.layer2, net.layer3,
                                 net.layer4).train().to(device)
     images = torch.rand(2 * 2 * p.batch, 3, p.image_height, p.image_width, device=device)

@@ -60,7 +60,7 @@ class PerceptionSection:
 class PolicySection:
     image_height: int  # the encoder's input size; the cameras render at [sim] size and
     image_width: int  # perception runs there, the policy sees an area-averaged copy
-    backbone: str  # torchvision resnet18 | resnet34
+    backbone: str  # srg.policy.encoder.BACKBONES: resnet18 | resnet34 | resnet10 (smoke)
     fpn_channels: int
     d_model: int
     encoder_layers: int  # the temporal transformer over the To observation steps

@@ -140,3 +140,21 @@ def test_normalizer_round_trips_and_fits_to_unit_range():
     m = RangeNormalizer(8)
     m.load_state_dict(n.state_dict())
     assert torch.allclose(m.normalize(data), y) and bool(m.fitted)
+
+
+def test_every_backbone_builds_a_trunk_with_resnet_stage_widths_and_a_bad_name_is_an_error():
+    from srg.policy.encoder import BACKBONES, resnet_backbone
+
+    x = torch.rand(1, 3, 32, 32)
+    for name in BACKBONES:
+        net = resnet_backbone(name)
+        trunk = torch.nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1, net.layer2, net.layer3,
+                                    net.layer4)
+        assert trunk(x).shape[1] == 512, name
+        assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules()), name  # GroupNorm throughout
+    small, usual = (sum(p.numel() for p in resnet_backbone(n).parameters()) for n in ("resnet10", "resnet18"))
+    assert small < usual / 2
+    with pytest.raises(ValueError, match="resnet18"):
+        resnet_backbone("vgg16")
+    with pytest.raises(ValueError, match="no pretrained weights"):
+        resnet_backbone("resnet10", weights="IMAGENET1K_V1")

@@ -63,7 +63,7 @@ def grasp_prompt_features(prompt: torch.Tensor) -> torch.Tensor:
 
 @dataclass(frozen=True)
 class EncoderConfig:
-    backbone: str = "resnet18"  # torchvision resnet18 | resnet34
+    backbone: str = "resnet18"  # a name of BACKBONES
     fpn_channels: int = 64
     d_model: int = 256
     image_size: tuple[int, int] = (120, 160)  # (H, W) the encoder sees; inputs are resized to it
@@ -90,6 +90,26 @@ def resize_to(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
 
 def _group_norm(channels: int) -> nn.GroupNorm:
     return nn.GroupNorm(max(1, channels // 16), channels)
+
+
+# The cameras' trunks: torchvision's ResNets, and for the smoke preset one with a single
+# BasicBlock a stage (the same stages and widths, ~44% of resnet18's weights, no pretrained
+# weights): its checkpoints are under half the size, and writing them is most of what a smoke
+# training costs.
+BACKBONES = ("resnet18", "resnet34", "resnet10")
+
+
+def resnet_backbone(name: str, weights: str | None = None):
+    """A GroupNorm ResNet of BACKBONES (with torchvision's `weights`, where it has them)."""
+    if name not in BACKBONES:
+        raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {name!r}")
+    if name == "resnet10":
+        if weights:
+            raise ValueError("resnet10 has no pretrained weights; use resnet18 or resnet34 with them")
+        from torchvision.models.resnet import BasicBlock, ResNet
+
+        return ResNet(BasicBlock, [1, 1, 1, 1], norm_layer=_group_norm)
+    return getattr(torchvision.models, name)(weights=weights, norm_layer=_group_norm)
 
 
 class SpatialPool(nn.Module):
@@ -147,9 +167,7 @@ class CameraEncoder(ConvStream):
 
     def __init__(self, cfg: EncoderConfig):
         super().__init__()
-        if cfg.backbone not in ("resnet18", "resnet34"):
-            raise ValueError(f"backbone must be resnet18 or resnet34, got {cfg.backbone!r}")
-        resnet = getattr(torchvision.models, cfg.backbone)(weights=cfg.weights, norm_layer=_group_norm)
+        resnet = resnet_backbone(cfg.backbone, cfg.weights)
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
         self.stages = nn.ModuleList([resnet.layer1, resnet.layer2, resnet.layer3, resnet.layer4])
         self.fpn = FeaturePyramidNetwork([64, 128, 256, 512], cfg.fpn_channels)
