@@ -330,6 +330,12 @@ def cmd_pipeline(args) -> None:
                           _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
                           allow_dirty=args.allow_dirty, device=args.device,
                           backend=SweepBackend(args.backend, args.address, args.workers))
+    if args.dry_run:
+        est = result["estimate"]
+        unknown = f"; no estimate yet for {', '.join(est['kinds_without_estimate'])}" if est["kinds_without_estimate"] else ""
+        print(f"would run {len(result['would_run'])} stage(s), {len(result['done'])} done: about "
+              f"{est['seconds'] / 3600:.1f} h on {result['cores']} core(s), from the {est['finished_stages_behind_it']} "
+              f"finished stage(s) in the pipeline's event log{unknown}", file=sys.stderr)
     _emit(result)
     if result.get("failed"):
         print(f"srg pipeline: failed: {', '.join(result['failed'])}; see the logs in {result['logs']}", file=sys.stderr)

@@ -2,7 +2,7 @@
 
     srg pipeline table1 --preset cpu --sims mujoco,pybullet [--tasks ...] [--variants ...]
     srg pipeline demos | perception | strips ...
-    srg pipeline table1 --dry-run          # what would run, and what is already done
+    srg pipeline table1 --dry-run          # what would run, what is done, and about how long
 
 Stages (per simulator and task): demos -> perception models (depth student, grasp detector) ->
 their evaluation across the exposures; demos -> train(variant, training seed) -> its sweep on the
@@ -220,13 +220,9 @@ class Scheduler:
 
         self._event("plan", f"{len(todo)} to run, {len(done)} done: {', '.join(done) or '-'}")
         self._event("commit", git_commit())
-        kinds = {s.name: s.kind for s in self.stages}
         # seconds a stage ran in earlier invocations, and those of the finished stages by kind
         self._earlier: dict[str, float] = dict(earlier["stage_seconds"]) if earlier else {}
-        self._took: dict[str, list[float]] = {}
-        for name in earlier["finished"] if earlier else ():
-            if name in kinds:
-                self._took.setdefault(kinds[name], []).append(self._earlier[name])
+        self._took = finished_seconds_by_kind(earlier, self.stages)
         pending = {s.name: s for s in todo}
         finished: set[str] = set(done)
         running: dict[str, _Running] = {}
@@ -355,6 +351,32 @@ class Scheduler:
         else:
             parts.append(f"run ETA {_fmt_seconds(core_seconds / self.cores)}{'+' if unknown else ''}")
         return "; ".join(parts)
+
+
+def finished_seconds_by_kind(events: dict | None, stages: Sequence[Stage]) -> dict[str, list[float]]:
+    """Per stage kind, the seconds each of `stages` took that finished in an event log
+    (`read_event_log`), over all the invocations it ran in."""
+    kinds = {s.name: s.kind for s in stages}
+    took: dict[str, list[float]] = {}
+    for name in (events or {}).get("finished", ()):
+        if name in kinds:
+            took.setdefault(kinds[name], []).append(events["stage_seconds"][name])
+    return took
+
+
+def estimate_seconds(todo: Sequence[Stage], events: dict | None, stages: Sequence[Stage], cores: int) -> dict:
+    """What `todo` will take on `cores` cores, guessed as the Scheduler's ETA guesses: each stage
+    at the mean of the finished stages of its kind in the event log, less what it ran already."""
+    took = finished_seconds_by_kind(events, stages)
+    earlier = (events or {}).get("stage_seconds", {})
+    core_seconds, unknown = 0.0, set()
+    for stage in todo:
+        if stage.kind not in took:
+            unknown.add(stage.kind)
+            continue
+        core_seconds += max(0.0, sum(took[stage.kind]) / len(took[stage.kind]) - earlier.get(stage.name, 0.0))
+    return {"seconds": round(core_seconds / max(1, cores), 1), "kinds_without_estimate": sorted(unknown),
+            "finished_stages_behind_it": sum(len(v) for v in took.values())}
 
 
 _START = re.compile(r"^(?P<name>.*) on \d+ core\(s\): ")
@@ -725,8 +747,11 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
     todo, done = plan(stages, targets)
     changed = changed_files(source_root or SOURCE_ROOT) or []
     if dry_run:
+        log = layout.pipeline_logs() / "pipeline.log"
+        events = read_event_log(log) if log.exists() else None
         return {"goal": goal, "preset": preset.name, "cores": cores, "would_run": [s.name for s in todo],
-                "done": done, "uncommitted_changes": changed}
+                "done": done, "uncommitted_changes": changed,
+                "estimate": estimate_seconds(todo, events, stages, cores)}
     if changed and not allow_dirty and any(s.kind in PRODUCING for s in todo):
         shown = ", ".join(changed[:10]) + (f" and {len(changed) - 10} more" if len(changed) > 10 else "")
         raise PipelineError(f"code or configs differ from the commit ({shown}); a result must come from committed "

@@ -16,7 +16,8 @@ import pytest
 
 from srg.camera import EXPOSURES_MS
 from srg.layout import Layout
-from srg.pipeline import PipelineError, Scheduler, Stage, grant_cores, plan, read_event_log, table1_stages
+from srg.pipeline import (PipelineError, Scheduler, Stage, estimate_seconds, grant_cores, plan, read_event_log,
+                          table1_stages)
 from srg.presets import PRESETS
 from srg.sim import SIMULATORS
 from srg.store import EPISODE_FIELDS
@@ -307,6 +308,21 @@ def test_the_eta_guesses_from_stages_finished_in_an_earlier_invocation(tmp_path)
     assert again._took == {"train": [read_event_log(logs / "pipeline.log")["stage_seconds"]["train a"]]}
     assert again._status({}, {"train b": fake(tmp_path, "train b")}).startswith("1 waiting; run ETA ")
     assert "unknown" not in again._status({}, {"train b": fake(tmp_path, "train b")})
+
+
+def test_a_dry_runs_estimate_uses_the_finished_stages_of_each_kind_less_what_a_stage_ran(tmp_path):
+    log = tmp_path / "pipeline.log"
+    log.write_text("2026-12-17T10:00:00 plan     2 to run, 0 done: -\n"
+                   "2026-12-17T10:00:00 start    train a on 1 core(s): srg train ...\n"
+                   "2026-12-17T10:00:00 start    train b on 1 core(s): srg train ...\n"
+                   "2026-12-17T10:01:00 done     train a (1m00s)\n"
+                   "2026-12-17T10:01:20 alive    train b\n")  # then the machine went, train b 80 s in
+    stages = [fake(tmp_path, "train a"), fake(tmp_path, "train b"), fake(tmp_path, "sweep c", kind="sweep")]
+    est = estimate_seconds(stages[1:], read_event_log(log), stages, cores=2)
+    assert est == {"seconds": 0.0, "kinds_without_estimate": ["sweep"], "finished_stages_behind_it": 1}
+    stages.append(fake(tmp_path, "train d"))
+    est = estimate_seconds(stages[3:], read_event_log(log), stages, cores=2)
+    assert est["seconds"] == 30.0 and est["kinds_without_estimate"] == []  # 60 s over 2 cores
 
 
 def test_a_changed_tree_is_refused_for_what_results_rest_on(tmp_path):
