@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from srg.camera import EXPOSURES_MS
-from srg.report import Table
+from srg.report import Table, percent
 
 NOT_EVALUATED = "not evaluated"
 EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
@@ -27,10 +27,6 @@ ALL = "AVG"
 class Claim:
     text: str  # the claim, as the paper makes it (section in brackets)
     check: Callable[[Table], tuple[str, str]]
-
-
-def _pct(x: float) -> str:
-    return f"{100 * x:.0f}"
 
 
 def _difference(table: Table, task: str, a: str, b: str, metric: str, exposures):
@@ -49,7 +45,7 @@ def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) ->
         return NOT_EVALUATED, why, None
     ca, cb, d, lo, hi = found
     verdict = "holds" if lo > by else "fails" if hi < by else "inconclusive"
-    return verdict, f"{task}: {a} {_pct(ca.rate)} vs {b} {_pct(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
+    return verdict, f"{task}: {a} {percent(ca.rate)} vs {b} {percent(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
 
 
 def combine_verdicts(results: list[tuple[str, str]]) -> tuple[str, str]:
@@ -87,7 +83,7 @@ def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", expo
             return NOT_EVALUATED, why
         ca, cb, d, lo, hi = found
         verdict = "holds" if lo > 0 and lo <= claimed <= hi else "fails" if not (lo <= claimed <= hi) else "inconclusive"
-        return verdict, (f"{task}: {variant} {_pct(ca.rate)} vs dp {_pct(cb.rate)}, Δ {100 * d:+.0f} "
+        return verdict, (f"{task}: {variant} {percent(ca.rate)} vs dp {percent(cb.rate)}, Δ {100 * d:+.0f} "
                          f"[{100 * lo:+.0f}, {100 * hi:+.0f}] (paper: {100 * claimed:+.0f})")
     return check
 
@@ -104,8 +100,8 @@ def dp_collapses_at_extremes(table: Table) -> tuple[str, str]:
         parts = ["holds" if row[t].interval[1] <= bound else "fails" if row[t].interval[0] > bound else "inconclusive"
                  for t in (10, 170)]
         verdict = "fails" if "fails" in parts else "inconclusive" if "inconclusive" in parts else "holds"
-        results.append((verdict, f"{task}: DP best {_pct(3 * bound)}, a third {_pct(bound)}; "
-                                 f"10 ms {_pct(row[10].rate)}, 170 ms {_pct(row[170].rate)}"))
+        results.append((verdict, f"{task}: DP best {percent(3 * bound)}, a third {percent(bound)}; "
+                                 f"10 ms {percent(row[10].rate)}, 170 ms {percent(row[170].rate)}"))
     return combine_verdicts(results) if results else (NOT_EVALUATED, "no tasks")
 
 

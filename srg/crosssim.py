@@ -286,7 +286,9 @@ CROSSSIM_FIELDS = ["task", "variant", "train_sim", "eval_sim", "metric", "avg", 
 
 
 def _pct(x) -> str:
-    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f}"
+    from srg.report import percent
+
+    return percent(x)
 
 
 def _interval(lo, hi) -> str:

@@ -244,8 +244,13 @@ def ordered_variants(table: Table) -> list[str]:
 COLUMNS = [f"{t:g}" for t in EXPOSURES_MS] + ["AVG"]
 
 
+def percent(x: float | None, digits: int = 0) -> str:
+    """A rate in percent, as every report writes it: "—" where there is none (missing, NaN)."""
+    return "—" if x is None or x != x else f"{100 * x:.{digits}f}"
+
+
 def _pct(c: Cell | None, digits: int = 0) -> str:
-    return "—" if c is None else f"{100 * c.rate:.{digits}f}"
+    return percent(None if c is None else c.rate, digits)
 
 
 _write = write_text_atomic
