@@ -319,17 +319,19 @@ def _names(text: str | None, registry) -> list[str]:
 
 
 def cmd_pipeline(args) -> None:
-    from srg.pipeline import run_pipeline
+    from srg.pipeline import PipelineStopped, SweepBackend, run_pipeline
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
 
-    from srg.pipeline import SweepBackend
-
-    result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
-                          _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
-                          allow_dirty=args.allow_dirty, device=args.device,
-                          backend=SweepBackend(args.backend, args.address, args.workers))
+    try:
+        result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
+                              _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
+                              allow_dirty=args.allow_dirty, device=args.device,
+                              backend=SweepBackend(args.backend, args.address, args.workers))
+    except PipelineStopped as e:
+        print(f"srg pipeline: {e}; its stages were stopped; run it again to continue", file=sys.stderr)
+        sys.exit(128 + e.signum)
     if args.dry_run:
         est = result["estimate"]
         unknown = f"; no estimate yet for {', '.join(est['kinds_without_estimate'])}" if est["kinds_without_estimate"] else ""

@@ -18,8 +18,9 @@ for it. A stage that fails stops the stages that depend on it and nothing else.
 
 Scheduling: a stage asks for a range of cores (a training one thread to all of them, a sweep
 one worker to the preset's workers). Ready stages start in priority order (sweeps first, so a
-trained model is measured before anything else; then perception, trainings in the paper's
-order, perception evaluation) and each gets as many cores as the ready stages after it leave
+trained model is measured before anything else; then demos and perception, so that every
+model's cross-simulator sweep can follow its training at once; trainings in the paper's order,
+perception evaluation) and each gets as many cores as the ready stages after it leave
 free, so two trainings run side by side on one thread each (`srg bench train`: more steps per
 second than one training on both cores) and a lone training gets every core. A sweep starts
 as soon as its model is trained, beside the trainings still running. Every command resumes
@@ -33,8 +34,10 @@ import itertools
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -44,8 +47,11 @@ from typing import Callable, Sequence
 
 from srg.layout import Layout, tasks_key
 
-# What starts first among stages that are ready at the same time (lower first).
-PRIORITY = {"sweep": 0, "crosssim-sweep": 0, "perception": 1, "train": 2, "perception-eval": 3, "demos": 4,
+# What starts first among stages that are ready at the same time (lower first). Demos and
+# perception come before training: a model's cross-simulator sweep reads the other simulator's
+# perception models, so with them all trained first every model is swept in both simulators as
+# soon as it is trained, and no checkpoint waits for anything.
+PRIORITY = {"sweep": 0, "crosssim-sweep": 0, "demos": 1, "perception": 1, "train": 2, "perception-eval": 3,
             "bounds": 5, "pixels": 5, "strip": 5, "report": 6}
 
 
@@ -67,6 +73,15 @@ class Stage:
 
 class PipelineError(RuntimeError):
     pass
+
+
+class PipelineStopped(BaseException):
+    """The pipeline was told to stop (SIGTERM, SIGHUP: a batch system's time limit, a closed
+    terminal): its stages were stopped and logged, and a run started again continues them."""
+
+    def __init__(self, signum: int):
+        super().__init__(f"stopped by {signal.Signals(signum).name}")
+        self.signum = signum
 
 
 @dataclass(frozen=True)
@@ -186,6 +201,21 @@ def _fmt_seconds(s: float | None) -> str:
 ALIVE_SECONDS = 300.0
 
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _stop_on_signals() -> dict:
+    """Make SIGTERM and SIGHUP stop a run as Ctrl-C does (its stages terminated and logged);
+    returns the handlers to put back. Signals reach only the main thread's handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def stop(signum, frame):
+        raise PipelineStopped(signum)
+
+    return {signum: signal.signal(signum, stop) for signum in STOP_SIGNALS}
+
+
 class Scheduler:
     """Runs a plan's stages as processes, at most `cores` cores at a time. Its event log
     (`pipeline.log`, appended; `read_event_log` parses it) is what a run is timed from: "plan"
@@ -229,6 +259,7 @@ class Scheduler:
         bar = tqdm(total=len(todo), desc="pipeline", unit="stage", disable=not self.show_progress,
                    bar_format="{desc} {n_fmt}/{total_fmt} stages {elapsed}{postfix}", file=sys.stderr)
         last_status, last_alive = 0.0, time.perf_counter()
+        handlers = _stop_on_signals()
         try:
             while pending or running:
                 for name, r in list(running.items()):
@@ -282,6 +313,8 @@ class Scheduler:
                 self._event("stopped", r.stage.name)
             raise
         finally:
+            for signum, handler in handlers.items():
+                signal.signal(signum, handler)
             bar.close()
             result.wall_seconds = time.perf_counter() - t0
             self._event("end", json.dumps(result.to_dict()))

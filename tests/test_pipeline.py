@@ -152,6 +152,37 @@ def test_a_killed_pipeline_resumes_where_it_stopped(tmp_path):
     assert starts(tmp_path) == ["first", "slow", "slow", "last"]
 
 
+def test_demos_and_perception_start_before_trainings_that_are_ready_as_well(tmp_path):
+    # a model's cross-simulator sweep needs the other simulator's perception: with it trained
+    # first, every model is swept in both simulators as soon as it is trained
+    stages = [fake(tmp_path, "train_a", kind="train"), fake(tmp_path, "perception_b", kind="perception"),
+              fake(tmp_path, "demos_b", kind="demos"), fake(tmp_path, "sweep_a", kind="sweep", deps=["train_a"])]
+    run(stages, ["sweep_a", "perception_b", "demos_b"], tmp_path, cores=1)
+    assert sorted(starts(tmp_path)[:2]) == ["demos_b", "perception_b"]
+    assert starts(tmp_path)[2:] == ["train_a", "sweep_a"]
+
+
+def test_sigterm_stops_the_pipeline_and_its_stages_and_logs_them(tmp_path):
+    script = PIPELINE_SCRIPT.format(tests=str(Path(__file__).parent), tmp=str(tmp_path))
+    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True, stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline and "slow" not in starts(tmp_path):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)  # the pipeline alone, as a batch system's time limit sends it
+    _, err = proc.communicate(timeout=60)
+    assert b"PipelineStopped: stopped by SIGTERM" in err
+    time.sleep(0.5)
+    with pytest.raises(ProcessLookupError):  # the 30 s stage went with it
+        os.killpg(proc.pid, 0)
+    events = read_event_log(tmp_path / "logs" / "pipeline.log")
+    [invocation] = events["invocations"]
+    assert invocation["ended"] and invocation["done"] == 1 and events["finished"] == ["first"]
+    assert " stopped  slow" in (tmp_path / "logs" / "pipeline.log").read_text()
+    before = signal.getsignal(signal.SIGTERM)
+    run([fake(tmp_path, "quick")], ["quick"], tmp_path)
+    assert signal.getsignal(signal.SIGTERM) is before  # a run puts the caller's handlers back
+
+
 # ------------------------------------------------------------------------ the Table 1 graph
 
 
