@@ -10,7 +10,7 @@ A multi-session run (`make crosssim PRESET=cpu` with `SRG_ROOT` elsewhere) leave
 2. takes the run's commit from the event log (its first invocation's) and refuses any episodes
    row that is not of that clean commit, or of the commit of a re-run that `--rerun` names
    (a JSON list of {sim, train_sim, task, variant, train_seed, commit, why}), of the test split
-   and of this preset;
+   and of this preset, and any floor and ceiling row or perception evaluation of another commit;
 3. replaces results/<preset>/ with the run's (the old results stay in git history), and adds
    `run.json` (the commit, the re-runs, the report commit), `pipeline_events.log` (the event
    log itself) and `pipeline_time.json` (`srg.pipeline.read_event_log` of it: the wall time of
@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-from srg.files import write_json_atomic
+from srg.files import read_csv, write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.pipeline import read_event_log
 from srg.store import EPISODE_FIELDS, read_rows
@@ -62,7 +62,9 @@ def model_key(row: dict) -> tuple[str, ...]:
 
 def row_problems(results: Path, run: dict) -> list[str]:
     """Why the rows under `results` (<sim>/episodes.csv) are not all of `run`'s commit (or a
-    listed re-run's), the test split, `run`'s preset and today's columns; empty when they are."""
+    listed re-run's), the test split, `run`'s preset and today's columns, and why the floors and
+    ceilings (<sim>/bounds.csv) and the perception evaluations (<sim>/<task>/perception_*.json)
+    are not of the run's commit; empty when they all are."""
     reruns = {model_key(r): r["commit"] for r in run.get("reruns", [])}
     files = sorted(results.glob("*/episodes.csv"))
     if not files:
@@ -79,6 +81,14 @@ def row_problems(results: Path, run: dict) -> list[str]:
                 problems.append(f"{path}:{n} {'/'.join(model_key(r))}: commit {r['git_commit']}, expected {expected}")
             if r["split"] != "test" or r["preset"] != run["preset"]:
                 problems.append(f"{path}:{n}: split {r['split']}, preset {r['preset']}")
+    for path in sorted(results.glob("*/bounds.csv")):
+        for n, r in enumerate(read_csv(path), start=2):
+            if r["git_commit"] != run["commit"] or r["split"] != "test":
+                problems.append(f"{path}:{n}: commit {r['git_commit']}, split {r['split']}")
+    for path in sorted(results.glob("*/*/perception_*.json")):
+        commit = json.loads(path.read_text()).get("provenance", {}).get("git_commit")
+        if commit != run["commit"]:
+            problems.append(f"{path}: evaluated at {commit}, expected {run['commit']}")
     return problems
 
 

@@ -99,6 +99,22 @@ def test_rows_of_another_commit_need_a_listed_rerun(tmp_path):
                        dest_root=tmp_path / "checkout", report_commit="c" * 40, dry_run=True)
 
 
+def test_bounds_and_perception_evaluations_of_another_commit_are_refused(tmp_path):
+    module = _load()
+    root = _run_root(tmp_path, _rows(), _events())
+    sim_dir = root / "results" / "cpu" / "mujoco"
+    (sim_dir / "pickbig").mkdir()
+    (sim_dir / "pickbig" / "perception_depth.json").write_text(json.dumps({"provenance": {"git_commit": RUN}}))
+    with (sim_dir / "bounds.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, ["task", "split", "git_commit"])
+        w.writeheader()
+        w.writerow({"task": "pickbig", "split": "test", "git_commit": RUN})
+    assert module.row_problems(root / "results" / "cpu", {"preset": "cpu", "commit": RUN}) == []
+    (sim_dir / "pickbig" / "perception_grasp.json").write_text(json.dumps({"provenance": {"git_commit": RERUN}}))
+    with pytest.raises(module.CollectError, match="perception_grasp.json: evaluated at"):
+        module.collect(root, "cpu", [], dest_root=tmp_path / "checkout", report_commit="c" * 40, dry_run=True)
+
+
 def test_a_val_row_or_a_dirty_commit_is_refused(tmp_path):
     module = _load()
     root = _run_root(tmp_path, _rows() + [_row("dp", 100, 7, 1, split="val")], _events())
