@@ -1,22 +1,23 @@
 """Perception trained on nominal frames against the ablation trained on the test exposures.
 
     python repro/perception_regimes.py --root DIR [--run] [--sims mujoco,pybullet] [--task pickbig]
-        [--presets cpu,cpu-exposure-sweep] [--out results/checks/perception_regimes]
+        [--presets cpu,cpu-exposure-sweep] [--first-camera-at eccb5aa] [--out results/checks/perception_regimes]
 
 With `--run`, first runs `srg pipeline perception` under `--root` for the `cpu` preset (the depth
 student and the grasp detector train on the demos' nominal 100 ms frames with AugFusion) and for
 `cpu-exposure-sweep` (the same, but every training frame goes through the sensor model at an
 exposure drawn from 8-190 ms: the range the sweep tests). Stages already done are skipped.
 `--presets` compares other presets the same way (cpu,cpu-perception-bf16: the forward precision;
-cpu,cpu-shared-perception: models per task against one of each over all tasks' demos, with
-`--no-first-camera`, since the committed per-task results of PickCup and PickGoods are not the
-first camera's). Each series carries its models' logged training seconds (the cost).
+cpu,cpu-shared-perception: models per task against one of each over all tasks' demos). Each
+series carries its models' logged training seconds (the cost).
 
-Then reads both presets' perception results from `--root`, and the committed ones of the first
-camera model (results/cpu/<sim>/<task>/, trained on the exposure sweep before the shutter and the
-12-bit sensor), and writes to `--out`: copies of the CSVs and JSONs, summary.json (front and
-wrist depth AbsRel, detector within-tolerance and centre error per exposure, each series' training
-regime and commits) and curves.png.
+Then reads both presets' perception results from `--root`, and with `--first-camera-at COMMIT`
+the first camera model's as that commit held them in results/cpu/<sim>/<task>/ (PickBig; trained
+on the exposure sweep before the shutter and the 12-bit sensor; eccb5aa is the last commit with
+them there, and the summaries committed before it read them from the tree, which their
+commands leave implicit), and writes to `--out`: copies of the CSVs and JSONs, summary.json
+(front and wrist depth AbsRel, detector within-tolerance and centre error per exposure, each
+series' training regime and commits) and curves.png.
 """
 
 from __future__ import annotations
@@ -40,6 +41,21 @@ def _label(preset_name: str) -> str:
     p = PRESETS.get(preset_name).perception
     return LABELS.get(preset_name, f"{preset_name} ({p.training_images}, {p.precision} forward)")
 AT_MS = (10, 100, 170)
+
+
+def _files_at(commit: str, folder: Path, out: Path) -> Path:
+    """The perception files of `folder` (in this checkout) as `commit` held them, copied to `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    relative = folder.relative_to(SOURCE).as_posix()
+    for kind in ("depth", "grasp"):
+        for ext in ("csv", "json"):
+            name = f"perception_{kind}.{ext}"
+            shown = subprocess.run(["git", "show", f"{commit}:{relative}/{name}"], cwd=SOURCE, capture_output=True,
+                                   timeout=60)
+            if shown.returncode:
+                sys.exit(f"perception_regimes: {commit} has no {relative}/{name}")
+            (out / name).write_bytes(shown.stdout)
+    return out
 
 
 def _series(results: Path, label: str, runs: Path | None = None, known_regime: str | None = None) -> dict:
@@ -82,8 +98,9 @@ def _series(results: Path, label: str, runs: Path | None = None, known_regime: s
 
 PANELS = (("depth_abs_rel_front", "depth AbsRel, front camera"), ("depth_abs_rel_wrist", "depth AbsRel, wrist camera"),
           ("grasp_within_tol", "detector: grasps within tolerance"))
+FIRST_CAMERA = "first camera, exposure_sweep"  # the label's start; the commit it was read at follows
 STYLE = {"nominal (100 ms frames)": ("C0", "o-"), "exposure_sweep (8-190 ms frames)": ("C3", "s-"),
-         "first camera, exposure_sweep (results/cpu)": ("0.5", "x--")}
+         FIRST_CAMERA: ("0.5", "x--")}
 OTHER_STYLES = (("C2", "^-"), ("C1", "d-"), ("C4", "v-"))
 
 
@@ -102,7 +119,7 @@ def plot(summary: dict, path: Path) -> None:
         for ax, (key, title) in zip(row, PANELS):
             others = iter(OTHER_STYLES)
             for s in summary["sims"][sim]:
-                color, style = STYLE.get(s["label"]) or next(others)
+                color, style = STYLE.get(s["label"].split(" (results/cpu")[0]) or next(others)
                 xs = sorted(s[key])
                 ax.plot(xs, [s[key][t] for t in xs], style, color=color, label=s["label"], lw=1.6, ms=4)
             ax.set_title(f"{sim} {summary['task']}: {title}", fontsize=9)
@@ -131,8 +148,8 @@ def main() -> None:
     ap.add_argument("--task", default="pickbig")
     ap.add_argument("--presets", default="cpu,cpu-exposure-sweep", help="the presets compared")
     ap.add_argument("--cores", type=int, default=2)
-    ap.add_argument("--no-first-camera", action="store_true",
-                    help="leave out the committed results/cpu series (the first camera model's, for PickBig)")
+    ap.add_argument("--first-camera-at", default=None, metavar="COMMIT",
+                    help="add the first camera model's series, as results/cpu held it at COMMIT (eccb5aa; PickBig)")
     ap.add_argument("--out", type=Path, default=SOURCE / "results" / "checks" / "perception_regimes")
     args = ap.parse_args()
     sims = [s for s in args.sims.replace(",", " ").split() if s]
@@ -152,7 +169,7 @@ def main() -> None:
     summary = {"what": __doc__.split("\n")[0], "task": args.task, "presets": presets, "sims": {},
                "command": f"python repro/perception_regimes.py --root DIR --run --sims {','.join(sims)} "
                           f"--task {args.task} --presets {','.join(presets)}"
-                          + (" --no-first-camera" if args.no_first_camera else "")}
+                          + (f" --first-camera-at {args.first_camera_at}" if args.first_camera_at else "")}
     for sim in sims:
         series = []
         for preset in presets:
@@ -165,9 +182,11 @@ def main() -> None:
             copy.mkdir(parents=True, exist_ok=True)
             for f in sorted(results.glob("perception_*")):
                 shutil.copyfile(f, copy / f.name)
-        first = Layout("cpu", SOURCE).perception_results(sim, args.task, "depth").parent
-        if not args.no_first_camera and (first / "perception_depth.csv").exists():
-            series.append(_series(first, "first camera, exposure_sweep (results/cpu)", known_regime="exposure_sweep"))
+        if args.first_camera_at:
+            first = _files_at(args.first_camera_at, Layout("cpu", SOURCE).perception_results(sim, args.task, "depth").parent,
+                              args.out / f"first_camera_{sim}")
+            series.append(_series(first, f"{FIRST_CAMERA} (results/cpu at {args.first_camera_at})",
+                                  known_regime="exposure_sweep"))
         summary["sims"][sim] = series
     summary["at_10_100_170_ms"] = {
         sim: {s["label"]: {k: [round(s[k][t], 4) for t in AT_MS] for k, _ in PANELS + (("grasp_centre_err_mm", ""),)}
