@@ -8,7 +8,8 @@ Unit costs, each from a committed file:
   default): `results/bench/train_dp.json` (DP) and `results/bench/train.json` (the full model,
   taken for every variant but DP: the costlier of the two);
 - a sweep (ten exposures × the preset's trials, two workers): the v1 sweeps' logged
-  wall_seconds per variant and simulator in `results/cpu/<sim>/episodes.csv` (PickBig), scaled
+  wall_seconds per variant and simulator in `results/cpu/<sim>/episodes.csv` as commit
+  eccb5aa holds it (PickBig; the v2 results replace that file), scaled
   for PickCup and PickGoods by their episodes' mean wall time against PickBig's in
   `results/checks/multitask/cpu-multitask/mujoco/episodes.csv` (the same model on the three);
 - the two perception models side by side: `results/bench/perception.json`.
@@ -22,7 +23,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
+import subprocess
 from collections import defaultdict
 from pathlib import Path
 
@@ -32,15 +35,21 @@ TASKS = ("pickbig", "pickcup", "pickgoods")
 VARIANTS = ("dp", "depth", "augfusion", "graspprompt", "full")
 SEEDED = ("dp", "full")  # the variants issue 23 trains with three seeds on PickBig
 EXTRA_SEEDS = 2
+V1_COMMIT = "eccb5aa"  # the last commit whose results/cpu holds the v1 sweeps
 
 
 def _load(name: str) -> dict:
     return json.loads((ROOT / name).read_text())
 
 
-def _rows(name: str) -> list[dict]:
-    with (ROOT / name).open(newline="") as f:
-        return list(csv.DictReader(f))
+def _rows(name: str, commit: str | None = None) -> list[dict]:
+    """A committed CSV's rows, as the tree has it or as `commit` held it."""
+    if commit is None:
+        with (ROOT / name).open(newline="") as f:
+            return list(csv.DictReader(f))
+    text = subprocess.run(["git", "show", f"{commit}:{name}"], cwd=ROOT, capture_output=True, text=True, check=True,
+                          timeout=60).stdout
+    return list(csv.DictReader(io.StringIO(text)))
 
 
 def unit_costs() -> dict:
@@ -49,7 +58,7 @@ def unit_costs() -> dict:
     sweep_minutes = {}
     for sim in SIMS:
         per_variant = defaultdict(float)
-        for r in _rows(f"results/cpu/{sim}/episodes.csv"):
+        for r in _rows(f"results/cpu/{sim}/episodes.csv", commit=V1_COMMIT):
             per_variant[r["variant"]] += float(r["wall_seconds"]) / 2 / 60  # two workers
         sweep_minutes[sim] = dict(per_variant)
     walls = defaultdict(list)
