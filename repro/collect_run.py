@@ -163,10 +163,13 @@ def main() -> None:
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--rerun", type=Path, default=None, help="a JSON list of the models re-run at another commit")
     ap.add_argument("--dry-run", action="store_true", help="check the run, copy and write nothing")
+    ap.add_argument("--dest", type=Path, default=SOURCE_ROOT,
+                    help="the root whose results/ receives it (default: this checkout; another to rehearse)")
     args = ap.parse_args()
     reruns = json.loads(args.rerun.read_text()) if args.rerun else []
     try:
-        print(json.dumps(collect(args.root.resolve(), args.preset, reruns, dry_run=args.dry_run)))
+        print(json.dumps(collect(args.root.resolve(), args.preset, reruns, dest_root=args.dest.resolve(),
+                                 dry_run=args.dry_run)))
     except CollectError as e:
         sys.exit(f"collect_run: {e}")
 
