@@ -82,3 +82,12 @@ def test_bench_train_without_demos_says_how_to_record_them(tmp_path):
                         "--root", str(tmp_path)],
                        capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert p.returncode == 2 and "srg demos --task pickbig --sim pybullet --preset smoke" in p.stderr
+
+
+def test_a_pipeline_dry_run_says_what_would_run_and_about_how_long(tmp_path):
+    p = srg("pipeline", "table1", "--preset", "smoke", "--tasks", "pickbig", "--variants", "dp", "--sims", "mujoco",
+            "--root", str(tmp_path), "--dry-run")
+    out = last_json(p)
+    assert out["would_run"] and out["done"] == [] and not (tmp_path / "runs").exists()  # nothing ran
+    assert out["estimate"]["finished_stages_behind_it"] == 0 and "train" in out["estimate"]["kinds_without_estimate"]
+    assert f"would run {len(out['would_run'])} stage(s), 0 done" in p.stderr and "no estimate yet for" in p.stderr
