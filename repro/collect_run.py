@@ -12,7 +12,8 @@ A multi-session run (`make crosssim PRESET=cpu` with `SRG_ROOT` elsewhere) leave
    (a JSON list of {sim, train_sim, task, variant, train_seed, commit, why}), of the test split
    and of this preset, and any floor and ceiling row or perception evaluation of another commit;
 3. replaces results/<preset>/ with the run's (the old results stay in git history), and adds
-   `run.json` (the commit, the re-runs, the report commit), `pipeline_events.log` (the event
+   `run.json` (the commit, the re-runs, the report commit, and what the run's demos, models and
+   perception recorded of their making: commits, package versions, platforms, physics), `pipeline_events.log` (the event
    log itself) and `pipeline_time.json` (`srg.pipeline.read_event_log` of it: the wall time of
    every invocation and in all, the seconds per stage and per stage kind);
 4. writes every report again from the copied rows with this checkout's code, which must be a
@@ -92,6 +93,32 @@ def row_problems(results: Path, run: dict) -> list[str]:
     return problems
 
 
+def run_provenance(source: Layout) -> dict:
+    """What the run's demos, perception models and policies recorded of how they were made (the
+    provenance JSON beside each): the commits they name (how many files each), the package
+    versions and platforms they ran with (one entry when the whole run used one), and each
+    simulator's physics parameters as its demos recorded them."""
+    commits, packages, platforms, physics = {}, [], [], {}
+    files = sorted(source.root.glob(f"data/{source.preset}/*/*/demos/provenance.json")) + \
+        sorted(source.root.glob(f"runs/{source.preset}/**/*.json"))
+    for path in files:
+        try:
+            record = json.loads(path.read_text())
+        except ValueError:
+            continue
+        prov = record.get("provenance", record) if isinstance(record, dict) else {}
+        if not isinstance(prov, dict) or "git_commit" not in prov:
+            continue
+        commits[prov["git_commit"]] = commits.get(prov["git_commit"], 0) + 1
+        for seen, value in ((packages, prov.get("packages")), (platforms, prov.get("platform"))):
+            if value is not None and value not in seen:
+                seen.append(value)
+        sim = prov.get("config", {}).get("sim")
+        if path.name == "provenance.json" and sim and "physics" in prov.get("config", {}):
+            physics.setdefault(sim, prov["config"]["physics"])
+    return {"commits": commits, "packages": packages, "platforms": platforms, "physics": physics}
+
+
 def _git(*args: str) -> str:
     return subprocess.run(["git", *args], cwd=SOURCE_ROOT, capture_output=True, text=True, check=True,
                           timeout=60).stdout.strip()
@@ -142,6 +169,7 @@ def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURC
     shutil.copyfile(event_log, staging.run_events())
     write_json_atomic(staging.run_times(), {"command": f"read_event_log({layout.run_events().name})", **times})
     write_json_atomic(staging.run_record(), {**run, "report_commit": report_commit, "run_root": str(root),
+                                             "made_with": run_provenance(source),
                                              "collected_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
                                              "command": "python repro/collect_run.py " + " ".join(sys.argv[1:])})
     shutil.rmtree(layout.preset_results(), ignore_errors=True)

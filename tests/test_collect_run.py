@@ -59,11 +59,21 @@ def test_a_complete_run_is_copied_with_its_commit_event_log_times_and_reports(tm
     root = _run_root(tmp_path, _rows(), _events())
     dest = tmp_path / "checkout"
     (dest / "results" / "cpu" / "old").mkdir(parents=True)  # the previous results leave
+    prov = {"git_commit": RUN, "packages": {"torch": "2.14.1"}, "platform": "Linux",
+            "config": {"sim": "mujoco", "physics": {"timestep": 0.002}}}
+    demos = root / "data" / "cpu" / "mujoco" / "pickbig" / "demos"
+    demos.mkdir(parents=True)
+    (demos / "provenance.json").write_text(json.dumps(prov))
+    policy = root / "runs" / "cpu" / "mujoco" / "pickbig" / "dp"
+    policy.mkdir(parents=True)
+    (policy / "config.json").write_text(json.dumps({"seed": 0, "provenance": {**prov, "config": {"sim": "mujoco"}}}))
     summary = collect(root, "cpu", [], dest_root=dest, report_commit="c" * 40)
     out = dest / "results" / "cpu"
     assert not (out / "old").exists() and sorted(p.name for p in (dest / "results").iterdir()) == ["cpu"]
     run = json.loads((out / "run.json").read_text())
     assert run["commit"] == RUN and run["reruns"] == [] and run["report_commit"] == "c" * 40
+    assert run["made_with"] == {"commits": {RUN: 2}, "packages": [{"torch": "2.14.1"}], "platforms": ["Linux"],
+                                "physics": {"mujoco": {"timestep": 0.002}}}
     assert (out / "pipeline_events.log").read_text() == (root / "runs/cpu/pipeline/pipeline.log").read_text()
     times = json.loads((out / "pipeline_time.json").read_text())
     assert times["wall_seconds"] == 4.0 and times["kind_seconds"] == {"sweep": 1.0}
