@@ -39,9 +39,9 @@ from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
 from srg.device import (ddp_device_ids, describe, distributed_backend, forward_precision, make_current,
-                        resolve_device, rng_state, set_rng_state, to_device)
-from srg.training import (EMA, CheckpointError, deterministic, optimizer_step, read_config, read_state,
-                          save_checkpoint, untimed, warmup_cosine)
+                        resolve_device, to_device)
+from srg.training import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_config, read_state,
+                          restore_loop_state, save_checkpoint, untimed, warmup_cosine)
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
 PROGRESS_FILE = "progress.json"  # the step of the last checkpoint, readable without loading it
@@ -55,10 +55,6 @@ def build_policy(variant, preset, n_prompts: int) -> DiffusionPolicy:
                  "transformer_layers": p.encoder_layers, "n_heads": p.n_heads, "n_prompts": n_prompts},
         head={"layers": p.head_layers, "n_heads": p.n_heads})
     return DiffusionPolicy(cfg)
-
-
-def _rng_states(rng: np.random.Generator, gen: torch.Generator, device: torch.device) -> dict:
-    return {"numpy": rng.bit_generator.state, **rng_state(device), "augment": gen.get_state()}
 
 
 @dataclass
@@ -105,21 +101,13 @@ class PolicyTraining:
     def state(self, at_step: int) -> dict:
         """The checkpoint: every state dict and random state, and what inference needs (the
         policy's config and its prompt vocabulary) so that `load_policy` needs nothing else."""
-        return {"model": self.policy.state_dict(), "ema": self.ema.model.state_dict(), "ema_updates": self.ema.updates,
-                "optimizer": self.opt.state_dict(), "scheduler": self.sched.state_dict(),
-                "rng": _rng_states(self.rng, self.gen, self.device), "step": at_step,
+        return {**loop_state(self.policy, self.ema, self.opt, self.sched, self.rng, self.gen, self.device),
+                "step": at_step,
                 "policy_config": self.policy.cfg.to_dict(), "prompts": list(self.policy.prompts),
                 "precision": self.policy.trained_precision}
 
     def restore(self, state: dict) -> int:
-        self.policy.load_state_dict(state["model"])
-        self.ema.model.load_state_dict(state["ema"])
-        self.ema.updates = state["ema_updates"]
-        self.opt.load_state_dict(state["optimizer"])
-        self.sched.load_state_dict(state["scheduler"])
-        self.rng.bit_generator.state = state["rng"]["numpy"]
-        set_rng_state(self.device, state["rng"])
-        self.gen.set_state(state["rng"]["augment"])
+        restore_loop_state(state, self.policy, self.ema, self.opt, self.sched, self.rng, self.gen, self.device)
         return int(state["step"])
 
 

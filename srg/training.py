@@ -14,7 +14,9 @@ from pathlib import Path
 
 import torch
 
-from srg.device import synchronize
+import numpy as np
+
+from srg.device import rng_state, set_rng_state, synchronize
 from srg.files import atomic_open
 
 
@@ -93,6 +95,29 @@ def optimizer_step(loss: torch.Tensor, model: torch.nn.Module, opt, sched, ema: 
     with clock("ema"):
         ema.update(model)
     return loss.item()
+
+
+def loop_state(model: torch.nn.Module, ema: EMA, opt, sched, rng: np.random.Generator, gen: torch.Generator,
+               device: torch.device) -> dict:
+    """What a training loop needs to continue exactly where it stopped: the weights, the EMA,
+    the optimiser and schedule, and every random stream it draws from (the batches' `rng`, the
+    augmentations' `gen`, torch's own on the CPU and the GPU)."""
+    return {"model": model.state_dict(), "ema": ema.model.state_dict(), "ema_updates": ema.updates,
+            "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+            "rng": {"numpy": rng.bit_generator.state, **rng_state(device), "augment": gen.get_state()}}
+
+
+def restore_loop_state(state: dict, model: torch.nn.Module, ema: EMA, opt, sched, rng: np.random.Generator,
+                       gen: torch.Generator, device: torch.device) -> None:
+    """Put back what `loop_state` saved."""
+    model.load_state_dict(state["model"])
+    ema.model.load_state_dict(state["ema"])
+    ema.updates = state["ema_updates"]
+    opt.load_state_dict(state["optimizer"])
+    sched.load_state_dict(state["scheduler"])
+    rng.bit_generator.state = state["rng"]["numpy"]
+    set_rng_state(device, state["rng"])
+    gen.set_state(state["rng"]["augment"])
 
 
 def deterministic(seed: int) -> dict:

@@ -28,12 +28,13 @@ import numpy as np
 import torch
 
 from srg.camera import NOMINAL_EXPOSURE_MS, expose
-from srg.device import describe, forward_precision, resolve_device, rng_state, set_rng_state, to_device
+from srg.device import describe, forward_precision, resolve_device, to_device
 from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
 from srg.files import write_json_atomic
 from srg.provenance import provenance
-from srg.training import EMA, CheckpointError, deterministic, optimizer_step, read_state, save_checkpoint, untimed, warmup_cosine
+from srg.training import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_state,
+                          restore_loop_state, save_checkpoint, untimed, warmup_cosine)
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)  # the "exposure_sweep" regime's
 TRAINING_IMAGES = ("nominal", "exposure_sweep")
@@ -92,14 +93,7 @@ def fit(model: torch.nn.Module, loss_fn: Callable[..., torch.Tensor], *,
     start, seconds_before, losses = 0, 0.0, []
     state = _resume_state(resume_path, config)
     if state is not None:
-        model.load_state_dict(state["model"])
-        ema.model.load_state_dict(state["ema"])
-        ema.updates = state["ema_updates"]
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-        rng.bit_generator.state = state["rng"]["numpy"]
-        set_rng_state(device, state["rng"])
-        gen.set_state(state["rng"]["augment"])
+        restore_loop_state(state, model, ema, opt, sched, rng, gen, device)
         start, seconds_before, losses = int(state["step"]), float(state["seconds"]), list(state["losses"])
     write_json_atomic(out_dir / f"{name}.json", {**config, "provenance": provenance(**config, seed=seed)})
     log_path = out_dir / f"{name}_train_log.csv"
@@ -122,9 +116,7 @@ def fit(model: torch.nn.Module, loss_fn: Callable[..., torch.Tensor], *,
             if (step + 1) % resume_every == 0 and step + 1 < steps:
                 save_checkpoint(resume_path, {
                     "config": config, "step": step + 1, "seconds": time.perf_counter() - t0, "losses": losses,
-                    "model": model.state_dict(), "ema": ema.model.state_dict(), "ema_updates": ema.updates,
-                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                    "rng": {"numpy": rng.bit_generator.state, **rng_state(device), "augment": gen.get_state()}})
+                    **loop_state(model, ema, opt, sched, rng, gen, device)})
     save_checkpoint(out_dir / f"{name}.pt", {"model": model.state_dict(), "ema": ema.model.state_dict()})
     resume_path.unlink(missing_ok=True)
     return {"name": name, "steps": steps, "resumed_from_step": start,
