@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -33,6 +32,7 @@ from pathlib import Path
 from srg.files import read_csv, write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.pipeline import read_event_log
+from srg.provenance import changed_files, describe_checkout
 from srg.store import EPISODE_FIELDS, read_rows
 
 RERUN_KEYS = ("sim", "train_sim", "task", "variant", "train_seed", "commit", "why")
@@ -119,19 +119,14 @@ def run_provenance(source: Layout) -> dict:
     return {"commits": commits, "packages": packages, "platforms": platforms, "physics": physics}
 
 
-def _git(*args: str) -> str:
-    return subprocess.run(["git", *args], cwd=SOURCE_ROOT, capture_output=True, text=True, check=True,
-                          timeout=60).stdout.strip()
-
-
 def _clean_head() -> str:
-    """This checkout's commit; refused when anything outside results/ differs from it."""
-    changed = [line for line in _git("status", "--porcelain", "--untracked-files=no").splitlines()
-               if not line[3:].startswith("results/")]
-    if changed:
-        raise CollectError("the reports are written by this checkout's code, which has uncommitted changes:\n  "
-                           + "\n  ".join(changed))
-    return _git("rev-parse", "HEAD")
+    """This checkout's commit; refused when its code or configs differ from it."""
+    changed = changed_files(SOURCE_ROOT)
+    if changed is None or changed:
+        raise CollectError("the reports are written by this checkout's code, which "
+                           + ("is not a git checkout" if changed is None else
+                              "has uncommitted changes:\n  " + "\n  ".join(changed)))
+    return describe_checkout(SOURCE_ROOT)
 
 
 def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURCE_ROOT, dry_run: bool = False,

@@ -45,16 +45,17 @@ AT_MS = (10, 100, 170)
 
 def _files_at(commit: str, folder: Path, out: Path) -> Path:
     """The perception files of `folder` (in this checkout) as `commit` held them, copied to `out`."""
+    from srg.provenance import file_at
+
     out.mkdir(parents=True, exist_ok=True)
     relative = folder.relative_to(SOURCE).as_posix()
     for kind in ("depth", "grasp"):
         for ext in ("csv", "json"):
             name = f"perception_{kind}.{ext}"
-            shown = subprocess.run(["git", "show", f"{commit}:{relative}/{name}"], cwd=SOURCE, capture_output=True,
-                                   timeout=60)
-            if shown.returncode:
-                sys.exit(f"perception_regimes: {commit} has no {relative}/{name}")
-            (out / name).write_bytes(shown.stdout)
+            try:
+                (out / name).write_bytes(file_at(commit, f"{relative}/{name}", SOURCE))
+            except FileNotFoundError as e:
+                sys.exit(f"perception_regimes: {e}")
     return out
 
 

@@ -25,7 +25,6 @@ import argparse
 import csv
 import io
 import json
-import subprocess
 from collections import defaultdict
 from pathlib import Path
 
@@ -47,9 +46,9 @@ def _rows(name: str, commit: str | None = None) -> list[dict]:
     if commit is None:
         with (ROOT / name).open(newline="") as f:
             return list(csv.DictReader(f))
-    text = subprocess.run(["git", "show", f"{commit}:{name}"], cwd=ROOT, capture_output=True, text=True, check=True,
-                          timeout=60).stdout
-    return list(csv.DictReader(io.StringIO(text)))
+    from srg.provenance import file_at
+
+    return list(csv.DictReader(io.StringIO(file_at(commit, name, ROOT).decode())))
 
 
 def unit_costs() -> dict:

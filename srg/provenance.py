@@ -39,6 +39,16 @@ def changed_files(root: Path) -> list[str] | None:
     return [line[3:] for line in tracked.splitlines() if line.strip()] + new.split()
 
 
+def file_at(commit: str, path: str, root: Path | None = None) -> bytes:
+    """A file as `commit` of the checkout at `root` (this one by default) held it: results a
+    later run replaced stay readable by the scripts that measured from them."""
+    shown = subprocess.run(["git", "show", f"{commit}:{path}"], cwd=root or REPO_ROOT, capture_output=True,
+                           timeout=60)
+    if shown.returncode:
+        raise FileNotFoundError(f"{commit} holds no {path} ({shown.stderr.decode(errors='replace').strip()})")
+    return shown.stdout
+
+
 def describe_checkout(root: Path) -> str:
     """root's commit, with '+dirty' when its code or configs differ from it (`changed_files`)."""
     try:
