@@ -45,6 +45,7 @@ import numpy as np
 from srg.camera import EXPOSURES_MS
 from srg.files import read_csv
 from srg.layout import Layout
+from srg.report import percent
 
 BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
                  "grasp_successes", "steps", "end_reason", "git_commit"]
@@ -285,12 +286,6 @@ CROSSSIM_FIELDS = ["task", "variant", "train_sim", "eval_sim", "metric", "avg", 
                    "drop", "drop_low", "drop_high"]
 
 
-def _pct(x) -> str:
-    from srg.report import percent
-
-    return percent(x)
-
-
 def _interval(lo, hi) -> str:
     return f"[{100 * lo:+.0f}, {100 * hi:+.0f}]"
 
@@ -508,11 +503,11 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
             if not tsr:
                 continue
             line = [v]
-            line += [f"{_pct(tsr[p][0].rate)} [{_pct(tsr[p][0].interval[0])}, {_pct(tsr[p][0].interval[1])}]"
+            line += [f"{percent(tsr[p][0].rate)} [{percent(tsr[p][0].interval[0])}, {percent(tsr[p][0].interval[1])}]"
                      if p in tsr else "—" for p in pairs]
             line += [(f"{100 * tsr[p][1][0]:+.0f} {_interval(*tsr[p][1][1:])}" if p in tsr and tsr[p][1] else "—")
                      for p in pairs if p[0] != p[1]]
-            line += [_pct(gsr[p][0].rate) if p in gsr else "—" for p in pairs]
+            line += [percent(gsr[p][0].rate) if p in gsr else "—" for p in pairs]
             md.append("| " + " | ".join(line) + " |")
             for metric, found in (("TSR", tsr), ("GSR", gsr)):
                 for (train, evaluated), (cell, drop) in found.items():
@@ -523,7 +518,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
                                      "drop": "" if drop is None else round(drop[0], 4),
                                      "drop_low": "" if drop is None else round(drop[1], 4),
                                      "drop_high": "" if drop is None else round(drop[2], 4)})
-        bound_lines = [f"{policy} {source}→{sim}: {_pct(k / n)} ({k}/{n})"
+        bound_lines = [f"{policy} {source}→{sim}: {percent(k / n)} ({k}/{n})"
                        for (t, source, sim, policy), (k, n) in sorted(bounds_by.items()) if t == task and n]
         md += ["", "Floor and ceiling (TSR): " + ("; ".join(bound_lines) if bound_lines else "not measured"
                                                   f" (`srg bounds --task {task}`)")]

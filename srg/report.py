@@ -20,9 +20,9 @@ Writes table1.md (with each training seed's AVG where a model has several, the g
 end reasons and, per model, the commits and models its rows came from), table1.csv (the
 paper's layout, percent), table1_cells.csv (every cell with n, interval and seeds),
 table1_seeds.csv (every training seed's AVG), table1.tex, table1_vs_paper.md,
-plots/<task>.png (a panel per model and metric, against the paper's), plots/perception_<task>.png (the perception models' held-out
-curves, where `srg perception eval` wrote them) and claims.md, each to a temporary file renamed
-into place.
+plots/<task>.png (a panel per model and metric, against the paper's),
+plots/perception_<task>.png (the perception models' held-out curves, where `srg perception
+eval` wrote them) and claims.md, each to a temporary file renamed into place.
 """
 
 from __future__ import annotations
@@ -171,11 +171,13 @@ class Table:
         """One training seed's mean over `exposures` (all must be there), with its trial-clustered
         interval: what a reproduction with that one training would have reported."""
         exposures = tuple(float(e) for e in exposures)
-        cells = self._cells(task, variant, metric, exposures).get(seed)
-        est = estimate({seed: cells}, exposures) if cells else None
-        if est is None:
-            return None
-        return Cell.of(est, sum(k for k, _ in cells.values()), sum(n for _, n in cells.values()))
+        key = (task, variant, metric, exposures, "seed", seed)
+        if key not in self._cache:  # table1.md and table1_seeds.csv both read it
+            cells = self._cells(task, variant, metric, exposures).get(seed)
+            est = estimate({seed: cells}, exposures) if cells else None
+            self._cache[key] = None if est is None else \
+                Cell.of(est, sum(k for k, _ in cells.values()), sum(n for _, n in cells.values()))
+        return self._cache[key]
 
     def train_seeds(self, task: str, variant: str) -> list[int]:
         return sorted(self.outcomes.get((task, variant), {}).get("TSR", {}))
