@@ -15,7 +15,8 @@ A multi-session run (`make crosssim PRESET=cpu` with `SRG_ROOT` elsewhere) leave
    `run.json` (the commit, the re-runs, the report commit, and what the run's demos, models and
    perception recorded of their making: commits, package versions, platforms, physics), `pipeline_events.log` (the event
    log itself) and `pipeline_time.json` (`srg.pipeline.read_event_log` of it: the wall time of
-   every invocation and in all, the seconds per stage and per stage kind);
+   every invocation and in all, the seconds per stage and per stage kind), and removes the copy
+   of the run that repro/carry_run.py carried between machines (results/in_flight/<preset>/);
 4. writes every report again from the copied rows with this checkout's code, which must be a
    clean commit (`run.json` names it): the rows are the run's, the tables today's report's.
 """
@@ -170,6 +171,9 @@ def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURC
     shutil.rmtree(layout.preset_results(), ignore_errors=True)
     staging.preset_results().rename(layout.preset_results())
     shutil.rmtree(staging.root)
+    shutil.rmtree(layout.in_flight(), ignore_errors=True)  # its records, carried between machines, are in now
+    if layout.in_flight().parent.is_dir() and not any(layout.in_flight().parent.iterdir()):
+        layout.in_flight().parent.rmdir()
 
     from srg.crosssim import crosssim_report
     from srg.report import report

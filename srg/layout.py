@@ -103,6 +103,11 @@ class Layout:
         """Its wall time per invocation, stage and stage kind (`srg.pipeline.read_event_log`)."""
         return self.preset_results() / "pipeline_time.json"
 
+    def in_flight(self) -> Path:
+        """A run going on under another root, its finished records carried here between machines
+        (repro/carry_run.py) until it is collected into preset_results()."""
+        return self.root / "results" / "in_flight" / self.preset
+
     def results(self, sim: str) -> Path:
         """The report of one simulator: table1.*, plots/, claims.md and episodes.csv."""
         return self.preset_results() / sim

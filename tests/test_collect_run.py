@@ -59,6 +59,7 @@ def test_a_complete_run_is_copied_with_its_commit_event_log_times_and_reports(tm
     root = _run_root(tmp_path, _rows(), _events())
     dest = tmp_path / "checkout"
     (dest / "results" / "cpu" / "old").mkdir(parents=True)  # the previous results leave
+    (dest / "results" / "in_flight" / "cpu").mkdir(parents=True)  # and the copy carried between machines
     prov = {"git_commit": RUN, "packages": {"torch": "2.14.1"}, "platform": "Linux",
             "config": {"sim": "mujoco", "physics": {"timestep": 0.002}}}
     demos = root / "data" / "cpu" / "mujoco" / "pickbig" / "demos"
