@@ -12,10 +12,12 @@ checkpoint and row with it. `save` copies the run's small, finished records into
   ceilings, the pixel comparisons and the reports written so far;
 - the pipeline's event log (runs/<preset>/pipeline/pipeline.log), which times the whole run;
 - what the demos, perception models and policies recorded of their making (their JSON files and
-  train_log.csv), which `collect_run.py` puts in run.json.
+  train_log.csv), which `collect_run.py` puts in run.json;
+- the perception models' weights, when small (the cpu preset's are well under a megabyte): they
+  cost most of the first stages' time to train again, and with them carried every policy of the
+  run reads the same depth student and detector, whichever machine trained it.
 
-Checkpoints, perception weights, resume states and the demos themselves (hundreds of MB) stay
-behind. `restore` puts the records back into a new machine's root, and the pipeline, run again
+Policy checkpoints, resume states and the demos themselves (hundreds of MB) stay behind. `restore` puts the records back into a new machine's root, and the pipeline, run again
 at the run's commit, goes on from them: a sweep whose rows are complete is done without its
 model, so a model is trained again only if one of its sweeps is unfinished, and the demos and
 perception models only for the stages that still need them. A model trained again that differs
@@ -50,6 +52,7 @@ new root R, and the pipeline, run again at {commit} with `--root R`, goes on fro
 `repro/collect_run.py` removes this folder when it brings the finished run into results/{preset}/.
 """
 LINE_FILES = (".csv", ".log")  # appended to while the run goes on: cut at their last whole line
+WEIGHTS_MAX_BYTES = 8 << 20  # perception weights above this stay behind with the checkpoints
 
 
 class CarryError(RuntimeError):
@@ -58,11 +61,16 @@ class CarryError(RuntimeError):
 
 def carried_files(layout: Layout) -> list[Path]:
     """The files of a run root that `save` carries, relative to the root, sorted."""
+    from srg.perception import DEPTH_WEIGHTS, DETECTOR_WEIGHTS
+
     root, p = layout.root, layout.preset
+    weights = {*DEPTH_WEIGHTS.values(), *DETECTOR_WEIGHTS.values()}
     found = [*layout.preset_results().rglob("*"),
              layout.pipeline_logs() / "pipeline.log",
              *root.glob(f"data/{p}/*/*/demos/provenance.json"),
-             *(f for f in (root / "runs" / p).rglob("*") if f.suffix == ".json" or f.name == "train_log.csv")]
+             *(f for f in (root / "runs" / p).rglob("*") if f.suffix == ".json" or f.name == "train_log.csv"),
+             *(f for f in root.glob(f"runs/{p}/*/*/perception/*")
+               if f.name in weights and f.stat().st_size <= WEIGHTS_MAX_BYTES)]
     rel = {f.relative_to(root) for f in found if f.is_file()}
     return sorted(r for r in rel if not any(part.startswith(".") for part in r.parts))
 

@@ -35,7 +35,9 @@ def _root(tmp_path):
     _write(run / "config.json", '{"provenance": {"git_commit": "c"}}')
     _write(run / "train_log.csv", "step,loss\n0,1.0\n")
     _write(run / "checkpoint.pt", b"\0" * 1000)
-    _write(layout.perception("mujoco", "pickbig") / "depth_student.pt", b"\0" * 1000)
+    _write(layout.perception("mujoco", "pickbig") / "depth_student.pt", b"\1" * 1000)
+    _write(layout.perception("mujoco", "pickbig") / "grasp_detector.pt", b"\1" * 3000)  # over the cap below
+    _write(layout.perception("mujoco", "pickbig") / "depth_student.resume.pt", b"\1" * 1000)
     _write(layout.demos("mujoco", "pickbig") / "provenance.json", '{"provenance": {}}')
     _write(layout.demos("mujoco", "pickbig") / "episode_0000.npz", b"\0" * 1000)
     _write(layout.demos("mujoco", "pickbig") / "manifest.csv", "episode,file\n0,episode_0000.npz\n")
@@ -43,7 +45,8 @@ def _root(tmp_path):
     return layout
 
 
-def test_save_then_restore_round_trips_the_records_and_leaves_the_working_files(tmp_path, carry):
+def test_save_then_restore_round_trips_the_records_and_leaves_the_working_files(tmp_path, carry, monkeypatch):
+    monkeypatch.setattr(carry, "WEIGHTS_MAX_BYTES", 2000)
     layout = _root(tmp_path)
     dest = tmp_path / "checkout" / "results" / "in_flight" / "cpu"
     saved = carry.save(layout.root, "cpu", dest)
@@ -52,7 +55,8 @@ def test_save_then_restore_round_trips_the_records_and_leaves_the_working_files(
     assert carried == sorted([
         "results/cpu/mujoco/episodes.csv", "results/cpu/mujoco/pickbig/perception_depth.json",
         "runs/cpu/pipeline/pipeline.log", "runs/cpu/mujoco/pickbig/dp/config.json",
-        "runs/cpu/mujoco/pickbig/dp/train_log.csv", "data/cpu/mujoco/pickbig/demos/provenance.json"])
+        "runs/cpu/mujoco/pickbig/dp/train_log.csv", "data/cpu/mujoco/pickbig/demos/provenance.json",
+        "runs/cpu/mujoco/pickbig/perception/depth_student.pt"])
     assert (dest / "results/cpu/mujoco/episodes.csv").read_text() == "task,trial\npickbig,0\n"
 
     new = Layout("cpu", tmp_path / "new_machine")
