@@ -13,9 +13,10 @@ checkpoint and row with it. `save` copies the run's small, finished records into
 - the pipeline's event log (runs/<preset>/pipeline/pipeline.log), which times the whole run;
 - what the demos, perception models and policies recorded of their making (their JSON files and
   train_log.csv), which `collect_run.py` puts in run.json;
-- the perception models' weights, when small (the cpu preset's are well under a megabyte): they
-  cost most of the first stages' time to train again, and with them carried every policy of the
-  run reads the same depth student and detector, whichever machine trained it.
+- the perception models' weights, up to 8 MB a file (the cpu preset's depth student is 7.4 MB,
+  its detector 3.0 MB, 62 MB for its twelve): they cost most of the first stages' time (about
+  2 h) to train again, and with them carried every policy of the run reads the same depth
+  student and detector, whichever machine trained it, and the hash in every row can be checked.
 
 Policy checkpoints, resume states and the demos themselves (hundreds of MB) stay behind. `restore` puts the records back into a new machine's root, and the pipeline, run again
 at the run's commit, goes on from them: a sweep whose rows are complete is done without its
