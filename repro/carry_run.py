@@ -49,7 +49,8 @@ README = """# A run in flight: {preset}
 The finished records of the reproduction running under `{root}` at commit {commit}, saved
 {saved_at} by `{command}` ({files} files). They are here so that the run survives its machine:
 on a new one, `python repro/carry_run.py restore --root R --preset {preset}` puts them into a
-new root R, and the pipeline, run again at {commit} with `--root R`, goes on from them.
+new root R, and the pipeline, run again at {commit} with `--root R`, goes on from them;
+{again}.
 `repro/collect_run.py` removes this folder when it brings the finished run into results/{preset}/.
 """
 LINE_FILES = (".csv", ".log")  # appended to while the run goes on: cut at their last whole line
@@ -93,14 +94,16 @@ def _machine() -> str:
     return platform.node() + (f" ({mid.read_text().strip()[:12]})" if mid.exists() else "")
 
 
-def _run_commit(layout: Layout) -> str | None:
+def _run_of(layout: Layout) -> tuple[str | None, str | None]:
+    """(the commit the run started at, the command line of its latest invocation, where its
+    event log records one)."""
     from srg.pipeline import read_event_log
 
     log = layout.pipeline_logs() / "pipeline.log"
-    if not log.exists():
-        return None
-    invocations = read_event_log(log)["invocations"]
-    return invocations[0]["commit"] if invocations else None
+    invocations = read_event_log(log)["invocations"] if log.exists() else []
+    if not invocations:
+        return None, None
+    return invocations[0]["commit"], invocations[-1].get("argv")
 
 
 def save(root: Path, preset: str, dest: Path) -> dict:
@@ -117,11 +120,15 @@ def save(root: Path, preset: str, dest: Path) -> dict:
         (staging / rel).parent.mkdir(parents=True, exist_ok=True)
         (staging / rel).write_bytes(data)
         index[str(rel)] = {"sha256": _sha(data), "bytes": len(data)}
-    record = {"preset": preset, "run_root": str(root), "run_commit": _run_commit(layout),
+    commit, argv = _run_of(layout)
+    record = {"preset": preset, "run_root": str(root), "run_commit": commit, "pipeline_argv": argv,
               "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": _machine(), "files": index,
               "command": "python repro/carry_run.py " + " ".join(sys.argv[1:])}
     write_json_atomic(staging / INDEX, record)
-    (staging / "README.md").write_text(README.format(**{**record, "root": root, "files": len(index), "commit": record["run_commit"]}))
+    again = (f"its last command line was `python -m srg {argv}`" if argv
+             else "its event log does not record the command line that started it")
+    (staging / "README.md").write_text(README.format(**{**record, "root": root, "files": len(index),
+                                                        "commit": commit, "again": again}))
     shutil.rmtree(dest, ignore_errors=True)
     dest.parent.mkdir(parents=True, exist_ok=True)
     staging.rename(dest)

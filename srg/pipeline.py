@@ -219,7 +219,7 @@ def _stop_on_signals() -> dict:
 class Scheduler:
     """Runs a plan's stages as processes, at most `cores` cores at a time. Its event log
     (`pipeline.log`, appended; `read_event_log` parses it) is what a run is timed from: "plan"
-    opens an invocation (with the commit it runs at), "start"/"done"/"failed"/"stopped" bound
+    opens an invocation (with the commit it runs at and its command line), "start"/"done"/"failed"/"stopped" bound
     each stage, "alive" marks a running invocation every ALIVE_SECONDS, "end" closes it. The
     ETA guesses a stage's time from the stages of its kind that finished, in this invocation
     or in earlier ones of the same log (a resumed stage counts with its earlier segments)."""
@@ -250,6 +250,7 @@ class Scheduler:
 
         self._event("plan", f"{len(todo)} to run, {len(done)} done: {', '.join(done) or '-'}")
         self._event("commit", git_commit())
+        self._event("argv", " ".join(sys.argv[1:]))  # what to run again to continue it
         # seconds a stage ran in earlier invocations, and those of the finished stages by kind
         self._earlier: dict[str, float] = dict(earlier["stage_seconds"]) if earlier else {}
         self._took = finished_seconds_by_kind(earlier, self.stages)
@@ -449,7 +450,7 @@ def read_event_log(path: Path) -> dict:
             if invocations:
                 close_all(invocations[-1]["last"])
             to_run = text.split(" ", 1)[0]
-            invocations.append({"first": at, "last": at, "commit": None, "ended": False,
+            invocations.append({"first": at, "last": at, "commit": None, "argv": None, "ended": False,
                                 "to_run": int(to_run) if to_run.isdigit() else None, "done": 0, "failed": 0})
             continue
         if not invocations:
@@ -458,6 +459,8 @@ def read_event_log(path: Path) -> dict:
         current["last"] = at
         if what == "commit":
             current["commit"] = text
+        elif what == "argv":
+            current["argv"] = text
         elif what == "end":
             current["ended"] = True
         elif what == "start" and (m := _START.match(text)):
@@ -478,8 +481,8 @@ def read_event_log(path: Path) -> dict:
     for name, seconds in stages.items():
         kinds[name.split(" ", 1)[0]] += seconds
     runs = [{"started": i["first"].isoformat(), "seconds": (i["last"] - i["first"]).total_seconds(),
-             "commit": i["commit"], "ended": i["ended"], "to_run": i["to_run"], "done": i["done"],
-             "failed": i["failed"]} for i in invocations]
+             "commit": i["commit"], "argv": i["argv"], "ended": i["ended"], "to_run": i["to_run"],
+             "done": i["done"], "failed": i["failed"]} for i in invocations]
     return {"invocations": runs, "wall_seconds": sum(r["seconds"] for r in runs),
             "commits": sorted({r["commit"] for r in runs if r["commit"]}),
             "stage_seconds": dict(sorted(stages.items())), "kind_seconds": dict(sorted(kinds.items())),

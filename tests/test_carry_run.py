@@ -12,6 +12,7 @@ from conftest import load_repro_script
 
 EVENTS = ("2026-12-17T18:09:09 plan     3 to run, 0 done: -\n"
           f"2026-12-17T18:09:09 commit   {'c' * 40}\n"
+          "2026-12-17T18:09:09 argv     pipeline crosssim --preset cpu\n"
           "2026-12-17T18:09:10 start    demos mujoco/pickbig on 1 core(s): python -m srg demos\n")
 
 
@@ -58,6 +59,7 @@ def test_save_then_restore_round_trips_the_records_and_leaves_the_working_files(
         "runs/cpu/mujoco/pickbig/dp/train_log.csv", "data/cpu/mujoco/pickbig/demos/provenance.json",
         "runs/cpu/mujoco/pickbig/perception/depth_student.pt"])
     assert (dest / "results/cpu/mujoco/episodes.csv").read_text() == "task,trial\npickbig,0\n"
+    assert "was `python -m srg pipeline crosssim --preset cpu`" in (dest / "README.md").read_text()
 
     new = Layout("cpu", tmp_path / "new_machine")
     out = carry.restore(new.root, "cpu", dest)

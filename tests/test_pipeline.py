@@ -280,7 +280,7 @@ def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
     assert "1 waiting" in line and line.endswith("run ETA 1m05s")  # (70 s + 60 s) over 2 cores
 
 
-def test_events_time_a_scheduler_run_from_its_own_log(tmp_path):
+def test_events_time_a_scheduler_run_from_its_own_log(tmp_path, monkeypatch):
     def sleeper(name, kind, seconds):
         marker = tmp_path / name
         return Stage(name, kind, lambda n: [sys.executable, "-c",
@@ -288,13 +288,14 @@ def test_events_time_a_scheduler_run_from_its_own_log(tmp_path):
                      done=marker.exists)
 
     stages = [sleeper("train a/x", "train", 1.0), sleeper("sweep a/x", "sweep", 0.5)]
+    monkeypatch.setattr(sys, "argv", ["srg", "pipeline", "table1", "--preset", "smoke"])
     Scheduler(stages, 1, tmp_path / "logs", poll_seconds=0.02, show_progress=False,
               alive_seconds=0.2).run(["train a/x", "sweep a/x"])
     log = (tmp_path / "logs" / "pipeline.log").read_text()
     assert " alive " in log and " commit " in log
     times = read_event_log(tmp_path / "logs" / "pipeline.log")
     [run] = times["invocations"]
-    assert run["ended"] and run["commit"]
+    assert run["ended"] and run["commit"] and run["argv"] == "pipeline table1 --preset smoke"
     # one core: the stages ran one after the other, inside the invocation's wall time (the log
     # has one-second resolution)
     assert times["kind_seconds"]["train"] == pytest.approx(1.0, abs=1.0)
