@@ -323,6 +323,7 @@ def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
         for (train, evaluated) in sorted(k for k in tables if k[0] != k[1]):
             own, cross = tables.get((train, train)), tables[(train, evaluated)]
             if own is None:
+                results.append((NOT_EVALUATED, f"{task} {train}→{evaluated}: no rows of {train}'s models in {train}"))
                 continue
             cells = {v: (own.get(task, v, "TSR", "AVG"), cross.get(task, v, "TSR", "AVG")) for v in variants}
             if any(c is None for c in cells.get("full", (None, None))):
@@ -465,8 +466,11 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     rows = {s: [r for r in read_rows(layout.episodes(s)) if r["split"] == split]
             for s in SIMULATORS.names() if layout.episodes(s).exists()}
     sims = sorted(rows)
+    # A model trained in a simulator whose own sweep has not written a file yet is still a
+    # cross-simulator model: the training simulators come from the rows, not from the files.
+    train_sims = sorted(set(sims) | {r["train_sim"] for evaluated in rows.values() for r in evaluated})
     tables = {}
-    for train, evaluated in itertools.product(sims, sims):
+    for train, evaluated in itertools.product(train_sims, sims):
         table = Table(rows[evaluated], preset, evaluated, train_sim=train)
         if table.n_rows:
             tables[(train, evaluated)] = table
@@ -555,6 +559,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
                "| # | Claim | " + " | ".join(same) + " | across the simulators |", "|---|---|" + "---|" * (len(same) + 1)]
     survive += [f"| {c['index']} | {c['claim']} | " + " | ".join(f"**{v}**" for v, _ in c["checked"].values())
                 + f" | {c['across']} |" for c in by_sim]
+    if not same:
+        survive = survive[:2] + ["No simulator has rows of models trained in it yet: there is nothing to check.", ""]
     claims = "\n".join([f"# The paper's argument across simulators, checked ({preset}, {split} split)", "",
                         "| # | Claim | Verdict | Numbers |", "|---|---|---|---|",
                         "| 1 | The full model drops least when moved to the other simulator (spatial inputs "

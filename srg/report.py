@@ -668,8 +668,12 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
                          "one row per cell")
     table = Table(rows, preset, sim)
     if table.n_rows == 0:
-        present = sorted({r["split"] for r in every_row if r["preset"] == preset and r["sim"] == sim})
-        hint = f"; it holds {', '.join(present)} rows (`srg report --split {present[0]}`)" if present else ""
+        own = [r for r in every_row if r["preset"] == preset and r["sim"] == sim]
+        present = sorted({r["split"] for r in own if r["train_sim"] == sim})
+        elsewhere = sorted({r["train_sim"] for r in own if r["train_sim"] != sim and r["split"] == split})
+        hint = (f"; it holds {', '.join(present)} rows (`srg report --split {present[0]}`)" if present
+                else f"; it holds only rows of models trained in {', '.join(elsewhere)} (`srg report --crosssim`)"
+                if elsewhere else "")
         raise FileNotFoundError(f"{episodes} has no {split} rows for preset {preset!r} in {sim!r}{hint}")
     paper = read_paper_table()
     _write(out / "table1.md", table_markdown(table, preset_obj))

@@ -117,6 +117,18 @@ def test_no_cross_simulator_rows_is_an_error(tmp_path):
         crosssim_report("cpu", layout)
 
 
+def test_a_model_swept_only_in_the_other_simulator_so_far_is_reported(tmp_path):
+    # a run part-way: mujoco's models swept in pybullet before their own sweeps wrote mujoco's file
+    layout = Layout("cpu", tmp_path)
+    write_rows(layout.episodes("pybullet"), rows_for("mujoco", "pybullet", "dp", 0.25), EPISODE_FIELDS)
+    result = crosssim_report("cpu", layout)
+    assert result["pairs"] == [["mujoco", "pybullet"]]
+    assert result["claim"] == "not evaluated"
+    text = layout.crosssim().with_suffix(".md").read_text()
+    assert "| dp | 25 [" in text and "no rows of mujoco's models in mujoco" in text
+    assert "nothing to check" in text
+
+
 def test_mmrv_and_pearson_on_known_rates():
     assert mmrv([0.1, 0.5, 0.9], [0.2, 0.4, 0.8]) == 0.0
     # swapping the top two in the other simulator: each of them is 0.4 from the one it flips with

@@ -225,3 +225,14 @@ def test_each_training_seeds_avg_and_the_spread_between_them(tmp_path):
 def test_report_without_episodes_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="srg eval"):
         report("cpu", "mujoco", layout=Layout("cpu", tmp_path / "elsewhere"))
+
+
+def test_a_file_of_only_other_simulators_models_points_to_the_crosssim_report(tmp_path):
+    path = Layout("cpu", tmp_path).episodes("pybullet")
+    path.parent.mkdir(parents=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, EPISODE_FIELDS)
+        w.writeheader()
+        w.writerow(row("dp", 100, 0, 1, 1, 1, sim="pybullet", train_sim="mujoco"))
+    with pytest.raises(FileNotFoundError, match=r"only rows of models trained in mujoco .*--crosssim"):
+        report("cpu", "pybullet", layout=Layout("cpu", tmp_path))
