@@ -20,7 +20,10 @@ grows with the seed-to-seed spread beyond what the trials' noise explains. Degre
 by Welch–Satterthwaite (N − 1 for the trials, S − 1 for the seeds); the interval is Wilson's at
 the effective sample size p(1 − p) / Var with Student's t quantile, so it stays inside [0, 1].
 A paired difference uses MOVER (Zou & Donner) on the two Wilson intervals with the trials'
-correlation. Coverage is checked by simulation in tests/test_stats.py.
+correlation. A contrast of several estimates (how much more one model drops than another when
+moved to the other simulator) combines their pseudo-values trial by trial and, for the same
+training seeds, seed by seed (`paired_contrast`). Coverage is checked by simulation in
+tests/test_stats.py.
 
 A single cell (one exposure, one seed) keeps Wilson's interval at its episodes (TSR) or at its
 attempts' clustered effective size (GSR, `clustered_n_eff`).
@@ -29,6 +32,7 @@ attempts' clustered effective size (GSR, `clustered_n_eff`).
 from __future__ import annotations
 
 import math
+from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,6 +113,7 @@ class Estimate:
     seeds: int
     attempts: float  # episodes (TSR) or grasp attempts (GSR) behind it, every seed
     trial_values: dict[int, float]  # trial -> its pseudo-value averaged over seeds (for pairing)
+    seed_trial_values: dict[int, dict[int, float]]  # training seed -> trial -> its pseudo-value
 
     @property
     def variance(self) -> float:
@@ -143,6 +148,22 @@ def _satterthwaite(terms) -> float:
     return total * total / squares
 
 
+def _seed_part(Y: np.ndarray) -> tuple[float, list[tuple[float, float]]]:
+    """The seed part of the variance of the mean of Y (seeds x trials of pseudo-values) by the
+    two-way analysis of variance of the module's docstring, and its (c · MS, df) terms; zero
+    when the seeds spread no more than the trials' noise explains."""
+    S, N = Y.shape
+    if S < 2 or N < 2:
+        return 0.0, []
+    seed_means, trial_means = Y.mean(1), Y.mean(0)
+    ms_seed = N * float(((seed_means - Y.mean()) ** 2).sum()) / (S - 1)
+    resid = Y - seed_means[:, None] - trial_means[None, :] + Y.mean()
+    ms_resid = float((resid ** 2).sum()) / ((S - 1) * (N - 1))
+    if ms_seed <= ms_resid:
+        return 0.0, []
+    return (ms_seed - ms_resid) / (S * N), [(ms_seed / (S * N), S - 1), (-ms_resid / (S * N), (S - 1) * (N - 1))]
+
+
 def estimate(by_seed: dict[int, Cells], exposures) -> Estimate | None:
     """The mean over `exposures` of a model's per-exposure rates, averaged over its training
     seeds, with its variance (trial and seed parts); None when a seed lacks an exposure."""
@@ -159,20 +180,14 @@ def estimate(by_seed: dict[int, Cells], exposures) -> Estimate | None:
     trial_means = Y.mean(0)
     var_trial = float(((trial_means - trial_means.mean()) ** 2).sum() / (N * (N - 1))) if N > 1 else 0.0
     terms = [(var_trial, N - 1)]
-    var_seed = 0.0
-    if S > 1 and N > 1:
-        seed_means = Y.mean(1)
-        ms_seed = N * float(((seed_means - Y.mean()) ** 2).sum()) / (S - 1)
-        resid = Y - seed_means[:, None] - trial_means[None, :] + Y.mean()
-        ms_resid = float((resid ** 2).sum()) / ((S - 1) * (N - 1))
-        if ms_seed > ms_resid:  # a spread between seeds beyond the trials' noise
-            var_seed = (ms_seed - ms_resid) / (S * N)
-            terms += [(ms_seed / (S * N), S - 1), (-ms_resid / (S * N), (S - 1) * (N - 1))]
-    elif S > 1:  # one trial each: the seeds' spread is all there is
+    var_seed, seed_terms = _seed_part(Y)
+    terms += seed_terms
+    if S > 1 and N == 1:  # one trial each: the seeds' spread is all there is
         var_seed = float(np.var([v[0] for v in per_seed.values()], ddof=1)) / S
         terms = [(var_seed, S - 1)]
     return Estimate(value, var_trial, var_seed, tuple(terms), N, S, sum(v[2] for v in per_seed.values()),
-                    dict(zip(common, trial_means.tolist())))
+                    dict(zip(common, trial_means.tolist())),
+                    {seed: dict(zip(common, row.tolist())) for seed, row in zip(per_seed, Y)})
 
 
 def paired_difference(a: Estimate, b: Estimate) -> tuple[float, float, float]:
@@ -195,15 +210,31 @@ def paired_difference(a: Estimate, b: Estimate) -> tuple[float, float, float]:
 
 def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[float, float, float]:
     """Σ w_i · estimate_i and its 95% interval, for rates measured on the same trials (a
-    difference of differences: how much more one model drops than another). The per-trial
-    pseudo-values are combined trial by trial, so every correlation the shared trials carry is
-    kept; the variance is their spread over the trials (s² / N, Student's t at N − 1). A seed
-    part of several training seeds is not in it: with one seed per model, as the presets train,
-    there is none."""
+    difference of differences: how much more one model drops than another).
+
+    The trials' part: the per-trial pseudo-values combined trial by trial, so every correlation
+    the shared trials carry is kept, and their spread over the trials (s² / N). The seeds' part:
+    estimates of the same training seeds (one model's checkpoints evaluated in two simulators)
+    are combined seed by seed, so that a seed that drops more than its siblings counts once, and
+    the spread between the combined seeds beyond the trials' noise is added (the two-way
+    analysis of `estimate`). Estimates with the same seed numbers but different trainings pair
+    their seeds arbitrarily, which leaves that spread's expectation unchanged (independent
+    trainings). Student's t at the Welch–Satterthwaite degrees of freedom."""
     value = float(sum(w * e.value for w, e in zip(weights, estimates)))
     common = sorted(set.intersection(*(set(e.trial_values) for e in estimates)))
-    if len(common) < 2:
+    N = len(common)
+    if N < 2:
         return value, -math.inf, math.inf
     y = np.array([sum(w * e.trial_values[i] for w, e in zip(weights, estimates)) for i in common])
-    half = float(stats.t.ppf(0.975, len(common) - 1)) * float(y.std(ddof=1)) / math.sqrt(len(common))
+    variance = float(y.var(ddof=1)) / N
+    terms = [(variance, N - 1)]
+    by_seeds: dict[tuple[int, ...], list[tuple[float, Estimate]]] = defaultdict(list)
+    for w, e in zip(weights, estimates):
+        by_seeds[tuple(sorted(e.seed_trial_values))].append((w, e))
+    for seeds, members in by_seeds.items():
+        Y = np.array([[sum(w * e.seed_trial_values[s][i] for w, e in members) for i in common] for s in seeds])
+        var_seed, seed_terms = _seed_part(Y)
+        variance += var_seed
+        terms += seed_terms
+    half = float(stats.t.ppf(0.975, _satterthwaite(terms))) * math.sqrt(variance)
     return value, value - half, value + half

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.special import expit
 
 from srg.camera import EXPOSURES_MS
-from srg.stats import Cells, estimate, paired_difference
+from srg.stats import Cells, estimate, paired_contrast, paired_difference
 
 # A DP-like exposure curve in logits: worst at the extremes, best mid-range.
 EXPOSURE_EFFECT = (-2.0, -1.2, -0.3, 0.4, 0.6, 0.6, 0.5, 0.1, -0.8, -1.3)
@@ -48,13 +48,18 @@ def _episodes(rng, design: Design, scene: np.ndarray, seed_offset) -> tuple[np.n
     return rng.binomial(attempts, expit(logits + luck)), attempts
 
 
-def draw(rng, design: Design, scene: np.ndarray | None = None) -> tuple[dict[int, Cells], np.ndarray]:
+def draw(rng, design: Design, scene: np.ndarray | None = None,
+         offsets: np.ndarray | None = None) -> tuple[dict[int, Cells], np.ndarray]:
     """One synthetic sweep of one model: {training seed: cells}, and the scene offsets (pass them
-    to a second model's draw for a paired comparison)."""
+    to a second model's draw for a paired comparison). `offsets`: each training seed's logit
+    offset (the same trained models evaluated again), else drawn from the design's seed_sd."""
     scene = rng.normal(0.0, design.scene_sd, design.trials) if scene is None else scene
     by_seed = {}
     for seed in range(design.seeds):
-        offset = rng.normal(0.0, design.seed_sd) if design.seeds > 1 or design.seed_sd > 0 else 0.0
+        if offsets is not None:
+            offset = offsets[seed]
+        else:
+            offset = rng.normal(0.0, design.seed_sd) if design.seeds > 1 or design.seed_sd > 0 else 0.0
         s, a = _episodes(rng, design, scene, offset)
         by_seed[seed] = {(float(e), i): (int(s[i, j]), int(a[i, j]))
                          for i in range(design.trials) for j, e in enumerate(EXPOSURES_MS)}
@@ -97,3 +102,34 @@ def coverage(design: Design, draws: int = 1000, seed: int = 0, difference_by: fl
     return {"metric": design.metric, "logit": design.logit, "scene_sd": design.scene_sd, "seed_sd": design.seed_sd,
             "seeds": design.seeds, "trials": design.trials, "difference_by": difference_by, "truth": round(truth, 5),
             "draws": draws, "coverage": covered / draws, "mean_width": round(float(np.mean(widths)), 4)}
+
+
+def drop_contrast_coverage(design: Design, drop_sd: float, draws: int = 1000, seed: int = 0,
+                           drops: tuple[float, float] = (-1.0, -0.3), contrast=paired_contrast) -> dict:
+    """How often the 95% interval of (A − A′) − (B − B′) covers the truth: models A and B, each
+    trained with `design.seeds` seeds (offsets N(0, design.seed_sd)), evaluated on the same trials
+    and then again (A′, B′: the same trained models elsewhere, shifted by `drops` logits, plus
+    each seed's own N(0, drop_sd): a training seed that transfers worse than its siblings). The
+    cross-simulator claim's "drops more than the full model", with the truth by Monte Carlo.
+    `contrast`: the interval to check (`srg.stats.paired_contrast`, or another of its signature)."""
+    rng = np.random.default_rng(seed)
+    exposures = list(EXPOSURES_MS)
+    other_sd = float(np.hypot(design.seed_sd, drop_sd))
+    models = [(design, drops[0], 1), (design.shifted(0.5), drops[1], -1)]  # (A, its drop, sign), B
+    truth = sum(sign * (true_value(own) - true_value(replace(own.shifted(drop), seed_sd=other_sd)))
+                for own, drop, sign in models)
+    covered, widths = 0, []
+    for _ in range(draws):
+        scene = rng.normal(0.0, design.scene_sd, design.trials)
+        estimates = []
+        for own, drop, _ in models:
+            offsets = rng.normal(0.0, design.seed_sd, design.seeds)
+            moved = offsets + rng.normal(0.0, drop_sd, design.seeds)
+            estimates.append(estimate(draw(rng, own, scene, offsets)[0], exposures))
+            estimates.append(estimate(draw(rng, own.shifted(drop), scene, moved)[0], exposures))
+        _, lo, hi = contrast(estimates, [1, -1, -1, 1])
+        covered += lo <= truth <= hi
+        widths.append(hi - lo)
+    return {"metric": design.metric, "seeds": design.seeds, "seed_sd": design.seed_sd, "drop_sd": drop_sd,
+            "drops": list(drops), "truth": round(truth, 5), "draws": draws, "coverage": covered / draws,
+            "mean_width": round(float(np.mean(widths)), 4)}

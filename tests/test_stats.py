@@ -88,3 +88,18 @@ def test_every_outcome_the_same_keeps_an_interval_of_positive_width():
     e = estimate(cells, EXPOSURES_MS)
     lo, hi = e.interval
     assert e.value == 1 and hi == 1 and 0.9 < lo < 1
+
+
+@pytest.mark.parametrize("seeds, drop_sd", [(1, 0.0), (3, 0.0), (3, 0.6)])
+def test_a_difference_of_drops_covers_when_seeds_transfer_unequally(seeds, drop_sd):
+    """The cross-simulator claim's contrast, (A − A′) − (B − B′) with A′, B′ the same trained
+    models elsewhere: a training seed that drops more than its siblings is part of its model's
+    drop, and the interval covers with it. The trials' spread alone covers 57% in the last
+    design (repro/interval_coverage.py); with three seeds the seed part rests on two degrees of
+    freedom and covers about 93% there (seven runs of 1,000 draws: 92.4-94.0%), a little under
+    nominal, hence the wider band."""
+    from srg.synthetic import drop_contrast_coverage
+
+    result = drop_contrast_coverage(Design("TSR", seeds=seeds, seed_sd=0.3 if seeds > 1 else 0.0), drop_sd,
+                                    draws=1000, seed=6)
+    assert 0.91 <= result["coverage"] <= 0.97, result
