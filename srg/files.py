@@ -88,15 +88,34 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def save_figure(fig, path: Path, title: str, caption: str = "", dpi: int = 110) -> None:
-    """Title a matplotlib figure at its top left, put `caption` (what its marks mean) under it,
-    and write it whole to `path`."""
+def save_figure(fig, path: Path, title: str, caption: str = "", dpi: int = 110, legend=None) -> None:
+    """Title a matplotlib figure at its top left, with `legend` ((handles, labels), for the whole
+    figure) on its own line under the title and `caption` (what its marks mean) under the
+    figure, each given the room its lines take at this figure's width, and write it whole to
+    `path`."""
+    import math
+    import textwrap
+
     import matplotlib.pyplot as plt
 
-    fig.suptitle(title, x=0.01, ha="left", fontsize=11)
+    width, height = fig.get_size_inches()
+    title_lines = textwrap.wrap(title, max(20, int(width * 72 / (11 * 0.55))))
+    top = 0.14 + 0.2 * len(title_lines)  # inches
+    # a text, not a suptitle: tight_layout would make room for a suptitle a second time
+    fig.text(0.01, 1 - 0.06 / height, "\n".join(title_lines), ha="left", va="top", fontsize=11)
+    if legend is not None:
+        handles, labels = legend
+        ncol = max(1, min(len(labels), int(width // 1.7)))
+        fig.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.005, 1 - top / height), ncol=ncol,
+                   fontsize=8, frameon=False)
+        top += 0.2 * math.ceil(len(labels) / ncol) + 0.06
+    bottom = 0.0
     if caption:
-        fig.text(0.01, 0.005, caption, fontsize=7.5, wrap=True, va="bottom")
-    fig.tight_layout(rect=(0, 0.05 if caption else 0, 1, 0.94))
+        # about 0.55 em a character in the default sans-serif font
+        lines = textwrap.wrap(caption, max(20, int(width * 72 / (7.5 * 0.55))))
+        fig.text(0.01, 0.04 / height, "\n".join(lines), fontsize=7.5, va="bottom")
+        bottom = 0.1 + len(lines) * 7.5 * 1.3 / 72
+    fig.tight_layout(rect=(0, bottom / height, 1, 1 - top / height))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)

@@ -573,13 +573,15 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
                 ax.set_xlabel("exposure (ms)", fontsize=8)
             if col == 0:
                 ax.set_ylabel(f"{m} (%)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper right", fontsize=8, ncol=3)
+    band = ("Wilson, TSR at the episodes, GSR at its attempts' effective size with an episode's attempts as one "
+            "cluster")
+    if any(table.seeds(task, v) > 1 for v in variants):
+        band += ("; for a model of several training seeds, its seeds pooled with the seed as the outer level, as in "
+                 "the AVG, so the band includes how much one training run's luck moves the rate")
     save_figure(fig, path, f"{task_name(task)}, {table.sim}, preset {table.preset}",
-                "Solid: this simulation; band: its 95% interval at each exposure (Wilson, TSR at the episodes, GSR "
-                "at its attempts' effective size with an episode's attempts as one cluster); dotted: its AVG, the "
+                f"Solid: this simulation; band: its 95% interval at each exposure ({band}); dotted: its AVG, the "
                 "mean of the ten exposures; dashed: the paper's Table 1. Missing points: no episodes (or, for GSR, "
-                "no attempt) at that exposure.")
+                "no attempt) at that exposure.", legend=axes[0][0].get_legend_handles_labels())
 
 
 def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, grasp_csv: Path | None,
