@@ -139,13 +139,16 @@ class Estimate:
 
 
 def _satterthwaite(terms) -> float:
-    """Degrees of freedom of Σ c_k MS_k: (Σ c_k MS_k)² / Σ (c_k MS_k)² / df_k."""
+    """Degrees of freedom of Σ c_k MS_k: (Σ c_k MS_k)² / Σ (c_k MS_k)² / df_k, and no fewer than
+    the fewest of its positive terms'. With a negative term (the seed part's − MS_residual) the
+    formula alone can fall far below that when the seed part is barely positive, and Student's t
+    at a fraction of a degree of freedom makes an interval thousands of times wider than any rate."""
     terms = [(v, df) for v, df in terms if df > 0]
     total = sum(v for v, _ in terms)
     squares = sum(v * v / df for v, df in terms)
     if total <= 0 or squares <= 0:
         return float(max([df for _, df in terms], default=1.0))
-    return total * total / squares
+    return max(total * total / squares, float(min(df for v, df in terms if v > 0)))
 
 
 def _seed_part(Y: np.ndarray) -> tuple[float, list[tuple[float, float]]]:

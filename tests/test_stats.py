@@ -96,10 +96,21 @@ def test_a_difference_of_drops_covers_when_seeds_transfer_unequally(seeds, drop_
     models elsewhere: a training seed that drops more than its siblings is part of its model's
     drop, and the interval covers with it. The trials' spread alone covers 57% in the last
     design (repro/interval_coverage.py); with three seeds the seed part rests on two degrees of
-    freedom and covers about 93% there (seven runs of 1,000 draws: 92.4-94.0%), a little under
-    nominal, hence the wider band."""
+    freedom and covers about 92.5% there (seven runs of 1,000 draws: 91.9-93.3%), a little under
+    nominal, hence the wider band. No interval is wider than a difference of rates can be."""
     from srg.synthetic import drop_contrast_coverage
 
     result = drop_contrast_coverage(Design("TSR", seeds=seeds, seed_sd=0.3 if seeds > 1 else 0.0), drop_sd,
                                     draws=1000, seed=6)
     assert 0.91 <= result["coverage"] <= 0.97, result
+    assert result["mean_width"] < 1.0, result
+
+
+def test_satterthwaite_keeps_at_least_the_fewest_degrees_of_freedom_of_its_positive_terms():
+    from srg.stats import _satterthwaite
+
+    # a seed part barely above zero: MS_seed just over MS_residual, both large against the trials'
+    assert _satterthwaite([(1e-4, 19), (0.02, 2), (-0.0199, 38)]) == 2.0
+    assert _satterthwaite([(1e-4, 19)]) == pytest.approx(19.0)
+    one, two = (0.01, 19), (0.01, 19)
+    assert _satterthwaite([one, two]) == pytest.approx(38.0)  # the formula itself where it is sound
