@@ -6,10 +6,13 @@ episodes, as if the 200 episodes of an AVG were independent).
 
 Writes results/checks/interval_coverage.json: per design (metric, level, scene spread, seeds,
 seed spread, or a paired difference), the coverage and mean width of srg.stats' interval, and
-for TSR AVGs the naive interval's coverage; and per design of the cross-simulator contrast (how
-much more one model drops than another, each trained with several seeds that may transfer
-unequally), the coverage of `paired_contrast` against a contrast blind to the seeds (the trials'
-spread alone, as it was computed before). tests/test_stats.py asserts the designs it covers.
+for TSR AVGs the naive interval's coverage; per design of one model's drop to the other
+simulator (its training seeds evaluated in both), the coverage and width of the drop's interval
+with its seeds paired against the one with the trials' correlation alone; and per design of the
+cross-simulator contrast (how much more one model drops than another, each trained with several
+seeds that may transfer unequally), the coverage of `paired_contrast` against a contrast blind
+to the seeds (the trials' spread alone, as it was computed before). tests/test_stats.py asserts
+the designs it covers.
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ def main() -> None:
     args = ap.parse_args()
     from srg.files import write_json_atomic
     from srg.provenance import provenance
-    from srg.synthetic import Design, coverage, drop_contrast_coverage
+    from srg.synthetic import Design, coverage, drop_contrast_coverage, drop_coverage
 
     designs = [(Design("TSR", 0.5), None), (Design("TSR", 1.5), None), (Design("TSR", -1.0, 1.5), None),
                (Design("TSR", 0.5, 0.3), None), (Design("GSR", 0.5), None), (Design("GSR", 1.0), None),
@@ -80,11 +83,25 @@ def main() -> None:
                                                           contrast=seed_blind_contrast)["coverage"]
         contrasts.append(r)
         print(json.dumps(r), file=sys.stderr)
+    drop_intervals = []
+    for i, (design, drop, drop_sd) in enumerate([
+            (Design("TSR"), -1.0, 0.0), (Design("TSR", seeds=3, seed_sd=0.3), -1.0, 0.0),
+            (Design("TSR", seeds=3, seed_sd=0.8), -1.0, 0.0), (Design("TSR", seeds=3, seed_sd=0.3), -1.0, 0.6),
+            (Design("TSR", seeds=3, seed_sd=0.3), -1.0, 1.0), (Design("TSR", 2.0, seeds=3, seed_sd=0.5), -2.5, 0.3),
+            (Design("TSR", seeds=3, seed_sd=0.5), -3.5, 0.0), (Design("GSR", seeds=3, seed_sd=0.5), -1.0, 0.3),
+            (Design("GSR", seeds=3, seed_sd=0.5), -3.0, 0.0)]):
+        r = drop_coverage(design, drop, drop_sd, draws=args.draws, seed=300 + i)
+        blind = drop_coverage(design, drop, drop_sd, draws=args.draws, seed=300 + i, same_models=False)
+        r["seed_blind_coverage"], r["seed_blind_mean_width"] = blind["coverage"], blind["mean_width"]
+        drop_intervals.append(r)
+        print(json.dumps(r), file=sys.stderr)
     out = SOURCE / "results" / "checks" / "interval_coverage.json"
     write_json_atomic(out, {"command": "python repro/interval_coverage.py " + " ".join(sys.argv[1:]),
-                            "nominal": 0.95, "results": results, "drop_contrasts": contrasts,
+                            "nominal": 0.95, "results": results, "drops": drop_intervals,
+                            "drop_contrasts": contrasts,
                             "provenance": provenance(draws=args.draws)})
     print(json.dumps({"out": str(out), "coverage": [r["coverage"] for r in results],
+                      "drop_coverage": [(r["coverage"], r["seed_blind_coverage"]) for r in drop_intervals],
                       "drop_contrast_coverage": [(r["coverage"], r["seed_blind_coverage"]) for r in contrasts]}))
 
 

@@ -13,7 +13,8 @@ The evidence, each from its own file, read by the report:
 - The cross-simulator sweeps: every model trained in one simulator evaluated in the other, on
   the same test trials (the same scenes: a trial's seed fixes the placement in both), its rows
   in the evaluating simulator's episodes.csv with `train_sim` set. The drop of a model from its
-  own simulator to the other is paired over those trials (`srg.stats.paired_difference`), and
+  own simulator to the other is paired over those trials and over its training seeds (the same
+  checkpoints: `srg.stats.paired_difference(..., same_models=True)`), and
   the paper's argument (spatial inputs generalise) predicts the full model drops least: a
   claim checked with the difference of drops (`srg.stats.paired_contrast`).
 - Whether the two simulators rank the variants alike (each variant trained and evaluated in
@@ -292,7 +293,7 @@ def _interval(lo, hi) -> str:
 
 def drops(tables: dict[tuple[str, str], object], task: str, variant: str, metric: str = "TSR") -> dict:
     """(train_sim, eval_sim) -> (the model's AVG cell there, and for eval ≠ train its drop from
-    its own simulator: (d, low, high), paired over the shared trials)."""
+    its own simulator: (d, low, high), paired over the shared trials and training seeds)."""
     from srg.stats import paired_difference
 
     out = {}
@@ -304,8 +305,9 @@ def drops(tables: dict[tuple[str, str], object], task: str, variant: str, metric
         if evaluated != train:
             own = tables.get((train, train))
             own_cell = own.get(task, variant, metric, "AVG") if own is not None else None
-            if own_cell is not None:
-                drop = paired_difference(own_cell.estimate, cell.estimate)
+            # a model whose seeds are not all swept in both simulators (a run part-way) has no drop yet
+            if own_cell is not None and set(own_cell.estimate.seed_trial_values) == set(cell.estimate.seed_trial_values):
+                drop = paired_difference(own_cell.estimate, cell.estimate, same_models=True)
         out[(train, evaluated)] = (cell, drop)
     return out
 
@@ -488,7 +490,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     csv_rows, md = [], [f"# Cross-simulator results ({preset}, {split} split)", "",
                         "Each model trained in one simulator, evaluated in its own and in the other on the same "
                         "trials (scenes). AVG over the ten exposures, % with 95% trial-clustered intervals; the drop "
-                        "is own-simulator minus other-simulator, paired over the trials. Floor (`hold_first`: the "
+                        "is own-simulator minus other-simulator, paired over the trials and the training seeds. Floor (`hold_first`: the "
                         "demonstration's first action held) and ceiling (`replay`: the demonstration of the same "
                         "seed, recorded in the source simulator, replayed open loop) per (source → evaluating) "
                         "simulator.", ""]

@@ -19,11 +19,14 @@ so one seed reduces to the familiar s² / N of the trials' pseudo-values, and th
 grows with the seed-to-seed spread beyond what the trials' noise explains. Degrees of freedom
 by Welch–Satterthwaite (N − 1 for the trials, S − 1 for the seeds); the interval is Wilson's at
 the effective sample size p(1 − p) / Var with Student's t quantile, so it stays inside [0, 1].
-A paired difference uses MOVER (Zou & Donner) on the two Wilson intervals with the trials'
-correlation. A contrast of several estimates (how much more one model drops than another when
-moved to the other simulator) combines their pseudo-values trial by trial and, for the same
-training seeds, seed by seed (`paired_contrast`). Coverage is checked by simulation in
-tests/test_stats.py.
+A paired difference uses MOVER (Zou & Donner) on the two Wilson intervals with the two
+estimates' correlation: for two models, the trials' (their seeds are independent trainings); for
+one model evaluated twice (its drop from one simulator to the other), the correlation that the
+variance of their trial-by-trial and seed-by-seed difference implies, since a seed that does well
+in one simulator tends to do well in the other. A contrast of several estimates (how much more
+one model drops than another when moved to the other simulator) combines their pseudo-values
+trial by trial and, for the same training seeds, seed by seed (`paired_contrast`). Coverage is
+checked by simulation in tests/test_stats.py and repro/interval_coverage.py.
 
 A single cell (one exposure, one seed) keeps Wilson's interval at its episodes (TSR) or at its
 attempts' clustered effective size (GSR, `clustered_n_eff`).
@@ -193,27 +196,47 @@ def estimate(by_seed: dict[int, Cells], exposures) -> Estimate | None:
                     {seed: dict(zip(common, row.tolist())) for seed, row in zip(per_seed, Y)})
 
 
-def paired_difference(a: Estimate, b: Estimate) -> tuple[float, float, float]:
-    """a − b and its 95% interval: MOVER on the two Wilson intervals, with the correlation that
-    the shared trials give the two estimates (the seeds of two variants are independent)."""
+def paired_difference(a: Estimate, b: Estimate, same_models: bool = False) -> tuple[float, float, float]:
+    """a − b and its 95% interval: MOVER on the two Wilson intervals, with the correlation the two
+    estimates share. For two models (two variants: independent trainings) that is the trials'.
+    With `same_models` (a and b the same training seeds' checkpoints, evaluated twice: a drop
+    across simulators) it is the correlation that the variance of a − b, its pseudo-values
+    differenced trial by trial and seed by seed (`paired_contrast`), implies, and Wilson's
+    quantile is Student's t at the fewest degrees of freedom of a, b and that variance: a seed
+    part resting on S − 1 degrees of freedom must not borrow the trials' N − 1."""
     d = a.value - b.value
-    common = sorted(set(a.trial_values) & set(b.trial_values))
-    rho = 0.0
-    if len(common) > 1 and a.variance > 0 and b.variance > 0:
-        x = np.array([a.trial_values[i] for i in common])
-        y = np.array([b.trial_values[i] for i in common])
-        cov = float(((x - x.mean()) * (y - y.mean())).sum()) / (len(common) * (len(common) - 1))
-        rho = max(-1.0, min(1.0, cov / math.sqrt(a.variance * b.variance)))
-    (l1, u1), (l2, u2) = a.interval, b.interval
+    if same_models:
+        if set(a.seed_trial_values) != set(b.seed_trial_values):
+            raise ValueError(f"same_models: the training seeds differ ({sorted(a.seed_trial_values)} against "
+                             f"{sorted(b.seed_trial_values)})")
+        variance, terms = _contrast_variance([a, b], [1, -1])
+        if variance is None:
+            return d, -math.inf, math.inf
+        rho = 0.0
+        if a.variance > 0 and b.variance > 0:
+            rho = (a.variance + b.variance - variance) / (2 * math.sqrt(a.variance * b.variance))
+        t = float(stats.t.ppf(0.975, min(a.df, b.df, _satterthwaite(terms))))
+        (l1, u1) = wilson(a.value * a.n_eff, a.n_eff, t)
+        (l2, u2) = wilson(b.value * b.n_eff, b.n_eff, t)
+    else:
+        common = sorted(set(a.trial_values) & set(b.trial_values))
+        rho = 0.0
+        if len(common) > 1 and a.variance > 0 and b.variance > 0:
+            x = np.array([a.trial_values[i] for i in common])
+            y = np.array([b.trial_values[i] for i in common])
+            cov = float(((x - x.mean()) * (y - y.mean())).sum()) / (len(common) * (len(common) - 1))
+            rho = cov / math.sqrt(a.variance * b.variance)
+        (l1, u1), (l2, u2) = a.interval, b.interval
+    rho = max(-1.0, min(1.0, rho))
     p1, p2 = a.value, b.value
     lo = d - math.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * rho * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
     hi = d + math.sqrt(max(0.0, (u1 - p1) ** 2 - 2 * rho * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2))
     return d, lo, hi
 
 
-def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[float, float, float]:
-    """Σ w_i · estimate_i and its 95% interval, for rates measured on the same trials (a
-    difference of differences: how much more one model drops than another).
+def _contrast_variance(estimates: list[Estimate], weights: list[float]) -> tuple[float | None, list]:
+    """The variance of Σ w_i · estimate_i for rates measured on the same trials, and its
+    (c · MS, df) terms; None when fewer than two trials are common to all.
 
     The trials' part: the per-trial pseudo-values combined trial by trial, so every correlation
     the shared trials carry is kept, and their spread over the trials (s² / N). The seeds' part:
@@ -222,12 +245,11 @@ def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[fl
     the spread between the combined seeds beyond the trials' noise is added (the two-way
     analysis of `estimate`). Estimates with the same seed numbers but different trainings pair
     their seeds arbitrarily, which leaves that spread's expectation unchanged (independent
-    trainings). Student's t at the Welch–Satterthwaite degrees of freedom."""
-    value = float(sum(w * e.value for w, e in zip(weights, estimates)))
+    trainings)."""
     common = sorted(set.intersection(*(set(e.trial_values) for e in estimates)))
     N = len(common)
     if N < 2:
-        return value, -math.inf, math.inf
+        return None, []
     y = np.array([sum(w * e.trial_values[i] for w, e in zip(weights, estimates)) for i in common])
     variance = float(y.var(ddof=1)) / N
     terms = [(variance, N - 1)]
@@ -239,5 +261,16 @@ def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[fl
         var_seed, seed_terms = _seed_part(Y)
         variance += var_seed
         terms += seed_terms
+    return variance, terms
+
+
+def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[float, float, float]:
+    """Σ w_i · estimate_i and its 95% interval, for rates measured on the same trials (a
+    difference of differences: how much more one model drops than another), with the variance
+    of `_contrast_variance` and Student's t at its Welch–Satterthwaite degrees of freedom."""
+    value = float(sum(w * e.value for w, e in zip(weights, estimates)))
+    variance, terms = _contrast_variance(estimates, weights)
+    if variance is None:
+        return value, -math.inf, math.inf
     half = float(stats.t.ppf(0.975, _satterthwaite(terms))) * math.sqrt(variance)
     return value, value - half, value + half

@@ -104,6 +104,32 @@ def coverage(design: Design, draws: int = 1000, seed: int = 0, difference_by: fl
             "draws": draws, "coverage": covered / draws, "mean_width": round(float(np.mean(widths)), 4)}
 
 
+def drop_coverage(design: Design, drop: float, drop_sd: float, draws: int = 1000, seed: int = 0,
+                  same_models: bool = True) -> dict:
+    """How often the 95% interval of one model's drop, A − A′, covers the truth: A trained with
+    `design.seeds` seeds (offsets N(0, design.seed_sd)) and evaluated on N trials, A′ the same
+    trained seeds evaluated again elsewhere, shifted by `drop` logits plus each seed's own
+    N(0, drop_sd). `same_models`: pair the seeds (`paired_difference(..., same_models=True)`, as
+    the cross-simulator report does), or not (the correlation of the trials alone)."""
+    rng = np.random.default_rng(seed)
+    exposures = list(EXPOSURES_MS)
+    elsewhere = replace(design.shifted(drop), seed_sd=float(np.hypot(design.seed_sd, drop_sd)))
+    truth = true_value(design) - true_value(elsewhere)
+    covered, widths = 0, []
+    for _ in range(draws):
+        scene = rng.normal(0.0, design.scene_sd, design.trials)
+        offsets = rng.normal(0.0, design.seed_sd, design.seeds)
+        moved = offsets + rng.normal(0.0, drop_sd, design.seeds)
+        own = estimate(draw(rng, design, scene, offsets)[0], exposures)
+        other = estimate(draw(rng, design.shifted(drop), scene, moved)[0], exposures)
+        _, lo, hi = paired_difference(own, other, same_models=same_models)
+        covered += lo <= truth <= hi
+        widths.append(hi - lo)
+    return {"metric": design.metric, "logit": design.logit, "seeds": design.seeds, "seed_sd": design.seed_sd,
+            "drop": drop, "drop_sd": drop_sd, "truth": round(truth, 5), "draws": draws,
+            "coverage": covered / draws, "mean_width": round(float(np.mean(widths)), 4)}
+
+
 def drop_contrast_coverage(design: Design, drop_sd: float, draws: int = 1000, seed: int = 0,
                            drops: tuple[float, float] = (-1.0, -0.3), contrast=paired_contrast) -> dict:
     """How often the 95% interval of (A − A′) − (B − B′) covers the truth: models A and B, each

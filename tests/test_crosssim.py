@@ -129,6 +129,31 @@ def test_a_model_swept_only_in_the_other_simulator_so_far_is_reported(tmp_path):
     assert "nothing to check" in text
 
 
+def test_a_models_drop_waits_for_all_its_seeds_in_both_simulators(tmp_path):
+    """A run part-way: seed 1 of a model swept in its own simulator but not yet in the other has
+    no drop (its seeds pair one to one); once both are swept, the drop pairs them."""
+    layout = Layout("cpu", tmp_path)
+
+    def seeded(train_sim, sim, seed, rate):
+        return [r | {"train_seed": str(seed)} for r in rows_for(train_sim, sim, "dp", rate)]
+
+    own = seeded("mujoco", "mujoco", 0, 0.5) + seeded("mujoco", "mujoco", 1, 0.7)
+    write_rows(layout.episodes("mujoco"), own, EPISODE_FIELDS)
+    write_rows(layout.episodes("pybullet"), seeded("mujoco", "pybullet", 0, 0.2), EPISODE_FIELDS)
+
+    def drop_row():
+        crosssim_report("cpu", layout)
+        with open(layout.crosssim().with_suffix(".csv"), newline="") as f:
+            return next(r for r in csv.DictReader(f) if r["metric"] == "TSR" and r["eval_sim"] == "pybullet")
+
+    assert drop_row()["drop"] == ""
+    write_rows(layout.episodes("pybullet"), seeded("mujoco", "pybullet", 0, 0.2) + seeded("mujoco", "pybullet", 1, 0.3),
+               EPISODE_FIELDS)
+    r = drop_row()
+    assert float(r["drop"]) == pytest.approx((0.5 + 0.7) / 2 - (0.2 + 0.3) / 2)
+    assert float(r["drop_low"]) <= float(r["drop"]) <= float(r["drop_high"])
+
+
 def test_mmrv_and_pearson_on_known_rates():
     assert mmrv([0.1, 0.5, 0.9], [0.2, 0.4, 0.8]) == 0.0
     # swapping the top two in the other simulator: each of them is 0.4 from the one it flips with

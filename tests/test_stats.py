@@ -106,6 +106,43 @@ def test_a_difference_of_drops_covers_when_seeds_transfer_unequally(seeds, drop_
     assert result["mean_width"] < 1.0, result
 
 
+@pytest.mark.parametrize("seeds, seed_sd, drop_sd", [(1, 0.0, 0.0), (3, 0.8, 0.0), (3, 0.3, 0.6)])
+def test_a_models_drop_with_its_seeds_paired_covers(seeds, seed_sd, drop_sd):
+    """One model's drop to the other simulator, its training seeds evaluated in both. A seed
+    that does well in one simulator does well in the other, so its luck cancels in the drop:
+    pairing the seeds keeps coverage and, when the seeds transfer alike, is far narrower than the
+    trials' correlation alone (repro/interval_coverage.py: 0.17 against 0.55 wide in the
+    second design). With three seeds, Student's t at their two degrees of freedom makes it a
+    little conservative there (about 0.98), hence the band."""
+    from srg.synthetic import drop_coverage
+
+    design = Design("TSR", seeds=seeds, seed_sd=seed_sd)
+    paired = drop_coverage(design, -1.0, drop_sd, draws=1000, seed=7)
+    assert 0.93 <= paired["coverage"] <= 0.99, paired
+    if seeds > 1 and drop_sd == 0:
+        blind = drop_coverage(design, -1.0, drop_sd, draws=1000, seed=7, same_models=False)
+        assert paired["mean_width"] < 0.5 * blind["mean_width"], (paired, blind)
+
+
+def test_a_one_seed_drop_is_the_same_paired_or_not():
+    """With one training seed there is no seed part: the correlation the difference's variance
+    implies is the trials' own."""
+    rng = np.random.default_rng(8)
+    design = Design("TSR", scene_sd=1.5)
+    a, scene = draw(rng, design)
+    b, _ = draw(rng, design.shifted(-1.0), scene)
+    ea, eb = estimate(a, EXPOSURES_MS), estimate(b, EXPOSURES_MS)
+    assert paired_difference(ea, eb, same_models=True) == pytest.approx(paired_difference(ea, eb))
+
+
+def test_a_drop_of_models_with_other_seeds_is_refused():
+    rng = np.random.default_rng(9)
+    a, scene = draw(rng, Design("TSR", seeds=3, seed_sd=0.3))
+    b, _ = draw(rng, Design("TSR", seeds=2, seed_sd=0.3), scene)
+    with pytest.raises(ValueError, match="training seeds differ"):
+        paired_difference(estimate(a, EXPOSURES_MS), estimate(b, EXPOSURES_MS), same_models=True)
+
+
 def test_satterthwaite_keeps_at_least_the_fewest_degrees_of_freedom_of_its_positive_terms():
     from srg.stats import _satterthwaite
 
