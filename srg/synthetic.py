@@ -104,6 +104,24 @@ def coverage(design: Design, draws: int = 1000, seed: int = 0, difference_by: fl
             "draws": draws, "coverage": covered / draws, "mean_width": round(float(np.mean(widths)), 4)}
 
 
+def _true_drop(design: Design, drop: float, drop_sd: float) -> float:
+    """The truth of A − A′: A′ the same trained seeds elsewhere, shifted by `drop` logits plus each
+    seed's own N(0, drop_sd), so its seeds spread by the two sds together."""
+    elsewhere = replace(design.shifted(drop), seed_sd=float(np.hypot(design.seed_sd, drop_sd)))
+    return true_value(design) - true_value(elsewhere)
+
+
+def _draw_here_and_elsewhere(rng, design: Design, drop: float, drop_sd: float, scene: np.ndarray) -> tuple:
+    """The estimates of one model (`design.seeds` trained seeds, offsets N(0, design.seed_sd)) on
+    `scene` and of the same trained seeds evaluated again elsewhere (`_true_drop`'s A′)."""
+    exposures = list(EXPOSURES_MS)
+    offsets = rng.normal(0.0, design.seed_sd, design.seeds)
+    moved = offsets + rng.normal(0.0, drop_sd, design.seeds)
+    here = estimate(draw(rng, design, scene, offsets)[0], exposures)
+    elsewhere = estimate(draw(rng, design.shifted(drop), scene, moved)[0], exposures)
+    return here, elsewhere
+
+
 def drop_coverage(design: Design, drop: float, drop_sd: float, draws: int = 1000, seed: int = 0,
                   same_models: bool = True) -> dict:
     """How often the 95% interval of one model's drop, A − A′, covers the truth: A trained with
@@ -112,16 +130,11 @@ def drop_coverage(design: Design, drop: float, drop_sd: float, draws: int = 1000
     N(0, drop_sd). `same_models`: pair the seeds (`paired_difference(..., same_models=True)`, as
     the cross-simulator report does), or not (the correlation of the trials alone)."""
     rng = np.random.default_rng(seed)
-    exposures = list(EXPOSURES_MS)
-    elsewhere = replace(design.shifted(drop), seed_sd=float(np.hypot(design.seed_sd, drop_sd)))
-    truth = true_value(design) - true_value(elsewhere)
+    truth = _true_drop(design, drop, drop_sd)
     covered, widths = 0, []
     for _ in range(draws):
         scene = rng.normal(0.0, design.scene_sd, design.trials)
-        offsets = rng.normal(0.0, design.seed_sd, design.seeds)
-        moved = offsets + rng.normal(0.0, drop_sd, design.seeds)
-        own = estimate(draw(rng, design, scene, offsets)[0], exposures)
-        other = estimate(draw(rng, design.shifted(drop), scene, moved)[0], exposures)
+        own, other = _draw_here_and_elsewhere(rng, design, drop, drop_sd, scene)
         _, lo, hi = paired_difference(own, other, same_models=same_models)
         covered += lo <= truth <= hi
         widths.append(hi - lo)
@@ -139,20 +152,14 @@ def drop_contrast_coverage(design: Design, drop_sd: float, draws: int = 1000, se
     cross-simulator claim's "drops more than the full model", with the truth by Monte Carlo.
     `contrast`: the interval to check (`srg.stats.paired_contrast`, or another of its signature)."""
     rng = np.random.default_rng(seed)
-    exposures = list(EXPOSURES_MS)
-    other_sd = float(np.hypot(design.seed_sd, drop_sd))
     models = [(design, drops[0], 1), (design.shifted(0.5), drops[1], -1)]  # (A, its drop, sign), B
-    truth = sum(sign * (true_value(own) - true_value(replace(own.shifted(drop), seed_sd=other_sd)))
-                for own, drop, sign in models)
+    truth = sum(sign * _true_drop(own, drop, drop_sd) for own, drop, sign in models)
     covered, widths = 0, []
     for _ in range(draws):
         scene = rng.normal(0.0, design.scene_sd, design.trials)
         estimates = []
         for own, drop, _ in models:
-            offsets = rng.normal(0.0, design.seed_sd, design.seeds)
-            moved = offsets + rng.normal(0.0, drop_sd, design.seeds)
-            estimates.append(estimate(draw(rng, own, scene, offsets)[0], exposures))
-            estimates.append(estimate(draw(rng, own.shifted(drop), scene, moved)[0], exposures))
+            estimates.extend(_draw_here_and_elsewhere(rng, own, drop, drop_sd, scene))
         _, lo, hi = contrast(estimates, [1, -1, -1, 1])
         covered += lo <= truth <= hi
         widths.append(hi - lo)
