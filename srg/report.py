@@ -633,7 +633,11 @@ def claims_markdown(table: Table, claims) -> str:
            "Each claim is a check in `srg/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
            "**fails** (the interval contradicts it), **inconclusive** (the intervals overlap), **not evaluated** "
            "(its task or variants have no complete results here). Differences are paired over the shared trials. "
-           "Seeds: the training seeds behind each model the verdict reads.", ""]
+           "Seeds: the training seeds behind each model the verdict reads. A model of one training seed has no "
+           "seed part in its interval, so a verdict that reads one is about that trained model, not about training "
+           "it again: a comparison of a model of several seeds with a model of one counts the first's training luck "
+           "only (table1.md's training seeds section shows how far the seeds moved the models trained several "
+           "times).", ""]
     if table.split == "val":
         out += ["**Validation seeds: these verdicts are not held-out results.**", ""]
     if table.preset == "smoke":

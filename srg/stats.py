@@ -28,6 +28,9 @@ one model drops than another when moved to the other simulator) combines their p
 trial by trial and, for the same training seeds, seed by seed (`paired_contrast`). Coverage is
 checked by simulation in tests/test_stats.py and repro/interval_coverage.py.
 
+A model of one training seed has no seed part: its interval is about that trained model, and a
+difference between it and a model of several seeds counts the latter's training luck only.
+
 A single cell (one exposure, one seed) keeps Wilson's interval at its episodes (TSR) or at its
 attempts' clustered effective size (GSR, `clustered_n_eff`).
 """
