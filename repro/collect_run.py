@@ -153,6 +153,7 @@ def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURC
     report_commit = report_commit or _clean_head()
     sims = sorted(p.parent.name for p in source.preset_results().glob("*/episodes.csv"))
     summary = {**run, "report_commit": report_commit, "sims": sims, "wall_seconds": times["wall_seconds"],
+               "unlogged_at_most_seconds": times["unlogged_at_most_seconds"],
                "invocations": len(times["invocations"])}
     if dry_run:
         return summary

@@ -6,7 +6,8 @@
 `--events` reads the pipeline's own event log (`runs/<preset>/pipeline/pipeline.log`, parsed by
 `srg.pipeline.read_event_log`) instead:
 the measured wall time of every `srg pipeline` invocation (from its "plan" to its last event;
-an invocation killed with its machine ends at its last "alive", written every few minutes)
+an invocation killed with its machine ends at its last "alive", written every few minutes, so
+the sum may be short by up to that interval for each: the line says how much at most)
 and their sum, the commits they ran at, and per stage kind the seconds its stages ran (start to
 done; stages run side by side, so these add up to more than the wall time).
 
@@ -98,8 +99,11 @@ def main() -> None:
         if args.json:
             print(json.dumps({"preset": args.preset, **times}))
             return
+        killed = sum(not r["ended"] for r in times["invocations"])
+        unlogged = (f" (and up to {times['unlogged_at_most_seconds'] / 3600:.2f} h more: {killed} of them have no "
+                    f"end, and ran on after their last event for less than the alive interval)") if killed else ""
         print(f"{len(times['invocations'])} invocation(s) at {', '.join(c[:12] for c in times['commits']) or '-'}: "
-              f"{times['wall_seconds'] / 3600:.2f} h wall\n\n| stage kind | hours (side by side) |\n|---|---:|")
+              f"{times['wall_seconds'] / 3600:.2f} h wall{unlogged}\n\n| stage kind | hours (side by side) |\n|---|---:|")
         for kind, seconds in times["kind_seconds"].items():
             print(f"| {kind} | {seconds / 3600:.2f} |")
         if args.stages:

@@ -436,7 +436,9 @@ def read_event_log(path: Path) -> dict:
     done/failed/stopped, or to its invocation's last event) and per stage kind (stages run side
     by side, so these add up to more than the wall time), and the stages that finished. Each
     invocation also counts the stages its plan had to run and those that finished or failed:
-    one that ended with every planned stage done (or had none to run) found the goal complete."""
+    one that ended with every planned stage done (or had none to run) found the goal complete.
+    `unlogged_at_most_seconds` bounds what the wall time leaves out: an invocation with no "end"
+    (killed, or still running) ran on for less than ALIVE_SECONDS after its last event."""
     invocations, stages, finished = [], defaultdict(float), set()
     open_stages: dict[str, datetime] = {}
 
@@ -484,6 +486,7 @@ def read_event_log(path: Path) -> dict:
              "commit": i["commit"], "argv": i["argv"], "ended": i["ended"], "to_run": i["to_run"],
              "done": i["done"], "failed": i["failed"]} for i in invocations]
     return {"invocations": runs, "wall_seconds": sum(r["seconds"] for r in runs),
+            "unlogged_at_most_seconds": ALIVE_SECONDS * sum(not r["ended"] for r in runs),
             "commits": sorted({r["commit"] for r in runs if r["commit"]}),
             "stage_seconds": dict(sorted(stages.items())), "kind_seconds": dict(sorted(kinds.items())),
             "finished": sorted(finished)}

@@ -16,8 +16,8 @@ import pytest
 
 from srg.camera import EXPOSURES_MS
 from srg.layout import Layout
-from srg.pipeline import (PipelineError, Scheduler, Stage, estimate_seconds, grant_cores, plan, read_event_log,
-                          table1_stages)
+from srg.pipeline import (ALIVE_SECONDS, PipelineError, Scheduler, Stage, estimate_seconds, grant_cores, plan,
+                          read_event_log, table1_stages)
 from srg.presets import PRESETS
 from srg.sim import SIMULATORS
 from srg.store import EPISODE_FIELDS
@@ -322,6 +322,7 @@ def test_events_end_a_killed_invocation_at_its_last_event(tmp_path):
     assert [r["ended"] for r in times["invocations"]] == [False, True]
     assert [(r["to_run"], r["done"], r["failed"]) for r in times["invocations"]] == [(2, 1, 0), (1, 1, 0)]
     assert times["wall_seconds"] == 2102.0 and times["commits"] == ["abc123"]
+    assert times["unlogged_at_most_seconds"] == ALIVE_SECONDS  # the killed one's last minutes
     assert times["stage_seconds"]["train mujoco/pickbig/dp"] == 300.0 + 1800.0
     assert times["kind_seconds"] == {"demos": 60.0, "train": 2100.0}
 
