@@ -388,7 +388,9 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
     from srg.variants import VARIANTS
 
     evaluated_in = sorted({e for _, e in tables})
-    fig, axes = plt.subplots(1, len(evaluated_in), figsize=(1.2 + 1.5 * len(variants) * len(evaluated_in), 5.0),
+    # a panel at least as wide as its legend's longest label ("floor: holds the first action ...")
+    panel_inches = max(3.4, 1.5 * len(variants))
+    fig, axes = plt.subplots(1, len(evaluated_in), figsize=(1.2 + panel_inches * len(evaluated_in), 5.0),
                              sharey=True, squeeze=False)
     names = [VARIANTS.get(v).display_name if v in VARIANTS else v for v in variants]
     for ax, evaluated in zip(axes[0], evaluated_in):
@@ -420,7 +422,8 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
         ax.set_ylim(0, 105)
         ax.grid(axis="y", alpha=0.3)
         # below the axes, where it hides no bar
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, frameon=False)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2 if panel_inches >= 6 else 1,
+                  frameon=False)
     axes[0][0].set_ylabel("AVG TSR (%)")
     task_name = TASKS.get(task).display_name if task in TASKS else task
     save_figure(fig, path, f"{task_name}: each model in its own simulator and in the other",
