@@ -318,22 +318,25 @@ def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
     other simulator: for every other variant, its drop minus the full model's, paired over the
     trials, is above zero."""
     from srg.claims import NOT_EVALUATED, combine_verdicts
+    from srg.report import _names
     from srg.stats import paired_contrast
 
+    task_name, variant_name, _ = _names()
     results = []
     for task in tasks:
         for (train, evaluated) in sorted(k for k in tables if k[0] != k[1]):
+            where = f"{task_name(task)} {train}→{evaluated}"
             own, cross = tables.get((train, train)), tables[(train, evaluated)]
             if own is None:
-                results.append((NOT_EVALUATED, f"{task} {train}→{evaluated}: no rows of {train}'s models in {train}"))
+                results.append((NOT_EVALUATED, f"{where}: no rows of {train}'s models in {train}"))
                 continue
             cells = {v: (own.get(task, v, "TSR", "AVG"), cross.get(task, v, "TSR", "AVG")) for v in variants}
             if any(c is None for c in cells.get("full", (None, None))):
-                results.append((NOT_EVALUATED, f"{task} {train}→{evaluated}: no complete full model"))
+                results.append((NOT_EVALUATED, f"{where}: no complete {variant_name('full')} model"))
                 continue
             others = [v for v in variants if v != "full" and None not in cells[v]]
             if not others:
-                results.append((NOT_EVALUATED, f"{task} {train}→{evaluated}: no other variant"))
+                results.append((NOT_EVALUATED, f"{where}: no other variant"))
                 continue
             fo, fc = cells["full"]
             parts, verdicts = [], []
@@ -341,10 +344,10 @@ def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
                 vo, vc = cells[v]
                 d, lo, hi = paired_contrast([vo.estimate, vc.estimate, fo.estimate, fc.estimate], [1, -1, -1, 1])
                 verdicts.append("holds" if lo > 0 else "fails" if hi < 0 else "inconclusive")
-                parts.append(f"{v} {100 * d:+.0f} {_interval(lo, hi)}")
+                parts.append(f"{variant_name(v)} {100 * d:+.0f} {_interval(lo, hi)}")
             verdict = "fails" if "fails" in verdicts else "holds" if set(verdicts) == {"holds"} else "inconclusive"
-            results.append((verdict, f"{task} {train}→{evaluated}: full drops {100 * (fo.rate - fc.rate):+.0f}; "
-                                     f"others' drop minus full's: {', '.join(parts)}"))
+            results.append((verdict, f"{where}: {variant_name('full')} drops {100 * (fo.rate - fc.rate):+.0f}; "
+                                     f"the others' drop minus its: {', '.join(parts)}"))
     return combine_verdicts(results) if results else (NOT_EVALUATED, "no cross-simulator rows")
 
 
@@ -463,7 +466,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
     simulators' episodes.csv, bounds.csv and pixel files."""
     from srg.files import write_text_atomic
-    from srg.report import Table, ordered_variants
+    from srg.report import Table, _names, ordered_variants
     from srg.sim import SIMULATORS
     from srg.store import read_rows
 
@@ -502,8 +505,9 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     if preset == "smoke":
         md += ["**Smoke preset: these numbers mean nothing.**", ""]
     pairs = sorted(tables)
+    task_name, variant_name, _ = _names()  # the markdown names models as Table 1 does; the CSV keeps the keys
     for task in tasks:
-        md += [f"## {task}", "", "| Variant | " + " | ".join(f"{t}→{e} TSR" for t, e in pairs) + " | "
+        md += [f"## {task_name(task)}", "", "| Variant | " + " | ".join(f"{t}→{e} TSR" for t, e in pairs) + " | "
                + " | ".join(f"drop {t}→{e}" for t, e in pairs if t != e) + " | "
                + " | ".join(f"{t}→{e} GSR" for t, e in pairs) + " |",
                "|---|" + "---|" * (2 * len(pairs) + sum(t != e for t, e in pairs))]
@@ -511,7 +515,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
             tsr, gsr = drops(tables, task, v, "TSR"), drops(tables, task, v, "GSR")
             if not tsr:
                 continue
-            line = [v]
+            line = [variant_name(v)]
             line += [f"{percent(tsr[p][0].rate)} [{percent(tsr[p][0].interval[0])}, {percent(tsr[p][0].interval[1])}]"
                      if p in tsr else "—" for p in pairs]
             line += [(f"{100 * tsr[p][1][0]:+.0f} {_interval(*tsr[p][1][1:])}" if p in tsr and tsr[p][1] else "—")
@@ -540,7 +544,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
             md += [f"Pixels: not measured (`srg pixels --task {task}`)"]
         md.append("")
         plot_crosssim(tables, bounds_by, task, variants, layout.crosssim() / "plots" / f"{task}.png")
-        md += [f"![{task}](crosssim/plots/{task}.png)", ""]
+        md += [f"![{task_name(task)}](crosssim/plots/{task}.png)", ""]
     if ranking is not None:
         md += ["## Do the simulators rank the variants alike?", "",
                f"Each variant trained and evaluated in {ranking['reference']} against the same in {ranking['other']}: "
@@ -548,7 +552,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
                "0 when the order agrees), 95% bootstrap intervals over the scenes.", "",
                "| Task | Variants | Pearson r | MMRV |", "|---|---|---|---|"]
         for task, r in ranking["tasks"].items():
-            md.append(f"| {task} | {len(r['variants'])} | {r['pearson_r']:.2f} [{r['pearson_r_ci'][0]:.2f}, "
+            md.append(f"| {task_name(task)} | {len(r['variants'])} | {r['pearson_r']:.2f} [{r['pearson_r_ci'][0]:.2f}, "
                       f"{r['pearson_r_ci'][1]:.2f}] | {r['mmrv']:.3f} [{r['mmrv_ci'][0]:.3f}, {r['mmrv_ci'][1]:.3f}] |")
         if ranking["all"]:
             a = ranking["all"]

@@ -125,7 +125,7 @@ def test_a_model_swept_only_in_the_other_simulator_so_far_is_reported(tmp_path):
     assert result["pairs"] == [["mujoco", "pybullet"]]
     assert result["claim"] == "not evaluated"
     text = layout.crosssim().with_suffix(".md").read_text()
-    assert "| dp | 25 [" in text and "no rows of mujoco's models in mujoco" in text
+    assert "| DP | 25 [" in text and "no rows of mujoco's models in mujoco" in text
     assert "nothing to check" in text
 
 
