@@ -267,7 +267,7 @@ def _header(table: Table, preset_obj) -> str:
     split = {"test": "the **test** seeds, which nothing was chosen on",
              "val": "the **validation** seeds, which presets, defaults and probes were chosen on: not a held-out "
                     "result"}[table.split]
-    lines = [f"Preset `{table.preset}`, simulator `{table.sim}`: {preset_obj.description if preset_obj else ''}",
+    lines = [f"Preset `{table.preset}`, simulator `{table.sim}`" + (f": {preset_obj.description}" if preset_obj else "."),
              "",
              f"{table.n_rows} episodes on {split}; n = {n_text} episodes per TSR cell (over its training seeds); "
              f"{seeds_text} training seed(s) per model. Values in %; AVG is the mean of the ten exposures. Every "
@@ -658,8 +658,11 @@ def claims_markdown(table: Table, claims) -> str:
 def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None, layout: Layout | None = None,
            split: str = "test") -> dict:
     from srg.claims import CLAIMS
+    from srg.presets import PRESETS
 
     layout = layout or Layout(preset)
+    if preset_obj is None and preset in PRESETS:  # the header describes the preset (a collected run's report too)
+        preset_obj = PRESETS.get(preset)
     out = (Path(episodes).parent / ("val" if split == "val" else "")) if episodes else layout.report(sim, split)
     episodes = Path(episodes or layout.episodes(sim))
     if not episodes.exists():
