@@ -15,12 +15,15 @@ from dataclasses import dataclass
 from typing import Callable
 
 from srg.camera import EXPOSURES_MS
-from srg.report import Table, percent
+from srg.report import Table, display_names, percent
 
 NOT_EVALUATED = "not evaluated"
 EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
 MID_EXPOSURES = (60, 80, 100, 120)  # "mid-range exposures"
 ALL = "AVG"
+
+# the numbers name tasks and models as Table 1 does (PickBig, DP, Ours)
+_task_name, _model_name, _ = display_names()
 
 
 @dataclass(frozen=True)
@@ -34,7 +37,7 @@ def _difference(table: Table, task: str, a: str, b: str, metric: str, exposures)
     found = table.difference(task, a, b, metric, exposures)
     if found is None:
         missing = a if table.pooled(task, a, metric, EXPOSURES_MS if exposures == ALL else exposures) is None else b
-        return None, f"{task}: no complete {metric} of {missing}"
+        return None, f"{_task_name(task)}: no complete {metric} of {_model_name(missing)}"
     return found, None
 
 
@@ -45,7 +48,8 @@ def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) ->
         return NOT_EVALUATED, why, None
     ca, cb, d, lo, hi = found
     verdict = "holds" if lo > by else "fails" if hi < by else "inconclusive"
-    return verdict, f"{task}: {a} {percent(ca.rate)} vs {b} {percent(cb.rate)}, Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]", d
+    return verdict, (f"{_task_name(task)}: {_model_name(a)} {percent(ca.rate)} vs {_model_name(b)} {percent(cb.rate)}, "
+                     f"Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]"), d
 
 
 def combine_verdicts(results: list[tuple[str, str]]) -> tuple[str, str]:
@@ -65,7 +69,7 @@ def full_is_best(metric: str) -> Callable[[Table], tuple[str, str]]:
         for task in table.tasks:
             others = [v for v in table.variants if v != "full"]
             parts = [_greater(table, task, "full", v, metric)[:2] for v in others]
-            results.append(combine_verdicts(parts) if parts else (NOT_EVALUATED, f"{task}: no other variant"))
+            results.append(combine_verdicts(parts) if parts else (NOT_EVALUATED, f"{_task_name(task)}: no other variant"))
         return combine_verdicts(results) if results else (NOT_EVALUATED, "no tasks")
     return check
 
@@ -77,13 +81,14 @@ def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", expo
 
     def check(table: Table) -> tuple[str, str]:
         if task not in table.tasks:
-            return NOT_EVALUATED, f"{task} has no results here"
+            return NOT_EVALUATED, f"{_task_name(task)} has no results here"
         found, why = _difference(table, task, variant, "dp", metric, exposures)
         if found is None:
             return NOT_EVALUATED, why
         ca, cb, d, lo, hi = found
         verdict = "holds" if lo > 0 and lo <= claimed <= hi else "fails" if not (lo <= claimed <= hi) else "inconclusive"
-        return verdict, (f"{task}: {variant} {percent(ca.rate)} vs dp {percent(cb.rate)}, Δ {100 * d:+.0f} "
+        return verdict, (f"{_task_name(task)}: {_model_name(variant)} {percent(ca.rate)} vs {_model_name('dp')} "
+                         f"{percent(cb.rate)}, Δ {100 * d:+.0f} "
                          f"[{100 * lo:+.0f}, {100 * hi:+.0f}] (paper: {100 * claimed:+.0f})")
     return check
 
@@ -94,13 +99,13 @@ def dp_collapses_at_extremes(table: Table) -> tuple[str, str]:
     for task in table.tasks:
         row = {t: table.get(task, "dp", "TSR", t) for t in EXPOSURES_MS}
         if any(c is None for c in row.values()):
-            results.append((NOT_EVALUATED, f"{task}: DP's row is incomplete"))
+            results.append((NOT_EVALUATED, f"{_task_name(task)}: DP's row is incomplete"))
             continue
         bound = max(c.rate for c in row.values()) / 3
         parts = ["holds" if row[t].interval[1] <= bound else "fails" if row[t].interval[0] > bound else "inconclusive"
                  for t in (10, 170)]
         verdict = "fails" if "fails" in parts else "inconclusive" if "inconclusive" in parts else "holds"
-        results.append((verdict, f"{task}: DP best {percent(3 * bound)}, a third {percent(bound)}; "
+        results.append((verdict, f"{_task_name(task)}: DP best {percent(3 * bound)}, a third {percent(bound)}; "
                                  f"10 ms {percent(row[10].rate)}, 170 ms {percent(row[170].rate)}"))
     return combine_verdicts(results) if results else (NOT_EVALUATED, "no tasks")
 
@@ -108,10 +113,10 @@ def dp_collapses_at_extremes(table: Table) -> tuple[str, str]:
 def full_beats_baselines_by(task: str, margin: float):
     def check(table: Table) -> tuple[str, str]:
         if task not in table.tasks:
-            return NOT_EVALUATED, f"{task} has no results here"
+            return NOT_EVALUATED, f"{_task_name(task)} has no results here"
         parts = [_greater(table, task, "full", v, m, by=margin)[:2]
                  for m in ("TSR", "GSR") for v in ("dp", "depth", "augfusion", "graspprompt") if v in table.variants]
-        return combine_verdicts(parts) if parts else (NOT_EVALUATED, f"{task}: no baselines")
+        return combine_verdicts(parts) if parts else (NOT_EVALUATED, f"{_task_name(task)}: no baselines")
     return check
 
 

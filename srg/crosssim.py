@@ -318,10 +318,10 @@ def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
     other simulator: for every other variant, its drop minus the full model's, paired over the
     trials, is above zero."""
     from srg.claims import NOT_EVALUATED, combine_verdicts
-    from srg.report import _names
+    from srg.report import display_names
     from srg.stats import paired_contrast
 
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     results = []
     for task in tasks:
         for (train, evaluated) in sorted(k for k in tables if k[0] != k[1]):
@@ -466,7 +466,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
     simulators' episodes.csv, bounds.csv and pixel files."""
     from srg.files import write_text_atomic
-    from srg.report import Table, _names, ordered_variants
+    from srg.report import Table, display_names, ordered_variants
     from srg.sim import SIMULATORS
     from srg.store import read_rows
 
@@ -505,7 +505,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     if preset == "smoke":
         md += ["**Smoke preset: these numbers mean nothing.**", ""]
     pairs = sorted(tables)
-    task_name, variant_name, _ = _names()  # the markdown names models as Table 1 does; the CSV keeps the keys
+    task_name, variant_name, _ = display_names()  # the markdown names models as Table 1 does; the CSV keeps the keys
     for task in tasks:
         md += [f"## {task_name(task)}", "", "| Variant | " + " | ".join(f"{t}→{e} TSR" for t, e in pairs) + " | "
                + " | ".join(f"drop {t}→{e}" for t, e in pairs if t != e) + " | "

@@ -223,7 +223,8 @@ class Table:
 # --------------------------------------------------------------------------------- layout
 
 
-def _names():
+def display_names():
+    """(task name, model name, the paper's variant order): the names Table 1 prints for registry keys."""
     from srg.tasks import TASKS
     from srg.variants import PAPER_ORDER, VARIANTS
 
@@ -290,7 +291,7 @@ def _avg_text(c: Cell | None) -> str:
 
 
 def table_markdown(table: Table, preset_obj=None) -> str:
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     out = [f"# Table 1 — TSR and GSR across exposures ({table.sim})", "", _header(table, preset_obj), "",
            "| Task | Model | Metric | " + " | ".join(f"{c} ms" if c != "AVG" else c for c in COLUMNS) + " |",
            "|" + "---|" * (3 + len(COLUMNS))]
@@ -310,7 +311,7 @@ def targets_markdown(table: Table) -> str:
     when no task has more than one."""
     from srg.tasks import TASKS
 
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     tasks = [t for t in table.tasks if len(set(table.targets.get(t, {}).values())) > 1]
     if not tasks:
         return ""
@@ -340,7 +341,7 @@ def seeds_markdown(table: Table) -> str:
     deviation beyond what the trials' noise explains, from the same two-way decomposition as the
     interval; 0 when the seeds differ no more than resampling the trials would make them).
     Empty when every model has one training."""
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     models = [(t, v) for t in table.tasks for v in ordered_variants(table) if table.seeds(t, v) > 1]
     if not models:
         return ""
@@ -383,7 +384,7 @@ def seeds_csv(table: Table) -> str:
 
 
 def grasps_markdown(table: Table) -> str:
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     out = ["## Grasps", "",
            "Over all exposures: GSR as in the table (successful grasps / attempts), the per-trial GSR (episodes with "
            "a successful grasp / episodes with an attempt), attempts and closes of the gripper on air per episode.",
@@ -404,7 +405,7 @@ def grasps_markdown(table: Table) -> str:
 
 
 def provenance_markdown(table: Table) -> str:
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     out = ["## Where the rows came from", "",
            "Per model and training seed: its rows, the commits they were swept at (rows), the model hashes "
            "(policy checkpoint and the perception weights it reads), and the rows swept from uncommitted code.", "",
@@ -422,7 +423,7 @@ def provenance_markdown(table: Table) -> str:
 def end_reasons_markdown(table: Table) -> str:
     from srg.tasks import END_REASONS
 
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     seen = {reason for counts in table.end_reasons.values() for reason in counts}
     reasons = [r for r in END_REASONS if r in seen] + sorted(seen - set(END_REASONS))
     out = ["## How the episodes ended", "", "Episodes of each model over all its exposures, by end reason.", "",
@@ -437,7 +438,7 @@ def end_reasons_markdown(table: Table) -> str:
 
 
 def table_csv(table: Table) -> str:
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["task", "model", "metric"] + COLUMNS)
@@ -470,7 +471,7 @@ def cells_csv(table: Table) -> str:
 
 
 def table_tex(table: Table, preset_obj=None) -> str:
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     variants = ordered_variants(table)
     lines = [r"\begin{table*}[t]", r"\centering", r"\small",
              r"\begin{tabular}{lll" + "r" * len(COLUMNS) + "}", r"\toprule",
@@ -501,7 +502,7 @@ def read_paper_table(path: Path = PAPER_TABLE) -> dict[tuple[str, str, str], dic
 
 
 def vs_paper_markdown(table: Table, paper: dict) -> str:
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     out = [f"# Table 1 against the paper ({table.preset}, {table.sim})", "",
            "Each cell: ours / paper (ours − paper), in %. The paper ran a real robot with 100–150 trials per "
            "exposure; this is a simulated reproduction, so the comparison is of shapes and orderings, not of "
@@ -540,7 +541,7 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     variants = [v for v in ordered_variants(table) if (task, v) in table.outcomes]
     fig, axes = plt.subplots(len(METRICS), len(variants), figsize=(2.9 * len(variants) + 0.8, 6.4),
                              sharex=True, sharey=True, squeeze=False)
@@ -594,7 +595,7 @@ def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, gr
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    task_name, _, _ = _names()
+    task_name, _, _ = display_names()
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
     if depth_csv is not None:
         rows = read_csv(depth_csv)
@@ -628,7 +629,7 @@ def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, gr
 
 
 def claims_markdown(table: Table, claims) -> str:
-    task_name, variant_name, _ = _names()
+    task_name, variant_name, _ = display_names()
     out = [f"# The paper's claims about Table 1, checked ({table.preset}, {table.sim}, {table.split} split)", "",
            "Each claim is a check in `srg/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
            "**fails** (the interval contradicts it), **inconclusive** (the intervals overlap), **not evaluated** "
@@ -647,7 +648,9 @@ def claims_markdown(table: Table, claims) -> str:
         table.touched.clear()
         verdict, numbers = claim.check(table)
         read = sorted(m for m in table.touched if table.seeds(*m))
-        seeds = ", ".join(f"{variant_name(v)} {table.seeds(t, v)}" for t, v in read) or "—"
+        by_task = {t: ", ".join(f"{variant_name(v)} {table.seeds(t, v)}" for tt, v in read if tt == t)
+                   for t in dict.fromkeys(t for t, _ in read)}
+        seeds = "; ".join(f"{task_name(t)}: {models}" for t, models in by_task.items()) or "—"
         out.append(f"| {i} | {claim.text} | **{verdict}** | {numbers} | {seeds} |")
     return "\n".join(out) + "\n"
 

@@ -63,3 +63,14 @@ def test_avg_gsr_difference_is_the_tables_difference_inside_its_interval():
     assert f"Δ {100 * (a.rate - b.rate):+.0f}" in text
     lo, hi = b.interval
     assert lo <= b.rate <= hi
+
+
+def test_claims_markdown_names_tasks_and_models_as_table1_does_and_each_tasks_seeds():
+    from srg.report import claims_markdown
+
+    pickbig = rows("full", lambda t: 20) + rows("dp", lambda t: 2)
+    pickcup = [{**r, "task": "pickcup"} for r in pickbig]
+    text = claims_markdown(Table(pickbig + pickcup, "cpu", "mujoco"), CLAIMS[:1])
+    line = next(x for x in text.splitlines() if x.startswith("| 1 |"))
+    assert "PickBig: Ours 100 vs DP 10" in line and "PickCup: Ours 100 vs DP 10" in line
+    assert line.endswith("| PickBig: DP 1, Ours 1; PickCup: DP 1, Ours 1 |")
