@@ -435,6 +435,35 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
                 "and ceiling (srg bounds).", dpi=120)
 
 
+def episode_ends_markdown(tables, tasks: list[str], variants: list[str]) -> list[str]:
+    """How each model's episodes ended in its own simulator and in the other: the end reasons,
+    grasp attempts and closes on air per episode, over all exposures and training seeds."""
+    from srg.report import display_names
+    from srg.tasks import END_REASONS
+
+    task_name, variant_name, _ = display_names()
+    seen = {reason for table in tables.values() for counts in table.end_reasons.values() for reason in counts}
+    reasons = [r for r in END_REASONS if r in seen] + sorted(seen - set(END_REASONS))
+    out = ["## How the episodes ended", "",
+           "Each model's episodes over all exposures and training seeds, by end reason, with its grasp attempts and "
+           "closes of the gripper on air per episode: what changes when a model moves to the other simulator.", "",
+           "| Task | Model | trained→evaluated | episodes | " + " | ".join(reasons)
+           + " | attempts / episode | closes on air / episode |", "|" + "---|" * (6 + len(reasons))]
+    for task in tasks:
+        for v in variants:
+            for (train, evaluated), table in sorted(tables.items()):
+                counts = table.end_reasons.get((task, v))
+                if not counts:
+                    continue
+                episodes = sum(counts.values())
+                attempts = sum(a for cells in table.outcomes[(task, v)]["GSR"].values() for _, a in cells.values())
+                air = table.air_closes.get((task, v))
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {train}→{evaluated} | {episodes} | "
+                           + " | ".join(str(counts.get(r, 0)) for r in reasons)
+                           + f" | {attempts / episodes:.2f} | {'—' if not air else f'{sum(air) / len(air):.2f}'} |")
+    return out + [""]
+
+
 def across_simulators(verdicts: dict[str, str]) -> str:
     """What one of Table 1's claims does across the simulators, from its verdict in each."""
     from srg.claims import NOT_EVALUATED
@@ -559,6 +588,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
             md.append(f"| all cells | | {a['pearson_r']:.2f} [{a['pearson_r_ci'][0]:.2f}, {a['pearson_r_ci'][1]:.2f}]"
                       f" | {a['mmrv']:.3f} [{a['mmrv_ci'][0]:.3f}, {a['mmrv_ci'][1]:.3f}] |")
         md.append("")
+    md += episode_ends_markdown(tables, tasks, variants)
     verdict, numbers = full_drops_least(tables, tasks, variants)
     by_sim = claims_by_simulator(same)
     survive = [f"## Table 1's claims in each simulator ({split} split)", "",

@@ -198,3 +198,18 @@ def test_what_a_claim_does_across_simulators():
     assert across_simulators({"mujoco": "not evaluated", "pybullet": "not evaluated"}) == "not evaluated in both"
     assert across_simulators({"a": "inconclusive", "b": "inconclusive", "c": "inconclusive"}) == \
         "inconclusive in every simulator"
+
+
+def test_how_each_models_episodes_ended_in_its_own_simulator_and_in_the_other(tmp_path):
+    layout = Layout("cpu", tmp_path)
+    own = rows_for("mujoco", "mujoco", "dp", 0.5)
+    moved = [{**r, "end_reason": "success" if r["tsr"] == "1" else "object_lost", "air_closes": "3"}
+             for r in rows_for("mujoco", "pybullet", "dp", 0.25)]
+    write_rows(layout.episodes("mujoco"), own, EPISODE_FIELDS)
+    write_rows(layout.episodes("pybullet"), moved, EPISODE_FIELDS)
+    crosssim_report("cpu", layout)
+    lines = layout.crosssim().with_suffix(".md").read_text().split("## How the episodes ended")[1].splitlines()
+    header = next(x for x in lines if x.startswith("| Task"))
+    assert header.split(" | ")[4:7] == ["success", "time_limit", "object_lost"]
+    assert "| PickBig | DP | mujoco→mujoco | 200 | 0 | 200 | 0 | 1.00 | 0.00 |" in lines
+    assert "| PickBig | DP | mujoco→pybullet | 200 | 50 | 0 | 150 | 1.00 | 3.00 |" in lines
