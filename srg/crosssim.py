@@ -16,7 +16,10 @@ The evidence, each from its own file, read by the report:
   own simulator to the other is paired over those trials and over its training seeds (the same
   checkpoints: `srg.stats.paired_difference(..., same_models=True)`), and
   the paper's argument (spatial inputs generalise) predicts the full model drops least: a
-  claim checked with the difference of drops (`srg.stats.paired_contrast`).
+  claim checked with the difference of drops (`srg.stats.paired_contrast`). Beside each drop,
+  how the model's episodes ended in both simulators (end reasons, grasp attempts and closes on
+  air per episode): a drop to the time limit and one to the object thrown off the table are
+  different failures.
 - Whether the two simulators rank the variants alike (each variant trained and evaluated in
   one simulator against the same in the other), with the real-to-sim literature's metrics
   (SimplerEnv): Pearson r of the variants' AVG TSR, and MMRV, the mean over variants of the
