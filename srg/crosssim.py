@@ -581,8 +581,11 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
         md += ["## Do the simulators rank the variants alike?", "",
                f"Each variant trained and evaluated in {ranking['reference']} against the same in {ranking['other']}: "
                f"Pearson r of the variants' AVG TSR, and MMRV (SimplerEnv; the TSR gaps in {ranking['reference']}, "
-               "0 when the order agrees), 95% bootstrap intervals over the scenes.", "",
-               "| Task | Variants | Pearson r | MMRV |", "|---|---|---|---|"]
+               "0 when the order agrees), 95% bootstrap intervals over the scenes.", ""]
+        if ranking["tasks"]:
+            md += ["| Task | Variants | Pearson r | MMRV |", "|---|---|---|---|"]
+        else:
+            md += ["Not measured yet: no task has two variants trained and evaluated in both simulators."]
         for task, r in ranking["tasks"].items():
             md.append(f"| {task_name(task)} | {len(r['variants'])} | {r['pearson_r']:.2f} [{r['pearson_r_ci'][0]:.2f}, "
                       f"{r['pearson_r_ci'][1]:.2f}] | {r['mmrv']:.3f} [{r['mmrv_ci'][0]:.3f}, {r['mmrv_ci'][1]:.3f}] |")

@@ -213,3 +213,13 @@ def test_how_each_models_episodes_ended_in_its_own_simulator_and_in_the_other(tm
     assert header.split(" | ")[4:7] == ["success", "time_limit", "object_lost"]
     assert "| PickBig | DP | mujoco→mujoco | 200 | 0 | 200 | 0 | 1.00 | 0.00 |" in lines
     assert "| PickBig | DP | mujoco→pybullet | 200 | 50 | 0 | 150 | 1.00 | 3.00 |" in lines
+
+
+def test_a_ranking_of_fewer_than_two_variants_says_so_instead_of_an_empty_table(tmp_path):
+    layout = Layout("cpu", tmp_path)
+    for sim in ("mujoco", "pybullet"):
+        write_rows(layout.episodes(sim), rows_for("mujoco", sim, "dp", 0.5) + rows_for("pybullet", sim, "dp", 0.4),
+                   EPISODE_FIELDS)
+    crosssim_report("cpu", layout)
+    text = layout.crosssim().with_suffix(".md").read_text().split("## Do the simulators rank")[1].split("\n## ")[0]
+    assert "no task has two variants" in text and "| Task |" not in text
