@@ -595,6 +595,8 @@ def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, gr
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from srg.perception.evaluate import ANGLE_TOLERANCE_DEG, POSITION_TOLERANCE_M
+
     task_name, _, _ = display_names()
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
     if depth_csv is not None:
@@ -622,7 +624,9 @@ def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, gr
         ax.grid(alpha=0.3)
     save_figure(fig, path, f"{task_name(task)} perception, {sim}, preset {preset}",
                 "Held-out demonstration frames (the episodes after the training fraction) through the sensor model "
-                "at each exposure (`srg perception eval`).")
+                "at each exposure (`srg perception eval`). AbsRel: mean |estimate − true| / true depth. Within "
+                f"tolerance: the prompt's grasp point within {100 * POSITION_TOLERANCE_M:g} cm of the labelled box's (at true depth) and its "
+                f"angle within {ANGLE_TOLERANCE_DEG:g}°, lifted to 3D with the student's depth (or the renderer's).")
 
 
 # --------------------------------------------------------------------------------- claims
