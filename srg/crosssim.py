@@ -390,15 +390,15 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
     import matplotlib.pyplot as plt
 
     from srg.files import save_figure
-    from srg.tasks import TASKS
-    from srg.variants import VARIANTS
+    from srg.report import display_names
 
+    task_name, variant_name, _ = display_names()
     evaluated_in = sorted({e for _, e in tables})
     # a panel at least as wide as its legend's longest label ("floor: holds the first action ...")
     panel_inches = max(3.4, 1.5 * len(variants))
     fig, axes = plt.subplots(1, len(evaluated_in), figsize=(1.2 + panel_inches * len(evaluated_in), 5.0),
                              sharey=True, squeeze=False)
-    names = [VARIANTS.get(v).display_name if v in VARIANTS else v for v in variants]
+    names = [variant_name(v) for v in variants]
     for ax, evaluated in zip(axes[0], evaluated_in):
         pairs = sorted((t for t, e in tables if e == evaluated), key=lambda t: t != evaluated)  # own first
         width = 0.8 / max(1, len(pairs))
@@ -431,8 +431,7 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2 if panel_inches >= 6 else 1,
                   frameon=False)
     axes[0][0].set_ylabel("AVG TSR (%)")
-    task_name = TASKS.get(task).display_name if task in TASKS else task
-    save_figure(fig, path, f"{task_name}: each model in its own simulator and in the other",
+    save_figure(fig, path, f"{task_name(task)}: each model in its own simulator and in the other",
                 "Bars: AVG TSR (the mean of the ten exposures) on the same test trials, with its 95% trial-clustered "
                 "interval; hatched: the model trained in the other simulator. Lines: the evaluating simulator's floor "
                 "and ceiling (srg bounds).", dpi=120)
@@ -441,12 +440,10 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
 def episode_ends_markdown(tables, tasks: list[str], variants: list[str]) -> list[str]:
     """How each model's episodes ended in its own simulator and in the other: the end reasons,
     grasp attempts and closes on air per episode, over all exposures and training seeds."""
-    from srg.report import display_names
-    from srg.tasks import END_REASONS
+    from srg.report import display_names, end_reason_columns, per_episode_text
 
     task_name, variant_name, _ = display_names()
-    seen = {reason for table in tables.values() for counts in table.end_reasons.values() for reason in counts}
-    reasons = [r for r in END_REASONS if r in seen] + sorted(seen - set(END_REASONS))
+    reasons = end_reason_columns(tables.values())
     out = ["## How the episodes ended", "",
            "Each model's episodes over all exposures and training seeds, by end reason, with its grasp attempts and "
            "closes of the gripper on air per episode: what changes when a model moves to the other simulator.", "",
@@ -455,15 +452,11 @@ def episode_ends_markdown(tables, tasks: list[str], variants: list[str]) -> list
     for task in tasks:
         for v in variants:
             for (train, evaluated), table in sorted(tables.items()):
-                counts = table.end_reasons.get((task, v))
-                if not counts:
+                counts, load = table.end_reasons.get((task, v)), table.per_episode(task, v)
+                if not counts or load is None:
                     continue
-                episodes = sum(counts.values())
-                attempts = sum(a for cells in table.outcomes[(task, v)]["GSR"].values() for _, a in cells.values())
-                air = table.air_closes.get((task, v))
-                out.append(f"| {task_name(task)} | {variant_name(v)} | {train}→{evaluated} | {episodes} | "
-                           + " | ".join(str(counts.get(r, 0)) for r in reasons)
-                           + f" | {attempts / episodes:.2f} | {'—' if not air else f'{sum(air) / len(air):.2f}'} |")
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {train}→{evaluated} | {load[0]} | "
+                           + " | ".join(str(counts.get(r, 0)) for r in reasons) + f" | {per_episode_text(load)} |")
     return out + [""]
 
 

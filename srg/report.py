@@ -129,6 +129,18 @@ class Table:
         self.touched: set[tuple[str, str]] = set()  # models read since it was last cleared (claims' seed counts)
         self._cache: dict[tuple, Cell | None] = {}
 
+    def per_episode(self, task: str, variant: str) -> tuple[int, float, float | None] | None:
+        """(episodes, grasp attempts per episode, closes on air per episode) of a model over all
+        its exposures and training seeds; closes on air are None for first-protocol rows, and the
+        whole is None for a model without episodes."""
+        outcomes = self.outcomes.get((task, variant))
+        episodes = sum(len(cells) for cells in outcomes["TSR"].values()) if outcomes else 0
+        if not episodes:
+            return None
+        attempts = sum(a for cells in outcomes["GSR"].values() for _, a in cells.values())
+        air = self.air_closes.get((task, variant))
+        return episodes, attempts / episodes, (sum(air) / len(air) if air else None)
+
     def seeds(self, task: str, variant: str) -> int:
         return len(self.outcomes.get((task, variant), {}).get("TSR", {}))
 
@@ -392,16 +404,26 @@ def grasps_markdown(table: Table) -> str:
            "|---|---|---|---|---|---|"]
     for task in table.tasks:
         for v in ordered_variants(table):
-            tsr = table.outcomes[(task, v)]["TSR"] if (task, v) in table.outcomes else {}
-            episodes = sum(len(cells) for cells in tsr.values())
-            if not episodes:
+            load = table.per_episode(task, v)
+            if load is None:
                 continue
-            attempts = sum(a for cells in table.outcomes[(task, v)]["GSR"].values() for _, a in cells.values())
-            air = table.air_closes.get((task, v))
             out.append(f"| {task_name(task)} | {variant_name(v)} | {_avg_text(table.get(task, v, 'GSR', 'AVG'))} | "
-                       f"{_avg_text(table.get(task, v, GSR_PER_TRIAL, 'AVG'))} | {attempts / episodes:.2f} | "
-                       f"{'—' if not air else f'{sum(air) / len(air):.2f}'} |")
+                       f"{_avg_text(table.get(task, v, GSR_PER_TRIAL, 'AVG'))} | {per_episode_text(load)} |")
     return "\n".join(out) + "\n"
+
+
+def per_episode_text(load: tuple[int, float, float | None]) -> str:
+    """`Table.per_episode`'s attempts and closes on air as two markdown cells."""
+    _, attempts, air = load
+    return f"{attempts:.2f} | {'—' if air is None else f'{air:.2f}'}"
+
+
+def end_reason_columns(tables) -> list[str]:
+    """The end reasons the tables' episodes have, in the tasks' order (END_REASONS), then any other."""
+    from srg.tasks import END_REASONS
+
+    seen = {reason for table in tables for counts in table.end_reasons.values() for reason in counts}
+    return [r for r in END_REASONS if r in seen] + sorted(seen - set(END_REASONS))
 
 
 def provenance_markdown(table: Table) -> str:
@@ -421,11 +443,8 @@ def provenance_markdown(table: Table) -> str:
 
 
 def end_reasons_markdown(table: Table) -> str:
-    from srg.tasks import END_REASONS
-
     task_name, variant_name, _ = display_names()
-    seen = {reason for counts in table.end_reasons.values() for reason in counts}
-    reasons = [r for r in END_REASONS if r in seen] + sorted(seen - set(END_REASONS))
+    reasons = end_reason_columns([table])
     out = ["## How the episodes ended", "", "Episodes of each model over all its exposures, by end reason.", "",
            "| Task | Model | episodes | " + " | ".join(reasons) + " |", "|" + "---|" * (3 + len(reasons))]
     for task in table.tasks:
