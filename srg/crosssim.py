@@ -41,15 +41,14 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import math
 from pathlib import Path
 
 import numpy as np
 
-from srg.camera import EXPOSURES_MS
 from srg.files import read_csv
 from srg.layout import Layout
 from srg.report import percent
+from srg.stats import bootstrap_interval, mmrv, pearson
 
 BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
                  "grasp_successes", "steps", "end_reason", "git_commit"]
@@ -58,8 +57,6 @@ BOUNDS_IMAGE_SIZE = (48, 64)  # the bounds' policies never look: the smallest re
 PIXEL_FIELDS = ["task", "sim_a", "sim_b", "split", "trial", "seed", "camera", "nominal_mad", "exposed_mad",
                 "exposure_ms"]
 PIXEL_EXPOSURE_MS = 100.0
-BOOTSTRAP_RESAMPLES = 2000
-BOOTSTRAP_SEED = 0
 
 
 class CrossSimError(ValueError):
@@ -196,52 +193,14 @@ def pixel_difference(task: str, preset, layout: Layout | None = None, trials: in
 # ------------------------------------------------------------------- ranking agreement
 
 
-def pearson(x, y) -> float:
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x) < 2 or x.std() == 0 or y.std() == 0:
-        return math.nan
-    return float(np.corrcoef(x, y)[0, 1])
-
-
-def mmrv(reference, other) -> float:
-    """Mean maximum rank violation (SimplerEnv): over variants i, the largest |R_i − R_j| of the
-    reference rates over the variants j whose order the other simulator's rates flip."""
-    r, o = np.asarray(reference, float), np.asarray(other, float)
-    n = len(r)
-    if n < 2:
-        return math.nan
-    worst = [max((abs(r[i] - r[j]) for j in range(n) if (r[i] < r[j]) != (o[i] < o[j])), default=0.0)
-             for i in range(n)]
-    return float(np.mean(worst))
-
-
-def trial_matrix(table, task: str, variant: str) -> np.ndarray | None:
-    """(exposures, trials) TSR of a model, averaged over its training seeds; None unless every
-    exposure of every trial is there."""
-    by_seed = table.outcomes.get((task, variant), {}).get("TSR", {})
-    if not by_seed:
-        return None
-    trials = sorted({i for cells in by_seed.values() for _, i in cells})
-    out = np.zeros((len(EXPOSURES_MS), len(trials)))
-    for cells in by_seed.values():
-        for a, e in enumerate(EXPOSURES_MS):
-            for b, i in enumerate(trials):
-                if (float(e), i) not in cells:
-                    return None
-                out[a, b] += cells[(float(e), i)][0] / len(by_seed)
-    return out
-
-
 def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: list[str]) -> dict:
     """Pearson r and MMRV between the simulators' same-simulator AVG TSR of the variants, per task
     and over all (r: every (task, variant, exposure) cell; MMRV: the tasks' mean), each with a
     95% percentile bootstrap interval over the trials (scenes) of each task."""
-    from scipy.stats import bootstrap
-
     a, b = sorted(tables)
     data, used = {}, {}
     for task in tasks:
-        mats = {v: (trial_matrix(tables[a], task, v), trial_matrix(tables[b], task, v)) for v in variants}
+        mats = {v: (tables[a].trial_rates(task, v), tables[b].trial_rates(task, v)) for v in variants}
         ok = [v for v, (x, y) in mats.items() if x is not None and y is not None and x.shape == y.shape]
         if len(ok) >= 2:
             data[task] = (np.stack([mats[v][0] for v in ok]), np.stack([mats[v][1] for v in ok]))
@@ -253,21 +212,14 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
         ra, rb = xa[:, :, idx].mean((1, 2)), xb[:, :, idx].mean((1, 2))
         return pearson(ra, rb), mmrv(ra, rb)
 
-    def interval(statistic, samples):
-        if all(len(s) < 2 for s in samples):
-            return [math.nan, math.nan]
-        res = bootstrap(samples, statistic, vectorized=False, paired=False, n_resamples=BOOTSTRAP_RESAMPLES,
-                        method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED))
-        return [round(float(res.confidence_interval.low), 3), round(float(res.confidence_interval.high), 3)]
-
     out = {"reference": a, "other": b, "tasks": {}}
     for task, (xa, xb) in data.items():
         full = np.arange(xa.shape[2])
         r, m = per_task(xa, xb, full)
         stat = lambda i, k: np.nan_to_num(per_task(xa, xb, np.asarray(i, int))[k], nan=0.0)
         out["tasks"][task] = {"variants": used[task], "pearson_r": round(r, 3), "mmrv": round(m, 3),
-                              "pearson_r_ci": interval(lambda i: stat(i, 0), (full,)),
-                              "mmrv_ci": interval(lambda i: stat(i, 1), (full,))}
+                              "pearson_r_ci": bootstrap_interval(lambda i: stat(i, 0), (full,)),
+                              "mmrv_ci": bootstrap_interval(lambda i: stat(i, 1), (full,))}
     order = list(data)
 
     def overall(*idxs):
@@ -279,8 +231,8 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
     samples = tuple(np.arange(data[t][0].shape[2]) for t in order)
     r, m = overall(*samples)
     out["all"] = {"pearson_r": round(r, 3), "mmrv": round(m, 3),
-                  "pearson_r_ci": interval(lambda *i: np.nan_to_num(overall(*i)[0], nan=0.0), samples),
-                  "mmrv_ci": interval(lambda *i: overall(*i)[1], samples)}
+                  "pearson_r_ci": bootstrap_interval(lambda *i: np.nan_to_num(overall(*i)[0], nan=0.0), samples),
+                  "mmrv_ci": bootstrap_interval(lambda *i: overall(*i)[1], samples)}
     return out
 
 

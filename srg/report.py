@@ -19,7 +19,8 @@ Rows of models trained in another simulator (cross-sim) are left to their own re
 Writes table1.md (with each training seed's AVG where a model has several, the grasp detail,
 end reasons and, per model, the commits and models its rows came from), table1.csv (the
 paper's layout, percent), table1_cells.csv (every cell with n, interval and seeds),
-table1_seeds.csv (every training seed's AVG), table1.tex, table1_vs_paper.md,
+table1_seeds.csv (every training seed's AVG), table1.tex, table1_vs_paper.md (cell by cell,
+then whether the curves and the models' ranking follow the paper's: Pearson r and MMRV),
 plots/<task>.png (a panel per model and metric, against the paper's),
 plots/perception_<task>.png (the perception models' held-out curves, where `srg perception
 eval` wrote them) and claims.md, each to a temporary file renamed into place.
@@ -29,13 +30,17 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from srg.camera import EXPOSURES_MS
 from srg.files import read_csv, save_figure, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
-from srg.stats import Estimate, clustered_n_eff, estimate, paired_difference, wilson
+from srg.stats import (Estimate, bootstrap_interval, clustered_n_eff, estimate, mmrv, paired_difference, pearson,
+                       wilson)
 from srg.store import StoreError, duplicate_cells, is_v1, read_rows
 
 METRICS = ("TSR", "GSR")
@@ -206,6 +211,23 @@ class Table:
             return None
         outcomes = [v for cells in by_seed.values() for v in cells.values()]
         return Cell.of(est, sum(k for k, _ in outcomes), sum(n for _, n in outcomes))
+
+    def trial_rates(self, task: str, variant: str):
+        """(exposures, trials) TSR of a model, each trial's outcome averaged over the training
+        seeds: the matrix a bootstrap over the trials (scenes) resamples the columns of. None
+        unless every seed has every exposure of every trial."""
+        by_seed = self.outcomes.get((task, variant), {}).get("TSR", {})
+        if not by_seed:
+            return None
+        trials = sorted({i for cells in by_seed.values() for _, i in cells})
+        out = np.zeros((len(EXPOSURES_MS), len(trials)))
+        for cells in by_seed.values():
+            for a, e in enumerate(EXPOSURES_MS):
+                for b, i in enumerate(trials):
+                    if (float(e), i) not in cells:
+                        return None
+                    out[a, b] += cells[(float(e), i)][0] / len(by_seed)
+        return out
 
     def difference(self, task: str, a: str, b: str, metric: str = "TSR", exposures="AVG") -> tuple | None:
         """(a's cell, b's cell, a − b, low, high): the paired difference over the shared trials;
@@ -545,7 +567,89 @@ def vs_paper_markdown(table: Table, paper: dict) -> str:
                     else:
                         cells.append(f"{ours:.0f} / {theirs:.0f} ({ours - theirs:+.0f})")
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells) + " |")
-    return "\n".join(out) + "\n"
+    return "\n".join(out + [""] + shapes_and_orderings_markdown(table, paper)) + "\n"
+
+
+def paper_agreement(table: Table, paper: dict) -> dict:
+    """How far the models' TSR follows the paper's, beyond the cell-by-cell differences: per model,
+    the Pearson r of its ten exposure rates with the paper's (the shape of the curve) and the best
+    exposure in each; per task, the Pearson r and MMRV (the paper as the reference) of the
+    models' AVGs (the ordering). Each r and MMRV with a 95% percentile bootstrap interval over
+    the trials (scenes), which every model and exposure share; the paper's numbers are fixed.
+    Only models with every exposure of every trial (and a row in the paper) count."""
+    task_name, variant_name, _ = display_names()
+    exposures = [float(e) for e in EXPOSURES_MS]
+    out = {"shapes": [], "orderings": []}
+    for task in table.tasks:
+        models = {}
+        for v in ordered_variants(table):
+            ref = paper.get((task_name(task), variant_name(v), "TSR"))
+            rates = table.trial_rates(task, v)
+            if ref is None or rates is None:
+                continue
+            theirs = np.array([ref[c] / 100 for c in COLUMNS[:len(exposures)]])
+            models[v] = (rates, theirs, ref["AVG"] / 100)
+            trials = np.arange(rates.shape[1])
+            curve = lambda i, rates=rates, theirs=theirs: pearson(rates[:, np.asarray(i, int)].mean(1), theirs)
+            out["shapes"].append({
+                "task": task, "variant": v, "pearson_r": round(curve(trials), 3),
+                "pearson_r_ci": bootstrap_interval(lambda i: np.nan_to_num(curve(i), nan=0.0), (trials,)),
+                "best_ms": _peaks(rates.mean(1), exposures), "paper_best_ms": _peaks(theirs, exposures)})
+        if len(models) < 2 or len({m[0].shape for m in models.values()}) > 1:
+            continue
+        names = list(models)
+        stack = np.stack([models[v][0] for v in names])
+        paper_avg = np.array([models[v][2] for v in names])
+        avgs = lambda i: stack[:, :, np.asarray(i, int)].mean((1, 2))
+        trials = np.arange(stack.shape[2])
+        ordering = {"task": task, "variants": names, "avg": [round(float(a), 4) for a in avgs(trials)],
+                    "paper_avg": paper_avg.tolist(), "pearson_r": math.nan, "pearson_r_ci": [math.nan, math.nan],
+                    "mmrv": round(mmrv(paper_avg, avgs(trials)), 3),
+                    "mmrv_ci": bootstrap_interval(lambda i: mmrv(paper_avg, avgs(i)), (trials,))}
+        if len(names) >= 3:  # two points always correlate ±1
+            ordering["pearson_r"] = round(pearson(avgs(trials), paper_avg), 3)
+            ordering["pearson_r_ci"] = bootstrap_interval(
+                lambda i: np.nan_to_num(pearson(avgs(i), paper_avg), nan=0.0), (trials,))
+        out["orderings"].append(ordering)
+    return out
+
+
+def _peaks(rates, exposures: list[float]) -> list[float]:
+    """The exposures at a curve's maximum (all of them when several tie)."""
+    rates = np.round(np.asarray(rates, float), 9)
+    return [e for e, r in zip(exposures, rates) if r == rates.max()]
+
+
+def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
+    task_name, variant_name, _ = display_names()
+    agreement = paper_agreement(table, paper)
+    r_text = lambda x: "—" if x["pearson_r"] != x["pearson_r"] else \
+        f"{x['pearson_r']:.2f} [{x['pearson_r_ci'][0]:.2f}, {x['pearson_r_ci'][1]:.2f}]"
+    out = ["## Shapes and orderings (TSR)", "",
+           "Whether the curves and the rankings follow the paper's, whatever the levels. The shape: the Pearson r "
+           "of a model's ten exposure rates with the paper's, and the exposure each peaks at. The ordering: per "
+           "task, the models by AVG here and in the paper, the Pearson r of the AVGs (with three models or more) "
+           "and MMRV (SimplerEnv's mean maximum rank violation, the paper as the reference: per model, the largest "
+           "paper AVG gap to a model whose order with it is flipped here, averaged, as a fraction; 0 when the "
+           "order agrees). Each with a 95% percentile bootstrap interval over the trials (scenes); a model of "
+           "several training seeds averages them trial by trial, so its interval leaves the seeds' luck out. "
+           "Models with every exposure of every trial only.", ""]
+    if not agreement["shapes"]:
+        return out + ["Not measured yet: no model has every exposure of every trial and a row in the paper."]
+    out += ["| Task | Model | r with the paper's curve | peak (ms): here / paper |", "|---|---|---|---|"]
+    for x in agreement["shapes"]:
+        out.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | {r_text(x)} | "
+                   f"{', '.join(f'{e:g}' for e in x['best_ms'])} / {', '.join(f'{e:g}' for e in x['paper_best_ms'])} |")
+    out += [""]
+    if not agreement["orderings"]:
+        return out + ["Orderings: not measured yet, no task has two such models."]
+    out += ["| Task | here, best first | paper, best first | r of the AVGs | MMRV |", "|---|---|---|---|---|"]
+    for x in agreement["orderings"]:
+        order = lambda avgs: " > ".join(f"{variant_name(v)} {100 * a:.0f}" for a, v in
+                                        sorted(zip(avgs, x["variants"]), key=lambda p: -p[0]))
+        mm = f"{x['mmrv']:.3f} [{x['mmrv_ci'][0]:.3f}, {x['mmrv_ci'][1]:.3f}]"
+        out.append(f"| {task_name(x['task'])} | {order(x['avg'])} | {order(x['paper_avg'])} | {r_text(x)} | {mm} |")
+    return out
 
 
 # ---------------------------------------------------------------------------------- plots

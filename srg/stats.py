@@ -277,3 +277,40 @@ def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[fl
         return value, -math.inf, math.inf
     half = float(stats.t.ppf(0.975, _satterthwaite(terms))) * math.sqrt(variance)
     return value, value - half, value + half
+
+
+# ------------------------------------------------- agreement of two sets of rates (orderings)
+
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 0  # a report is the same every time it is written
+
+
+def pearson(x, y) -> float:
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 2 or x.std() == 0 or y.std() == 0:
+        return math.nan
+    return float(np.corrcoef(x, y)[0, 1])
+
+
+def mmrv(reference, other) -> float:
+    """Mean maximum rank violation (SimplerEnv): over variants i, the largest |R_i − R_j| of the
+    reference rates over the variants j whose order the other rates flip."""
+    r, o = np.asarray(reference, float), np.asarray(other, float)
+    n = len(r)
+    if n < 2:
+        return math.nan
+    worst = [max((abs(r[i] - r[j]) for j in range(n) if (r[i] < r[j]) != (o[i] < o[j])), default=0.0)
+             for i in range(n)]
+    return float(np.mean(worst))
+
+
+def bootstrap_interval(statistic, samples: tuple) -> list[float]:
+    """95% percentile bootstrap interval of `statistic(*resampled)`, each of `samples` (the trial
+    indices of one task) resampled on its own; [nan, nan] when no sample has two members. The
+    statistic must not return nan (a resample with a flat set of rates has no Pearson r: count
+    it as 0)."""
+    if all(len(s) < 2 for s in samples):
+        return [math.nan, math.nan]
+    res = stats.bootstrap(samples, statistic, vectorized=False, paired=False, n_resamples=BOOTSTRAP_RESAMPLES,
+                          method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED))
+    return [round(float(res.confidence_interval.low), 3), round(float(res.confidence_interval.high), 3)]

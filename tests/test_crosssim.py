@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from srg.camera import EXPOSURES_MS
-from srg.crosssim import BOUNDS_FIELDS, across_simulators, crosssim_report, mmrv, pearson
+from srg.crosssim import BOUNDS_FIELDS, across_simulators, crosssim_report
 from srg.layout import Layout
+from srg.stats import mmrv, pearson
 from srg.store import EPISODE_FIELDS, format_exposure
 
 from conftest import blank_row

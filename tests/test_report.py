@@ -4,6 +4,7 @@ is written."""
 
 import csv
 
+import numpy as np
 import pytest
 
 from srg.camera import EXPOSURES_MS
@@ -236,3 +237,54 @@ def test_a_file_of_only_other_simulators_models_points_to_the_crosssim_report(tm
         w.writerow(row("dp", 100, 0, 1, 1, 1, sim="pybullet", train_sim="mujoco"))
     with pytest.raises(FileNotFoundError, match=r"only rows of models trained in mujoco .*--crosssim"):
         report("cpu", "pybullet", layout=Layout("cpu", tmp_path))
+
+
+def test_shapes_and_orderings_against_the_paper_by_hand():
+    from srg.report import COLUMNS, display_names, paper_agreement, shapes_and_orderings_markdown
+
+    # Four trials; at each exposure the first k of them succeed, so a rate is k / 4.
+    successes = {"dp": [0, 1, 2, 3, 4, 4, 3, 2, 1, 0], "depth": [0, 0, 1, 1, 2, 2, 1, 1, 0, 0],
+                 "full": [1, 2, 3, 4, 4, 4, 4, 3, 2, 1]}
+    rows = [row(v, e, i, int(i < k), 1, int(i < k)) for v, ks in successes.items()
+            for e, k in zip(EXPOSURES_MS, ks) for i in range(4)]
+    rows.append(row("augfusion", 100, 0, 1, 1, 1))  # one exposure only: left out
+    table = Table(rows, "cpu", "mujoco")
+    task_name, variant_name, _ = display_names()
+
+    def paper_row(curve):
+        return {**dict(zip(COLUMNS, curve)), "AVG": sum(curve) / len(curve)}
+
+    paper = {(task_name("pickbig"), variant_name("dp"), "TSR"): paper_row([25 * k for k in successes["dp"]]),
+             (task_name("pickbig"), variant_name("depth"), "TSR"): paper_row([80] * 10),  # flat: no r
+             (task_name("pickbig"), variant_name("full"), "TSR"): paper_row([60] * 10),
+             (task_name("pickbig"), variant_name("augfusion"), "TSR"): paper_row([10] * 10)}
+    agreement = paper_agreement(table, paper)
+
+    shapes = {x["variant"]: x for x in agreement["shapes"]}
+    assert set(shapes) == {"dp", "depth", "full"}
+    assert shapes["dp"]["pearson_r"] == pytest.approx(1.0)  # the paper's curve, exactly
+    lo, hi = shapes["dp"]["pearson_r_ci"]
+    assert lo <= 1.0 and hi == pytest.approx(1.0)
+    assert shapes["dp"]["best_ms"] == shapes["dp"]["paper_best_ms"] == [80.0, 100.0]  # a tie: both
+    assert shapes["depth"]["pearson_r"] != shapes["depth"]["pearson_r"]  # a flat paper curve has none
+
+    (ordering,) = agreement["orderings"]
+    ours, theirs = [0.5, 0.2, 0.7], [0.5, 0.8, 0.6]  # AVGs of dp, depth, full
+    assert ordering["variants"] == ["dp", "depth", "full"]
+    assert ordering["avg"] == pytest.approx(ours)
+    assert ordering["pearson_r"] == pytest.approx(float(np.corrcoef(ours, theirs)[0, 1]), abs=1e-3)
+    # The paper ranks depth over full over dp; here full > dp > depth. Flipped pairs: dp–depth
+    # (paper gap 0.3) and depth–full (0.2), so the largest gaps are 0.3, 0.3 and 0.2.
+    assert ordering["mmrv"] == pytest.approx((0.3 + 0.3 + 0.2) / 3, abs=1e-3)
+    assert ordering["mmrv_ci"][0] <= ordering["mmrv"] <= ordering["mmrv_ci"][1]
+
+    text = "\n".join(shapes_and_orderings_markdown(table, paper))
+    assert f"{variant_name('full')} 70 > {variant_name('dp')} 50 > {variant_name('depth')} 20" in text
+    assert f"{variant_name('depth')} 80 > {variant_name('full')} 60 > {variant_name('dp')} 50" in text
+
+
+def test_shapes_and_orderings_say_when_nothing_is_complete():
+    from srg.report import shapes_and_orderings_markdown
+
+    table = Table([row("dp", 100, 0, 1, 1, 1)], "cpu", "mujoco")
+    assert "Not measured yet" in "\n".join(shapes_and_orderings_markdown(table, {}))
