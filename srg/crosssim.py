@@ -25,7 +25,9 @@ The evidence, each from its own file, read by the report:
   (SimplerEnv): Pearson r of the variants' AVG TSR, and MMRV, the mean over variants of the
   largest TSR gap (in the reference simulator, the first by name) to a variant whose order the
   other simulator flips; per task and over all cells, with percentile bootstrap intervals over
-  scenes (scipy.stats.bootstrap, the trials of each task resampled).
+  scenes (scipy.stats.bootstrap, the trials of each task resampled). And whether each
+  variant's exposure curve keeps its shape: the Pearson r of its ten TSR rates in one simulator
+  with the same in the other, paired over the trials, and where each curve peaks.
 - Floor and ceiling per task and simulator pair (`srg bounds`, results/<preset>/<sim>/bounds.csv),
   as RoboVerse's benchmark places its policies: the expert's demonstration of each test seed,
   recorded in the source simulator, replayed open loop in the evaluating one (`replay`, the
@@ -233,6 +235,22 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
     out["all"] = {"pearson_r": round(r, 3), "mmrv": round(m, 3),
                   "pearson_r_ci": bootstrap_interval(lambda *i: np.nan_to_num(overall(*i)[0], nan=0.0), samples),
                   "mmrv_ci": bootstrap_interval(lambda *i: overall(*i)[1], samples)}
+    return out
+
+
+def curve_shapes(tables: dict[str, object], tasks: list[str], variants: list[str]) -> list[dict]:
+    """Per task and variant trained and evaluated in each of the two simulators: the Pearson r of
+    its two exposure curves (TSR), paired over the trials, and the exposures each peaks at."""
+    from srg.report import curve_agreement, peaks
+
+    a, b = sorted(tables)
+    out = []
+    for task in tasks:
+        for v in variants:
+            xa, xb = tables[a].trial_rates(task, v), tables[b].trial_rates(task, v)
+            if xa is not None and xb is not None and xa.shape == xb.shape:
+                out.append({"task": task, "variant": v, **curve_agreement(xa, xb),
+                            "peaks": {a: peaks(xa.mean(1)), b: peaks(xb.mean(1))}})
     return out
 
 
@@ -469,6 +487,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     pixels = _pixels_summary(layout, tasks)
     same = {s: tables[(s, s)] for s in sims if (s, s) in tables}
     ranking = ranking_agreement(same, tasks, variants) if len(same) == 2 else None
+    shapes = curve_shapes(same, tasks, variants) if len(same) == 2 else None
 
     csv_rows, md = [], [f"# Cross-simulator results ({preset}, {split} split)", "",
                         "Each model trained in one simulator, evaluated in its own and in the other on the same "
@@ -539,6 +558,23 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
             md.append(f"| all cells | | {a['pearson_r']:.2f} [{a['pearson_r_ci'][0]:.2f}, {a['pearson_r_ci'][1]:.2f}]"
                       f" | {a['mmrv']:.3f} [{a['mmrv_ci'][0]:.3f}, {a['mmrv_ci'][1]:.3f}] |")
         md.append("")
+    if shapes is not None:
+        a, b = sorted(same)
+        md += ["## Do the exposure curves keep their shape?", "",
+               f"Each variant's ten exposure rates (TSR), trained and evaluated in {a}, against the same in {b}: "
+               "Pearson r, with a 95% bootstrap interval over the scenes (the same trials in both), and the "
+               "exposures each curve peaks at. A high r says that where the exposure hurts survives the change of "
+               "simulator, whatever the levels.", ""]
+        if shapes:
+            md += [f"| Task | Variant | Pearson r | peak (ms): {a} / {b} |", "|---|---|---|---|"]
+        else:
+            md += ["Not measured yet: no variant has every exposure of every trial in both simulators."]
+        for x in shapes:
+            r = "—" if x["pearson_r"] != x["pearson_r"] else \
+                f"{x['pearson_r']:.2f} [{x['pearson_r_ci'][0]:.2f}, {x['pearson_r_ci'][1]:.2f}]"
+            at = " / ".join(", ".join(f"{e:g}" for e in x["peaks"][s]) for s in (a, b))
+            md.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | {r} | {at} |")
+        md.append("")
     md += episode_ends_markdown(tables, tasks, variants)
     verdict, numbers = full_drops_least(tables, tasks, variants)
     by_sim = claims_by_simulator(same)
@@ -566,7 +602,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     write_text_atomic(stem.with_suffix(".csv"), text.getvalue())
     write_text_atomic(stem / "claims.md", claims)
     return {"preset": preset, "split": split, "report": str(stem.with_suffix(".md")), "pairs": [list(p) for p in pairs],
-            "ranking": ranking, "claim": verdict,
+            "ranking": ranking, "shapes": shapes, "claim": verdict,
             "table1_claims": [{"claim": c["claim"], "across": c["across"],
                                **{sim: v for sim, (v, _) in c["checked"].items()}} for c in by_sim],
             "bounds": {"/".join(k): v for k, v in bounds_by.items()},

@@ -578,7 +578,6 @@ def paper_agreement(table: Table, paper: dict) -> dict:
     the trials (scenes), which every model and exposure share; the paper's numbers are fixed.
     Only models with every exposure of every trial (and a row in the paper) count."""
     task_name, variant_name, _ = display_names()
-    exposures = [float(e) for e in EXPOSURES_MS]
     out = {"shapes": [], "orderings": []}
     for task in table.tasks:
         models = {}
@@ -587,14 +586,10 @@ def paper_agreement(table: Table, paper: dict) -> dict:
             rates = table.trial_rates(task, v)
             if ref is None or rates is None:
                 continue
-            theirs = np.array([ref[c] / 100 for c in COLUMNS[:len(exposures)]])
+            theirs = np.array([ref[f"{e:g}"] / 100 for e in EXPOSURES_MS])
             models[v] = (rates, theirs, ref["AVG"] / 100)
-            trials = np.arange(rates.shape[1])
-            curve = lambda i, rates=rates, theirs=theirs: pearson(rates[:, np.asarray(i, int)].mean(1), theirs)
-            out["shapes"].append({
-                "task": task, "variant": v, "pearson_r": round(curve(trials), 3),
-                "pearson_r_ci": bootstrap_interval(lambda i: np.nan_to_num(curve(i), nan=0.0), (trials,)),
-                "best_ms": _peaks(rates.mean(1), exposures), "paper_best_ms": _peaks(theirs, exposures)})
+            out["shapes"].append({"task": task, "variant": v, **curve_agreement(rates, theirs),
+                                  "best_ms": peaks(rates.mean(1)), "paper_best_ms": peaks(theirs)})
         if len(models) < 2 or len({m[0].shape for m in models.values()}) > 1:
             continue
         names = list(models)
@@ -614,10 +609,23 @@ def paper_agreement(table: Table, paper: dict) -> dict:
     return out
 
 
-def _peaks(rates, exposures: list[float]) -> list[float]:
+def curve_agreement(rates, other) -> dict:
+    """Pearson r between a model's exposure curve and another's, with a 95% percentile bootstrap
+    interval over the trials: `rates` is (exposures, trials) of per-trial outcomes; `other` is a
+    fixed curve (the paper's) or a matrix of the same trials (the same model or task in another
+    simulator, its columns resampled with the same indices: the scenes are paired)."""
+    rates, other = np.asarray(rates, float), np.asarray(other, float)
+    curve = lambda x, i: x[:, np.asarray(i, int)].mean(1) if x.ndim == 2 else x
+    r = lambda i: pearson(curve(rates, i), curve(other, i))
+    trials = np.arange(rates.shape[1])
+    return {"pearson_r": round(r(trials), 3),
+            "pearson_r_ci": bootstrap_interval(lambda i: np.nan_to_num(r(i), nan=0.0), (trials,))}
+
+
+def peaks(curve) -> list[float]:
     """The exposures at a curve's maximum (all of them when several tie)."""
-    rates = np.round(np.asarray(rates, float), 9)
-    return [e for e, r in zip(exposures, rates) if r == rates.max()]
+    curve = np.round(np.asarray(curve, float), 9)
+    return [float(e) for e, r in zip(EXPOSURES_MS, curve) if r == curve.max()]
 
 
 def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:

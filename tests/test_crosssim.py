@@ -224,3 +224,34 @@ def test_a_ranking_of_fewer_than_two_variants_says_so_instead_of_an_empty_table(
     crosssim_report("cpu", layout)
     text = layout.crosssim().with_suffix(".md").read_text().split("## Do the simulators rank")[1].split("\n## ")[0]
     assert "no task has two variants" in text and "| Task |" not in text
+
+
+def test_exposure_curves_compared_across_the_simulators(tmp_path):
+    layout = Layout("cpu", tmp_path)
+    rise = [0, 2, 4, 6, 8, 10, 12, 14, 16, 18]  # successes of TRIALS at each exposure
+    curves = {("mujoco", "mujoco"): {"dp": rise, "depth": rise},
+              ("pybullet", "pybullet"): {"dp": [k // 2 for k in rise], "depth": rise[::-1]},
+              ("mujoco", "pybullet"): {"dp": [1] * 10}}  # a cross-simulator sweep: the report needs one
+
+    def rows(train, sim, variant, ks):
+        return [blank_row(task="pickbig", sim=sim, train_sim=train, variant=variant, preset="cpu", split="test",
+                          exposure_ms=format_exposure(e), trial=str(i), tsr=str(int(i < k)), grasp_attempts="1",
+                          grasp_successes=str(int(i < k)), end_reason="time_limit", checkpoint="c", git_commit="g")
+                for e, k in zip(EXPOSURES_MS, ks) for i in range(TRIALS)]
+
+    for sim in ("mujoco", "pybullet"):
+        write_rows(layout.episodes(sim), [r for (t, e), by in curves.items() if e == sim for v, ks in by.items()
+                                         for r in rows(t, sim, v, ks)], EPISODE_FIELDS)
+    shapes = {x["variant"]: x for x in crosssim_report("cpu", layout)["shapes"]}
+    assert set(shapes) == {"dp", "depth"}
+    assert shapes["dp"]["pearson_r"] == pytest.approx(pearson(rise, [k // 2 for k in rise]), abs=1e-3)
+    assert shapes["depth"]["pearson_r"] == pytest.approx(-1.0)  # the same curve, reversed
+    for x in shapes.values():
+        lo, hi = x["pearson_r_ci"]
+        assert -1 <= lo <= hi <= 1
+    # The curves are straight lines only on all the trials: a resample bends them, so its r is
+    # inside ±1 and the intervals open away from the bound.
+    assert shapes["dp"]["pearson_r_ci"][0] < 1.0 and shapes["depth"]["pearson_r_ci"][1] > -1.0
+    assert shapes["depth"]["peaks"] == {"mujoco": [170.0], "pybullet": [10.0]}
+    text = layout.crosssim().with_suffix(".md").read_text()
+    assert "## Do the exposure curves keep their shape?" in text and "| PickBig | +Depth | -1.00" in text
