@@ -461,7 +461,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
     simulators' episodes.csv, bounds.csv and pixel files."""
     from srg.files import write_text_atomic
-    from srg.report import Table, display_names, ordered_variants
+    from srg.report import Table, display_names, ordered_variants, peaks_text, with_interval
     from srg.sim import SIMULATORS
     from srg.store import read_rows
 
@@ -551,12 +551,12 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
         else:
             md += ["Not measured yet: no task has two variants trained and evaluated in both simulators."]
         for task, r in ranking["tasks"].items():
-            md.append(f"| {task_name(task)} | {len(r['variants'])} | {r['pearson_r']:.2f} [{r['pearson_r_ci'][0]:.2f}, "
-                      f"{r['pearson_r_ci'][1]:.2f}] | {r['mmrv']:.3f} [{r['mmrv_ci'][0]:.3f}, {r['mmrv_ci'][1]:.3f}] |")
+            md.append(f"| {task_name(task)} | {len(r['variants'])} | {with_interval(r['pearson_r'], r['pearson_r_ci'])} "
+                      f"| {with_interval(r['mmrv'], r['mmrv_ci'], 3)} |")
         if ranking["all"]:
             a = ranking["all"]
-            md.append(f"| all cells | | {a['pearson_r']:.2f} [{a['pearson_r_ci'][0]:.2f}, {a['pearson_r_ci'][1]:.2f}]"
-                      f" | {a['mmrv']:.3f} [{a['mmrv_ci'][0]:.3f}, {a['mmrv_ci'][1]:.3f}] |")
+            md.append(f"| all cells | | {with_interval(a['pearson_r'], a['pearson_r_ci'])} "
+                      f"| {with_interval(a['mmrv'], a['mmrv_ci'], 3)} |")
         md.append("")
     if shapes is not None:
         a, b = sorted(same)
@@ -570,10 +570,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
         else:
             md += ["Not measured yet: no variant has every exposure of every trial in both simulators."]
         for x in shapes:
-            r = "—" if x["pearson_r"] != x["pearson_r"] else \
-                f"{x['pearson_r']:.2f} [{x['pearson_r_ci'][0]:.2f}, {x['pearson_r_ci'][1]:.2f}]"
-            at = " / ".join(", ".join(f"{e:g}" for e in x["peaks"][s]) for s in (a, b))
-            md.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | {r} | {at} |")
+            md.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | "
+                      f"{with_interval(x['pearson_r'], x['pearson_r_ci'])} | {peaks_text(x['peaks'], (a, b))} |")
         md.append("")
     md += episode_ends_markdown(tables, tasks, variants)
     verdict, numbers = full_drops_least(tables, tasks, variants)

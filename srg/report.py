@@ -589,7 +589,7 @@ def paper_agreement(table: Table, paper: dict) -> dict:
             theirs = np.array([ref[f"{e:g}"] / 100 for e in EXPOSURES_MS])
             models[v] = (rates, theirs, ref["AVG"] / 100)
             out["shapes"].append({"task": task, "variant": v, **curve_agreement(rates, theirs),
-                                  "best_ms": peaks(rates.mean(1)), "paper_best_ms": peaks(theirs)})
+                                  "peaks": {"here": peaks(rates.mean(1)), "paper": peaks(theirs)}})
         if len(models) < 2 or len({m[0].shape for m in models.values()}) > 1:
             continue
         names = list(models)
@@ -628,11 +628,20 @@ def peaks(curve) -> list[float]:
     return [float(e) for e, r in zip(EXPOSURES_MS, curve) if r == curve.max()]
 
 
+def with_interval(value: float, interval, digits: int = 2) -> str:
+    """A statistic and its interval, "—" where it is undefined (nan)."""
+    if value != value:
+        return "—"
+    return f"{value:.{digits}f} [{interval[0]:.{digits}f}, {interval[1]:.{digits}f}]"
+
+
+def peaks_text(peaks_by: dict, order) -> str:
+    return " / ".join(", ".join(f"{e:g}" for e in peaks_by[k]) for k in order)
+
+
 def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
     task_name, variant_name, _ = display_names()
     agreement = paper_agreement(table, paper)
-    r_text = lambda x: "—" if x["pearson_r"] != x["pearson_r"] else \
-        f"{x['pearson_r']:.2f} [{x['pearson_r_ci'][0]:.2f}, {x['pearson_r_ci'][1]:.2f}]"
     out = ["## Shapes and orderings (TSR)", "",
            "Whether the curves and the rankings follow the paper's, whatever the levels. The shape: the Pearson r "
            "of a model's ten exposure rates with the paper's, and the exposure each peaks at. The ordering: per "
@@ -646,8 +655,8 @@ def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
         return out + ["Not measured yet: no model has every exposure of every trial and a row in the paper."]
     out += ["| Task | Model | r with the paper's curve | peak (ms): here / paper |", "|---|---|---|---|"]
     for x in agreement["shapes"]:
-        out.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | {r_text(x)} | "
-                   f"{', '.join(f'{e:g}' for e in x['best_ms'])} / {', '.join(f'{e:g}' for e in x['paper_best_ms'])} |")
+        out.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | "
+                   f"{with_interval(x['pearson_r'], x['pearson_r_ci'])} | {peaks_text(x['peaks'], ('here', 'paper'))} |")
     out += [""]
     if not agreement["orderings"]:
         return out + ["Orderings: not measured yet, no task has two such models."]
@@ -655,8 +664,8 @@ def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
     for x in agreement["orderings"]:
         order = lambda avgs: " > ".join(f"{variant_name(v)} {100 * a:.0f}" for a, v in
                                         sorted(zip(avgs, x["variants"]), key=lambda p: -p[0]))
-        mm = f"{x['mmrv']:.3f} [{x['mmrv_ci'][0]:.3f}, {x['mmrv_ci'][1]:.3f}]"
-        out.append(f"| {task_name(x['task'])} | {order(x['avg'])} | {order(x['paper_avg'])} | {r_text(x)} | {mm} |")
+        out.append(f"| {task_name(x['task'])} | {order(x['avg'])} | {order(x['paper_avg'])} | "
+                   f"{with_interval(x['pearson_r'], x['pearson_r_ci'])} | {with_interval(x['mmrv'], x['mmrv_ci'], 3)} |")
     return out
 
 

@@ -265,7 +265,7 @@ def test_shapes_and_orderings_against_the_paper_by_hand():
     assert shapes["dp"]["pearson_r"] == pytest.approx(1.0)  # the paper's curve, exactly
     lo, hi = shapes["dp"]["pearson_r_ci"]
     assert lo <= 1.0 and hi == pytest.approx(1.0)
-    assert shapes["dp"]["best_ms"] == shapes["dp"]["paper_best_ms"] == [80.0, 100.0]  # a tie: both
+    assert shapes["dp"]["peaks"] == {"here": [80.0, 100.0], "paper": [80.0, 100.0]}  # a tie: both
     assert shapes["depth"]["pearson_r"] != shapes["depth"]["pearson_r"]  # a flat paper curve has none
 
     (ordering,) = agreement["orderings"]
