@@ -43,6 +43,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+import math
 from pathlib import Path
 
 import numpy as np
@@ -197,7 +198,8 @@ def pixel_difference(task: str, preset, layout: Layout | None = None, trials: in
 
 def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: list[str]) -> dict:
     """Pearson r and MMRV between the simulators' same-simulator AVG TSR of the variants, per task
-    and over all (r: every (task, variant, exposure) cell; MMRV: the tasks' mean), each with a
+    (r: of three variants or more) and over all (r: every (task, variant, exposure) cell; MMRV:
+    the tasks' mean), each with a
     95% percentile bootstrap interval over the trials (scenes) of each task."""
     a, b = sorted(tables)
     data, used = {}, {}
@@ -220,7 +222,8 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
         r, m = per_task(xa, xb, full)
         stat = lambda i, k: np.nan_to_num(per_task(xa, xb, np.asarray(i, int))[k], nan=0.0)
         out["tasks"][task] = {"variants": used[task], "pearson_r": round(r, 3), "mmrv": round(m, 3),
-                              "pearson_r_ci": bootstrap_interval(lambda i: stat(i, 0), (full,)),
+                              "pearson_r_ci": [math.nan, math.nan] if math.isnan(r)
+                              else bootstrap_interval(lambda i: stat(i, 0), (full,)),
                               "mmrv_ci": bootstrap_interval(lambda i: stat(i, 1), (full,))}
     order = list(data)
 
@@ -544,8 +547,9 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     if ranking is not None:
         md += ["## Do the simulators rank the variants alike?", "",
                f"Each variant trained and evaluated in {ranking['reference']} against the same in {ranking['other']}: "
-               f"Pearson r of the variants' AVG TSR, and MMRV (SimplerEnv; the TSR gaps in {ranking['reference']}, "
-               "0 when the order agrees), 95% bootstrap intervals over the scenes.", ""]
+               "Pearson r of the variants' AVG TSR (of three variants or more: two always correlate ±1), and MMRV "
+               f"(SimplerEnv; the TSR gaps in {ranking['reference']}, 0 when the order agrees), 95% bootstrap "
+               "intervals over the scenes.", ""]
         if ranking["tasks"]:
             md += ["| Task | Variants | Pearson r | MMRV |", "|---|---|---|---|"]
         else:

@@ -598,11 +598,10 @@ def paper_agreement(table: Table, paper: dict) -> dict:
         avgs = lambda i: stack[:, :, np.asarray(i, int)].mean((1, 2))
         trials = np.arange(stack.shape[2])
         ordering = {"task": task, "variants": names, "avg": [round(float(a), 4) for a in avgs(trials)],
-                    "paper_avg": paper_avg.tolist(), "pearson_r": math.nan, "pearson_r_ci": [math.nan, math.nan],
-                    "mmrv": round(mmrv(paper_avg, avgs(trials)), 3),
+                    "paper_avg": paper_avg.tolist(), "pearson_r": round(pearson(avgs(trials), paper_avg), 3),
+                    "pearson_r_ci": [math.nan, math.nan], "mmrv": round(mmrv(paper_avg, avgs(trials)), 3),
                     "mmrv_ci": bootstrap_interval(lambda i: mmrv(paper_avg, avgs(i)), (trials,))}
-        if len(names) >= 3:  # two points always correlate ±1
-            ordering["pearson_r"] = round(pearson(avgs(trials), paper_avg), 3)
+        if not math.isnan(ordering["pearson_r"]):
             ordering["pearson_r_ci"] = bootstrap_interval(
                 lambda i: np.nan_to_num(pearson(avgs(i), paper_avg), nan=0.0), (trials,))
         out["orderings"].append(ordering)

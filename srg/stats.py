@@ -286,8 +286,10 @@ BOOTSTRAP_SEED = 0  # a report is the same every time it is written
 
 
 def pearson(x, y) -> float:
+    """Pearson r; nan where it says nothing: under three points (two always correlate ±1) or a
+    flat set of rates."""
     x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x) < 2 or x.std() == 0 or y.std() == 0:
+    if len(x) < 3 or x.std() == 0 or y.std() == 0:
         return math.nan
     return float(np.corrcoef(x, y)[0, 1])
 

@@ -111,6 +111,21 @@ def test_ranking_agreement_of_same_order_and_its_intervals(root):
     assert ranking["all"]["mmrv"] == 0.0
 
 
+def test_a_task_of_two_variants_has_no_ranking_r_but_its_mmrv(tmp_path):
+    layout = Layout("cpu", tmp_path)
+    two = {k: {v: x for v, x in rates.items() if v != "depth"} for k, rates in RATES.items()}
+    for sim in ("mujoco", "pybullet"):
+        write_rows(layout.episodes(sim), [r for (train, evaluated), rates in two.items() if evaluated == sim
+                                          for v, rate in rates.items() for r in rows_for(train, sim, v, rate)],
+                   EPISODE_FIELDS)
+    task = crosssim_report("cpu", layout)["ranking"]["tasks"]["pickbig"]
+    assert task["variants"] == ["dp", "full"]
+    assert math.isnan(task["pearson_r"]) and all(math.isnan(x) for x in task["pearson_r_ci"])
+    assert task["mmrv"] == 0.0
+    text = layout.crosssim().with_suffix(".md").read_text()
+    assert "| PickBig | 2 | — | 0.000 [0.000, 0.000] |" in text
+
+
 def test_no_cross_simulator_rows_is_an_error(tmp_path):
     layout = Layout("cpu", tmp_path)
     write_rows(layout.episodes("mujoco"), rows_for("mujoco", "mujoco", "dp", 0.5), EPISODE_FIELDS)
@@ -161,6 +176,7 @@ def test_mmrv_and_pearson_on_known_rates():
     assert mmrv([0.1, 0.5, 0.9], [0.2, 0.8, 0.4]) == pytest.approx((0 + 0.4 + 0.4) / 3)
     assert pearson([1, 2, 3], [2, 4, 6]) == pytest.approx(1.0)
     assert math.isnan(pearson([1, 1, 1], [1, 2, 3]))
+    assert math.isnan(pearson([1, 2], [3, 4]))  # two points always correlate ±1
     assert math.isnan(mmrv([0.5], [0.5]))
 
 
