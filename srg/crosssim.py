@@ -43,7 +43,6 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import math
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +50,7 @@ import numpy as np
 from srg.files import read_csv
 from srg.layout import Layout
 from srg.report import percent
-from srg.stats import bootstrap_interval, mmrv, pearson
+from srg.stats import bootstrap_interval, mmrv, pearson, pearson_with_interval
 
 BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
                  "grasp_successes", "steps", "end_reason", "git_commit"]
@@ -219,12 +218,11 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
     out = {"reference": a, "other": b, "tasks": {}}
     for task, (xa, xb) in data.items():
         full = np.arange(xa.shape[2])
-        r, m = per_task(xa, xb, full)
-        stat = lambda i, k: np.nan_to_num(per_task(xa, xb, np.asarray(i, int))[k], nan=0.0)
-        out["tasks"][task] = {"variants": used[task], "pearson_r": round(r, 3), "mmrv": round(m, 3),
-                              "pearson_r_ci": [math.nan, math.nan] if math.isnan(r)
-                              else bootstrap_interval(lambda i: stat(i, 0), (full,)),
-                              "mmrv_ci": bootstrap_interval(lambda i: stat(i, 1), (full,))}
+        stat = lambda i, k: per_task(xa, xb, np.asarray(i, int))[k]
+        r, r_ci = pearson_with_interval(lambda i: stat(i, 0), (full,))
+        out["tasks"][task] = {"variants": used[task], "pearson_r": r, "mmrv": round(stat(full, 1), 3),
+                              "pearson_r_ci": r_ci,
+                              "mmrv_ci": bootstrap_interval(lambda i: np.nan_to_num(stat(i, 1), nan=0.0), (full,))}
     order = list(data)
 
     def overall(*idxs):
@@ -234,9 +232,8 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
         return pearson(cells_a, cells_b), float(mm)
 
     samples = tuple(np.arange(data[t][0].shape[2]) for t in order)
-    r, m = overall(*samples)
-    out["all"] = {"pearson_r": round(r, 3), "mmrv": round(m, 3),
-                  "pearson_r_ci": bootstrap_interval(lambda *i: np.nan_to_num(overall(*i)[0], nan=0.0), samples),
+    r, r_ci = pearson_with_interval(lambda *i: overall(*i)[0], samples)
+    out["all"] = {"pearson_r": r, "mmrv": round(overall(*samples)[1], 3), "pearson_r_ci": r_ci,
                   "mmrv_ci": bootstrap_interval(lambda *i: overall(*i)[1], samples)}
     return out
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +39,7 @@ from srg.camera import EXPOSURES_MS
 from srg.files import read_csv, save_figure, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.stats import (Estimate, bootstrap_interval, clustered_n_eff, estimate, mmrv, paired_difference, pearson,
-                       wilson)
+                       pearson_with_interval, wilson)
 from srg.store import StoreError, duplicate_cells, is_v1, read_rows
 
 METRICS = ("TSR", "GSR")
@@ -597,14 +596,11 @@ def paper_agreement(table: Table, paper: dict) -> dict:
         paper_avg = np.array([models[v][2] for v in names])
         avgs = lambda i: stack[:, :, np.asarray(i, int)].mean((1, 2))
         trials = np.arange(stack.shape[2])
-        ordering = {"task": task, "variants": names, "avg": [round(float(a), 4) for a in avgs(trials)],
-                    "paper_avg": paper_avg.tolist(), "pearson_r": round(pearson(avgs(trials), paper_avg), 3),
-                    "pearson_r_ci": [math.nan, math.nan], "mmrv": round(mmrv(paper_avg, avgs(trials)), 3),
-                    "mmrv_ci": bootstrap_interval(lambda i: mmrv(paper_avg, avgs(i)), (trials,))}
-        if not math.isnan(ordering["pearson_r"]):
-            ordering["pearson_r_ci"] = bootstrap_interval(
-                lambda i: np.nan_to_num(pearson(avgs(i), paper_avg), nan=0.0), (trials,))
-        out["orderings"].append(ordering)
+        r, r_ci = pearson_with_interval(lambda i: pearson(avgs(i), paper_avg), (trials,))
+        out["orderings"].append({"task": task, "variants": names, "avg": [round(float(a), 4) for a in avgs(trials)],
+                                 "paper_avg": paper_avg.tolist(), "pearson_r": r, "pearson_r_ci": r_ci,
+                                 "mmrv": round(mmrv(paper_avg, avgs(trials)), 3),
+                                 "mmrv_ci": bootstrap_interval(lambda i: mmrv(paper_avg, avgs(i)), (trials,))})
     return out
 
 
@@ -616,9 +612,8 @@ def curve_agreement(rates, other) -> dict:
     rates, other = np.asarray(rates, float), np.asarray(other, float)
     curve = lambda x, i: x[:, np.asarray(i, int)].mean(1) if x.ndim == 2 else x
     r = lambda i: pearson(curve(rates, i), curve(other, i))
-    trials = np.arange(rates.shape[1])
-    return {"pearson_r": round(r(trials), 3),
-            "pearson_r_ci": bootstrap_interval(lambda i: np.nan_to_num(r(i), nan=0.0), (trials,))}
+    r, r_ci = pearson_with_interval(r, (np.arange(rates.shape[1]),))
+    return {"pearson_r": r, "pearson_r_ci": r_ci}
 
 
 def peaks(curve) -> list[float]:

@@ -306,6 +306,15 @@ def mmrv(reference, other) -> float:
     return float(np.mean(worst))
 
 
+def pearson_with_interval(r_of, samples: tuple) -> tuple[float, list[float]]:
+    """`r_of(*samples)`, rounded, and its 95% bootstrap interval, a resample without an r (a flat
+    set of rates) counted as 0; no interval where the r itself is undefined."""
+    r = r_of(*samples)
+    if math.isnan(r):
+        return math.nan, [math.nan, math.nan]
+    return round(r, 3), bootstrap_interval(lambda *i: np.nan_to_num(r_of(*i), nan=0.0), samples)
+
+
 def bootstrap_interval(statistic, samples: tuple) -> list[float]:
     """95% percentile bootstrap interval of `statistic(*resampled)`, each of `samples` (the trial
     indices of one task) resampled on its own; [nan, nan] when no sample has two members. The
