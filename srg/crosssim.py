@@ -27,7 +27,8 @@ The evidence, each from its own file, read by the report:
   other simulator flips; per task and over all cells, with percentile bootstrap intervals over
   scenes (scipy.stats.bootstrap, the trials of each task resampled). And whether each
   variant's exposure curve keeps its shape: the Pearson r of its ten TSR rates in one simulator
-  with the same in the other, paired over the trials, and where each curve peaks.
+  with the same in the other, paired over the trials, and where each curve peaks. Every r is
+  corrected for the trials' noise, which pulls an observed r toward 0 (srg.stats).
 - Floor and ceiling per task and simulator pair (`srg bounds`, results/<preset>/<sim>/bounds.csv),
   as RoboVerse's benchmark places its policies: the expert's demonstration of each test seed,
   recorded in the source simulator, replayed open loop in the evaluating one (`replay`, the
@@ -50,7 +51,7 @@ import numpy as np
 from srg.files import read_csv
 from srg.layout import Layout
 from srg.report import percent
-from srg.stats import bootstrap_interval, mmrv, pearson, pearson_with_interval
+from srg.stats import bootstrap_interval, mmrv, pearson_agreement
 
 BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
                  "grasp_successes", "steps", "end_reason", "git_commit"]
@@ -198,8 +199,9 @@ def pixel_difference(task: str, preset, layout: Layout | None = None, trials: in
 def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: list[str]) -> dict:
     """Pearson r and MMRV between the simulators' same-simulator AVG TSR of the variants, per task
     (r: of three variants or more) and over all (r: every (task, variant, exposure) cell; MMRV:
-    the tasks' mean), each with a
-    95% percentile bootstrap interval over the trials (scenes) of each task."""
+    the tasks' mean). Each r observed and corrected for the trials' noise
+    (`srg.stats.pearson_agreement`), the corrected r and MMRV with a 95% percentile bootstrap
+    interval over the trials (scenes) of each task, the same trials in both simulators."""
     a, b = sorted(tables)
     data, used = {}, {}
     for task in tasks:
@@ -211,30 +213,25 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
     if not data:
         return {"reference": a, "other": b, "tasks": {}, "all": None}
 
-    def per_task(xa, xb, idx):
-        ra, rb = xa[:, :, idx].mean((1, 2)), xb[:, :, idx].mean((1, 2))
-        return pearson(ra, rb), mmrv(ra, rb)
+    def task_mmrv(xa, xb, idx):
+        return mmrv(xa[:, :, idx].mean((1, 2)), xb[:, :, idx].mean((1, 2)))
 
     out = {"reference": a, "other": b, "tasks": {}}
-    for task, (xa, xb) in data.items():
+    for task, (xa, xb) in data.items():  # (variants, exposures, trials)
         full = np.arange(xa.shape[2])
-        stat = lambda i, k: per_task(xa, xb, np.asarray(i, int))[k]
-        r, r_ci = pearson_with_interval(lambda i: stat(i, 0), (full,))
-        out["tasks"][task] = {"variants": used[task], "pearson_r": r, "mmrv": round(stat(full, 1), 3),
-                              "pearson_r_ci": r_ci,
-                              "mmrv_ci": bootstrap_interval(lambda i: np.nan_to_num(stat(i, 1), nan=0.0), (full,))}
+        out["tasks"][task] = {"variants": used[task], **pearson_agreement(xa.mean(1), xb.mean(1)),
+                              "mmrv": round(task_mmrv(xa, xb, full), 3),
+                              "mmrv_ci": bootstrap_interval(
+                                  lambda i: np.nan_to_num(task_mmrv(xa, xb, np.asarray(i, int)), nan=0.0), (full,))}
     order = list(data)
 
-    def overall(*idxs):
-        cells_a = np.concatenate([data[t][0][:, :, np.asarray(i, int)].mean(2).ravel() for t, i in zip(order, idxs)])
-        cells_b = np.concatenate([data[t][1][:, :, np.asarray(i, int)].mean(2).ravel() for t, i in zip(order, idxs)])
-        mm = np.nanmean([per_task(*data[t], np.asarray(i, int))[1] for t, i in zip(order, idxs)])
-        return pearson(cells_a, cells_b), float(mm)
+    def mean_mmrv(*idxs):
+        return float(np.nanmean([task_mmrv(*data[t], np.asarray(i, int)) for t, i in zip(order, idxs)]))
 
+    cells = lambda k: [data[t][k].reshape(-1, data[t][k].shape[2]) for t in order]  # (variant × exposure, trials)
     samples = tuple(np.arange(data[t][0].shape[2]) for t in order)
-    r, r_ci = pearson_with_interval(lambda *i: overall(*i)[0], samples)
-    out["all"] = {"pearson_r": r, "mmrv": round(overall(*samples)[1], 3), "pearson_r_ci": r_ci,
-                  "mmrv_ci": bootstrap_interval(lambda *i: overall(*i)[1], samples)}
+    out["all"] = {**pearson_agreement(cells(0), cells(1)), "mmrv": round(mean_mmrv(*samples), 3),
+                  "mmrv_ci": bootstrap_interval(mean_mmrv, samples)}
     return out
 
 
@@ -461,7 +458,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
     simulators' episodes.csv, bounds.csv and pixel files."""
     from srg.files import write_text_atomic
-    from srg.report import Table, display_names, ordered_variants, peaks_text, with_interval
+    from srg.report import (R_CORRECTED_TEXT, Table, display_names, ordered_variants, peaks_text, r_cells,
+                            with_interval)
     from srg.sim import SIMULATORS
     from srg.store import read_rows
 
@@ -544,35 +542,35 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     if ranking is not None:
         md += ["## Do the simulators rank the variants alike?", "",
                f"Each variant trained and evaluated in {ranking['reference']} against the same in {ranking['other']}: "
-               "Pearson r of the variants' AVG TSR (of three variants or more: two always correlate ±1), and MMRV "
-               f"(SimplerEnv; the TSR gaps in {ranking['reference']}, 0 when the order agrees), 95% bootstrap "
-               "intervals over the scenes.", ""]
+               "Pearson r of the variants' AVG TSR (of three variants or more: two always correlate ±1; over all, of "
+               f"every task, variant and exposure cell), and MMRV (SimplerEnv; the TSR gaps in {ranking['reference']}, "
+               "0 when the order agrees; over all, the tasks' mean). " + R_CORRECTED_TEXT + " MMRV is as observed, "
+               "its interval the same bootstrap's.", ""]
         if ranking["tasks"]:
-            md += ["| Task | Variants | Pearson r | MMRV |", "|---|---|---|---|"]
+            md += ["| Task | Variants | Pearson r: corrected [95%] | observed | MMRV |", "|---|---|---|---|---|"]
         else:
             md += ["Not measured yet: no task has two variants trained and evaluated in both simulators."]
         for task, r in ranking["tasks"].items():
-            md.append(f"| {task_name(task)} | {len(r['variants'])} | {with_interval(r['pearson_r'], r['pearson_r_ci'])} "
+            md.append(f"| {task_name(task)} | {len(r['variants'])} | {r_cells(r)} "
                       f"| {with_interval(r['mmrv'], r['mmrv_ci'], 3)} |")
         if ranking["all"]:
             a = ranking["all"]
-            md.append(f"| all cells | | {with_interval(a['pearson_r'], a['pearson_r_ci'])} "
-                      f"| {with_interval(a['mmrv'], a['mmrv_ci'], 3)} |")
+            md.append(f"| all cells | | {r_cells(a)} | {with_interval(a['mmrv'], a['mmrv_ci'], 3)} |")
         md.append("")
     if shapes is not None:
         a, b = sorted(same)
         md += ["## Do the exposure curves keep their shape?", "",
                f"Each variant's ten exposure rates (TSR), trained and evaluated in {a}, against the same in {b}: "
-               "Pearson r, with a 95% bootstrap interval over the scenes (the same trials in both), and the "
-               "exposures each curve peaks at. A high r says that where the exposure hurts survives the change of "
-               "simulator, whatever the levels.", ""]
+               "Pearson r (the same trials in both), and the exposures each curve peaks at. A high r says that where "
+               "the exposure hurts survives the change of simulator, whatever the levels. " + R_CORRECTED_TEXT, ""]
         if shapes:
-            md += [f"| Task | Variant | Pearson r | peak (ms): {a} / {b} |", "|---|---|---|---|"]
+            md += [f"| Task | Variant | Pearson r: corrected [95%] | observed | peak (ms): {a} / {b} |",
+                   "|---|---|---|---|---|"]
         else:
             md += ["Not measured yet: no variant has every exposure of every trial in both simulators."]
         for x in shapes:
             md.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | "
-                      f"{with_interval(x['pearson_r'], x['pearson_r_ci'])} | {peaks_text(x['peaks'], (a, b))} |")
+                      f"{r_cells(x)} | {peaks_text(x['peaks'], (a, b))} |")
         md.append("")
     md += episode_ends_markdown(tables, tasks, variants)
     verdict, numbers = full_drops_least(tables, tasks, variants)

@@ -38,8 +38,8 @@ import numpy as np
 from srg.camera import EXPOSURES_MS
 from srg.files import read_csv, save_figure, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
-from srg.stats import (Estimate, bootstrap_interval, clustered_n_eff, estimate, mmrv, paired_difference, pearson,
-                       pearson_with_interval, wilson)
+from srg.stats import (Estimate, bootstrap_interval, clustered_n_eff, estimate, mmrv, paired_difference,
+                       pearson_agreement, wilson)
 from srg.store import StoreError, duplicate_cells, is_v1, read_rows
 
 METRICS = ("TSR", "GSR")
@@ -573,8 +573,10 @@ def paper_agreement(table: Table, paper: dict) -> dict:
     """How far the models' TSR follows the paper's, beyond the cell-by-cell differences: per model,
     the Pearson r of its ten exposure rates with the paper's (the shape of the curve) and the best
     exposure in each; per task, the Pearson r and MMRV (the paper as the reference) of the
-    models' AVGs (the ordering). Each r and MMRV with a 95% percentile bootstrap interval over
-    the trials (scenes), which every model and exposure share; the paper's numbers are fixed.
+    models' AVGs (the ordering). Each r observed and corrected for the trials' noise
+    (`srg.stats.pearson_agreement`), the corrected r and MMRV with a 95% percentile bootstrap
+    interval over the trials (scenes), which every model and exposure share; the paper's numbers
+    are fixed.
     Only models with every exposure of every trial (and a row in the paper) count."""
     task_name, variant_name, _ = display_names()
     out = {"shapes": [], "orderings": []}
@@ -596,30 +598,43 @@ def paper_agreement(table: Table, paper: dict) -> dict:
         paper_avg = np.array([models[v][2] for v in names])
         avgs = lambda i: stack[:, :, np.asarray(i, int)].mean((1, 2))
         trials = np.arange(stack.shape[2])
-        r, r_ci = pearson_with_interval(lambda i: pearson(avgs(i), paper_avg), (trials,))
         out["orderings"].append({"task": task, "variants": names, "avg": [round(float(a), 4) for a in avgs(trials)],
-                                 "paper_avg": paper_avg.tolist(), "pearson_r": r, "pearson_r_ci": r_ci,
+                                 "paper_avg": paper_avg.tolist(), **pearson_agreement(stack.mean(1), paper_avg),
                                  "mmrv": round(mmrv(paper_avg, avgs(trials)), 3),
                                  "mmrv_ci": bootstrap_interval(lambda i: mmrv(paper_avg, avgs(i)), (trials,))})
     return out
 
 
 def curve_agreement(rates, other) -> dict:
-    """Pearson r between a model's exposure curve and another's, with a 95% percentile bootstrap
-    interval over the trials: `rates` is (exposures, trials) of per-trial outcomes; `other` is a
-    fixed curve (the paper's) or a matrix of the same trials (the same model or task in another
-    simulator, its columns resampled with the same indices: the scenes are paired)."""
-    rates, other = np.asarray(rates, float), np.asarray(other, float)
-    curve = lambda x, i: x[:, np.asarray(i, int)].mean(1) if x.ndim == 2 else x
-    r = lambda i: pearson(curve(rates, i), curve(other, i))
-    r, r_ci = pearson_with_interval(r, (np.arange(rates.shape[1]),))
-    return {"pearson_r": r, "pearson_r_ci": r_ci}
+    """Pearson r between a model's exposure curve and another's, observed and corrected for the
+    trials' noise with its 95% bootstrap interval over the trials (`srg.stats.pearson_agreement`):
+    `rates` is (exposures, trials) of per-trial outcomes; `other` is a fixed curve (the paper's)
+    or a matrix of the same trials (the same model or task in another simulator, its columns
+    resampled with the same indices: the scenes are paired)."""
+    return pearson_agreement(np.asarray(rates, float), np.asarray(other, float))
 
 
 def peaks(curve) -> list[float]:
     """The exposures at a curve's maximum (all of them when several tie)."""
     curve = np.round(np.asarray(curve, float), 9)
     return [float(e) for e, r in zip(EXPOSURES_MS, curve) if r == curve.max()]
+
+
+# What the reports say of every r they give (`srg.stats.pearson_agreement`).
+R_CORRECTED_TEXT = (
+    "Each r corrected for the trials' noise, which pulls an observed r toward 0 however alike the true "
+    "rates are (Spearman's correction for attenuation: the spreads and the covariance less the part the "
+    "trials alone contribute), with a 95% percentile bootstrap interval over the trials (scenes); the "
+    "observed r beside it. The interval can lie below the corrected r: a resample's own truth is the "
+    "observed, noisy set of rates; it covers the true r in about 92% of synthetic sweeps "
+    "(results/checks/r_coverage.json). \"—\": no r, the points being flat within their trial noise "
+    "(or under three).")
+
+
+def r_cells(x: dict) -> str:
+    """Two table cells: the corrected r with its interval, and the observed r."""
+    observed = "—" if x["pearson_r"] != x["pearson_r"] else f"{x['pearson_r']:.2f}"
+    return f"{with_interval(x['pearson_r_corrected'], x['pearson_r_corrected_ci'])} | {observed}"
 
 
 def with_interval(value: float, interval, digits: int = 2) -> str:
@@ -642,24 +657,26 @@ def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
            "task, the models by AVG here and in the paper, the Pearson r of the AVGs (with three models or more) "
            "and MMRV (SimplerEnv's mean maximum rank violation, the paper as the reference: per model, the largest "
            "paper AVG gap to a model whose order with it is flipped here, averaged, as a fraction; 0 when the "
-           "order agrees). Each with a 95% percentile bootstrap interval over the trials (scenes); a model of "
-           "several training seeds averages them trial by trial, so its interval leaves the seeds' luck out. "
+           "order agrees). " + R_CORRECTED_TEXT + " MMRV is as observed, its interval the same bootstrap's. A model "
+           "of several training seeds averages them trial by trial, so its intervals leave the seeds' luck out. "
            "Models with every exposure of every trial only.", ""]
     if not agreement["shapes"]:
         return out + ["Not measured yet: no model has every exposure of every trial and a row in the paper."]
-    out += ["| Task | Model | r with the paper's curve | peak (ms): here / paper |", "|---|---|---|---|"]
+    out += ["| Task | Model | r with the paper's curve: corrected [95%] | observed | peak (ms): here / paper |",
+            "|---|---|---|---|---|"]
     for x in agreement["shapes"]:
-        out.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | "
-                   f"{with_interval(x['pearson_r'], x['pearson_r_ci'])} | {peaks_text(x['peaks'], ('here', 'paper'))} |")
+        out.append(f"| {task_name(x['task'])} | {variant_name(x['variant'])} | {r_cells(x)} | "
+                   f"{peaks_text(x['peaks'], ('here', 'paper'))} |")
     out += [""]
     if not agreement["orderings"]:
         return out + ["Orderings: not measured yet, no task has two such models."]
-    out += ["| Task | here, best first | paper, best first | r of the AVGs | MMRV |", "|---|---|---|---|---|"]
+    out += ["| Task | here, best first | paper, best first | r of the AVGs: corrected [95%] | observed | MMRV |",
+            "|---|---|---|---|---|---|"]
     for x in agreement["orderings"]:
         order = lambda avgs: " > ".join(f"{variant_name(v)} {100 * a:.0f}" for a, v in
                                         sorted(zip(avgs, x["variants"]), key=lambda p: -p[0]))
         out.append(f"| {task_name(x['task'])} | {order(x['avg'])} | {order(x['paper_avg'])} | "
-                   f"{with_interval(x['pearson_r'], x['pearson_r_ci'])} | {with_interval(x['mmrv'], x['mmrv_ci'], 3)} |")
+                   f"{r_cells(x)} | {with_interval(x['mmrv'], x['mmrv_ci'], 3)} |")
     return out
 
 

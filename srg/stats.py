@@ -306,13 +306,96 @@ def mmrv(reference, other) -> float:
     return float(np.mean(worst))
 
 
-def pearson_with_interval(r_of, samples: tuple) -> tuple[float, list[float]]:
-    """`r_of(*samples)`, rounded, and its 95% bootstrap interval, a resample without an r (a flat
-    set of rates) counted as 0; no interval where the r itself is undefined."""
-    r = r_of(*samples)
-    if math.isnan(r):
-        return math.nan, [math.nan, math.nan]
-    return round(r, 3), bootstrap_interval(lambda *i: np.nan_to_num(r_of(*i), nan=0.0), samples)
+# The r of a shape or an ordering is taken between rates that are each a mean of N trials, and
+# the trials' noise (a TSR of 20 trials has σ up to 0.11) spreads the points the way a real
+# difference between them would, with nothing shared between the two sets: it pulls r toward 0.
+# Where a curve's true spread across the exposures is small next to that noise, as for most of
+# this harness's curves, the observed r of two curves of exactly the same shape is far below 1,
+# and a bootstrap of it, which adds the noise again, lies lower still: where the true curves
+# vary, its 95% interval covers the true r in 0% to 77% of synthetic sweeps
+# (results/checks/r_coverage.json). The r this module reports is corrected for that attenuation
+# (Spearman's correction): each spread and the covariance less the part the trials' noise alone
+# contributes, estimated from the same trials. Its percentile interval covers 91-96% in those
+# designs (78% where the curve barely rises above its noise). A resample's own truth is the
+# observed, noisy curve, so the interval can lie below the corrected r.
+
+
+def _blocks(rates) -> list[np.ndarray]:
+    """A (points, trials) array of per-trial outcomes, or a list of such blocks of separate
+    trials (one per task), as float arrays."""
+    return [np.asarray(b, float) for b in (rates if isinstance(rates, (list, tuple)) else [rates])]
+
+
+def _spread(xs: list[np.ndarray], ys: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The covariance over the points of two sets of trial means (the population form, as a set
+    of rates is all the points there are), and its expectation under the trials' noise alone.
+    Blocks are (..., points, trials), paired block by block (the same trials); the noise of the
+    means has covariance Σ = C / N (C the trials' covariance), and the noise's covariance over
+    P points has expectation (tr Σ − 1ᵀΣ1 / P) / P."""
+    mx = np.concatenate([b.mean(-1) for b in xs], -1)
+    my = np.concatenate([b.mean(-1) for b in ys], -1)
+    points = mx.shape[-1]
+    s = ((mx - mx.mean(-1, keepdims=True)) * (my - my.mean(-1, keepdims=True))).mean(-1)
+    trace, total = 0.0, 0.0
+    for bx, by in zip(xs, ys):
+        n = bx.shape[-1]
+        dx, dy = bx - bx.mean(-1, keepdims=True), by - by.mean(-1, keepdims=True)
+        trace = trace + (dx * dy).sum((-2, -1)) / (n - 1) / n
+        total = total + (dx.sum(-2) * dy.sum(-2)).sum(-1) / (n - 1) / n
+    return s, (trace - total / points) / points
+
+
+def _corrected_r(xs, ys, fixed, at_limit: bool):
+    """The noise-corrected r of `xs` with the paired blocks `ys` or with a `fixed` set of rates.
+    Where a corrected spread is not positive the points are flat within their noise and there is
+    no r: nan, or with `at_limit` (a bootstrap resample) the sign of the corrected covariance,
+    the value r tends to as that spread falls to 0, so such resamples widen the interval to a
+    bound, as a curve no different from flat should."""
+    sxx, nxx = _spread(xs, xs)
+    if fixed is None:
+        syy, nyy = _spread(ys, ys)
+        sxy, nxy = _spread(xs, ys)
+    else:
+        f = fixed - fixed.mean()
+        mx = np.concatenate([b.mean(-1) for b in xs], -1)
+        syy, nyy = float((f * f).mean()), 0.0
+        sxy, nxy = ((mx - mx.mean(-1, keepdims=True)) * f).mean(-1), 0.0
+    vx, vy, c = sxx - nxx, syy - nyy, sxy - nxy
+    ok = (vx > 0) & (vy > 0)
+    r = np.clip(c / np.sqrt(np.where(ok, vx * vy, 1.0)), -1.0, 1.0)
+    return np.where(ok, r, np.sign(c) if at_limit else np.nan)
+
+
+def pearson_agreement(x, y) -> dict:
+    """How far two sets of rates agree: `x` a (points, trials) array of per-trial outcomes (or a
+    list of such blocks, each of its own trials), `y` either blocks of the same shapes and trials
+    (paired: the same scenes in the other simulator) or a fixed set of rates, one per point (the
+    paper's). Gives the observed Pearson r of the trial means, the noise-corrected r (the r of
+    the true rates, estimated) and its 95% percentile bootstrap interval over the trials, each
+    block's trials resampled on their own; nan and no interval where an r is undefined (under
+    three points, or points flat within their noise)."""
+    xs = _blocks(x)
+    paired = any(np.ndim(b) == 2 for b in (y if isinstance(y, (list, tuple)) else [y]))
+    ys = _blocks(y) if paired else None
+    fixed = None if paired else np.asarray(y, float)
+    mx = np.concatenate([b.mean(-1) for b in xs])
+    observed = pearson(mx, np.concatenate([b.mean(-1) for b in ys]) if paired else fixed)
+    nan = {"pearson_r": math.nan, "pearson_r_corrected": math.nan, "pearson_r_corrected_ci": [math.nan, math.nan]}
+    if len(mx) < 3 or any(b.shape[-1] < 2 for b in xs):
+        return {**nan, "pearson_r": round(observed, 3)}
+    corrected = float(_corrected_r(xs, ys, fixed, at_limit=False))
+    if math.isnan(corrected):
+        return {**nan, "pearson_r": round(observed, 3)}
+
+    def statistic(*indices, axis=-1):
+        take = lambda blocks: [np.moveaxis(b[:, i], 0, -2) for b, i in zip(blocks, indices)]
+        return _corrected_r(take(xs), take(ys) if paired else None, fixed, at_limit=True)
+
+    res = stats.bootstrap(tuple(np.arange(b.shape[-1]) for b in xs), statistic, vectorized=True, paired=False,
+                          n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
+                          rng=np.random.default_rng(BOOTSTRAP_SEED))
+    ci = [round(float(res.confidence_interval.low), 3), round(float(res.confidence_interval.high), 3)]
+    return {"pearson_r": round(observed, 3), "pearson_r_corrected": round(corrected, 3), "pearson_r_corrected_ci": ci}
 
 
 def bootstrap_interval(statistic, samples: tuple) -> list[float]:

@@ -166,3 +166,74 @@ def drop_contrast_coverage(design: Design, drop_sd: float, draws: int = 1000, se
     return {"metric": design.metric, "seeds": design.seeds, "seed_sd": design.seed_sd, "drop_sd": drop_sd,
             "drops": list(drops), "truth": round(truth, 5), "draws": draws, "coverage": covered / draws,
             "mean_width": round(float(np.mean(widths)), 4)}
+
+
+# -------------------------------------------------------- the r of two curves (shapes, rankings)
+
+# A curve that rises with the exposure, for a shape that is not the DP-like one.
+RISING_EFFECT = tuple(float(x) for x in np.round(np.linspace(-1.5, 1.0, len(EXPOSURES_MS)), 3))
+
+
+@dataclass(frozen=True)
+class ShapeDesign:
+    """Two exposure curves (TSR) whose agreement a report measures by a Pearson r: a model's, of
+    per-exposure logits `effect` around `logit`, against either a second model's on the same
+    scenes (`other_effect` around `other_logit`: the same variant in the other simulator) or a
+    fixed curve of rates (`fixed`: the paper's). `scale` multiplies the model's effect: the
+    smaller it is, the less the true curve varies next to the trials' noise."""
+    effect: tuple = EXPOSURE_EFFECT
+    logit: float = 0.5
+    scale: float = 1.0
+    other_effect: tuple | None = None
+    other_logit: float = 0.5
+    fixed: tuple | None = None
+    scene_sd: float = 1.0
+    trials: int = 20
+
+    def curves(self, scene: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Per-(exposure, scene) success probabilities of the model and of the other, if any."""
+        own = expit(self.logit + self.scale * np.asarray(self.effect)[:, None] + scene[None, :])
+        if self.other_effect is None:
+            return own, None
+        return own, expit(self.other_logit + np.asarray(self.other_effect)[:, None] + scene[None, :])
+
+
+def true_shape_r(design: ShapeDesign, samples: int = 200_000, seed: int = 12345) -> float:
+    """The Pearson r of the two expected curves (over scenes), by Monte Carlo."""
+    from srg.stats import pearson
+
+    own, other = design.curves(np.random.default_rng(seed).normal(0.0, design.scene_sd, samples))
+    return pearson(own.mean(1), other.mean(1) if other is not None else design.fixed)
+
+
+def draw_shape(rng, design: ShapeDesign) -> tuple[np.ndarray, object]:
+    """One sweep's per-trial outcomes of the model, (exposures, trials), and of the other model
+    on the same scenes or the fixed curve."""
+    own, other = design.curves(rng.normal(0.0, design.scene_sd, design.trials))
+    x = (rng.random(own.shape) < own).astype(float)
+    return x, (rng.random(other.shape) < other).astype(float) if other is not None else np.asarray(design.fixed)
+
+
+def shape_coverage(design: ShapeDesign, draws: int = 400, seed: int = 0) -> dict:
+    """How often the 95% interval of the noise-corrected r (`srg.stats.pearson_agreement`) covers
+    the true r, among the draws that have one (the others report no r: their curve is flat
+    within its noise); with the share of those, the mean width, and the mean observed r."""
+    from srg.stats import pearson_agreement
+
+    rng = np.random.default_rng(seed)
+    truth = true_shape_r(design)
+    covered, defined, widths, observed = 0, 0, [], []
+    for _ in range(draws):
+        r = pearson_agreement(*draw_shape(rng, design))
+        observed.append(r["pearson_r"])
+        lo, hi = r["pearson_r_corrected_ci"]
+        if not np.isnan(r["pearson_r_corrected"]):
+            defined += 1
+            covered += lo <= truth <= hi
+            widths.append(hi - lo)
+    return {"effect": "exposure" if design.effect == EXPOSURE_EFFECT else "rising", "scale": design.scale,
+            "logit": design.logit, "against": "fixed curve" if design.fixed is not None else "paired curve",
+            "truth": round(truth, 4), "draws": draws, "coverage": covered / max(defined, 1),
+            "undefined_share": round(1 - defined / draws, 4),
+            "mean_width": round(float(np.mean(widths)), 4) if widths else None,
+            "mean_observed_r": round(float(np.nanmean(observed)), 4)}

@@ -106,8 +106,11 @@ def test_ranking_agreement_of_same_order_and_its_intervals(root):
     assert task["variants"] == ["dp", "depth", "full"]
     assert task["pearson_r"] == pytest.approx(pearson([0.5, 0.6, 0.9], [0.4, 0.55, 0.85]), abs=1e-3)
     assert task["mmrv"] == 0.0  # the same order in both simulators
-    lo, hi = task["pearson_r_ci"]
-    assert lo <= task["pearson_r"] <= hi
+    # The trials' noise only lowers an r: corrected for it, two nearly parallel sets of rates
+    # correlate 1 (clipped), and the resamples' r lie below.
+    assert task["pearson_r_corrected"] == 1.0
+    lo, hi = task["pearson_r_corrected_ci"]
+    assert -1 <= lo < task["pearson_r"] and hi == 1.0
     assert ranking["all"]["mmrv"] == 0.0
 
 
@@ -120,10 +123,11 @@ def test_a_task_of_two_variants_has_no_ranking_r_but_its_mmrv(tmp_path):
                    EPISODE_FIELDS)
     task = crosssim_report("cpu", layout)["ranking"]["tasks"]["pickbig"]
     assert task["variants"] == ["dp", "full"]
-    assert math.isnan(task["pearson_r"]) and all(math.isnan(x) for x in task["pearson_r_ci"])
+    assert math.isnan(task["pearson_r"]) and math.isnan(task["pearson_r_corrected"])
+    assert all(math.isnan(x) for x in task["pearson_r_corrected_ci"])
     assert task["mmrv"] == 0.0
     text = layout.crosssim().with_suffix(".md").read_text()
-    assert "| PickBig | 2 | — | 0.000 [0.000, 0.000] |" in text
+    assert "| PickBig | 2 | — | — | 0.000 [0.000, 0.000] |" in text
 
 
 def test_no_cross_simulator_rows_is_an_error(tmp_path):
@@ -263,11 +267,12 @@ def test_exposure_curves_compared_across_the_simulators(tmp_path):
     assert shapes["dp"]["pearson_r"] == pytest.approx(pearson(rise, [k // 2 for k in rise]), abs=1e-3)
     assert shapes["depth"]["pearson_r"] == pytest.approx(-1.0)  # the same curve, reversed
     for x in shapes.values():
-        lo, hi = x["pearson_r_ci"]
+        assert x["pearson_r_corrected"] == x["pearson_r"]  # ±1 already: the correction only clips
+        lo, hi = x["pearson_r_corrected_ci"]
         assert -1 <= lo <= hi <= 1
     # The curves are straight lines only on all the trials: a resample bends them, so its r is
     # inside ±1 and the intervals open away from the bound.
-    assert shapes["dp"]["pearson_r_ci"][0] < 1.0 and shapes["depth"]["pearson_r_ci"][1] > -1.0
+    assert shapes["dp"]["pearson_r_corrected_ci"][0] < 1.0 and shapes["depth"]["pearson_r_corrected_ci"][1] > -1.0
     assert shapes["depth"]["peaks"] == {"mujoco": [170.0], "pybullet": [10.0]}
     text = layout.crosssim().with_suffix(".md").read_text()
     assert "## Do the exposure curves keep their shape?" in text and "| PickBig | +Depth | -1.00" in text

@@ -3,6 +3,7 @@ by hand), missing cells stay missing, splits and protocols are never mixed, ever
 is written."""
 
 import csv
+import math
 
 import numpy as np
 import pytest
@@ -263,10 +264,14 @@ def test_shapes_and_orderings_against_the_paper_by_hand():
     shapes = {x["variant"]: x for x in agreement["shapes"]}
     assert set(shapes) == {"dp", "depth", "full"}
     assert shapes["dp"]["pearson_r"] == pytest.approx(1.0)  # the paper's curve, exactly
-    lo, hi = shapes["dp"]["pearson_r_ci"]
-    assert lo <= 1.0 and hi == pytest.approx(1.0)
+    # Corrected for the trials' noise, the r of a curve that observed already correlates 1 is
+    # clipped at 1; its resamples bend it, so the interval opens below.
+    assert shapes["dp"]["pearson_r_corrected"] == pytest.approx(1.0)
+    lo, hi = shapes["dp"]["pearson_r_corrected_ci"]
+    assert lo < 1.0 and hi == pytest.approx(1.0)
     assert shapes["dp"]["peaks"] == {"here": [80.0, 100.0], "paper": [80.0, 100.0]}  # a tie: both
-    assert shapes["depth"]["pearson_r"] != shapes["depth"]["pearson_r"]  # a flat paper curve has none
+    assert math.isnan(shapes["depth"]["pearson_r"])  # a flat paper curve has none
+    assert math.isnan(shapes["depth"]["pearson_r_corrected"]) and all(map(math.isnan, shapes["depth"]["pearson_r_corrected_ci"]))
 
     (ordering,) = agreement["orderings"]
     ours, theirs = [0.5, 0.2, 0.7], [0.5, 0.8, 0.6]  # AVGs of dp, depth, full

@@ -5,12 +5,14 @@ draws each, the 95% interval must cover the truth in 93-97% of them (a correct i
 outside that band about once in 250 such tests; a naive one, treating 200 episodes of an AVG as
 independent, lands far below it, as the first test shows)."""
 
+import math
+
 import numpy as np
 import pytest
 
 from srg.camera import EXPOSURES_MS
 from srg.stats import estimate, paired_difference, wilson
-from srg.synthetic import Design, coverage, draw, true_value
+from srg.synthetic import EXPOSURE_EFFECT, Design, ShapeDesign, coverage, draw, shape_coverage, true_value
 
 
 def _in_band(result):
@@ -151,3 +153,42 @@ def test_satterthwaite_keeps_at_least_the_fewest_degrees_of_freedom_of_its_posit
     assert _satterthwaite([(1e-4, 19)]) == pytest.approx(19.0)
     one, two = (0.01, 19), (0.01, 19)
     assert _satterthwaite([one, two]) == pytest.approx(38.0)  # the formula itself where it is sound
+
+
+# The r of two curves (shapes, rankings): the trials' noise pulls an observed r toward 0, so the
+# reports correct it for that noise (srg.stats.pearson_agreement). Its percentile bootstrap
+# interval covers about 92% at 20 trials (results/checks/r_coverage.json: 91.5-96% over nine
+# designs, 78% where the curve barely rises above its noise), so the band here is 88-98% over
+# 300 draws.
+PAPER_DP_PICKBIG = (0.09, 0.19, 0.27, 0.53, 0.59, 0.87, 0.68, 0.39, 0.33, 0.28)
+
+
+@pytest.mark.parametrize("design", [ShapeDesign(fixed=PAPER_DP_PICKBIG),
+                                    ShapeDesign(other_effect=EXPOSURE_EFFECT, other_logit=-0.5)],
+                         ids=["against the paper's curve", "against the same shape on the same scenes"])
+def test_the_noise_corrected_r_covers_the_true_r_where_the_observed_r_falls_short(design):
+    result = shape_coverage(design, draws=300, seed=11)
+    assert 0.88 <= result["coverage"] <= 0.98, result
+    assert result["undefined_share"] == 0.0, result  # these curves rise well above their noise
+    assert result["mean_observed_r"] < result["truth"] - 0.09, result  # why the correction
+
+
+def test_a_flat_curve_often_has_no_r_and_otherwise_a_wide_interval_and_an_exact_line_keeps_its_r():
+    from srg.stats import pearson_agreement
+
+    rng = np.random.default_rng(12)
+    results = [pearson_agreement((rng.random((10, 20)) < 0.5).astype(float), np.linspace(0, 1, 10))
+               for _ in range(100)]  # ten exposures of one true rate: no shape at all
+    undefined = [r for r in results if math.isnan(r["pearson_r_corrected"])]
+    assert all(all(map(math.isnan, r["pearson_r_corrected_ci"])) for r in undefined)
+    assert 0.3 <= len(undefined) / len(results) <= 0.8  # its spread is at or below the noise's about half the time
+    widths = [r["pearson_r_corrected_ci"][1] - r["pearson_r_corrected_ci"][0] for r in results if r not in undefined]
+    assert np.mean(widths) > 1.0
+    assert not any(math.isnan(r["pearson_r"]) for r in results)  # the observed r exists, and says nothing
+    # first k of 20 trials succeed at the k-th exposure: a straight line, against itself reversed
+    line = np.array([[float(i < k) for i in range(20)] for k in range(0, 20, 2)])
+    assert pearson_agreement(line, line[::-1])["pearson_r_corrected"] == -1.0
+    # blocks of separate trials (two tasks) pair block by block; under three points there is no r
+    two = pearson_agreement([line[:5], line[5:, :10]], [line[:5], line[5:, :10]])
+    assert two["pearson_r_corrected"] == 1.0 and two["pearson_r_corrected_ci"][1] == 1.0
+    assert math.isnan(pearson_agreement(line[:2], [0.0, 1.0])["pearson_r_corrected"])
