@@ -458,7 +458,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
     simulators' episodes.csv, bounds.csv and pixel files."""
     from srg.files import write_text_atomic
-    from srg.report import (R_CORRECTED_TEXT, Table, display_names, ordered_variants, peaks_text, r_cells,
+    from srg.report import (MMRV_TEXT, R_CORRECTED_TEXT, Table, display_names, ordered_variants, peaks_text, r_cells,
                             with_interval)
     from srg.sim import SIMULATORS
     from srg.store import read_rows
@@ -544,8 +544,7 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
                f"Each variant trained and evaluated in {ranking['reference']} against the same in {ranking['other']}: "
                "Pearson r of the variants' AVG TSR (of three variants or more: two always correlate ±1; over all, of "
                f"every task, variant and exposure cell), and MMRV (SimplerEnv; the TSR gaps in {ranking['reference']}, "
-               "0 when the order agrees; over all, the tasks' mean). " + R_CORRECTED_TEXT + " MMRV is as observed, "
-               "its interval the same bootstrap's.", ""]
+               "0 when the order agrees; over all, the tasks' mean). " + R_CORRECTED_TEXT + " " + MMRV_TEXT, ""]
         if ranking["tasks"]:
             md += ["| Task | Variants | Pearson r: corrected [95%] | observed | MMRV |", "|---|---|---|---|---|"]
         else:

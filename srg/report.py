@@ -629,6 +629,10 @@ R_CORRECTED_TEXT = (
     "observed, noisy set of rates; it covers the true r in about 92% of synthetic sweeps "
     "(results/checks/r_coverage.json). \"—\": no r, the points being flat within their trial noise "
     "(or under three).")
+MMRV_TEXT = (
+    "MMRV is as observed, its interval the same bootstrap's: the trials' noise flips models whose rates are "
+    "close, so MMRV errs upward, and where the true order agrees its interval covered as little as 74% of "
+    "synthetic sweeps (results/checks/r_coverage.json, rankings).")
 
 
 def r_cells(x: dict) -> str:
@@ -657,8 +661,8 @@ def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
            "task, the models by AVG here and in the paper, the Pearson r of the AVGs (with three models or more) "
            "and MMRV (SimplerEnv's mean maximum rank violation, the paper as the reference: per model, the largest "
            "paper AVG gap to a model whose order with it is flipped here, averaged, as a fraction; 0 when the "
-           "order agrees). " + R_CORRECTED_TEXT + " MMRV is as observed, its interval the same bootstrap's. A model "
-           "of several training seeds averages them trial by trial, so its intervals leave the seeds' luck out. "
+           "order agrees). " + R_CORRECTED_TEXT + " " + MMRV_TEXT + " A model of several training seeds averages "
+           "them trial by trial, so its intervals leave the seeds' luck out. "
            "Models with every exposure of every trial only.", ""]
     if not agreement["shapes"]:
         return out + ["Not measured yet: no model has every exposure of every trial and a row in the paper."]

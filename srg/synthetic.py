@@ -237,3 +237,47 @@ def shape_coverage(design: ShapeDesign, draws: int = 400, seed: int = 0) -> dict
             "undefined_share": round(1 - defined / draws, 4),
             "mean_width": round(float(np.mean(widths)), 4) if widths else None,
             "mean_observed_r": round(float(np.nanmean(observed)), 4)}
+
+
+def _level_for(rate: float, scene: np.ndarray) -> float:
+    """The logit level whose expected AVG TSR over `scene` offsets is `rate` (bisection)."""
+    lo, hi = -10.0, 10.0
+    for _ in range(50):
+        mid = (lo + hi) / 2
+        below = expit(mid + np.asarray(EXPOSURE_EFFECT)[None, :] + scene[:, None]).mean() < rate
+        lo, hi = (mid, hi) if below else (lo, mid)
+    return (lo + hi) / 2
+
+
+def ranking_coverage(rates: tuple, reference: tuple, draws: int = 300, seed: int = 0, trials: int = 20,
+                     scene_sd: float = 1.0) -> dict:
+    """How often the reports' 95% intervals of an ordering cover its truth: models of true AVG TSR
+    `rates` (DP-like exposure curves on the same scenes) against a fixed `reference` (the
+    paper's AVGs), each draw's MMRV interval as `srg.report.paper_agreement` gives it (the
+    percentile bootstrap of the observed MMRV over the trials) and its noise-corrected r's."""
+    from srg.stats import bootstrap_interval, mmrv, pearson, pearson_agreement
+
+    rng = np.random.default_rng(seed)
+    many = np.random.default_rng(12345).normal(0.0, scene_sd, 100_000)
+    levels = np.array([_level_for(r, many) for r in rates])
+    truth_rates = [float(expit(lv + np.asarray(EXPOSURE_EFFECT)[None, :] + many[:, None]).mean()) for lv in levels]
+    ref = np.asarray(reference, float)
+    true_mmrv, true_r = mmrv(ref, truth_rates), pearson(truth_rates, ref)
+    hits = {"mmrv": 0, "r": 0}
+    defined_r, observed = 0, []
+    for _ in range(draws):
+        scene = rng.normal(0.0, scene_sd, trials)
+        p = expit(levels[:, None, None] + scene[None, :, None] + np.asarray(EXPOSURE_EFFECT)[None, None, :])
+        per_trial = (rng.random(p.shape) < p).astype(float).mean(2)  # (models, trials): AVG of each trial
+        observed.append(mmrv(ref, per_trial.mean(1)))
+        lo, hi = bootstrap_interval(lambda i: mmrv(ref, per_trial[:, np.asarray(i, int)].mean(1)), (np.arange(trials),))
+        hits["mmrv"] += lo <= true_mmrv <= hi
+        r = pearson_agreement(per_trial, ref)
+        if not np.isnan(r["pearson_r_corrected"]) and not np.isnan(true_r):
+            defined_r += 1
+            hits["r"] += r["pearson_r_corrected_ci"][0] <= true_r <= r["pearson_r_corrected_ci"][1]
+    return {"rates": [round(x, 4) for x in truth_rates], "reference": list(reference), "draws": draws,
+            "true_mmrv": round(true_mmrv, 4), "mean_observed_mmrv": round(float(np.mean(observed)), 4),
+            "mmrv_coverage": hits["mmrv"] / draws, "true_r": None if np.isnan(true_r) else round(true_r, 4),
+            "r_coverage": hits["r"] / defined_r if defined_r else None,
+            "r_undefined_share": round(1 - defined_r / draws, 4)}
