@@ -378,7 +378,14 @@ def pearson_agreement(x, y) -> dict:
     paired = any(np.ndim(b) == 2 for b in (y if isinstance(y, (list, tuple)) else [y]))
     ys = _blocks(y) if paired else None
     fixed = None if paired else np.asarray(y, float)
+    if any(b.ndim != 2 for b in xs):
+        raise ValueError(f"per-trial outcomes must be (points, trials) arrays, got shapes {[b.shape for b in xs]}")
+    if paired and [b.shape for b in xs] != [b.shape for b in ys]:
+        raise ValueError("paired outcomes must have the same shapes: "
+                         f"{[b.shape for b in xs]} and {[b.shape for b in ys]}")
     mx = np.concatenate([b.mean(-1) for b in xs])
+    if not paired and fixed.shape != mx.shape:
+        raise ValueError(f"a fixed set of rates needs one rate per point: {fixed.shape} for {len(mx)} points")
     observed = pearson(mx, np.concatenate([b.mean(-1) for b in ys]) if paired else fixed)
     nan = {"pearson_r": math.nan, "pearson_r_corrected": math.nan, "pearson_r_corrected_ci": [math.nan, math.nan]}
     if len(mx) < 3 or any(b.shape[-1] < 2 for b in xs):

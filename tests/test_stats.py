@@ -192,3 +192,15 @@ def test_a_flat_curve_often_has_no_r_and_otherwise_a_wide_interval_and_an_exact_
     two = pearson_agreement([line[:5], line[5:, :10]], [line[:5], line[5:, :10]])
     assert two["pearson_r_corrected"] == 1.0 and two["pearson_r_corrected_ci"][1] == 1.0
     assert math.isnan(pearson_agreement(line[:2], [0.0, 1.0])["pearson_r_corrected"])
+
+
+def test_outcomes_that_do_not_pair_are_refused():
+    from srg.stats import pearson_agreement
+
+    x = np.zeros((10, 20))
+    with pytest.raises(ValueError, match="same shapes"):
+        pearson_agreement(x, np.zeros((10, 19)))
+    with pytest.raises(ValueError, match="one rate per point"):
+        pearson_agreement(x, np.zeros(9))
+    with pytest.raises(ValueError, match="points, trials"):
+        pearson_agreement(np.zeros(10), np.zeros(10))
