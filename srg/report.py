@@ -661,8 +661,9 @@ def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
            "task, the models by AVG here and in the paper, the Pearson r of the AVGs (with three models or more) "
            "and MMRV (SimplerEnv's mean maximum rank violation, the paper as the reference: per model, the largest "
            "paper AVG gap to a model whose order with it is flipped here, averaged, as a fraction; 0 when the "
-           "order agrees). " + R_CORRECTED_TEXT + " " + MMRV_TEXT + " A model of several training seeds averages "
-           "them trial by trial, so its intervals leave the seeds' luck out. "
+           "order agrees). " + R_CORRECTED_TEXT + " The paper's rates count as exact (its trials are not "
+           "published), so its own noise still pulls an r toward 0. " + MMRV_TEXT + " A model of several training "
+           "seeds averages them trial by trial, so its intervals leave the seeds' luck out. "
            "Models with every exposure of every trial only.", ""]
     if not agreement["shapes"]:
         return out + ["Not measured yet: no model has every exposure of every trial and a row in the paper."]
