@@ -626,9 +626,9 @@ R_CORRECTED_TEXT = (
     "rates are (Spearman's correction for attenuation: the spreads and the covariance less the part the "
     "trials alone contribute), with a 95% percentile bootstrap interval over the trials (scenes); the "
     "observed r beside it. The interval can lie below the corrected r: a resample's own truth is the "
-    "observed, noisy set of rates; it covers the true r in about 92% of synthetic sweeps "
-    "(results/checks/r_coverage.json). \"—\": no r, the points being flat within their trial noise "
-    "(or under three).")
+    "observed, noisy set of rates; it covered the true r in 91.5–99% of synthetic sweeps (78% for a curve "
+    "that barely rises above its noise; results/checks/r_coverage.json). \"—\": no r, the points being flat "
+    "within their trial noise (or under three).")
 MMRV_TEXT = (
     "MMRV is as observed, its interval the same bootstrap's: the trials' noise flips models whose rates are "
     "close, so MMRV errs upward, and where the true order agrees its interval covered as little as 74% of "
