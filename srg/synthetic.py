@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.optimize import brentq
 from scipy.special import expit
 
 from srg.camera import EXPOSURES_MS
@@ -239,14 +240,14 @@ def shape_coverage(design: ShapeDesign, draws: int = 400, seed: int = 0) -> dict
             "mean_observed_r": round(float(np.nanmean(observed)), 4)}
 
 
+def _expected_avg(level: float, scene: np.ndarray) -> float:
+    """The expected AVG TSR of a model at logit `level` over `scene` offsets."""
+    return float(expit(level + np.asarray(EXPOSURE_EFFECT)[None, :] + scene[:, None]).mean())
+
+
 def _level_for(rate: float, scene: np.ndarray) -> float:
-    """The logit level whose expected AVG TSR over `scene` offsets is `rate` (bisection)."""
-    lo, hi = -10.0, 10.0
-    for _ in range(50):
-        mid = (lo + hi) / 2
-        below = expit(mid + np.asarray(EXPOSURE_EFFECT)[None, :] + scene[:, None]).mean() < rate
-        lo, hi = (mid, hi) if below else (lo, mid)
-    return (lo + hi) / 2
+    """The logit level whose expected AVG TSR over `scene` offsets is `rate`."""
+    return float(brentq(lambda level: _expected_avg(level, scene) - rate, -10.0, 10.0, xtol=1e-12))
 
 
 def ranking_coverage(rates: tuple, reference: tuple, draws: int = 300, seed: int = 0, trials: int = 20,
@@ -260,7 +261,7 @@ def ranking_coverage(rates: tuple, reference: tuple, draws: int = 300, seed: int
     rng = np.random.default_rng(seed)
     many = np.random.default_rng(12345).normal(0.0, scene_sd, 100_000)
     levels = np.array([_level_for(r, many) for r in rates])
-    truth_rates = [float(expit(lv + np.asarray(EXPOSURE_EFFECT)[None, :] + many[:, None]).mean()) for lv in levels]
+    truth_rates = [_expected_avg(lv, many) for lv in levels]
     ref = np.asarray(reference, float)
     true_mmrv, true_r = mmrv(ref, truth_rates), pearson(truth_rates, ref)
     hits = {"mmrv": 0, "r": 0}
