@@ -73,8 +73,13 @@ def carried_files(layout: Layout) -> list[Path]:
              *(f for f in (root / "runs" / p).rglob("*") if f.suffix == ".json" or f.name == "train_log.csv"),
              *(f for f in root.glob(f"runs/{p}/*/*/perception/*")
                if f.name in weights and f.stat().st_size <= WEIGHTS_MAX_BYTES)]
-    rel = {f.relative_to(root) for f in found if f.is_file()}
-    return sorted(r for r in rel if not any(part.startswith(".") for part in r.parts))
+    return sorted({f.relative_to(root) for f in found if f.is_file() and _is_record(f.relative_to(root))})
+
+
+def _is_record(rel: Path) -> bool:
+    """Whether a file of the root is a record, not a working file: hidden files and the store's
+    lock files (`episodes.csv.lock`, empty, git-ignored, so a commit would never hold them) stay."""
+    return not any(part.startswith(".") for part in rel.parts) and rel.suffix != ".lock"
 
 
 def _snapshot(path: Path) -> bytes:
@@ -141,6 +146,8 @@ def read_index(src: Path) -> dict:
     if not path.exists():
         raise CarryError(f"{src}: no {INDEX}; nothing was saved there")
     record = json.loads(path.read_text())
+    # an index saved before lock files were left out lists them, and git never held them
+    record["files"] = {rel: f for rel, f in record["files"].items() if _is_record(Path(rel))}
     bad = [rel for rel, f in record["files"].items()
            if not (src / rel).is_file() or _sha((src / rel).read_bytes()) != f["sha256"]]
     if bad:

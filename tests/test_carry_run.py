@@ -43,6 +43,7 @@ def _root(tmp_path):
     _write(layout.demos("mujoco", "pickbig") / "episode_0000.npz", b"\0" * 1000)
     _write(layout.demos("mujoco", "pickbig") / "manifest.csv", "episode,file\n0,episode_0000.npz\n")
     _write(layout.episodes("mujoco").parent / ".episodes.csv.locks" / "dp.lock", "")
+    _write(layout.episodes("mujoco").with_name("episodes.csv.lock"), "")  # the store's own lock: git ignores it
     return layout
 
 
@@ -70,6 +71,20 @@ def test_save_then_restore_round_trips_the_records_and_leaves_the_working_files(
     assert not (new.demos("mujoco", "pickbig") / "manifest.csv").exists()
     # restoring again changes nothing: every file is already there
     assert carry.restore(new.root, "cpu", dest)["already_there"] == len(carried)
+
+
+def test_an_index_that_lists_lock_files_git_never_held_still_restores(tmp_path, carry):
+    layout = _root(tmp_path)
+    dest = tmp_path / "checkout" / "results" / "in_flight" / "cpu"
+    carry.save(layout.root, "cpu", dest)
+    index = json.loads((dest / carry.INDEX).read_text())
+    lock = "results/cpu/mujoco/episodes.csv.lock"
+    assert lock not in index["files"]
+    index["files"][lock] = {"sha256": carry._sha(b""), "bytes": 0}  # as an older save wrote it
+    (dest / carry.INDEX).write_text(json.dumps(index))
+    out = carry.restore(tmp_path / "new_machine", "cpu", dest)
+    assert out["restored"] == len(index["files"]) - 1
+    assert not (tmp_path / "new_machine" / lock).exists()
 
 
 def test_save_replaces_the_earlier_copy(tmp_path, carry):
