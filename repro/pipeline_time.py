@@ -7,7 +7,9 @@
 `srg.pipeline.read_event_log`) instead:
 the measured wall time of every `srg pipeline` invocation (from its "plan" to its last event;
 an invocation killed with its machine ends at its last "alive", written every few minutes, so
-the sum may be short by up to that interval for each: the line says how much at most)
+the sum may be short by up to that interval for each: the line says how much at most; one
+whose log was carried to a new machine by `repro/carry_run.py` before its own was lost ran on
+unlogged until the loss, which the per-invocation table bounds by the next invocation's plan)
 and their sum, the commits they ran at, and per stage kind the seconds its stages ran (start to
 done; stages run side by side, so these add up to more than the wall time).
 
@@ -38,6 +40,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+from datetime import datetime, timedelta
 from pathlib import Path
 
 from srg.layout import Layout
@@ -81,6 +84,22 @@ def scheduled_total(stages: dict[str, float | None]) -> float:
     return max(perception, default=0.0) + sum(v for k, v in logged.items() if not k.startswith("perception/"))
 
 
+INVOCATIONS_TEXT = (
+    "Each invocation counts from its plan to its last event. One with no end was stopped: where its "
+    "log is its own machine's, within the alive interval of its last event; where its log was "
+    "carried to a new machine (`repro/carry_run.py`) and the old one was lost later, it ran on "
+    "unlogged until the loss, which came before the next plan: the last column bounds that time.")
+
+
+def invocation_gaps(invocations: list[dict]) -> list[tuple[dict, float | None]]:
+    """Each invocation with the seconds from its last event to the next invocation's plan (None
+    for the last): what an invocation that ran on unlogged can have added, at most."""
+    ends = [datetime.fromisoformat(r["started"]) + timedelta(seconds=r["seconds"]) for r in invocations]
+    starts = [datetime.fromisoformat(r["started"]) for r in invocations]
+    return [(r, (starts[i + 1] - ends[i]).total_seconds() if i + 1 < len(invocations) else None)
+            for i, r in enumerate(invocations)]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="cpu")
@@ -101,11 +120,18 @@ def main() -> None:
             return
         killed = sum(not r["ended"] for r in times["invocations"])
         unlogged = (f" (and up to {times['unlogged_at_most_seconds'] / 3600:.2f} h more: {killed} of them have no "
-                    f"end, and ran on after their last event for less than the alive interval)") if killed else ""
+                    f"end, and ran on after their last event for less than the alive interval, unless their log "
+                    f"was carried off a machine that was lost later: see the invocations)") if killed else ""
         print(f"{len(times['invocations'])} invocation(s) at {', '.join(c[:12] for c in times['commits']) or '-'}: "
               f"{times['wall_seconds'] / 3600:.2f} h wall{unlogged}\n\n| stage kind | hours (side by side) |\n|---|---:|")
         for kind, seconds in times["kind_seconds"].items():
             print(f"| {kind} | {seconds / 3600:.2f} |")
+        print(f"\n{INVOCATIONS_TEXT}\n\n| invocation | plan | last event | hours | stages done | ended "
+              "| minutes to the next plan |\n|---:|---|---|---:|---:|---|---:|")
+        for number, (run, gap) in enumerate(invocation_gaps(times["invocations"]), 1):
+            last = datetime.fromisoformat(run["started"]) + timedelta(seconds=run["seconds"])
+            print(f"| {number} | {run['started']} | {last.isoformat()} | {run['seconds'] / 3600:.2f} | {run['done']} "
+                  f"| {'yes' if run['ended'] else 'no'} | {'-' if gap is None else f'{gap / 60:.1f}'} |")
         if args.stages:
             print("\n| stage | minutes | finished |\n|---|---:|---|")
             for name, seconds in times["stage_seconds"].items():

@@ -76,3 +76,13 @@ def test_events_mode_prints_each_kind_and_with_stages_each_stage(tmp_path, monke
     out = capsys.readouterr().out
     assert "1 invocation(s) at abc123: 0.50 h wall" in out and "| train | 0.50 |" in out
     assert "| train mujoco/pickbig/dp | 30.0 | yes |" in out
+    assert "| 1 | 2026-12-17T10:00:00 | 2026-12-17T10:30:00 | 0.50 | 1 | yes | - |" in out
+
+
+def test_each_invocation_is_bounded_by_the_next_plan():
+    # the second invocation's log was carried at 11:10 and its machine lost before 12:00
+    runs = [{"started": "2026-12-17T10:00:00", "seconds": 1800.0},
+            {"started": "2026-12-17T10:40:00", "seconds": 1800.0},
+            {"started": "2026-12-17T12:00:00", "seconds": 60.0}]
+    gaps = [gap for _, gap in _load().invocation_gaps(runs)]
+    assert gaps == [600.0, 50 * 60.0, None]
