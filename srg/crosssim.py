@@ -27,7 +27,8 @@ The evidence, each from its own file, read by the report:
   other simulator flips; per task and over all cells, with percentile bootstrap intervals over
   scenes (scipy.stats.bootstrap, the trials of each task resampled). And whether each
   variant's exposure curve keeps its shape: the Pearson r of its ten TSR rates in one simulator
-  with the same in the other, paired over the trials, and where each curve peaks. Every r is
+  with the same in the other, paired over the trials, and where each curve peaks (with the share
+  of the trials' bootstrap resamples that peak there too, srg.stats.peak_support). Every r is
   corrected for the trials' noise, which pulls an observed r toward 0 (srg.stats).
 - Floor and ceiling per task and simulator pair (`srg bounds`, results/<preset>/<sim>/bounds.csv),
   as RoboVerse's benchmark places its policies: the expert's demonstration of each test seed,
@@ -238,7 +239,7 @@ def ranking_agreement(tables: dict[str, object], tasks: list[str], variants: lis
 def curve_shapes(tables: dict[str, object], tasks: list[str], variants: list[str]) -> list[dict]:
     """Per task and variant trained and evaluated in each of the two simulators: the Pearson r of
     its two exposure curves (TSR), paired over the trials, and the exposures each peaks at."""
-    from srg.report import curve_agreement, peaks
+    from srg.report import curve_agreement, measured_peaks
 
     a, b = sorted(tables)
     out = []
@@ -247,7 +248,7 @@ def curve_shapes(tables: dict[str, object], tasks: list[str], variants: list[str
             xa, xb = tables[a].trial_rates(task, v), tables[b].trial_rates(task, v)
             if xa is not None and xb is not None and xa.shape == xb.shape:
                 out.append({"task": task, "variant": v, **curve_agreement(xa, xb),
-                            "peaks": {a: peaks(xa.mean(1)), b: peaks(xb.mean(1))}})
+                            "peaks": {a: measured_peaks(xa), b: measured_peaks(xb)}})
     return out
 
 
@@ -458,8 +459,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
     simulators' episodes.csv, bounds.csv and pixel files."""
     from srg.files import write_text_atomic
-    from srg.report import (MMRV_TEXT, R_CORRECTED_TEXT, Table, display_names, ordered_variants, peaks_text, r_cells,
-                            with_interval)
+    from srg.report import (MMRV_TEXT, PEAK_TEXT, R_CORRECTED_TEXT, Table, display_names, ordered_variants,
+                            peaks_text, r_cells, with_interval)
     from srg.sim import SIMULATORS
     from srg.store import read_rows
 
@@ -563,7 +564,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
                "Pearson r (the same trials in both), and the exposures each curve peaks at. A high r says that where "
                "the exposure hurts survives the change of simulator, whatever the levels. "
                + (R_CORRECTED_TEXT if ranking is None else "Each r corrected for the trials' noise, with its 95% "
-                  "interval, as in the ranking above; the observed r beside it; \"—\": flat within its noise."), ""]
+                  "interval, as in the ranking above; the observed r beside it; \"—\": flat within its noise.")
+               + " " + PEAK_TEXT, ""]
         if shapes:
             md += [f"| Task | Variant | Pearson r: corrected [95%] | observed | peak (ms): {a} / {b} |",
                    "|---|---|---|---|---|"]

@@ -39,7 +39,7 @@ from srg.camera import EXPOSURES_MS
 from srg.files import read_csv, save_figure, write_text_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.stats import (Estimate, bootstrap_interval, clustered_n_eff, estimate, mmrv, paired_difference,
-                       pearson_agreement, wilson)
+                       peak_support, pearson_agreement, wilson)
 from srg.store import StoreError, duplicate_cells, is_v1, read_rows
 
 METRICS = ("TSR", "GSR")
@@ -572,7 +572,7 @@ def vs_paper_markdown(table: Table, paper: dict) -> str:
 def paper_agreement(table: Table, paper: dict) -> dict:
     """How far the models' TSR follows the paper's, beyond the cell-by-cell differences: per model,
     the Pearson r of its ten exposure rates with the paper's (the shape of the curve) and the best
-    exposure in each; per task, the Pearson r and MMRV (the paper as the reference) of the
+    exposure in each (ours with the share of bootstrap resamples that peak there too); per task, the Pearson r and MMRV (the paper as the reference) of the
     models' AVGs (the ordering). Each r observed and corrected for the trials' noise
     (`srg.stats.pearson_agreement`), the corrected r and MMRV with a 95% percentile bootstrap
     interval over the trials (scenes), which every model and exposure share; the paper's numbers
@@ -590,7 +590,7 @@ def paper_agreement(table: Table, paper: dict) -> dict:
             theirs = np.array([ref[f"{e:g}"] / 100 for e in EXPOSURES_MS])
             models[v] = (rates, theirs, ref["AVG"] / 100)
             out["shapes"].append({"task": task, "variant": v, **curve_agreement(rates, theirs),
-                                  "peaks": {"here": peaks(rates.mean(1)), "paper": peaks(theirs)}})
+                                  "peaks": {"here": measured_peaks(rates), "paper": peaks(theirs)}})
         if len(models) < 2 or len({m[0].shape for m in models.values()}) > 1:
             continue
         names = list(models)
@@ -618,6 +618,17 @@ def peaks(curve) -> list[float]:
     """The exposures at a curve's maximum (all of them when several tie)."""
     curve = np.round(np.asarray(curve, float), 9)
     return [float(e) for e, r in zip(EXPOSURES_MS, curve) if r == curve.max()]
+
+
+def measured_peaks(rates) -> dict:
+    """The exposures a measured curve (exposures x trials) peaks at, and the share of bootstrap
+    resamples of its trials that peak there too (`srg.stats.peak_support`)."""
+    at = peaks(np.asarray(rates, float).mean(1))
+    return {"ms": at, "support": round(peak_support(rates, [EXPOSURES_MS.index(e) for e in at]), 3)}
+
+
+PEAK_TEXT = ("A measured peak's share (in brackets): of the bootstrap's resamples of the trials, those whose curve "
+             "peaks there too; a peak with a low share is the trials' noise, not a feature of the curve.")
 
 
 # What the reports say of every r they give (`srg.stats.pearson_agreement`).
@@ -649,7 +660,12 @@ def with_interval(value: float, interval, digits: int = 2) -> str:
 
 
 def peaks_text(peaks_by: dict, order) -> str:
-    return " / ".join(", ".join(f"{e:g}" for e in peaks_by[k]) for k in order)
+    """Each curve's peak exposures, a measured one's with its share (`measured_peaks`)."""
+    def one(p) -> str:
+        if isinstance(p, dict):
+            return f"{', '.join(f'{e:g}' for e in p['ms'])} ({p['support']:.0%})"
+        return ", ".join(f"{e:g}" for e in p)
+    return " / ".join(one(peaks_by[k]) for k in order)
 
 
 def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
@@ -661,7 +677,7 @@ def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
            "task, the models by AVG here and in the paper, the Pearson r of the AVGs (with three models or more) "
            "and MMRV (SimplerEnv's mean maximum rank violation, the paper as the reference: per model, the largest "
            "paper AVG gap to a model whose order with it is flipped here, averaged, as a fraction; 0 when the "
-           "order agrees). " + R_CORRECTED_TEXT + " The paper's rates count as exact (its trials are not "
+           "order agrees). " + R_CORRECTED_TEXT + " " + PEAK_TEXT + " The paper's rates count as exact (its trials are not "
            "published), so its own noise still pulls an r toward 0. " + MMRV_TEXT + " A model of several training "
            "seeds averages them trial by trial, so its intervals leave the seeds' luck out. "
            "Models with every exposure of every trial only.", ""]

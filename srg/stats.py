@@ -405,6 +405,19 @@ def pearson_agreement(x, y) -> dict:
     return {"pearson_r": round(observed, 3), "pearson_r_corrected": round(corrected, 3), "pearson_r_corrected_ci": ci}
 
 
+def peak_support(rates, peaks: list[int]) -> float:
+    """How firmly a curve peaks where it does: of BOOTSTRAP_RESAMPLES resamples of the trials
+    (`rates` is exposures x trials of per-trial outcomes), the share whose curve has its maximum
+    (or one of its tied maxima) at one of `peaks` (indices into the exposures). Near 1: the peak
+    stands out of the trials' noise; near 1 / exposures: any exposure could have come out top."""
+    rates = np.asarray(rates, float)
+    trials = rates.shape[1]
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    curves = rates[:, rng.integers(0, trials, (BOOTSTRAP_RESAMPLES, trials))].mean(-1)  # exposures x resamples
+    top = np.isclose(curves, curves.max(0, keepdims=True), rtol=0, atol=1e-9)
+    return float(top[list(peaks)].any(0).mean())
+
+
 def bootstrap_interval(statistic, samples: tuple) -> list[float]:
     """95% percentile bootstrap interval of `statistic(*resampled)`, each of `samples` (the trial
     indices of one task) resampled on its own; [nan, nan] when no sample has two members. The

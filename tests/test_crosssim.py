@@ -273,6 +273,10 @@ def test_exposure_curves_compared_across_the_simulators(tmp_path):
     # The curves are straight lines only on all the trials: a resample bends them, so its r is
     # inside ±1 and the intervals open away from the bound.
     assert shapes["dp"]["pearson_r_corrected_ci"][0] < 1.0 and shapes["depth"]["pearson_r_corrected_ci"][1] > -1.0
-    assert shapes["depth"]["peaks"] == {"mujoco": [170.0], "pybullet": [10.0]}
+    peaks = shapes["depth"]["peaks"]
+    assert peaks["mujoco"]["ms"] == [170.0] and peaks["pybullet"]["ms"] == [10.0]
+    assert peaks["mujoco"]["support"] == peaks["pybullet"]["support"]  # one curve, reversed, the same resamples
+    # every trial that succeeds at one exposure succeeds at the next: no resample changes the order
+    assert peaks["mujoco"]["support"] == 1.0
     text = layout.crosssim().with_suffix(".md").read_text()
     assert "## Do the exposure curves keep their shape?" in text and "| PickBig | +Depth | -1.00" in text

@@ -269,7 +269,7 @@ def test_shapes_and_orderings_against_the_paper_by_hand():
     assert shapes["dp"]["pearson_r_corrected"] == pytest.approx(1.0)
     lo, hi = shapes["dp"]["pearson_r_corrected_ci"]
     assert lo < 1.0 and hi == pytest.approx(1.0)
-    assert shapes["dp"]["peaks"] == {"here": [80.0, 100.0], "paper": [80.0, 100.0]}  # a tie: both
+    assert shapes["dp"]["peaks"]["here"]["ms"] == [80.0, 100.0] and shapes["dp"]["peaks"]["paper"] == [80.0, 100.0]
     assert math.isnan(shapes["depth"]["pearson_r"])  # a flat paper curve has none
     assert math.isnan(shapes["depth"]["pearson_r_corrected"]) and all(map(math.isnan, shapes["depth"]["pearson_r_corrected_ci"]))
 

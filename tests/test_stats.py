@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from srg.camera import EXPOSURES_MS
-from srg.stats import estimate, paired_difference, wilson
+from srg.stats import estimate, paired_difference, peak_support, wilson
 from srg.synthetic import EXPOSURE_EFFECT, Design, ShapeDesign, coverage, draw, shape_coverage, true_value
 
 
@@ -204,3 +204,14 @@ def test_outcomes_that_do_not_pair_are_refused():
         pearson_agreement(x, np.zeros(9))
     with pytest.raises(ValueError, match="points, trials"):
         pearson_agreement(np.zeros(10), np.zeros(10))
+
+
+def test_a_clear_peak_keeps_its_share_of_resamples_and_a_flat_curve_does_not():
+    rng = np.random.default_rng(3)
+    clear = (rng.random((10, 20)) < 0.2).astype(float)
+    clear[6] = (np.arange(20) < 18).astype(float)  # 90% at one exposure, about 20% elsewhere
+    assert peak_support(clear, [6]) > 0.99
+    flat = (rng.random((10, 20)) < 0.5).astype(float)
+    top = int(flat.mean(1).argmax())
+    assert peak_support(flat, [top]) < 0.6  # any of ten exposures could come out top
+    assert peak_support(flat, list(range(10))) == 1.0  # every resample peaks somewhere
