@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import platform
 import shutil
 import sys
 import time
@@ -42,6 +41,7 @@ from pathlib import Path
 
 from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
+from srg.provenance import machine
 
 INDEX = "carried.json"
 README = """# A run in flight: {preset}
@@ -93,12 +93,6 @@ def _sha(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _machine() -> str:
-    """The host name and, where there is one, the machine id: two machines may share a name."""
-    mid = Path("/etc/machine-id")
-    return platform.node() + (f" ({mid.read_text().strip()[:12]})" if mid.exists() else "")
-
-
 def _run_of(layout: Layout) -> tuple[str | None, str | None]:
     """(the commit the run started at, the command line of its latest invocation, where its
     event log records one)."""
@@ -127,7 +121,7 @@ def save(root: Path, preset: str, dest: Path) -> dict:
         index[str(rel)] = {"sha256": _sha(data), "bytes": len(data)}
     commit, argv = _run_of(layout)
     record = {"preset": preset, "run_root": str(root), "run_commit": commit, "pipeline_argv": argv,
-              "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": _machine(), "files": index,
+              "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": machine(), "files": index,
               "command": "python repro/carry_run.py " + " ".join(sys.argv[1:])}
     write_json_atomic(staging / INDEX, record)
     again = (f"its last command line was `python -m srg {argv}`" if argv

@@ -75,6 +75,14 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+def machine() -> str:
+    """The host name, the machine id and the boot id, where there are: machines made from one
+    image share a name and a machine id, and a new machine is at least a new boot."""
+    ids = [f"{what} {path.read_text().strip()[:12]}" for what, path in
+           (("machine", Path("/etc/machine-id")), ("boot", Path("/proc/sys/kernel/random/boot_id"))) if path.exists()]
+    return platform.node() + (f" ({', '.join(ids)})" if ids else "")
+
+
 def provenance(**config) -> dict:
     return {
         "git_commit": git_commit(), "packages": package_versions(), "python": sys.version.split()[0],
