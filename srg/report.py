@@ -572,11 +572,11 @@ def vs_paper_markdown(table: Table, paper: dict) -> str:
 def paper_agreement(table: Table, paper: dict) -> dict:
     """How far the models' TSR follows the paper's, beyond the cell-by-cell differences: per model,
     the Pearson r of its ten exposure rates with the paper's (the shape of the curve) and the best
-    exposure in each (ours with the share of bootstrap resamples that peak there too); per task, the Pearson r and MMRV (the paper as the reference) of the
-    models' AVGs (the ordering). Each r observed and corrected for the trials' noise
-    (`srg.stats.pearson_agreement`), the corrected r and MMRV with a 95% percentile bootstrap
-    interval over the trials (scenes), which every model and exposure share; the paper's numbers
-    are fixed.
+    exposure in each (ours with the share of bootstrap resamples that peak there too); per task,
+    the Pearson r and MMRV (the paper as the reference) of the models' AVGs (the ordering). Each
+    r observed and corrected for the trials' noise (`srg.stats.pearson_agreement`), the
+    corrected r and MMRV with a 95% percentile bootstrap interval over the trials (scenes), which
+    every model and exposure share; the paper's numbers are fixed.
     Only models with every exposure of every trial (and a row in the paper) count."""
     task_name, variant_name, _ = display_names()
     out = {"shapes": [], "orderings": []}
@@ -628,7 +628,8 @@ def measured_peaks(rates) -> dict:
 
 
 PEAK_TEXT = ("A measured peak's share (in brackets): of the bootstrap's resamples of the trials, those whose curve "
-             "peaks there too; a peak with a low share is the trials' noise, not a feature of the curve.")
+             "peaks there too; with a low share, the trials' noise could as well have put the peak at another "
+             "exposure.")
 
 
 # What the reports say of every r they give (`srg.stats.pearson_agreement`).
