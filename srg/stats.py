@@ -411,11 +411,20 @@ def peak_support(rates, peaks: list[int]) -> float:
     (or one of its tied maxima) at one of `peaks` (indices into the exposures). Near 1: the peak
     stands out of the trials' noise; near 1 / exposures: any exposure could have come out top."""
     rates = np.asarray(rates, float)
-    trials = rates.shape[1]
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    curves = rates[:, rng.integers(0, trials, (BOOTSTRAP_RESAMPLES, trials))].mean(-1)  # exposures x resamples
-    top = np.isclose(curves, curves.max(0, keepdims=True), rtol=0, atol=1e-9)
-    return float(top[list(peaks)].any(0).mean())
+    peaks = list(peaks)
+    if rates.ndim != 2 or not peaks or not all(0 <= i < len(rates) for i in peaks):
+        raise ValueError(f"a peak's support needs exposures x trials outcomes and peaks among the exposures, "
+                         f"got shape {rates.shape} and peaks {peaks}")
+
+    def peaks_there(indices, axis=-1):  # 1.0 for each resample whose curve tops out at one of `peaks`
+        curves = rates[:, indices].mean(-1)  # exposures x resamples
+        top = np.isclose(curves, curves.max(0, keepdims=True), rtol=0, atol=1e-9)
+        return top[peaks].any(0).astype(float)
+
+    # The trials share their scenes across exposures, so a resample draws whole trials (columns).
+    res = stats.bootstrap((np.arange(rates.shape[1]),), peaks_there, vectorized=True, n_resamples=BOOTSTRAP_RESAMPLES,
+                          method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED))
+    return float(res.bootstrap_distribution.mean())
 
 
 def bootstrap_interval(statistic, samples: tuple) -> list[float]:

@@ -215,3 +215,12 @@ def test_a_clear_peak_keeps_its_share_of_resamples_and_a_flat_curve_does_not():
     top = int(flat.mean(1).argmax())
     assert peak_support(flat, [top]) < 0.6  # any of ten exposures could come out top
     assert peak_support(flat, list(range(10))) == 1.0  # every resample peaks somewhere
+
+
+def test_a_peak_outside_the_exposures_or_outcomes_without_trials_are_refused():
+    with pytest.raises(ValueError, match="peaks among the exposures"):
+        peak_support(np.zeros((10, 20)), [10])
+    with pytest.raises(ValueError, match="peaks among the exposures"):
+        peak_support(np.zeros((10, 20)), [])
+    with pytest.raises(ValueError, match="exposures x trials"):
+        peak_support(np.zeros(10), [0])
