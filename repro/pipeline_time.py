@@ -91,12 +91,13 @@ INVOCATIONS_TEXT = (
     "unlogged until the loss, which came before the next plan: the last column bounds that time.")
 
 
-def invocation_gaps(invocations: list[dict]) -> list[tuple[dict, float | None]]:
-    """Each invocation with the seconds from its last event to the next invocation's plan (None
-    for the last): what an invocation that ran on unlogged can have added, at most."""
-    ends = [datetime.fromisoformat(r["started"]) + timedelta(seconds=r["seconds"]) for r in invocations]
+def invocation_gaps(invocations: list[dict]) -> list[tuple[dict, datetime, float | None]]:
+    """Each invocation with the time of its last event and the seconds from it to the next
+    invocation's plan (None for the last): what an invocation that ran on unlogged can have added,
+    at most."""
     starts = [datetime.fromisoformat(r["started"]) for r in invocations]
-    return [(r, (starts[i + 1] - ends[i]).total_seconds() if i + 1 < len(invocations) else None)
+    ends = [start + timedelta(seconds=r["seconds"]) for start, r in zip(starts, invocations)]
+    return [(r, ends[i], (starts[i + 1] - ends[i]).total_seconds() if i + 1 < len(invocations) else None)
             for i, r in enumerate(invocations)]
 
 
@@ -128,8 +129,7 @@ def main() -> None:
             print(f"| {kind} | {seconds / 3600:.2f} |")
         print(f"\n{INVOCATIONS_TEXT}\n\n| invocation | plan | last event | hours | stages done | ended "
               "| minutes to the next plan |\n|---:|---|---|---:|---:|---|---:|")
-        for number, (run, gap) in enumerate(invocation_gaps(times["invocations"]), 1):
-            last = datetime.fromisoformat(run["started"]) + timedelta(seconds=run["seconds"])
+        for number, (run, last, gap) in enumerate(invocation_gaps(times["invocations"]), 1):
             print(f"| {number} | {run['started']} | {last.isoformat()} | {run['seconds'] / 3600:.2f} | {run['done']} "
                   f"| {'yes' if run['ended'] else 'no'} | {'-' if gap is None else f'{gap / 60:.1f}'} |")
         if args.stages:

@@ -84,5 +84,7 @@ def test_each_invocation_is_bounded_by_the_next_plan():
     runs = [{"started": "2026-12-17T10:00:00", "seconds": 1800.0},
             {"started": "2026-12-17T10:40:00", "seconds": 1800.0},
             {"started": "2026-12-17T12:00:00", "seconds": 60.0}]
-    gaps = [gap for _, gap in _load().invocation_gaps(runs)]
-    assert gaps == [600.0, 50 * 60.0, None]
+    rows = _load().invocation_gaps(runs)
+    assert [gap for _, _, gap in rows] == [600.0, 50 * 60.0, None]
+    assert [last.isoformat() for _, last, _ in rows] == ["2026-12-17T10:30:00", "2026-12-17T11:10:00",
+                                                         "2026-12-17T12:01:00"]
