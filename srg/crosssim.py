@@ -564,7 +564,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
                "Pearson r (the same trials in both), and the exposures each curve peaks at. A high r says that where "
                "the exposure hurts survives the change of simulator, whatever the levels. "
                + (R_CORRECTED_TEXT if ranking is None else "Each r corrected for the trials' noise, with its 95% "
-                  "interval, as in the ranking above; the observed r beside it; \"—\": flat within its noise.")
+                  "interval, as in the ranking above; the observed r beside it; \"—\": flat within its noise; \"*\": "
+                  "clipped at ±1.")
                + " " + PEAK_TEXT, ""]
         if shapes:
             md += [f"| Task | Variant | Pearson r: corrected [95%] | observed | peak (ms): {a} / {b} |",

@@ -640,7 +640,8 @@ R_CORRECTED_TEXT = (
     "observed r beside it. The interval can lie below the corrected r: a resample's own truth is the "
     "observed, noisy set of rates; it covered the true r in 91.5–99% of synthetic sweeps (78% for a curve "
     "that barely rises above its noise; results/checks/r_coverage.json). \"—\": no r, the points being flat "
-    "within their trial noise (or under three).")
+    "within their trial noise (or under three). \"*\": the correction came out past ±1, as it can where the "
+    "rates spread little beyond the trials' noise, and is shown at the bound: read its interval, not the point.")
 MMRV_TEXT = (
     "MMRV is as observed, its interval the same bootstrap's: the trials' noise flips models whose rates are "
     "close, so MMRV errs upward, and where the true order agrees its interval covered as little as 74% of "
@@ -648,9 +649,12 @@ MMRV_TEXT = (
 
 
 def r_cells(x: dict) -> str:
-    """Two table cells: the corrected r with its interval, and the observed r."""
+    """Two table cells: the corrected r with its interval (starred where it was clipped at ±1),
+    and the observed r."""
     observed = "—" if x["pearson_r"] != x["pearson_r"] else f"{x['pearson_r']:.2f}"
-    return f"{with_interval(x['pearson_r_corrected'], x['pearson_r_corrected_ci'])} | {observed}"
+    corrected = with_interval(x["pearson_r_corrected"], x["pearson_r_corrected_ci"])
+    star = "*" if x["pearson_r_corrected_clipped"] else ""
+    return f"{corrected.replace(' [', star + ' [', 1)} | {observed}"
 
 
 def with_interval(value: float, interval, digits: int = 2) -> str:

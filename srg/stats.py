@@ -345,12 +345,13 @@ def _spread(xs: list[np.ndarray], ys: list[np.ndarray]) -> tuple[np.ndarray, np.
     return s, (trace - total / points) / points
 
 
-def _corrected_r(xs, ys, fixed, at_limit: bool):
+def _corrected_r(xs, ys, fixed, at_limit: bool, clip: bool = True):
     """The noise-corrected r of `xs` with the paired blocks `ys` or with a `fixed` set of rates.
     Where a corrected spread is not positive the points are flat within their noise and there is
     no r: nan, or with `at_limit` (a bootstrap resample) the sign of the corrected covariance,
     the value r tends to as that spread falls to 0, so such resamples widen the interval to a
-    bound, as a curve no different from flat should."""
+    bound, as a curve no different from flat should. The correction can overshoot ±1 (each
+    spread less its noise estimate is itself noisy); it is clipped there unless `clip` is off."""
     sxx, nxx = _spread(xs, xs)
     if fixed is None:
         syy, nyy = _spread(ys, ys)
@@ -362,8 +363,8 @@ def _corrected_r(xs, ys, fixed, at_limit: bool):
         sxy, nxy = ((mx - mx.mean(-1, keepdims=True)) * f).mean(-1), 0.0
     vx, vy, c = sxx - nxx, syy - nyy, sxy - nxy
     ok = (vx > 0) & (vy > 0)
-    r = np.clip(c / np.sqrt(np.where(ok, vx * vy, 1.0)), -1.0, 1.0)
-    return np.where(ok, r, np.sign(c) if at_limit else np.nan)
+    r = c / np.sqrt(np.where(ok, vx * vy, 1.0))
+    return np.where(ok, np.clip(r, -1.0, 1.0) if clip else r, np.sign(c) if at_limit else np.nan)
 
 
 def pearson_agreement(x, y) -> dict:
@@ -371,9 +372,10 @@ def pearson_agreement(x, y) -> dict:
     list of such blocks, each of its own trials), `y` either blocks of the same shapes and trials
     (paired: the same scenes in the other simulator) or a fixed set of rates, one per point (the
     paper's). Gives the observed Pearson r of the trial means, the noise-corrected r (the r of
-    the true rates, estimated) and its 95% percentile bootstrap interval over the trials, each
-    block's trials resampled on their own; nan and no interval where an r is undefined (under
-    three points, or points flat within their noise)."""
+    the true rates, estimated), whether that estimate went past ±1 and was clipped there, and
+    its 95% percentile bootstrap interval over the trials, each block's trials resampled on their
+    own; nan and no interval where an r is undefined (under three points, or points flat within
+    their noise)."""
     xs = _blocks(x)
     paired = any(np.ndim(b) == 2 for b in (y if isinstance(y, (list, tuple)) else [y]))
     ys = _blocks(y) if paired else None
@@ -387,12 +389,14 @@ def pearson_agreement(x, y) -> dict:
     if not paired and fixed.shape != mx.shape:
         raise ValueError(f"a fixed set of rates needs one rate per point: {fixed.shape} for {len(mx)} points")
     observed = pearson(mx, np.concatenate([b.mean(-1) for b in ys]) if paired else fixed)
-    nan = {"pearson_r": math.nan, "pearson_r_corrected": math.nan, "pearson_r_corrected_ci": [math.nan, math.nan]}
+    nan = {"pearson_r": math.nan, "pearson_r_corrected": math.nan, "pearson_r_corrected_clipped": False,
+           "pearson_r_corrected_ci": [math.nan, math.nan]}
     if len(mx) < 3 or any(b.shape[-1] < 2 for b in xs):
         return {**nan, "pearson_r": round(observed, 3)}
-    corrected = float(_corrected_r(xs, ys, fixed, at_limit=False))
-    if math.isnan(corrected):
+    unclipped = float(_corrected_r(xs, ys, fixed, at_limit=False, clip=False))
+    if math.isnan(unclipped):
         return {**nan, "pearson_r": round(observed, 3)}
+    corrected = max(-1.0, min(1.0, unclipped))
 
     def statistic(*indices, axis=-1):
         take = lambda blocks: [np.moveaxis(b[:, i], 0, -2) for b, i in zip(blocks, indices)]
@@ -402,7 +406,8 @@ def pearson_agreement(x, y) -> dict:
                           n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
                           rng=np.random.default_rng(BOOTSTRAP_SEED))
     ci = [round(float(res.confidence_interval.low), 3), round(float(res.confidence_interval.high), 3)]
-    return {"pearson_r": round(observed, 3), "pearson_r_corrected": round(corrected, 3), "pearson_r_corrected_ci": ci}
+    return {"pearson_r": round(observed, 3), "pearson_r_corrected": round(corrected, 3),
+            "pearson_r_corrected_clipped": abs(unclipped) > 1.0 + 1e-9, "pearson_r_corrected_ci": ci}
 
 
 def peak_support(rates, peaks: list[int]) -> float:

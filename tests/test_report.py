@@ -13,7 +13,7 @@ from srg.layout import Layout
 from srg.store import EPISODE_FIELDS
 from scipy import stats
 
-from srg.report import Table, report, table_markdown
+from srg.report import Table, r_cells, report, table_markdown
 from srg.stats import clustered_n_eff, wilson
 from srg.store import StoreError
 
@@ -266,7 +266,8 @@ def test_shapes_and_orderings_against_the_paper_by_hand():
     assert shapes["dp"]["pearson_r"] == pytest.approx(1.0)  # the paper's curve, exactly
     # Corrected for the trials' noise, the r of a curve that observed already correlates 1 is
     # clipped at 1; its resamples bend it, so the interval opens below.
-    assert shapes["dp"]["pearson_r_corrected"] == pytest.approx(1.0)
+    assert shapes["dp"]["pearson_r_corrected"] == pytest.approx(1.0) and shapes["dp"]["pearson_r_corrected_clipped"]
+    assert r_cells(shapes["dp"]).startswith("1.00* [")  # a clipped r says so where it is printed
     lo, hi = shapes["dp"]["pearson_r_corrected_ci"]
     assert lo < 1.0 and hi == pytest.approx(1.0)
     assert shapes["dp"]["peaks"]["here"]["ms"] == [80.0, 100.0] and shapes["dp"]["peaks"]["paper"] == [80.0, 100.0]

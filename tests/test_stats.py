@@ -188,6 +188,11 @@ def test_a_flat_curve_often_has_no_r_and_otherwise_a_wide_interval_and_an_exact_
     # first k of 20 trials succeed at the k-th exposure: a straight line, against itself reversed
     line = np.array([[float(i < k) for i in range(20)] for k in range(0, 20, 2)])
     assert pearson_agreement(line, line[::-1])["pearson_r_corrected"] == -1.0
+    # against a fixed curve equal to its own means, the correction overshoots 1 (its spread less the
+    # noise is below the covariance) and is clipped; against itself, trial for trial, it is 1 exactly
+    assert pearson_agreement(line, line.mean(1))["pearson_r_corrected_clipped"]
+    assert not pearson_agreement(line, line)["pearson_r_corrected_clipped"]
+    assert not any(r["pearson_r_corrected_clipped"] for r in undefined)
     # blocks of separate trials (two tasks) pair block by block; under three points there is no r
     two = pearson_agreement([line[:5], line[5:, :10]], [line[:5], line[5:, :10]])
     assert two["pearson_r_corrected"] == 1.0 and two["pearson_r_corrected_ci"][1] == 1.0
