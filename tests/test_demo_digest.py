@@ -40,3 +40,45 @@ def test_each_set_is_compared_with_the_earlier_records_at_its_commit(digest):
                          "pybullet/pickbig": {"git_commit": "other", "sha256": "y"}}}]
     assert digest.compare(new, earlier) == {"mujoco/pickbig": "same", "mujoco/pickcup": "differs",
                                             "pybullet/pickbig": "new"}
+
+
+def test_a_set_that_differs_says_in_which_arrays_and_how_many_episodes(tmp_path, digest):
+    first, second = tmp_path / "first", tmp_path / "second"
+    for out in (first, second):
+        record_demos("pickbig", "mujoco", 2, out, image_size=SMALL_IMAGE, progress=False)
+    path = second / read_manifest(second)[0]["file"]
+    with np.load(path) as episode:
+        arrays = dict(episode)
+    arrays["front_rgb"] = arrays["front_rgb"] ^ np.uint8(1)  # one episode's images alone, as a renderer might
+    np.savez(path, **arrays)
+
+    a, b = digest.demo_set_digest(first), digest.demo_set_digest(second)
+    assert a["episode_steps"] == [int(r["steps"]) for r in read_manifest(first)]
+    assert digest.where_they_differ(a, b) == " (arrays: front_rgb; episodes: 1 of 2)"
+    new = {"sets": {"mujoco/pickbig": {"git_commit": "c", **b}}}
+    earlier = [{"sets": {"mujoco/pickbig": {"git_commit": "c", **a}}}]
+    assert digest.compare(new, earlier) == {"mujoco/pickbig": "differs (arrays: front_rgb; episodes: 1 of 2)"}
+    assert digest.compare_episodes(first, second) == "differs (arrays: front_rgb; 2 episodes)"
+    assert digest.compare_episodes(first, first) == "same"
+    # an earlier record without the per-array digests can only say that the set differs
+    bare = {k: v for k, v in a.items() if k in ("episodes", "sha256")}
+    assert digest.compare(new, [{"sets": {"mujoco/pickbig": {"git_commit": "c", **bare}}}]) == \
+        {"mujoco/pickbig": "differs"}
+
+
+def test_the_set_recorded_again_by_srg_demos_on_this_machine_is_the_same(tmp_path, digest):
+    from srg.layout import SOURCE_ROOT, Layout
+    from srg.presets import PRESETS
+
+    layout = Layout("smoke", tmp_path)
+    record_demos("pickbig", "mujoco", 1, layout.demos("mujoco", "pickbig"),
+                 image_size=PRESETS.get("smoke").image_size, progress=False)
+    repeated = digest.repeat(layout, 1, SOURCE_ROOT)
+    assert repeated["sets"] == {"mujoco/pickbig": "same"} and repeated["episodes"] == 1
+    assert len(repeated["checkout_commit"]) == 40
+
+
+def test_the_cpu_is_named_with_its_vector_extensions(digest):
+    info = digest.cpu()
+    assert set(info) == {"model", "flags_sha256", "vector"}
+    assert all(f.startswith(("avx", "sse", "fma", "f16c", "amx")) for f in info["vector"])
