@@ -387,8 +387,17 @@ def _steal_share(before, after) -> float | None:
     return round((after[0] - before[0]) / (after[1] - before[1]), 3)
 
 
-def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: int, threads: int, out: str,
-                  demos: str, start, results) -> None:
+def _with_precision(preset, precision: str | None):
+    """The preset, training in `precision` instead of its own where one is given."""
+    import dataclasses
+
+    if precision is None:
+        return preset
+    return dataclasses.replace(preset, policy=dataclasses.replace(preset.policy, precision=precision))
+
+
+def _train_worker(preset_name: str, precision: str | None, sim: str, task: str, variant: str, steps: int,
+                  threads: int, out: str, demos: str, start, results) -> None:
     """One spawn process: `srg train`'s loop for `steps` steps on `threads` torch threads, from
     the moment every process of the group has its data loaded; its median step seconds."""
     import csv
@@ -399,7 +408,7 @@ def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: in
     from srg.variants import VARIANTS
 
     torch.set_num_threads(threads)
-    preset = PRESETS.get(preset_name)
+    preset = _with_precision(PRESETS.get(preset_name), precision)
     # a warm-up run loads the demos into the page cache and the allocator, then the group starts
     # together so that the timed steps of side-by-side trainings overlap
     train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "warmup", demo_dir=Path(demos),
@@ -414,19 +423,28 @@ def _train_worker(preset_name: str, sim: str, task: str, variant: str, steps: in
 
 
 def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", steps: int = 12,
-                rounds: int = 2, layout: Layout | None = None) -> dict:
+                rounds: int = 2, layout: Layout | None = None, precision: str | None = None) -> dict:
     """Training throughput of the two ways `make table1` can use the machine's cores: one
     training on all of them (torch threads = cores, TRAIN_JOBS=1) or one training per core side
     by side on one thread each (the default, TRAIN_JOBS = cores). Each mode runs `srg train`'s
     loop in spawn processes for `steps` steps on the preset's demos; a mode's figure is the sum of
     its trainings' steps per second, the median over `rounds` (the modes alternate, so a drift in
-    the machine's speed reaches both), with the host's CPU steal during it."""
+    the machine's speed reaches both), with the host's CPU steal during it. `precision` trains in
+    fp32 or bf16 instead of the preset's: bfloat16 is fast only on a CPU with bfloat16 hardware,
+    which the result names."""
     import multiprocessing as mp
     import tempfile
 
+    import torch
+
+    from srg.device import native_bf16
+    from srg.presets import PRECISIONS
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)
+    if precision is not None and precision not in PRECISIONS:
+        raise ValueError(f"bench train: precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    preset_name, preset = preset.name, _with_precision(preset, precision)
     demos = (layout or Layout(preset.name)).demos(sim, task)
     if not (demos / "manifest.csv").exists():
         raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
@@ -439,8 +457,9 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
         for r in range(rounds):
             for mode, (jobs, threads) in modes.items():
                 start, results = ctx.Barrier(jobs + 1), ctx.Queue()
-                procs = [ctx.Process(target=_train_worker, args=(preset.name, sim, task, variant, steps, threads,
-                                                                 f"{tmp}/{mode}{r}_{j}", str(demos), start, results))
+                procs = [ctx.Process(target=_train_worker, args=(preset_name, precision, sim, task, variant, steps,
+                                                                 threads, f"{tmp}/{mode}{r}_{j}", str(demos), start,
+                                                                 results))
                          for j in range(jobs)]
                 for p in procs:
                     p.start()
@@ -458,8 +477,8 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
     median = {m: float(np.median([x["steps_per_s"] for x in v])) for m, v in runs.items()}
     return {"bench": "train", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
             "cores": cores, "steps": steps, "rounds": rounds, "batch": preset.policy.batch,
-            "precision": preset.policy.precision,
-            "steps_per_s": {m: round(v, 3) for m, v in median.items()},
+            "precision": preset.policy.precision, "cpu_name": torch.cpu.get_capabilities().get("cpu_name"),
+            "native_bf16": native_bf16(), "steps_per_s": {m: round(v, 3) for m, v in median.items()},
             "one_per_core_over_one_on_all_cores": round(median["one_per_core"] / median["one_on_all_cores"], 3),
             "runs": runs, "provenance": provenance(preset=preset.name, sim=sim, task=task)}
 

@@ -287,7 +287,7 @@ def cmd_bench(args) -> None:
         from srg.bench import bench_train
 
         result = bench_train(args.preset_obj, sim=sims[0], variant=args.variant,
-                             steps=args.steps, rounds=args.repeats, layout=args.layout)
+                             steps=args.steps, rounds=args.repeats, layout=args.layout, precision=args.precision)
     else:
         from srg.bench import bench_eval
         from srg.eval import parse_exposures
@@ -476,6 +476,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--exposures", default=None,
                    help="`bench eval`: exposures in ms, comma-separated (default: the whole sweep's)")
     p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
+    p.add_argument("--precision", choices=("fp32", "bf16"), default=None,
+                   help="`bench train`: train in this precision instead of the preset's")
     p.add_argument("--profile", action="store_true",
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
     p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")

@@ -7,7 +7,9 @@ training loop, the sweep and the perception models run the same code on both.
   `worker_devices`: what a sweep's workers spread over.
 - `to_device(batch, device)`: a batch of host tensors onto the device (pinned, non-blocking to a
   GPU).
-- `forward_precision(precision, device)`: autocast for the device's type.
+- `forward_precision(precision, device)`: autocast for the device's type;
+  `precision_warning(precision, device)`: what to tell whoever trains in bfloat16 on a CPU that
+  has no bfloat16 hardware.
 - `distributed_backend(device)`, `ddp_device_ids(device)`, `make_current(device)`: NCCL on GPUs,
   gloo on CPUs.
 - `rng_state(device)` / `set_rng_state(device, state)`: the device's random streams, for a
@@ -77,6 +79,26 @@ def to_device(batch: dict, device: torch.device) -> dict:
         return batch
     move = lambda v: v if v.device == device else v.pin_memory().to(device, non_blocking=True)
     return {k: move(v) if torch.is_tensor(v) else v for k, v in batch.items()}
+
+
+def native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 in hardware (AMX or AVX512-BF16), as the cpu preset's
+    bfloat16 training assumes."""
+    caps = torch.cpu.get_capabilities()
+    return bool(caps.get("amx_bf16") or caps.get("avx512_bf16"))
+
+
+def precision_warning(precision: str, device: torch.device | str = "cpu") -> str | None:
+    """None, or why training in `precision` on `device` will be far slower than the preset
+    expects: without bfloat16 hardware, oneDNN emulates bfloat16 autocast, which made a policy
+    step about 20x slower than float32 on a 2-core AVX2 EPYC (results/bench/train_no_native_bf16.json)."""
+    if precision != "bf16" or torch.device(device).type != "cpu" or native_bf16():
+        return None
+    name = torch.cpu.get_capabilities().get("cpu_name") or "this CPU"
+    return (f"bfloat16 training on {name}, which has no AMX or AVX512-BF16: its bfloat16 is emulated, about 20x "
+            "slower than float32 on an AVX2 EPYC (results/bench/train_no_native_bf16.json); train on a CPU with "
+            "AMX or a GPU (--device cuda), or with a preset whose [policy] precision is \"fp32\" (`srg bench train "
+            "--precision fp32` times both here)")
 
 
 @contextmanager

@@ -769,6 +769,7 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
     rests on (demos, perception, training, sweeps) run only from committed code: with code or
     configs changed since the commit the run stops and names the files, unless `allow_dirty`
     (every row it writes then carries '<commit>+dirty')."""
+    from srg.device import precision_warning, resolve_device
     from srg.layout import SOURCE_ROOT
     from srg.provenance import changed_files
 
@@ -785,12 +786,16 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
             if goal == "crosssim" else goals[goal]
     todo, done = plan(stages, targets)
     changed = changed_files(source_root or SOURCE_ROOT) or []
+    slow = precision_warning(preset.policy.precision, resolve_device(device)) \
+        if any(s.kind == "train" for s in todo) and str(device).lower() in ("auto", "cpu") else None
     if dry_run:
         log = layout.pipeline_logs() / "pipeline.log"
         events = read_event_log(log) if log.exists() else None
         return {"goal": goal, "preset": preset.name, "cores": cores, "would_run": [s.name for s in todo],
                 "done": done, "uncommitted_changes": changed,
-                "estimate": estimate_seconds(todo, events, stages, cores)}
+                "estimate": estimate_seconds(todo, events, stages, cores), "warnings": [slow] if slow else []}
+    if slow:  # the trainings' stage logs say it again; the estimate above assumed the preset's speed
+        print(f"srg pipeline: warning: {slow}", file=sys.stderr)
     if changed and not allow_dirty and any(s.kind in PRODUCING for s in todo):
         shown = ", ".join(changed[:10]) + (f" and {len(changed) - 10} more" if len(changed) > 10 else "")
         raise PipelineError(f"code or configs differ from the commit ({shown}); a result must come from committed "

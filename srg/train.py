@@ -26,6 +26,7 @@ import csv
 import dataclasses
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,7 +40,7 @@ from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
 from srg.device import (ddp_device_ids, describe, distributed_backend, forward_precision, make_current,
-                        resolve_device, to_device)
+                        precision_warning, resolve_device, to_device)
 from srg.training import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_config, read_state,
                           restore_loop_state, save_checkpoint, untimed, warmup_cosine)
 
@@ -179,6 +180,8 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     demo_dirs = [Path(demo_dir)] if isinstance(demo_dir, (str, Path)) else [Path(d) for d in demo_dir]
     task = tasks_key(tasks)  # what the run is of: the task, or the tasks it serves
     device = resolve_device(device)
+    if slow := precision_warning(preset.policy.precision, device):
+        warnings.warn(slow, RuntimeWarning, stacklevel=2)
     make_current(device)
     rank, world = _distributed(device)
     ckpt = out / "checkpoint.pt"

@@ -91,3 +91,17 @@ def test_a_pipeline_dry_run_says_what_would_run_and_about_how_long(tmp_path):
     assert out["would_run"] and out["done"] == [] and not (tmp_path / "runs").exists()  # nothing ran
     assert out["estimate"]["finished_stages_behind_it"] == 0 and "train" in out["estimate"]["kinds_without_estimate"]
     assert f"would run {len(out['would_run'])} stage(s), 0 done" in p.stderr and "no estimate yet for" in p.stderr
+
+
+def test_bench_train_takes_a_precision_and_refuses_an_unknown_one(tmp_path):
+    from srg.bench import _with_precision, bench_train
+    from srg.layout import Layout
+    from srg.presets import PRESETS
+
+    smoke = PRESETS.get("smoke")
+    assert _with_precision(smoke, "bf16").policy.precision == "bf16" and _with_precision(smoke, None) is smoke
+    with pytest.raises(ValueError, match="precision must be one of fp32, bf16"):
+        bench_train(smoke, precision="fp16", layout=Layout("smoke", tmp_path))
+    p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--precision", "fp16",
+                        "--root", str(tmp_path)], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert p.returncode == 2 and "invalid choice: 'fp16'" in p.stderr

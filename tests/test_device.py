@@ -57,3 +57,43 @@ def test_a_checkpoint_trained_on_one_device_loads_and_samples_alike_on_the_other
             obs = {k: v.to(device) for k, v in obs.items()}
             chunks.append(policy.predict_action_chunk(obs, torch.Generator().manual_seed(0)).cpu())
         assert torch.allclose(chunks[0], chunks[1], atol=1e-3)
+
+
+def test_bfloat16_training_on_a_cpu_without_bfloat16_hardware_gets_a_warning(monkeypatch):
+    import torch
+
+    from srg.device import native_bf16, precision_warning
+
+    caps = {"cpu_name": "AMD EPYC", "avx2": True, "amx_bf16": False, "avx512_bf16": False}
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: caps)
+    assert not native_bf16()
+    message = precision_warning("bf16", "cpu")
+    assert "AMD EPYC" in message and "no AMX or AVX512-BF16" in message and 'precision is "fp32"' in message
+    assert precision_warning("fp32", "cpu") is None  # float32 needs no bfloat16 hardware
+    assert precision_warning("bf16", "cuda") is None  # a GPU's autocast is its own
+    for hardware in ("amx_bf16", "avx512_bf16"):
+        monkeypatch.setattr(torch.cpu, "get_capabilities", lambda h=hardware: {**caps, h: True})
+        assert native_bf16() and precision_warning("bf16", "cpu") is None
+
+
+def test_a_pipeline_that_would_train_in_bfloat16_without_the_hardware_says_so(tmp_path, monkeypatch):
+    import dataclasses
+
+    import torch
+
+    from srg.layout import Layout
+    from srg.pipeline import run_pipeline
+    from srg.presets import PRESETS
+    from srg.sim import SIMULATORS
+    from srg.tasks import TASKS
+    from srg.variants import VARIANTS
+
+    smoke = PRESETS.get("smoke")
+    bf16 = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="bf16"))
+    args = ([SIMULATORS.names()[0]], [TASKS.names()[0]], [VARIANTS.names()[0]], Layout("smoke", tmp_path))
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {"cpu_name": "AMD EPYC"})
+    (warning,) = run_pipeline("table1", bf16, *args, dry_run=True, device="cpu")["warnings"]
+    assert "no AMX or AVX512-BF16" in warning
+    assert run_pipeline("table1", dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="fp32")),
+                        *args, dry_run=True, device="cpu")["warnings"] == []
+    assert run_pipeline("demos", bf16, *args, dry_run=True, device="cpu")["warnings"] == []  # nothing trains

@@ -291,3 +291,14 @@ def _prompts_of(demo_dir):
     from srg.data.demos import load_demos
 
     return {ep["prompt"] for ep in load_demos(demo_dir).episodes}
+
+
+def test_bfloat16_training_without_bfloat16_hardware_warns_before_it_starts(demos, tmp_path, monkeypatch):
+    import dataclasses
+
+    smoke = PRESETS.get("smoke")
+    bf16 = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="bf16"))
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {"cpu_name": "AMD EPYC"})
+    with pytest.warns(RuntimeWarning, match="no AMX or AVX512-BF16"):
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), bf16, seed=3, out=tmp_path / "bf16", demo_dir=demos,
+                     progress=False, stop_after=1, device="cpu")
