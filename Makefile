@@ -35,8 +35,13 @@ $(STAMP): pyproject.toml requirements.lock
 
 venv: $(STAMP)
 
+# The tests spread over TEST_JOBS processes (pytest-xdist), by default the 2 cores CI has: on a
+# 2-core AVX2 EPYC the suite took 587 s so, against 1087 s in one process
+# (results/bench/make_test.json). TEST_JOBS=0 runs them all in pytest's own process.
+TEST_JOBS ?= 2
+
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_JOBS)
 
 # demos -> perception models -> every variant trained -> exposure sweep -> report, per simulator
 table1: $(STAMP)
