@@ -806,6 +806,17 @@ def plot_perception(sim: str, preset: str, task: str, depth_csv: Path | None, gr
                 f"angle within {ANGLE_TOLERANCE_DEG:g}°, lifted to 3D with the student's depth (or the renderer's).")
 
 
+def perception_markdown(tasks: list[str]) -> str:
+    """A section linking each task's perception figure (`plot_perception`), where it has one."""
+    if not tasks:
+        return ""
+    task_name, _, _ = display_names()
+    return "\n".join(["", "## Perception", "",
+                      "The depth student and the grasp detector on held-out demonstration frames at each exposure "
+                      "(`srg perception eval`; the numbers are in `<task>/perception_{depth,grasp}.csv`).", "",
+                      "\n\n".join(f"![{task_name(t)} perception](plots/perception_{t}.png)" for t in tasks)]) + "\n"
+
+
 # --------------------------------------------------------------------------------- claims
 
 
@@ -869,13 +880,12 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
                 if elsewhere else "")
         raise FileNotFoundError(f"{episodes} has no {split} rows for preset {preset!r} in {sim!r}{hint}")
     paper = read_paper_table()
-    _write(out / "table1.md", table_markdown(table, preset_obj))
     _write(out / "table1.csv", table_csv(table))
     _write(out / "table1_cells.csv", cells_csv(table))
     _write(out / "table1_seeds.csv", seeds_csv(table))
     _write(out / "table1.tex", table_tex(table, preset_obj))
     _write(out / "table1_vs_paper.md", vs_paper_markdown(table, paper))
-    plots = []
+    plots, perceived = [], []
     for task in table.tasks:
         plot_task(table, task, paper, out / "plots" / f"{task}.png")
         plots.append(str(out / "plots" / f"{task}.png"))
@@ -884,6 +894,8 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
             plot_perception(sim, preset, task, *(p if p.exists() else None for p in found.values()),
                             out / "plots" / f"perception_{task}.png")
             plots.append(str(out / "plots" / f"perception_{task}.png"))
+            perceived.append(task)
+    _write(out / "table1.md", table_markdown(table, preset_obj) + perception_markdown(perceived))
     claims = CLAIMS
     _write(out / "claims.md", claims_markdown(table, claims))
     avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)

@@ -122,6 +122,7 @@ def test_report_writes_every_output(episodes, tmp_path):
 def test_report_plots_the_perception_curves_of_each_task_that_has_them(episodes, tmp_path):
     layout = Layout("cpu", tmp_path)
     assert not any("perception_" in p for p in report("cpu", "mujoco", layout=layout)["plots"])
+    assert "## Perception" not in (episodes.parent / "table1.md").read_text()
     depth = layout.perception_results("mujoco", "pickbig", "depth")
     depth.parent.mkdir(parents=True, exist_ok=True)
     with open(depth, "w", newline="") as f:
@@ -132,6 +133,8 @@ def test_report_plots_the_perception_curves_of_each_task_that_has_them(episodes,
     plots = report("cpu", "mujoco", layout=layout)["plots"]  # the detector's file is not there: depth alone
     assert str(episodes.parent / "plots" / "perception_pickbig.png") in plots
     assert (episodes.parent / "plots" / "perception_pickbig.png").stat().st_size > 0
+    md = (episodes.parent / "table1.md").read_text()  # the table links the figure, by a path beside it
+    assert "## Perception" in md and "![PickBig perception](plots/perception_pickbig.png)" in md
 
 
 def test_rates_by_target_object_pool_each_objects_trials_and_mark_the_few_shot_ones(tmp_path):
