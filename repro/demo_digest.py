@@ -43,7 +43,8 @@ OUT = SOURCE_ROOT / "results" / "checks" / "demo_digests.json"
 
 
 def _episode_arrays(path: Path):
-    """(name, dtype, shape, bytes) of an episode's arrays, by name."""
+    """(name, header, bytes) of each of an episode's arrays, by name; the header is the name,
+    dtype and shape the digest covers before the bytes."""
     with np.load(path, allow_pickle=False) as episode:
         for name in sorted(episode.files):
             array = np.ascontiguousarray(episode[name])

@@ -345,6 +345,8 @@ def cmd_pipeline(args) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from srg.presets import PRECISIONS
+
     parser = argparse.ArgumentParser(prog="srg", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -476,7 +478,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--exposures", default=None,
                    help="`bench eval`: exposures in ms, comma-separated (default: the whole sweep's)")
     p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
-    p.add_argument("--precision", choices=("fp32", "bf16"), default=None,
+    p.add_argument("--precision", choices=PRECISIONS, default=None,
                    help="`bench train`: train in this precision instead of the preset's")
     p.add_argument("--profile", action="store_true",
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
