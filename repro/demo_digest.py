@@ -95,10 +95,8 @@ def where_they_differ(a: dict, b: dict) -> str:
 def record(layout: Layout) -> dict:
     """This machine's digest of every demo set under the root, with the commit that recorded it."""
     sets = {}
-    for recorded in sorted(layout.root.glob(f"data/{layout.preset}/*/*/demos/provenance.json")):
-        demos = recorded.parent
-        sim, task = demos.parent.parent.name, demos.parent.name
-        sets[f"{sim}/{task}"] = {"git_commit": json.loads(recorded.read_text())["git_commit"],
+    for sim, task, demos in recorded_sets(layout):
+        sets[f"{sim}/{task}"] = {"git_commit": json.loads((demos / "provenance.json").read_text())["git_commit"],
                                  **demo_set_digest(demos)}
     if not sets:
         raise SystemExit(f"demo_digest: no demo set of preset {layout.preset} under {layout.root}")
@@ -107,21 +105,34 @@ def record(layout: Layout) -> dict:
             "provenance": provenance(), "sets": sets}
 
 
+def record_again(checkout: Path, sim: str, task: str, preset: str, episodes: int, scratch: Path,
+                 env: dict[str, str] | None = None) -> Path:
+    """The set's first `episodes` recorded again by `srg demos` run in `checkout`, under a scratch
+    root, with the preset's settings and `env` added to this process's environment."""
+    again = scratch / "demos"
+    subprocess.run([sys.executable, "-m", "srg", "demos", "--task", task, "--sim", sim, "--preset", preset,
+                    "--root", str(scratch), "--out", str(again), "--episodes", str(episodes)],
+                   cwd=checkout, check=True, capture_output=True,
+                   env={**os.environ, "SRG_ROOT": str(scratch), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+                        **(env or {})})
+    return again
+
+
+def recorded_sets(layout: Layout) -> list[tuple[str, str, Path]]:
+    """(sim, task, demo folder) of every demo set recorded under the root."""
+    return [(p.parent.parent.parent.name, p.parent.parent.name, p.parent)
+            for p in sorted(layout.root.glob(f"data/{layout.preset}/*/*/demos/provenance.json"))]
+
+
 def repeat(layout: Layout, episodes: int, checkout: Path) -> dict:
     """Each set's first `episodes` recorded again on this machine by `srg demos` run in
     `checkout`, with the preset's settings, and compared with the root's episodes array by array."""
     commit = subprocess.run(["git", "-C", str(checkout), "rev-parse", "HEAD"], capture_output=True, text=True,
                             check=True).stdout.strip()
     out = {"checkout_commit": commit, "episodes": episodes, "sets": {}}
-    for recorded in sorted(layout.root.glob(f"data/{layout.preset}/*/*/demos/provenance.json")):
-        demos = recorded.parent
-        sim, task = demos.parent.parent.name, demos.parent.name
+    for sim, task, demos in recorded_sets(layout):
         with tempfile.TemporaryDirectory(prefix="demo_repeat_") as scratch:
-            again = Path(scratch) / "demos"
-            subprocess.run([sys.executable, "-m", "srg", "demos", "--task", task, "--sim", sim, "--preset",
-                            layout.preset, "--root", scratch, "--out", str(again), "--episodes", str(episodes)],
-                           cwd=checkout, check=True, capture_output=True,
-                           env={**os.environ, "SRG_ROOT": scratch, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+            again = record_again(checkout, sim, task, layout.preset, episodes, Path(scratch))
             out["sets"][f"{sim}/{task}"] = compare_episodes(demos, again)
     return out
 
