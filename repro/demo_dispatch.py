@@ -51,28 +51,31 @@ SETTINGS: dict[str, tuple[dict[str, str], str]] = {
 
 def array_differences(demos: Path, again: Path) -> dict[str, dict]:
     """Per array that differs between `again`'s episodes and the same episodes of `demos`: how
-    many episodes differ, the first step that differs in any of them, and the largest absolute
-    difference (NaNs in the same places count as equal)."""
+    many episodes differ, the first step that differs in any of them, how many of the values
+    compared (over every episode) differ, and the largest absolute difference (NaNs in the same
+    places count as equal)."""
     out: dict[str, dict] = {}
-    rows = read_manifest(again)
-    for row in rows:
+    values: dict[str, int] = {}
+    for row in read_manifest(again):
         with np.load(demos / row["file"]) as first, np.load(again / row["file"]) as second:
             for name in sorted({*first.files, *second.files}):
                 a, b = first[name], second[name]
-                if a.shape != b.shape:
-                    entry = out.setdefault(name, {"episodes": 0, "first_step": 0, "max_abs": None, "shapes": []})
-                    entry["episodes"] += 1
-                    entry["shapes"].append([list(a.shape), list(b.shape)])
+                values[name] = values.get(name, 0) + int(a.size)
+                if a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
                     continue
-                if np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
-                    continue
-                entry = out.setdefault(name, {"episodes": 0, "first_step": None, "max_abs": 0.0})
+                entry = out.setdefault(name, {"episodes": 0, "first_step": None, "max_abs": None,
+                                              "values_differing": None})
                 entry["episodes"] += 1
-                if a.dtype.kind in "fiu" and a.ndim:
+                if a.shape != b.shape:
+                    entry.setdefault("shapes", []).append([list(a.shape), list(b.shape)])
+                elif a.dtype.kind in "fiu" and a.ndim:
                     diff = np.abs(np.nan_to_num(a.astype(np.float64)) - np.nan_to_num(b.astype(np.float64)))
                     step = int(np.argmax(diff.reshape(len(diff), -1).max(axis=1) > 0))
                     entry["first_step"] = step if entry["first_step"] is None else min(entry["first_step"], step)
                     entry["max_abs"] = max(entry["max_abs"] or 0.0, float(diff.max()))
+                    entry["values_differing"] = (entry["values_differing"] or 0) + int((diff > 0).sum())
+    for name, entry in out.items():
+        entry["values"] = values[name]
     return out
 
 
@@ -105,8 +108,9 @@ def main() -> None:
                 again = record_again(args.checkout.resolve(), sim, task, args.preset, args.episodes, Path(scratch), env)
                 differ = array_differences(demos, again)
             results.setdefault(name, {})[f"{sim}/{task}"] = differ or "same"
-            summary = ", ".join(f"{k} ({v['episodes']} ep, from step {v['first_step']}, max {v['max_abs']:.3g})"
-                                if v.get("max_abs") is not None else f"{k} ({v['episodes']} ep)"
+            summary = ", ".join(f"{k} ({v['episodes']} ep, from step {v['first_step']}, max {v['max_abs']:.3g}, "
+                                f"{v['values_differing'] / v['values']:.3%} of values)"
+                                if v["max_abs"] is not None else f"{k} ({v['episodes']} ep)"
                                 for k, v in differ.items()) or "same"
             print(f"{name:22s} {sim}/{task:10s} {time.perf_counter() - start:5.1f} s  {summary}", flush=True)
     controls = results.get("default", {})

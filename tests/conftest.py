@@ -29,11 +29,16 @@ def pickbig_backends():
 
 
 def load_repro_script(name: str):
-    """A script of repro/ as a module, for the tests of its functions."""
+    """A script of repro/ as a module, for the tests of its functions, with repro/ on the import
+    path as `python repro/<name>.py` has it (a script may import another's functions)."""
     import importlib.util
+    import sys
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "repro" / f"{name}.py"
+    repro = Path(__file__).resolve().parents[1] / "repro"
+    if str(repro) not in sys.path:
+        sys.path.append(str(repro))
+    path = repro / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
