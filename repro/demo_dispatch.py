@@ -45,7 +45,7 @@ SETTINGS: dict[str, tuple[dict[str, str], str]] = {
     "openblas_nehalem": ({"OPENBLAS_CORETYPE": "Nehalem"}, "OpenBLAS's kernels to Nehalem's (SSE only)"),
     "llvmpipe_sse41": ({"GALLIUM_OVERRIDE_CPU_CAPS": "sse4.1"}, "llvmpipe's generated shaders from AVX2/FMA to SSE4.1"),
     "softpipe": ({"GALLIUM_DRIVER": "softpipe"}, "Mesa's rasteriser from llvmpipe to softpipe: shows the renderer is reached"),
-    "opencv_baseline": ({"OPENCV_CPU_DISABLE": "AVX,AVX2,FMA3,F16C,POPCNT,SSE4_2"}, "OpenCV's dispatched filters to its SSE baseline"),
+    "opencv_baseline": ({"OPENCV_CPU_DISABLE": "AVX,AVX2,FMA3,FP16,POPCNT,SSE4.1,SSE4.2"}, "OpenCV's dispatched filters from AVX2 to its SSE3 baseline"),
 }
 
 
