@@ -23,6 +23,7 @@ shown to matter (its other paths, AVX-512 ones for example, are not reachable on
 from __future__ import annotations
 
 import argparse
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -40,12 +41,16 @@ OUT = SOURCE_ROOT / "results" / "checks" / "demo_dispatch.json"
 # name: (environment added to the recording process, what it moves)
 SETTINGS: dict[str, tuple[dict[str, str], str]] = {
     "default": ({}, "nothing: the control"),
-    "numpy_baseline": ({"NPY_DISABLE_CPU_FEATURES": "X86_V3"}, "numpy's loops from AVX2/FMA3 to its SSE4.2 baseline"),
-    "openblas_sandybridge": ({"OPENBLAS_CORETYPE": "Sandybridge"}, "OpenBLAS's kernels from Haswell's (FMA) to Sandybridge's (AVX, no FMA)"),
+    "numpy_baseline": ({"NPY_DISABLE_CPU_FEATURES": "X86_V3"},
+                       "numpy's loops from AVX2/FMA3 to its SSE4.2 baseline"),
+    "openblas_sandybridge": ({"OPENBLAS_CORETYPE": "Sandybridge"},
+                             "OpenBLAS's kernels from Haswell's (FMA) to Sandybridge's (AVX, no FMA)"),
     "openblas_nehalem": ({"OPENBLAS_CORETYPE": "Nehalem"}, "OpenBLAS's kernels to Nehalem's (SSE only)"),
     "llvmpipe_sse41": ({"GALLIUM_OVERRIDE_CPU_CAPS": "sse4.1"}, "llvmpipe's generated shaders from AVX2/FMA to SSE4.1"),
-    "softpipe": ({"GALLIUM_DRIVER": "softpipe"}, "Mesa's rasteriser from llvmpipe to softpipe: shows the renderer is reached"),
-    "opencv_baseline": ({"OPENCV_CPU_DISABLE": "AVX,AVX2,FMA3,FP16,POPCNT,SSE4.1,SSE4.2"}, "OpenCV's dispatched filters from AVX2 to its SSE3 baseline"),
+    "softpipe": ({"GALLIUM_DRIVER": "softpipe"},
+                 "Mesa's rasteriser from llvmpipe to softpipe: shows the renderer is reached"),
+    "opencv_baseline": ({"OPENCV_CPU_DISABLE": "AVX,AVX2,FMA3,FP16,POPCNT,SSE4.1,SSE4.2"},
+                        "OpenCV's dispatched filters from AVX2 to its SSE3 baseline"),
 }
 
 
@@ -99,20 +104,23 @@ def main() -> None:
             if not args.sets or f"{sim}/{task}" in args.sets.split(",")]
     if not sets:
         ap.error(f"no demo set {args.sets or ''} of preset {args.preset} under {args.root}")
+    checkout = args.checkout.resolve()
+    checkout_commit = subprocess.run(["git", "-C", str(checkout), "rev-parse", "HEAD"], capture_output=True,
+                                     text=True, check=True).stdout.strip()
     results: dict[str, dict] = {}
     for name in settings:
         env, _ = SETTINGS[name]
         for sim, task, demos in sets:
             start = time.perf_counter()
             with tempfile.TemporaryDirectory(prefix="demo_dispatch_") as scratch:
-                again = record_again(args.checkout.resolve(), sim, task, args.preset, args.episodes, Path(scratch), env)
+                again = record_again(checkout, sim, task, args.preset, args.episodes, Path(scratch), env)
                 differ = array_differences(demos, again)
             results.setdefault(name, {})[f"{sim}/{task}"] = differ or "same"
             summary = ", ".join(f"{k} ({v['episodes']} ep, from step {v['first_step']}, max {v['max_abs']:.3g}, "
                                 f"{v['values_differing'] / v['values']:.3%} of values)"
                                 if v["max_abs"] is not None else f"{k} ({v['episodes']} ep)"
                                 for k, v in differ.items()) or "same"
-            print(f"{name:22s} {sim}/{task:10s} {time.perf_counter() - start:5.1f} s  {summary}", flush=True)
+            print(f"{name:22s} {sim + '/' + task:18s} {time.perf_counter() - start:5.1f} s  {summary}", flush=True)
     controls = results.get("default", {})
     write_json_atomic(args.out, {
         "what": __doc__.splitlines()[0], "command": "python repro/demo_dispatch.py " + " ".join(
@@ -120,7 +128,7 @@ def main() -> None:
                                       ("episodes", args.episodes), ("sets", args.sets), ("settings", args.settings))
             if v != ""),
         "machine": machine(), "cpu": cpu(), "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "provenance": provenance(), "episodes": args.episodes,
+        "provenance": provenance(), "checkout_commit": checkout_commit, "episodes": args.episodes,
         "settings": {name: {"env": SETTINGS[name][0], "moves": SETTINGS[name][1]} for name in settings},
         "control_same": all(v == "same" for v in controls.values()) if controls else None,
         "results": results})
