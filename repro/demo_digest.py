@@ -105,6 +105,12 @@ def record(layout: Layout) -> dict:
             "provenance": provenance(), "sets": sets}
 
 
+def checkout_commit(checkout: Path) -> str:
+    """The commit a checkout is at: the code that records the episodes again."""
+    return subprocess.run(["git", "-C", str(checkout), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
 def record_again(checkout: Path, sim: str, task: str, preset: str, episodes: int, scratch: Path,
                  env: dict[str, str] | None = None) -> Path:
     """The set's first `episodes` recorded again by `srg demos` run in `checkout`, under a scratch
@@ -127,9 +133,7 @@ def recorded_sets(layout: Layout) -> list[tuple[str, str, Path]]:
 def repeat(layout: Layout, episodes: int, checkout: Path) -> dict:
     """Each set's first `episodes` recorded again on this machine by `srg demos` run in
     `checkout`, with the preset's settings, and compared with the root's episodes array by array."""
-    commit = subprocess.run(["git", "-C", str(checkout), "rev-parse", "HEAD"], capture_output=True, text=True,
-                            check=True).stdout.strip()
-    out = {"checkout_commit": commit, "episodes": episodes, "sets": {}}
+    out = {"checkout_commit": checkout_commit(checkout), "episodes": episodes, "sets": {}}
     for sim, task, demos in recorded_sets(layout):
         with tempfile.TemporaryDirectory(prefix="demo_repeat_") as scratch:
             again = record_again(checkout, sim, task, layout.preset, episodes, Path(scratch))

@@ -23,14 +23,13 @@ shown to matter (its other paths, AVX-512 ones for example, are not reachable on
 from __future__ import annotations
 
 import argparse
-import subprocess
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from demo_digest import cpu, recorded_sets, record_again
+from demo_digest import checkout_commit, cpu, record_again, recorded_sets
 from srg.data.demos import read_manifest
 from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
@@ -105,8 +104,6 @@ def main() -> None:
     if not sets:
         ap.error(f"no demo set {args.sets or ''} of preset {args.preset} under {args.root}")
     checkout = args.checkout.resolve()
-    checkout_commit = subprocess.run(["git", "-C", str(checkout), "rev-parse", "HEAD"], capture_output=True,
-                                     text=True, check=True).stdout.strip()
     results: dict[str, dict] = {}
     for name in settings:
         env, _ = SETTINGS[name]
@@ -128,7 +125,7 @@ def main() -> None:
                                       ("episodes", args.episodes), ("sets", args.sets), ("settings", args.settings))
             if v != ""),
         "machine": machine(), "cpu": cpu(), "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "provenance": provenance(), "checkout_commit": checkout_commit, "episodes": args.episodes,
+        "provenance": provenance(), "checkout_commit": checkout_commit(checkout), "episodes": args.episodes,
         "settings": {name: {"env": SETTINGS[name][0], "moves": SETTINGS[name][1]} for name in settings},
         "control_same": all(v == "same" for v in controls.values()) if controls else None,
         "results": results})
