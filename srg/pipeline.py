@@ -418,7 +418,9 @@ _DONE = re.compile(r"^(?P<name>.*) \([0-9hms]+\)$")
 _FAILED = re.compile(r"^(?P<name>.*) exit -?\d+; log ")
 
 
-def _events(path: Path):
+def log_events(path: Path):
+    """An event log's events in order, as (time, what, text): "plan", "start", "done", "alive"
+    and the rest, with what follows the event's name."""
     for line in path.read_text(errors="replace").splitlines():
         try:
             at = datetime.fromisoformat(line[:19])
@@ -427,6 +429,18 @@ def _events(path: Path):
         rest = line[20:]
         what = "not run" if rest.startswith("not run") else rest.split(" ", 1)[0]
         yield at, what, rest[8:].strip() if len(rest) > 8 else ""
+
+
+def event_stage(what: str, text: str) -> str | None:
+    """The stage a "start", "done", "failed" or "stopped" event is about; None for other events
+    and for a start line that names no cores."""
+    if what == "start":
+        m = _START.match(text)
+        return m["name"] if m else None
+    if what in ("done", "failed"):
+        m = (_DONE if what == "done" else _FAILED).match(text)
+        return m["name"] if m else text
+    return text if what == "stopped" else None
 
 
 def read_event_log(path: Path) -> dict:
@@ -447,7 +461,7 @@ def read_event_log(path: Path) -> dict:
             stages[name] += (at - since).total_seconds()
         open_stages.clear()
 
-    for at, what, text in _events(path):
+    for at, what, text in log_events(path):
         if what == "plan":
             if invocations:
                 close_all(invocations[-1]["last"])
@@ -465,11 +479,10 @@ def read_event_log(path: Path) -> dict:
             current["argv"] = text
         elif what == "end":
             current["ended"] = True
-        elif what == "start" and (m := _START.match(text)):
-            open_stages[m["name"]] = at
+        elif what == "start" and (name := event_stage(what, text)):
+            open_stages[name] = at
         elif what in ("done", "failed", "stopped"):
-            m = _DONE.match(text) if what == "done" else _FAILED.match(text) if what == "failed" else None
-            name = m["name"] if m else text
+            name = event_stage(what, text)
             if name in open_stages:
                 stages[name] += (at - open_stages.pop(name)).total_seconds()
             if what == "done":
