@@ -13,8 +13,9 @@ compression do not count. Each array's own digest over the set and each episode'
 kept too, so a set that differs says where: in the images alone (the renderer), or in the
 states and actions (the physics or the expert), and in how many episodes. The digests are
 appended to results/checks/demo_digests.json, one record per call (its machine, boot and CPU
-named), and each set is compared with every earlier record of it at the same commit: "same",
-"differs" (with where, when the earlier record has the digests to tell) or "new". `--repeat N`
+named), and each set is compared with each earlier record of it at the same commit, by that
+record's time: "same" or "differs" (with where, when the earlier record has the digests to
+tell); a set that no earlier record has is "new". `--repeat N`
 records the first N episodes of every set again on this machine, in a scratch folder, with the
 checkout `--checkout` (the run's commit), and compares them array by array with the root's: two
 recordings on one machine that differ would make a difference between machines meaningless.
@@ -152,18 +153,16 @@ def compare_episodes(demos: Path, again: Path) -> str:
     return "same" if not differ else f"differs (arrays: {', '.join(sorted(differ))}; {len(rows)} episodes)"
 
 
-def compare(new: dict, earlier: list[dict]) -> dict[str, str]:
-    """Each set of `new` against the earlier records of the same set and commit."""
-    out = {}
+def compare(new: dict, earlier: list[dict]) -> dict[str, str | dict[str, str]]:
+    """Each set of `new` against each earlier record of the same set and commit, by the record's
+    time: "same", or "differs" and where; "new" for a set that no earlier record has."""
+    out: dict[str, str | dict[str, str]] = {}
     for name, s in new["sets"].items():
-        before = [r["sets"][name] for r in earlier
-                  if name in r["sets"] and r["sets"][name]["git_commit"] == s["git_commit"]]
-        if not before:
-            out[name] = "new"
-        elif all(b["sha256"] == s["sha256"] for b in before):
-            out[name] = "same"
-        else:
-            out[name] = "differs" + where_they_differ(next(b for b in reversed(before) if b["sha256"] != s["sha256"]), s)
+        verdicts = {r.get("recorded_at", f"record {i + 1}"):
+                    "same" if r["sets"][name]["sha256"] == s["sha256"] else "differs" + where_they_differ(r["sets"][name], s)
+                    for i, r in enumerate(earlier)
+                    if name in r["sets"] and r["sets"][name]["git_commit"] == s["git_commit"]}
+        out[name] = verdicts or "new"
     return out
 
 

@@ -35,10 +35,14 @@ def test_each_set_is_compared_with_the_earlier_records_at_its_commit(digest):
     new = {"sets": {"mujoco/pickbig": {"git_commit": "c", "sha256": "a"},
                     "mujoco/pickcup": {"git_commit": "c", "sha256": "b"},
                     "pybullet/pickbig": {"git_commit": "c", "sha256": "d"}}}
-    earlier = [{"sets": {"mujoco/pickbig": {"git_commit": "c", "sha256": "a"},
-                         "mujoco/pickcup": {"git_commit": "c", "sha256": "x"},
-                         "pybullet/pickbig": {"git_commit": "other", "sha256": "y"}}}]
-    assert digest.compare(new, earlier) == {"mujoco/pickbig": "same", "mujoco/pickcup": "differs",
+    earlier = [{"recorded_at": "t1", "sets": {"mujoco/pickbig": {"git_commit": "c", "sha256": "a"},
+                                              "mujoco/pickcup": {"git_commit": "c", "sha256": "x"},
+                                              "pybullet/pickbig": {"git_commit": "other", "sha256": "y"}}},
+               # a later machine's: the same as the new one's PickCup, not its PickBig
+               {"recorded_at": "t2", "sets": {"mujoco/pickbig": {"git_commit": "c", "sha256": "z"},
+                                              "mujoco/pickcup": {"git_commit": "c", "sha256": "b"}}}]
+    assert digest.compare(new, earlier) == {"mujoco/pickbig": {"t1": "same", "t2": "differs"},
+                                            "mujoco/pickcup": {"t1": "differs", "t2": "same"},
                                             "pybullet/pickbig": "new"}
 
 
@@ -57,13 +61,13 @@ def test_a_set_that_differs_says_in_which_arrays_and_how_many_episodes(tmp_path,
     assert digest.where_they_differ(a, b) == " (arrays: front_rgb; episodes: 1 of 2)"
     new = {"sets": {"mujoco/pickbig": {"git_commit": "c", **b}}}
     earlier = [{"sets": {"mujoco/pickbig": {"git_commit": "c", **a}}}]
-    assert digest.compare(new, earlier) == {"mujoco/pickbig": "differs (arrays: front_rgb; episodes: 1 of 2)"}
+    assert digest.compare(new, earlier) == {"mujoco/pickbig": {"record 1": "differs (arrays: front_rgb; episodes: 1 of 2)"}}
     assert digest.compare_episodes(first, second) == "differs (arrays: front_rgb; 2 episodes)"
     assert digest.compare_episodes(first, first) == "same"
     # an earlier record without the per-array digests can only say that the set differs
     bare = {k: v for k, v in a.items() if k in ("episodes", "sha256")}
     assert digest.compare(new, [{"sets": {"mujoco/pickbig": {"git_commit": "c", **bare}}}]) == \
-        {"mujoco/pickbig": "differs"}
+        {"mujoco/pickbig": {"record 1": "differs"}}
 
 
 def test_the_set_recorded_again_by_srg_demos_on_this_machine_is_the_same(tmp_path, digest):
