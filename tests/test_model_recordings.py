@@ -21,20 +21,25 @@ def _cmd(name: str) -> str:
     return f"{name} on 1 core(s): python -m srg ..."
 
 
+def _machine_starts(day: str, plan: str) -> list[tuple[str, str, str]]:
+    """A pipeline started on a new machine: its plan, then the demos recorded there."""
+    return [
+        (f"{day}:00:00", "plan", plan),
+        (f"{day}:00:00", "start", _cmd("demos mujoco/pickbig")),
+        (f"{day}:02:00", "done", "demos mujoco/pickbig (2m00s)"),
+    ]
+
+
 def _events():
     """Two machines: the set recorded on each; a model trained on the first; one whose training
     was cut off by the move and began again on the second; one trained only on the second."""
     return [
-        ("2026-12-17T18:00:00", "plan", "5 to run, 0 done: -"),
-        ("2026-12-17T18:00:00", "start", _cmd("demos mujoco/pickbig")),
-        ("2026-12-17T18:02:00", "done", "demos mujoco/pickbig (2m00s)"),
+        *_machine_starts("2026-12-17T18", "5 to run, 0 done: -"),
         ("2026-12-17T18:03:00", "start", _cmd("train mujoco/pickbig/dp")),
         ("2026-12-17T18:04:00", "start", _cmd("train mujoco/pickbig/depth")),
         ("2026-12-17T19:30:00", "done", "train mujoco/pickbig/dp (1h27m)"),
         ("2026-12-17T19:40:00", "alive", "train mujoco/pickbig/depth"),
-        ("2026-12-18T10:00:00", "plan", "3 to run, 2 done: demos mujoco/pickbig"),
-        ("2026-12-18T10:00:00", "start", _cmd("demos mujoco/pickbig")),
-        ("2026-12-18T10:02:00", "done", "demos mujoco/pickbig (2m00s)"),
+        *_machine_starts("2026-12-18T10", "3 to run, 2 done: demos mujoco/pickbig"),
         ("2026-12-18T10:03:00", "start", _cmd("train mujoco/pickbig/depth")),
         ("2026-12-18T10:03:00", "start", _cmd("train mujoco/pickbig/full")),
         ("2026-12-18T11:30:00", "done", "train mujoco/pickbig/depth (1h27m)"),
