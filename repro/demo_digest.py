@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from srg.blas import environment_for_other_code
 from srg.data.demos import read_manifest
 from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
@@ -115,13 +116,14 @@ def checkout_commit(checkout: Path) -> str:
 def record_again(checkout: Path, sim: str, task: str, preset: str, episodes: int, scratch: Path,
                  env: dict[str, str] | None = None) -> Path:
     """The set's first `episodes` recorded again by `srg demos` run in `checkout`, under a scratch
-    root, with the preset's settings and `env` added to this process's environment."""
+    root, with the preset's settings and `env` added to this process's environment (less the BLAS
+    kernels srg pinned here: the checkout's code chooses those as it does in a run)."""
     again = scratch / "demos"
     subprocess.run([sys.executable, "-m", "srg", "demos", "--task", task, "--sim", sim, "--preset", preset,
                     "--root", str(scratch), "--out", str(again), "--episodes", str(episodes)],
                    cwd=checkout, check=True, capture_output=True,
-                   env={**os.environ, "SRG_ROOT": str(scratch), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-                        **(env or {})})
+                   env={**environment_for_other_code(), "SRG_ROOT": str(scratch),
+                        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), **(env or {})})
     return again
 
 

@@ -25,6 +25,9 @@ each episode recorded again with the episode digest that an AVX2 machine's recor
 results/checks/demo_digests.json gives it, so a setting that takes an AVX2 CPU's paths here
 ("openblas_haswell", "as_avx2") says whether those paths alone make the other machine's
 recording (all its episodes the same) or not.
+
+A checkout whose srg pins numpy's BLAS kernels (srg/blas.py) takes Haswell's by default on any
+CPU that runs them: there "default" is the pinned path, and the OpenBLAS settings move off it.
 """
 
 from __future__ import annotations

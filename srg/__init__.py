@@ -6,6 +6,11 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
+# before anything imports numpy: its BLAS's kernels change a recording's last bits (srg/blas.py)
+from srg.blas import pin_kernels  # noqa: E402
+
+pin_kernels()
+
 __version__ = "0.1.0"
 
 

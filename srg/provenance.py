@@ -10,11 +10,12 @@ from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
+from srg.blas import kernels_provenance
 from srg.layout import SOURCE_ROOT
 
 REPO_ROOT = SOURCE_ROOT
 PACKAGES = ("srg", "numpy", "torch", "torchvision", "mujoco", "pybullet", "opencv-python-headless",
-            "diffusers", "gymnasium", "filterpy", "rerun-sdk")
+            "diffusers", "gymnasium", "filterpy", "rerun-sdk", "threadpoolctl")
 
 
 # What does not produce a result: the outputs the harness itself writes into tracked files
@@ -86,6 +87,7 @@ def machine() -> str:
 def provenance(**config) -> dict:
     return {
         "git_commit": git_commit(), "packages": package_versions(), "python": sys.version.split()[0],
-        "platform": platform.platform(), "cpu_count": os.cpu_count(), "config": config,
+        "platform": platform.platform(), "cpu_count": os.cpu_count(), "blas": kernels_provenance(),
+        "config": config,
     }
 

@@ -1,9 +1,8 @@
-import os
+from srg.blas import pin_kernels
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+pin_kernels()  # before numpy loads, as in an `srg` command (`import srg` does it; said here so it stays first)
 
-import numpy as np
+import numpy as np  # noqa: E402
 import pytest
 
 from srg.sim import SIMULATORS, make_backend

@@ -8,7 +8,7 @@ import pytest
 
 LOCK = Path(__file__).resolve().parent.parent / "requirements.lock"
 STACK = ("torch", "torchvision", "mujoco", "pybullet", "numpy", "opencv-python-headless", "diffusers", "rerun-sdk",
-         "filterpy", "gymnasium", "scipy")
+         "filterpy", "gymnasium", "scipy", "threadpoolctl")
 
 
 def locked() -> dict[str, str]:
