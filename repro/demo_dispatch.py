@@ -27,7 +27,9 @@ results/checks/demo_digests.json gives it, so a setting that takes an AVX2 CPU's
 recording (all its episodes the same) or not.
 
 A checkout whose srg pins numpy's BLAS kernels (srg/blas.py) takes Haswell's by default on any
-CPU that runs them: there "default" is the pinned path, and the OpenBLAS settings move off it.
+CPU that runs them: there "default" is the pinned path, the OpenBLAS settings move off it, and
+"cpu_own_blas" (the kernels left to the CPU) is what matches a recording of an older checkout
+made on this machine.
 """
 
 from __future__ import annotations
@@ -67,6 +69,8 @@ SETTINGS: dict[str, tuple[dict[str, str], str]] = {
                          "OpenBLAS's kernels from SkylakeX's (AVX-512) to Haswell's, an AVX2 CPU's"),
     "as_avx2": ({"OPENBLAS_CORETYPE": "Haswell", "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL"},
                 "OpenBLAS's kernels to Haswell's and numpy's loops from AVX-512 to AVX2, as an AVX2 CPU takes them"),
+    # With a checkout that pins the kernels (srg/blas.py): the CPU's own, as an older checkout took them.
+    "cpu_own_blas": ({"OPENBLAS_CORETYPE": ""}, "OpenBLAS's kernels left to the CPU, off srg's pin"),
 }
 
 
