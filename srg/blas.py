@@ -26,7 +26,7 @@ PINNED_CORETYPE = "Haswell"
 # what OpenBLAS's Haswell kernels execute: a CPU without both would stop at the first one
 HASWELL_FLAGS = frozenset({"avx2", "fma"})
 CPUINFO = Path("/proc/cpuinfo")
-# the variable as this process started, before pin_kernels set it: the user's choice or None
+# the variable as this process started, before pin_kernels: a user's choice, a parent's, or None
 STARTED_WITH = os.environ.get(CORETYPE_ENV)
 
 
@@ -76,7 +76,7 @@ def loaded_kernels() -> list[dict]:
     package brought), each with the kernels it runs ("architecture") and its version."""
     from threadpoolctl import threadpool_info
 
-    return [{k: info.get(k) for k in ("internal_api", "version", "architecture", "filepath")}
+    return [{k: info.get(k) for k in ("internal_api", "version", "architecture")}
             for info in threadpool_info() if info.get("user_api") == "blas"]
 
 
@@ -84,5 +84,4 @@ def kernels_provenance() -> dict:
     """What a result records of its BLAS: the variable as the process saw it and the kernels
     numpy's BLAS took (imports numpy, which every result's code has loaded already)."""
     importlib.import_module("numpy")  # loads its BLAS, so that threadpoolctl finds it
-    return {CORETYPE_ENV: os.environ.get(CORETYPE_ENV),
-            "libraries": [{k: v for k, v in lib.items() if k != "filepath"} for lib in loaded_kernels()]}
+    return {CORETYPE_ENV: os.environ.get(CORETYPE_ENV), "libraries": loaded_kernels()}
