@@ -192,3 +192,17 @@ def test_every_row_of_a_collected_run_is_of_its_commit_the_test_split_and_todays
 
     run = json.loads(run_file.read_text())
     assert load_repro_script("collect_run").row_problems(run_file.parent, run) == []
+
+
+def _readmes_with_blocks() -> list[Path]:
+    readmes = [RESULTS / p / "README.md" for p in sorted(PRESETS.names())]
+    return [r for r in readmes if r.exists() and "<!-- generated: " in r.read_text()]
+
+
+@pytest.mark.parametrize("readme", _readmes_with_blocks(), ids=lambda p: p.parent.name)
+def test_a_reproduction_readmes_summary_tables_are_its_reports(readme):
+    """The blocks repro/results_readme.py fills (AVG tables, verdicts, drops) say what the committed
+    reports beside them say."""
+    from conftest import load_repro_script
+
+    assert load_repro_script("results_readme").stale_blocks(readme) == []

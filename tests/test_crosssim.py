@@ -43,6 +43,11 @@ def write_rows(path, rows, fields):
 
 @pytest.fixture
 def root(tmp_path):
+    return two_simulators(tmp_path)
+
+
+def two_simulators(tmp_path) -> Layout:
+    """A root with RATES' episodes in both simulators, their floors and ceilings, and pixels."""
     layout = Layout("cpu", tmp_path)
     for sim in ("mujoco", "pybullet"):
         rows = [r for (train, evaluated), rates in RATES.items() if evaluated == sim

@@ -1,0 +1,247 @@
+"""Keep the summary tables of results/<preset>/README.md equal to the committed files they summarise.
+
+    python repro/results_readme.py --preset cpu            # rewrite every generated block
+    python repro/results_readme.py --preset cpu --check    # exit 1, naming the stale blocks
+
+A reproduction's README is prose around figures, and its figures must be the committed reports'
+own. So a summary table is not typed: the README marks where it goes,
+
+    <!-- generated: avg mujoco -->
+    <!-- end generated -->
+
+and this fills the block from the report files beside the README (tests/test_committed_results.py
+runs --check's comparison over every committed README). The kinds:
+
+    avg SIM     each task's models: training seeds, AVG TSR and AVG GSR with their 95% intervals
+                (SIM/table1.md's AVG column, SIM/table1_cells.csv's seeds)
+    verdicts    each of Table 1's claims in each simulator and across them, and the cross-simulator
+                claim, with the count of each verdict per simulator (crosssim/claims.md)
+    drops       each model's AVG TSR in its own simulator and in the other, and the drop
+                (crosssim.md's task tables)
+
+Prose around a block says what the numbers mean; the numbers stay the files'.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from collections import Counter
+from pathlib import Path
+
+from srg.files import read_csv, write_text_atomic
+from srg.layout import Layout
+from srg.report import display_names
+
+BEGIN = re.compile(r"^<!-- generated: (?P<spec>[^>]*?) -->$")
+END = "<!-- end generated -->"
+VERDICTS = ("holds", "fails", "inconclusive", "not evaluated")
+
+
+class ReadmeError(ValueError):
+    pass
+
+
+def _require(path: Path) -> Path:
+    if not path.exists():
+        raise ReadmeError(f"{path} does not exist: the block summarises it (run `srg report` first)")
+    return path
+
+
+def _markdown_tables(text: str) -> list[tuple[str, list[list[str]]]]:
+    """Every pipe table of a markdown text with the `## ` heading it sits under, as rows of
+    stripped cells, header first, the rule under it dropped."""
+    tables, current, heading = [], [], ""
+    for line in text.splitlines() + [""]:
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if not all(set(c) <= set("-: ") for c in cells):
+                current.append(cells)
+            continue
+        if current:
+            tables.append((heading, current))
+            current = []
+        if line.startswith("## "):
+            heading = line[3:].strip()
+    return tables
+
+
+def _table_with(source: Path, tables, header_starts: list[str]) -> list[list[str]]:
+    for _, rows in tables:
+        if rows[0][:len(header_starts)] == header_starts:
+            return rows
+    raise ReadmeError(f"{source}: no table whose header starts with {' | '.join(header_starts)}")
+
+
+# The numbers are copied as the reports print them (not formatted again from their CSVs), so that
+# the README and the report it summarises cannot round one value two ways.
+
+
+def avg_block(results: Path, sim: str) -> list[str]:
+    """| Task | Model | seeds | AVG TSR [95%] | AVG GSR [95%] |: <sim>/table1.md's AVG column, and
+    each model's training seeds from <sim>/table1_cells.csv."""
+    source = _require(results / sim / "table1.md")
+    rows = _table_with(source, _markdown_tables(source.read_text()), ["Task", "Model", "Metric"])
+    avg = rows[0].index("AVG")
+    task_name, variant_name, _ = display_names()
+    seeds = {(task_name(r["task"]), variant_name(r["variant"])): r["train_seeds"]
+             for r in read_csv(_require(results / sim / "table1_cells.csv"))}
+    models: dict[tuple[str, str], dict[str, str]] = {}
+    for row in rows[1:]:
+        models.setdefault((row[0], row[1]), {})[row[2]] = row[avg]
+    out = ["| Task | Model | Training seeds | AVG TSR [95%] | AVG GSR [95%] |", "|---|---|---|---|---|"]
+    out += [f"| {task} | {model} | {seeds.get((task, model), '—')} | {by.get('TSR', '—')} | {by.get('GSR', '—')} |"
+            for (task, model), by in models.items()]
+    return out + ["", f"From `{sim}/table1.md` (its AVG column; every exposure's cell is there) and "
+                      f"`{sim}/table1_cells.csv` (the training seeds)."]
+
+
+def _verdict(cell: str) -> str:
+    return cell.strip("*")
+
+
+def verdicts_block(results: Path) -> list[str]:
+    """Each claim's verdict per simulator and across them, from crosssim/claims.md's two tables."""
+    source = _require(results / "crosssim" / "claims.md")
+    tables = _markdown_tables(source.read_text())
+    own = _table_with(source, tables, ["#", "Claim", "Verdict"])
+    by_sim = next((rows for _, rows in tables if rows[0][-1] == "across the simulators"), None)
+    if by_sim is None:
+        raise ReadmeError(f"{source}: no table of the claims per simulator (its last column: across the simulators)")
+    sims = by_sim[0][2:-1]
+    out = ["| # | Claim (paper) | " + " | ".join(sims) + " | across the simulators |",
+           "|---|---|" + "---|" * (len(sims) + 1)]
+    out += ["| " + " | ".join(row) + " |" for row in by_sim[1:]]
+    counts = {sim: Counter(_verdict(row[2 + i]) for row in by_sim[1:]) for i, sim in enumerate(sims)}
+    out += ["", f"Verdicts of the {len(by_sim) - 1} claims: " + "; ".join(
+        f"{sim} " + ", ".join(f"{counts[sim][v]} {v}" for v in VERDICTS if counts[sim][v]) for sim in sims) + "."]
+    for row in own[1:]:
+        out += ["", f"Across the simulators: {row[1]}: {row[2]} ({row[3]})."]
+    return out + ["", "From `crosssim/claims.md` (the numbers behind each simulator's verdicts: `<sim>/claims.md`)."]
+
+
+def drops_block(results: Path) -> list[str]:
+    """Each model's AVG TSR at home and away, and the paired drop: crosssim.md's task tables."""
+    source = _require(results / "crosssim.md")
+    out = ["| Task | Model | Trained in → evaluated in | At home [95%] | Away [95%] | Drop [95%] |",
+           "|---|---|---|---|---|---|"]
+    found = False
+    for task, rows in _markdown_tables(source.read_text()):
+        header = rows[0]
+        if header[0] != "Variant" or not any(h.startswith("drop ") for h in header):
+            continue
+        found = True
+        for row in rows[1:]:
+            cell = dict(zip(header, row))
+            for h in header:
+                if not h.startswith("drop "):
+                    continue
+                train, evaluated = h[len("drop "):].split("→")
+                away = cell.get(f"{train}→{evaluated} TSR", "—")
+                if away == "—":
+                    continue
+                out.append(f"| {task} | {row[0]} | {train} → {evaluated} | {cell.get(f'{train}→{train} TSR', '—')} | "
+                           f"{away} | {cell[h]} |")
+    if not found:
+        raise ReadmeError(f"{source}: no task table with a drop column")
+    return out + ["", "From `crosssim.md` (AVG TSR over the ten exposures; the drop is at home minus away, "
+                      "paired over the trials and training seeds)."]
+
+
+def block(spec: str, results: Path) -> list[str]:
+    kind, *args = spec.split()
+    if kind == "avg" and len(args) == 1:
+        return avg_block(results, args[0])
+    if kind == "verdicts" and not args:
+        return verdicts_block(results)
+    if kind == "drops" and not args:
+        return drops_block(results)
+    raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts` and `drops`")
+
+
+def regenerate(text: str, results: Path, where: str = "README") -> str:
+    """`text` with every generated block filled again from the files under `results`."""
+    out, spec, start = [], None, 0
+    for number, line in enumerate(text.splitlines(), start=1):
+        begin = BEGIN.match(line.strip())
+        if spec is None:
+            out.append(line)
+            if begin:
+                spec, start = begin["spec"], number
+            elif line.strip() == END:
+                raise ReadmeError(f"{where}:{number}: `{END}` without a block open")
+            continue
+        if begin:
+            raise ReadmeError(f"{where}:{number}: a block opened inside the block of line {start}")
+        if line.strip() == END:
+            try:
+                out += block(spec, results)
+            except ReadmeError as e:
+                raise ReadmeError(f"{where}:{start}: {e}") from None
+            out.append(line)
+            spec = None
+    if spec is not None:
+        raise ReadmeError(f"{where}:{start}: the block `{spec}` is never closed (`{END}`)")
+    return "\n".join(out) + ("\n" if text.endswith("\n") else "")
+
+
+def blocks(text: str) -> list[str]:
+    return [m["spec"] for m in (BEGIN.match(line.strip()) for line in text.splitlines()) if m]
+
+
+def stale_blocks(readme: Path) -> list[str]:
+    """The specs of the blocks whose content differs from what the files give."""
+    text = readme.read_text()
+    fresh = regenerate(text, readme.parent, str(readme))
+    if fresh == text:
+        return []
+    old, new = _block_bodies(text), _block_bodies(fresh)
+    return [spec for (spec, body), (_, want) in zip(old, new) if body != want]
+
+
+def _block_bodies(text: str) -> list[tuple[str, list[str]]]:
+    out, spec, body = [], None, []
+    for line in text.splitlines():
+        begin = BEGIN.match(line.strip())
+        if begin:
+            spec, body = begin["spec"], []
+        elif line.strip() == END and spec is not None:
+            out.append((spec, body))
+            spec = None
+        elif spec is not None:
+            body.append(line)
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--root", type=Path, default=None, help="the checkout whose results/ to read (default: this one)")
+    parser.add_argument("--check", action="store_true", help="change nothing; exit 1 if a block is stale")
+    args = parser.parse_args(argv)
+    layout = Layout(args.preset) if args.root is None else Layout(args.preset, args.root)
+    readme = layout.preset_results() / "README.md"
+    if not readme.exists():
+        print(f"{readme} does not exist", file=sys.stderr)
+        return 2
+    try:
+        if args.check:
+            stale = stale_blocks(readme)
+            for spec in stale:
+                print(f"{readme}: the block `{spec}` is not what its files give: run repro/results_readme.py",
+                      file=sys.stderr)
+            return 1 if stale else 0
+        text = readme.read_text()
+        fresh = regenerate(text, readme.parent, str(readme))
+        if fresh != text:
+            write_text_atomic(readme, fresh)
+        print(f"{readme}: {len(blocks(text))} block(s), {'rewritten' if fresh != text else 'already current'}")
+    except ReadmeError as e:
+        print(e, file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

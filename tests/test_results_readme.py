@@ -1,0 +1,102 @@
+"""repro/results_readme.py fills a reproduction README's summary blocks from the reports beside
+it, finds a block that no longer matches them, and refuses a malformed or unknown block."""
+
+import pytest
+
+from srg.claims import CLAIMS
+from srg.crosssim import crosssim_report
+from srg.report import report
+
+from conftest import load_repro_script
+from test_crosssim import RATES, two_simulators
+
+BLOCKS = """# A reproduction
+
+Prose before.
+
+<!-- generated: avg mujoco -->
+<!-- end generated -->
+
+<!-- generated: verdicts -->
+<!-- end generated -->
+
+<!-- generated: drops -->
+stale text that the files replace
+<!-- end generated -->
+
+Prose after.
+"""
+
+
+@pytest.fixture
+def results(tmp_path):
+    root = two_simulators(tmp_path)
+    for sim in ("mujoco", "pybullet"):
+        report("cpu", sim, layout=root)
+    crosssim_report("cpu", root)
+    readme = root.preset_results() / "README.md"
+    readme.write_text(BLOCKS)
+    return readme
+
+
+def _body(text, spec):
+    lines = text.splitlines()
+    start = lines.index(f"<!-- generated: {spec} -->")
+    return lines[start + 1:lines.index("<!-- end generated -->", start)]
+
+
+def test_the_blocks_are_filled_from_the_reports_and_the_prose_is_kept(results):
+    rr = load_repro_script("results_readme")
+    assert rr.main(["--preset", "cpu", "--root", str(results.parent.parent.parent)]) == 0
+    text = results.read_text()
+    assert text.startswith("# A reproduction\n\nProse before.") and text.endswith("Prose after.\n")
+    assert "stale text" not in text
+
+    avg = _body(text, "avg mujoco")
+    rows = {line.split(" | ")[1]: line for line in avg if line.startswith("| PickBig")}
+    for variant, model in (("dp", "DP"), ("depth", "+Depth"), ("full", "Ours")):
+        assert f"| {round(100 * RATES[('mujoco', 'mujoco')][variant])} [" in rows[model]
+        assert rows[model].split(" | ")[2] == "1"  # training seeds
+
+    verdicts = _body(text, "verdicts")
+    assert sum(line.startswith("| ") and line[2].isdigit() for line in verdicts) == len(CLAIMS)
+    counts = next(line for line in verdicts if line.startswith("Verdicts of the"))
+    for sim in ("mujoco", "pybullet"):
+        part = counts.split(f"{sim} ")[1].split(";")[0].rstrip(".")
+        assert sum(int(n.split()[0]) for n in part.split(", ")) == len(CLAIMS)
+    assert any(line.startswith("Across the simulators: The full model drops least") for line in verdicts)
+
+    drops = _body(text, "drops")
+    dp = next(line for line in drops if "| DP | mujoco → pybullet |" in line)
+    assert dp.split(" | ")[3].startswith("50 [") and dp.split(" | ")[4].startswith("10 [")
+    assert dp.split(" | ")[5].startswith("+40 [")
+    assert sum("→" in line for line in drops[2:]) == 2 * len(RATES[("mujoco", "mujoco")])
+
+
+def test_a_block_changed_by_hand_is_stale_and_a_fresh_one_is_not(results):
+    rr = load_repro_script("results_readme")
+    base = str(results.parent.parent.parent)
+    assert rr.main(["--preset", "cpu", "--root", base, "--check"]) == 1  # the drops block holds stale text
+    assert rr.main(["--preset", "cpu", "--root", base]) == 0
+    assert rr.stale_blocks(results) == []
+    assert rr.main(["--preset", "cpu", "--root", base, "--check"]) == 0
+    text = results.read_text()
+    line = next(x for x in _body(text, "avg mujoco") if x.startswith("| PickBig | DP"))
+    results.write_text(text.replace(line, line.replace(" | 50 [", " | 55 [")))
+    assert rr.stale_blocks(results) == ["avg mujoco"]
+    assert rr.main(["--preset", "cpu", "--root", base, "--check"]) == 1
+
+
+@pytest.mark.parametrize("text, message", [
+    ("<!-- generated: avg -->\n<!-- end generated -->\n", "unknown block `avg`"),
+    ("<!-- generated: table2 mujoco -->\n<!-- end generated -->\n", "unknown block `table2 mujoco`"),
+    ("<!-- generated: drops -->\nno end\n", "never closed"),
+    ("text\n<!-- end generated -->\n", "without a block open"),
+    ("<!-- generated: drops -->\n<!-- generated: verdicts -->\n<!-- end generated -->\n", "opened inside"),
+    ("<!-- generated: avg isaac -->\n<!-- end generated -->\n", "isaac/table1.md does not exist"),
+])
+def test_a_malformed_or_unknown_block_is_an_error_naming_its_line(tmp_path, text, message):
+    rr = load_repro_script("results_readme")
+    with pytest.raises(rr.ReadmeError, match=message) as e:
+        rr.regenerate("prose\n" + text, tmp_path, "README.md")
+    assert str(e.value).startswith("README.md:")
