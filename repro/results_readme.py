@@ -18,6 +18,9 @@ runs --check's comparison over every committed README). The kinds:
                 claim, with the count of each verdict per simulator (crosssim/claims.md)
     drops       each model's AVG TSR in its own simulator and in the other, and the drop
                 (crosssim.md's task tables)
+    table FILE HEADING
+                the table under `## HEADING` in the report FILE (a path beside the README), as
+                it is: e.g. `table mujoco/table1.md Training seeds`, `... By target object`
 
 Prose around a block says what the numbers mean; the numbers stay the files'.
 """
@@ -149,6 +152,17 @@ def drops_block(results: Path) -> list[str]:
                       "paired over the trials and training seeds)."]
 
 
+def table_block(results: Path, name: str, heading: str) -> list[str]:
+    """The pipe table under `## heading` in one report file, unchanged."""
+    source = _require(results / name)
+    for under, rows in _markdown_tables(source.read_text()):
+        if under == heading:
+            width = len(rows[0])
+            return (["| " + " | ".join(rows[0]) + " |", "|" + "---|" * width]
+                    + ["| " + " | ".join(row) + " |" for row in rows[1:]] + ["", f"From `{name}` ({heading})."])
+    raise ReadmeError(f"{source}: no table under a heading `## {heading}`")
+
+
 def block(spec: str, results: Path) -> list[str]:
     kind, *args = spec.split()
     if kind == "avg" and len(args) == 1:
@@ -157,7 +171,9 @@ def block(spec: str, results: Path) -> list[str]:
         return verdicts_block(results)
     if kind == "drops" and not args:
         return drops_block(results)
-    raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts` and `drops`")
+    if kind == "table" and len(args) >= 2:
+        return table_block(results, args[0], " ".join(args[1:]))
+    raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts`, `drops` and `table FILE HEADING`")
 
 
 def regenerate(text: str, results: Path, where: str = "README") -> str:

@@ -24,6 +24,9 @@ Prose before.
 stale text that the files replace
 <!-- end generated -->
 
+<!-- generated: table pybullet/table1.md How the episodes ended -->
+<!-- end generated -->
+
 Prose after.
 """
 
@@ -72,6 +75,11 @@ def test_the_blocks_are_filled_from_the_reports_and_the_prose_is_kept(results):
     assert dp.split(" | ")[5].startswith("+40 [")
     assert sum("→" in line for line in drops[2:]) == 2 * len(RATES[("mujoco", "mujoco")])
 
+    ends = _body(text, "table pybullet/table1.md How the episodes ended")
+    report_text = (results.parent / "pybullet" / "table1.md").read_text()
+    assert all(line in report_text for line in ends[2:-2])  # the report's rows, unchanged
+    assert sum(line.startswith("| PickBig |") for line in ends) == len(RATES[("pybullet", "pybullet")])
+
 
 def test_a_block_changed_by_hand_is_stale_and_a_fresh_one_is_not(results):
     rr = load_repro_script("results_readme")
@@ -94,9 +102,17 @@ def test_a_block_changed_by_hand_is_stale_and_a_fresh_one_is_not(results):
     ("text\n<!-- end generated -->\n", "without a block open"),
     ("<!-- generated: drops -->\n<!-- generated: verdicts -->\n<!-- end generated -->\n", "opened inside"),
     ("<!-- generated: avg isaac -->\n<!-- end generated -->\n", "isaac/table1.md does not exist"),
+    ("<!-- generated: table crosssim.md -->\n<!-- end generated -->\n", "unknown block `table crosssim.md`"),
 ])
 def test_a_malformed_or_unknown_block_is_an_error_naming_its_line(tmp_path, text, message):
     rr = load_repro_script("results_readme")
     with pytest.raises(rr.ReadmeError, match=message) as e:
         rr.regenerate("prose\n" + text, tmp_path, "README.md")
     assert str(e.value).startswith("README.md:")
+
+
+def test_a_table_block_names_a_heading_its_report_does_not_have(results):
+    rr = load_repro_script("results_readme")
+    text = "<!-- generated: table pybullet/table1.md Per planet -->\n<!-- end generated -->\n"
+    with pytest.raises(rr.ReadmeError, match="no table under a heading `## Per planet`"):
+        rr.regenerate(text, results.parent, "README.md")
