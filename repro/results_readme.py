@@ -18,6 +18,9 @@ runs --check's comparison over every committed README). The kinds:
                 claim, with the count of each verdict per simulator (crosssim/claims.md)
     drops       each model's AVG TSR in its own simulator and in the other, and the drop
                 (crosssim.md's task tables)
+    times       the run's wall time over its invocations and each stage kind's stages: how many,
+                their minutes (median and range) and their hours side by side
+                (pipeline_time.json, which repro/collect_run.py writes from the event log)
     table FILE HEADING
                 the table under `## HEADING` in the report FILE (a path beside the README), as
                 it is: e.g. `table mujoco/table1.md Training seeds`, `... By target object`
@@ -28,7 +31,9 @@ Prose around a block says what the numbers mean; the numbers stay the files'.
 from __future__ import annotations
 
 import argparse
+import json
 import re
+import statistics
 import sys
 from collections import Counter
 from pathlib import Path
@@ -152,6 +157,30 @@ def drops_block(results: Path) -> list[str]:
                       "paired over the trials and training seeds)."]
 
 
+def times_block(results: Path) -> list[str]:
+    """Wall time and stage times from pipeline_time.json (`srg.pipeline.read_event_log`'s output)."""
+    source = _require(results / "pipeline_time.json")
+    times = json.loads(source.read_text())
+    by_kind: dict[str, list[float]] = {}
+    for name, seconds in times["stage_seconds"].items():
+        by_kind.setdefault(name.split(" ", 1)[0], []).append(seconds / 60)
+    out = ["| Stage kind | Stages | Minutes each: median (range) | Hours, summed (stages ran side by side) |",
+           "|---|---:|---|---:|"]
+    for kind, minutes in by_kind.items():
+        out.append(f"| {kind} | {len(minutes)} | {statistics.median(minutes):.1f} ({min(minutes):.1f}–{max(minutes):.1f}) "
+                   f"| {times['kind_seconds'][kind] / 3600:.2f} |")
+    runs = times["invocations"]
+    unended = sum(not r["ended"] for r in runs)
+    out += ["", f"Wall time: **{times['wall_seconds'] / 3600:.2f} h** over {len(runs)} invocations of the pipeline, "
+                f"each from its plan to its last event"
+            + (f"; {unended} of them have no end (stopped), and each of those whose log is its own machine's "
+               f"ran on for less than the alive interval after its last event: at most "
+               f"{times['unlogged_at_most_seconds'] / 3600:.2f} h more in all." if unended else ".")]
+    return out + ["", "From `pipeline_time.json` (every stage's and invocation's seconds; the table of invocations: "
+                      "`python repro/pipeline_time.py --events --log <this folder>/pipeline_events.log`). A stage's "
+                      "minutes add up its runs over invocations, a training's steps redone after a stop included."]
+
+
 def table_block(results: Path, name: str, heading: str) -> list[str]:
     """The pipe table under `## heading` in one report file, unchanged."""
     source = _require(results / name)
@@ -171,9 +200,11 @@ def block(spec: str, results: Path) -> list[str]:
         return verdicts_block(results)
     if kind == "drops" and not args:
         return drops_block(results)
+    if kind == "times" and not args:
+        return times_block(results)
     if kind == "table" and len(args) >= 2:
         return table_block(results, args[0], " ".join(args[1:]))
-    raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts`, `drops` and `table FILE HEADING`")
+    raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts`, `drops`, `times` and `table FILE HEADING`")
 
 
 def regenerate(text: str, results: Path, where: str = "README") -> str:

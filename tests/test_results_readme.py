@@ -116,3 +116,18 @@ def test_a_table_block_names_a_heading_its_report_does_not_have(results):
     text = "<!-- generated: table pybullet/table1.md Per planet -->\n<!-- end generated -->\n"
     with pytest.raises(rr.ReadmeError, match="no table under a heading `## Per planet`"):
         rr.regenerate(text, results.parent, "README.md")
+
+
+def test_the_times_block_adds_up_the_stages_and_invocations_of_pipeline_time_json(tmp_path):
+    import json
+
+    rr = load_repro_script("results_readme")
+    stages = {"train a": 3600.0, "train b": 5400.0, "train c": 7200.0, "sweep a": 600.0}
+    (tmp_path / "pipeline_time.json").write_text(json.dumps({
+        "stage_seconds": stages, "kind_seconds": {"train": 16200.0, "sweep": 600.0},
+        "invocations": [{"ended": True}, {"ended": False}], "wall_seconds": 9000.0,
+        "unlogged_at_most_seconds": 300.0}))
+    text = rr.regenerate("<!-- generated: times -->\n<!-- end generated -->\n", tmp_path)
+    assert "| train | 3 | 90.0 (60.0–120.0) | 4.50 |" in text
+    assert "| sweep | 1 | 10.0 (10.0–10.0) | 0.17 |" in text
+    assert "**2.50 h** over 2 invocations" in text and "1 of them have no end" in text and "0.08 h more" in text
