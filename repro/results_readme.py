@@ -188,7 +188,9 @@ def table_block(results: Path, name: str, heading: str) -> list[str]:
         if under == heading:
             width = len(rows[0])
             return (["| " + " | ".join(rows[0]) + " |", "|" + "---|" * width]
-                    + ["| " + " | ".join(row) + " |" for row in rows[1:]] + ["", f"From `{name}` ({heading})."])
+                    + ["| " + " | ".join(row) + " |" for row in rows[1:]]
+                    + ["", f"From `{name}` ({heading}" + (f"; the files it names are in `{Path(name).parent}/`"
+                                                          if name.startswith("..") else "") + ")."])
     raise ReadmeError(f"{source}: no table under a heading `## {heading}`")
 
 
