@@ -9,8 +9,8 @@ own. So a summary table is not typed: the README marks where it goes,
     <!-- generated: avg mujoco -->
     <!-- end generated -->
 
-and this fills the block from the report files beside the README (tests/test_committed_results.py
-runs --check's comparison over every committed README). The kinds:
+and this fills the block from the report files beside the README, in results/<preset>/
+(tests/test_committed_results.py runs --check's comparison over every committed one). The kinds:
 
     avg SIM     each task's models: training seeds, AVG TSR and AVG GSR with their 95% intervals
                 (SIM/table1.md's AVG column, SIM/table1_cells.csv's seeds)
@@ -22,8 +22,8 @@ runs --check's comparison over every committed README). The kinds:
                 their minutes (median and range) and their hours side by side
                 (pipeline_time.json, which repro/collect_run.py writes from the event log)
     table FILE HEADING
-                the table under `## HEADING` in the report FILE (a path beside the README), as
-                it is: e.g. `table mujoco/table1.md Training seeds`, `... By target object`
+                the table under `## HEADING` in the report FILE (a path from the README's
+                folder, `../checks/README.md` too), as it is: e.g. `table mujoco/table1.md Training seeds`, `... By target object`
 
 Prose around a block says what the numbers mean; the numbers stay the files'.
 """
@@ -32,10 +32,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import statistics
 import sys
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 from srg.files import read_csv, write_text_atomic
@@ -51,10 +53,20 @@ class ReadmeError(ValueError):
     pass
 
 
-def _require(path: Path) -> Path:
-    if not path.exists():
-        raise ReadmeError(f"{path} does not exist: the block summarises it (run `srg report` first)")
-    return path
+@dataclass(frozen=True)
+class Reports:
+    """The report files beside a README (results/<preset>/), by the names the README gives them."""
+    folder: Path
+
+    def file(self, name: str) -> Path:
+        path = self.folder / name
+        if not path.exists():
+            raise ReadmeError(f"{path} does not exist: the block summarises it (run `srg report` first)")
+        return path
+
+    @staticmethod
+    def cite(name: str) -> str:
+        return f"`{os.path.normpath(name)}`"
 
 
 def _markdown_tables(text: str) -> list[tuple[str, list[list[str]]]]:
@@ -86,32 +98,32 @@ def _table_with(source: Path, tables, header_starts: list[str]) -> list[list[str
 # the README and the report it summarises cannot round one value two ways.
 
 
-def avg_block(results: Path, sim: str) -> list[str]:
+def avg_block(reports: Reports, sim: str) -> list[str]:
     """| Task | Model | seeds | AVG TSR [95%] | AVG GSR [95%] |: <sim>/table1.md's AVG column, and
     each model's training seeds from <sim>/table1_cells.csv."""
-    source = _require(results / sim / "table1.md")
+    source = reports.file(f"{sim}/table1.md")
     rows = _table_with(source, _markdown_tables(source.read_text()), ["Task", "Model", "Metric"])
     avg = rows[0].index("AVG")
     task_name, variant_name, _ = display_names()
     seeds = {(task_name(r["task"]), variant_name(r["variant"])): r["train_seeds"]
-             for r in read_csv(_require(results / sim / "table1_cells.csv"))}
+             for r in read_csv(reports.file(f"{sim}/table1_cells.csv"))}
     models: dict[tuple[str, str], dict[str, str]] = {}
     for row in rows[1:]:
         models.setdefault((row[0], row[1]), {})[row[2]] = row[avg]
     out = ["| Task | Model | Training seeds | AVG TSR [95%] | AVG GSR [95%] |", "|---|---|---|---|---|"]
     out += [f"| {task} | {model} | {seeds.get((task, model), '—')} | {by.get('TSR', '—')} | {by.get('GSR', '—')} |"
             for (task, model), by in models.items()]
-    return out + ["", f"From `{sim}/table1.md` (its AVG column; every exposure's cell is there) and "
-                      f"`{sim}/table1_cells.csv` (the training seeds)."]
+    return out + ["", f"From {reports.cite(f'{sim}/table1.md')} (its AVG column; every exposure's cell is there) "
+                      f"and {reports.cite(f'{sim}/table1_cells.csv')} (the training seeds)."]
 
 
 def _verdict(cell: str) -> str:
     return cell.strip("*")
 
 
-def verdicts_block(results: Path) -> list[str]:
+def verdicts_block(reports: Reports) -> list[str]:
     """Each claim's verdict per simulator and across them, from crosssim/claims.md's two tables."""
-    source = _require(results / "crosssim" / "claims.md")
+    source = reports.file("crosssim/claims.md")
     tables = _markdown_tables(source.read_text())
     own = _table_with(source, tables, ["#", "Claim", "Verdict"])
     by_sim = next((rows for _, rows in tables if rows[0][-1] == "across the simulators"), None)
@@ -126,12 +138,13 @@ def verdicts_block(results: Path) -> list[str]:
         f"{sim} " + ", ".join(f"{counts[sim][v]} {v}" for v in VERDICTS if counts[sim][v]) for sim in sims) + "."]
     for row in own[1:]:
         out += ["", f"Across the simulators: {row[1]}: {row[2]} ({row[3]})."]
-    return out + ["", "From `crosssim/claims.md` (the numbers behind each simulator's verdicts: `<sim>/claims.md`)."]
+    return out + ["", f"From {reports.cite('crosssim/claims.md')} (the numbers behind each simulator's verdicts: "
+                      f"{reports.cite('<sim>/claims.md')})."]
 
 
-def drops_block(results: Path) -> list[str]:
+def drops_block(reports: Reports) -> list[str]:
     """Each model's AVG TSR at home and away, and the paired drop: crosssim.md's task tables."""
-    source = _require(results / "crosssim.md")
+    source = reports.file("crosssim.md")
     out = ["| Task | Model | Trained in → evaluated in | At home [95%] | Away [95%] | Drop [95%] |",
            "|---|---|---|---|---|---|"]
     found = False
@@ -153,13 +166,13 @@ def drops_block(results: Path) -> list[str]:
                            f"{away} | {cell[h]} |")
     if not found:
         raise ReadmeError(f"{source}: no task table with a drop column")
-    return out + ["", "From `crosssim.md` (AVG TSR over the ten exposures; the drop is at home minus away, "
+    return out + ["", f"From {reports.cite('crosssim.md')} (AVG TSR over the ten exposures; the drop is at home minus away, "
                       "paired over the trials and training seeds)."]
 
 
-def times_block(results: Path) -> list[str]:
+def times_block(reports: Reports) -> list[str]:
     """Wall time and stage times from pipeline_time.json (`srg.pipeline.read_event_log`'s output)."""
-    source = _require(results / "pipeline_time.json")
+    source = reports.file("pipeline_time.json")
     times = json.loads(source.read_text())
     by_kind: dict[str, list[float]] = {}
     for name, seconds in times["stage_seconds"].items():
@@ -176,41 +189,43 @@ def times_block(results: Path) -> list[str]:
             + (f"; {unended} of them have no end (stopped), and each of those whose log is its own machine's "
                f"ran on for less than the alive interval after its last event: at most "
                f"{times['unlogged_at_most_seconds'] / 3600:.2f} h more in all." if unended else ".")]
-    return out + ["", "From `pipeline_time.json` (every stage's and invocation's seconds; the table of invocations: "
-                      "`python repro/pipeline_time.py --events --log <this folder>/pipeline_events.log`). A stage's "
+    return out + ["", f"From {reports.cite('pipeline_time.json')} (every stage's and invocation's seconds; the table "
+                      f"of invocations: `python repro/pipeline_time.py --events --log "
+                      f"results/{reports.folder.name}/pipeline_events.log`). A stage's "
                       "minutes add up its runs over invocations, a training's steps redone after a stop included."]
 
 
-def table_block(results: Path, name: str, heading: str) -> list[str]:
+def table_block(reports: Reports, name: str, heading: str) -> list[str]:
     """The pipe table under `## heading` in one report file, unchanged."""
-    source = _require(results / name)
+    source = reports.file(name)
     for under, rows in _markdown_tables(source.read_text()):
         if under == heading:
             width = len(rows[0])
             return (["| " + " | ".join(rows[0]) + " |", "|" + "---|" * width]
                     + ["| " + " | ".join(row) + " |" for row in rows[1:]]
-                    + ["", f"From `{name}` ({heading}" + (f"; the files it names are in `{Path(name).parent}/`"
-                                                          if name.startswith("..") else "") + ")."])
+                    + ["", f"From {reports.cite(name)} ({heading}" + (
+                        f"; the files it names are in {reports.cite(str(Path(name).parent))}"
+                        if name.startswith("..") else "") + ")."])
     raise ReadmeError(f"{source}: no table under a heading `## {heading}`")
 
 
-def block(spec: str, results: Path) -> list[str]:
+def block(spec: str, reports: Reports) -> list[str]:
     kind, *args = spec.split()
     if kind == "avg" and len(args) == 1:
-        return avg_block(results, args[0])
+        return avg_block(reports, args[0])
     if kind == "verdicts" and not args:
-        return verdicts_block(results)
+        return verdicts_block(reports)
     if kind == "drops" and not args:
-        return drops_block(results)
+        return drops_block(reports)
     if kind == "times" and not args:
-        return times_block(results)
+        return times_block(reports)
     if kind == "table" and len(args) >= 2:
-        return table_block(results, args[0], " ".join(args[1:]))
+        return table_block(reports, args[0], " ".join(args[1:]))
     raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts`, `drops`, `times` and `table FILE HEADING`")
 
 
-def regenerate(text: str, results: Path, where: str = "README") -> str:
-    """`text` with every generated block filled again from the files under `results`."""
+def regenerate(text: str, reports: Reports, where: str = "README") -> str:
+    """`text` with every generated block filled again from the report files."""
     out, spec, start = [], None, 0
     for number, line in enumerate(text.splitlines(), start=1):
         begin = BEGIN.match(line.strip())
@@ -225,7 +240,7 @@ def regenerate(text: str, results: Path, where: str = "README") -> str:
             raise ReadmeError(f"{where}:{number}: a block opened inside the block of line {start}")
         if line.strip() == END:
             try:
-                out += block(spec, results)
+                out += block(spec, reports)
             except ReadmeError as e:
                 raise ReadmeError(f"{where}:{start}: {e}") from None
             out.append(line)
@@ -240,9 +255,9 @@ def blocks(text: str) -> list[str]:
 
 
 def stale_blocks(readme: Path) -> list[str]:
-    """The specs of the blocks whose content differs from what the files give."""
+    """The specs of the blocks whose content differs from what the report files beside it give."""
     text = readme.read_text()
-    fresh = regenerate(text, readme.parent, str(readme))
+    fresh = regenerate(text, Reports(readme.parent), str(readme))
     if fresh == text:
         return []
     old, new = _block_bodies(text), _block_bodies(fresh)
@@ -282,7 +297,7 @@ def main(argv=None) -> int:
                       file=sys.stderr)
             return 1 if stale else 0
         text = readme.read_text()
-        fresh = regenerate(text, readme.parent, str(readme))
+        fresh = regenerate(text, Reports(readme.parent), str(readme))
         if fresh != text:
             write_text_atomic(readme, fresh)
         print(f"{readme}: {len(blocks(text))} block(s), {'rewritten' if fresh != text else 'already current'}")

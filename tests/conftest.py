@@ -40,6 +40,7 @@ def load_repro_script(name: str):
     path = repro / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # where a dataclass of the script looks its module up, as for an import
     spec.loader.exec_module(module)
     return module
 

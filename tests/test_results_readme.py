@@ -107,7 +107,7 @@ def test_a_block_changed_by_hand_is_stale_and_a_fresh_one_is_not(results):
 def test_a_malformed_or_unknown_block_is_an_error_naming_its_line(tmp_path, text, message):
     rr = load_repro_script("results_readme")
     with pytest.raises(rr.ReadmeError, match=message) as e:
-        rr.regenerate("prose\n" + text, tmp_path, "README.md")
+        rr.regenerate("prose\n" + text, rr.Reports(tmp_path), "README.md")
     assert str(e.value).startswith("README.md:")
 
 
@@ -115,7 +115,7 @@ def test_a_table_block_names_a_heading_its_report_does_not_have(results):
     rr = load_repro_script("results_readme")
     text = "<!-- generated: table pybullet/table1.md Per planet -->\n<!-- end generated -->\n"
     with pytest.raises(rr.ReadmeError, match="no table under a heading `## Per planet`"):
-        rr.regenerate(text, results.parent, "README.md")
+        rr.regenerate(text, rr.Reports(results.parent), "README.md")
 
 
 def test_the_times_block_adds_up_the_stages_and_invocations_of_pipeline_time_json(tmp_path):
@@ -127,7 +127,7 @@ def test_the_times_block_adds_up_the_stages_and_invocations_of_pipeline_time_jso
         "stage_seconds": stages, "kind_seconds": {"train": 16200.0, "sweep": 600.0},
         "invocations": [{"ended": True}, {"ended": False}], "wall_seconds": 9000.0,
         "unlogged_at_most_seconds": 300.0}))
-    text = rr.regenerate("<!-- generated: times -->\n<!-- end generated -->\n", tmp_path)
+    text = rr.regenerate("<!-- generated: times -->\n<!-- end generated -->\n", rr.Reports(tmp_path))
     assert "| train | 3 | 90.0 (60.0–120.0) | 4.50 |" in text
     assert "| sweep | 1 | 10.0 (10.0–10.0) | 0.17 |" in text
     assert "**2.50 h** over 2 invocations" in text and "1 of them have no end" in text and "0.08 h more" in text
