@@ -23,7 +23,8 @@ and this fills the block from the report files beside the README, in results/<pr
                 (pipeline_time.json, which repro/collect_run.py writes from the event log)
     table FILE HEADING
                 the table under `## HEADING` in the report FILE (a path from the README's
-                folder, `../checks/README.md` too), as it is: e.g. `table mujoco/table1.md Training seeds`, `... By target object`
+                folder, `../checks/README.md` too), as it is: e.g.
+                `table mujoco/table1.md Training seeds`, `table mujoco/table1.md By target object`
 
 Prose around a block says what the numbers mean; the numbers stay the files'.
 """
