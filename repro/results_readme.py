@@ -18,6 +18,11 @@ and this fills the block from the report files beside the README, in results/<pr
                 claim, with the count of each verdict per simulator (crosssim/claims.md)
     drops       each model's AVG TSR in its own simulator and in the other, and the drop
                 (crosssim.md's task tables)
+    perception SIM
+                each task's depth student and grasp detector on held-out demo frames, over the
+                ten exposures: AbsRel per camera (mean, worst), the share of frames with a
+                detection and of grasps within tolerance with the student's and the true depth
+                (mean, range) (SIM/<task>/perception_{depth,grasp}.csv, `srg perception eval`)
     times       the run's wall time over its invocations and each stage kind's stages: how many,
                 their minutes (median and range) and their hours side by side
                 (pipeline_time.json, which repro/collect_run.py writes from the event log)
@@ -171,6 +176,47 @@ def drops_block(reports: Reports) -> list[str]:
                       "paired over the trials and training seeds)."]
 
 
+def _spread(values: list[float], fmt) -> str:
+    return f"{fmt(statistics.mean(values))} ({fmt(min(values))}–{fmt(max(values))})"
+
+
+def perception_block(reports: Reports, sim: str) -> list[str]:
+    """Each task's perception models over the exposures: SIM/<task>/perception_{depth,grasp}.csv,
+    one row per depth provider (and detector) evaluated. Means over the exposures are computed
+    here: the perception evaluation writes its curves, not their summary."""
+    from srg.perception.evaluate import ANGLE_TOLERANCE_DEG, POSITION_TOLERANCE_M
+    from srg.tasks import TASKS
+
+    task_name, _, _ = display_names()
+    folder = reports.folder / sim
+    tasks = [t for t in TASKS.names() if (folder / t / "perception_depth.csv").exists()
+             or (folder / t / "perception_grasp.csv").exists()]
+    if not tasks:
+        raise ReadmeError(f"{folder}: no task has perception results (run `srg perception eval`)")
+    absrel = lambda v: f"{v:.3f}"
+    percent = lambda v: f"{100 * v:.0f}"
+    tol = f"{POSITION_TOLERANCE_M * 100:g} cm and {ANGLE_TOLERANCE_DEG:g}°"
+    out = [f"| Task | depth | front AbsRel | wrist AbsRel | grasp detected (%) | grasp within {tol} (%) "
+           f"| within, with the true depth (%) |", "|---|---|---|---|---|---|---|"]
+    for task in tasks:
+        depth_file, grasp_file = folder / task / "perception_depth.csv", folder / task / "perception_grasp.csv"
+        depth = read_csv(depth_file) if depth_file.exists() else []
+        grasp = read_csv(grasp_file) if grasp_file.exists() else []
+        providers = sorted({r["depth_provider"] for r in depth + grasp})
+        for provider in providers:
+            cams = {cam: [float(r["abs_rel"]) for r in depth if r["depth_provider"] == provider and r["camera"] == cam]
+                    for cam in ("front", "wrist")}
+            g = [r for r in grasp if r["depth_provider"] == provider]
+            cells = [_spread(cams[c], absrel) if cams[c] else "—" for c in ("front", "wrist")]
+            cells += [_spread([float(r[k]) for r in g], percent) if g else "—"
+                      for k in ("detection_rate", "within_tol", "within_tol_oracle_depth")]
+            out.append(f"| {task_name(task)} | {provider} | " + " | ".join(cells) + " |")
+    return out + ["", f"From {reports.cite(f'{sim}/<task>/perception_depth.csv')} and "
+                      f"{reports.cite(f'{sim}/<task>/perception_grasp.csv')} (the held-out demo frames of each "
+                      "exposure; each cell the mean over the ten exposures, their range in parentheses; the curves: "
+                      f"{reports.cite(f'{sim}/plots/perception_<task>.png')})."]
+
+
 def times_block(reports: Reports) -> list[str]:
     """Wall time and stage times from pipeline_time.json (`srg.pipeline.read_event_log`'s output)."""
     source = reports.file("pipeline_time.json")
@@ -218,11 +264,13 @@ def block(spec: str, reports: Reports) -> list[str]:
         return verdicts_block(reports)
     if kind == "drops" and not args:
         return drops_block(reports)
+    if kind == "perception" and len(args) == 1:
+        return perception_block(reports, args[0])
     if kind == "times" and not args:
         return times_block(reports)
     if kind == "table" and len(args) >= 2:
         return table_block(reports, args[0], " ".join(args[1:]))
-    raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts`, `drops`, `times` and `table FILE HEADING`")
+    raise ReadmeError(f"unknown block `{spec}`: the kinds are `avg SIM`, `verdicts`, `drops`, `perception SIM`, `times` and `table FILE HEADING`")
 
 
 def regenerate(text: str, reports: Reports, where: str = "README") -> str:

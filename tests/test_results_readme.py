@@ -131,3 +131,39 @@ def test_the_times_block_adds_up_the_stages_and_invocations_of_pipeline_time_jso
     assert "| train | 3 | 90.0 (60.0–120.0) | 4.50 |" in text
     assert "| sweep | 1 | 10.0 (10.0–10.0) | 0.17 |" in text
     assert "**2.50 h** over 2 invocations" in text and "1 of them have no end" in text and "0.08 h more" in text
+
+
+def _perception_files(folder, task, front, wrist, detected, within, within_true):
+    """One task's perception CSVs: ten exposures whose values run from the first of each pair to the second."""
+    import csv
+
+    from srg.camera import EXPOSURES_MS
+
+    (folder / task).mkdir(parents=True, exist_ok=True)
+    step = lambda pair, i: pair[0] + (pair[1] - pair[0]) * i / (len(EXPOSURES_MS) - 1)
+    with open(folder / task / "perception_depth.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["sim", "preset", "depth_provider", "camera", "exposure_ms", "abs_rel", "delta1", "frames", "pixels"])
+        for i, t in enumerate(EXPOSURES_MS):
+            w.writerows([["mujoco", "cpu", "student", cam, t, step(pair, i), 0.9, 10, 100]
+                         for cam, pair in (("front", front), ("wrist", wrist))])
+    with open(folder / task / "perception_grasp.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["sim", "preset", "depth_provider", "detector", "exposure_ms", "frames", "detection_rate",
+                    "centre_err_px", "centre_err_mm_oracle_depth", "centre_err_mm", "angle_err_deg",
+                    "within_tol_oracle_depth", "within_tol"])
+        for i, t in enumerate(EXPOSURES_MS):
+            w.writerow(["mujoco", "cpu", "student", "learned", t, 10, step(detected, i), 1, 2, 3, 4,
+                        step(within_true, i), step(within, i)])
+
+
+def test_the_perception_block_gives_each_tasks_mean_and_range_over_the_exposures(tmp_path):
+    rr = load_repro_script("results_readme")
+    _perception_files(tmp_path / "mujoco", "pickcup", (0.01, 0.03), (0.04, 0.06), (0.9, 1.0), (0.1, 0.5), (0.6, 1.0))
+    text = rr.regenerate("<!-- generated: perception mujoco -->\n<!-- end generated -->\n", rr.Reports(tmp_path))
+    rows = [line for line in text.splitlines() if line.startswith("| PickCup")]
+    assert rows == ["| PickCup | student | 0.020 (0.010–0.030) | 0.050 (0.040–0.060) | 95 (90–100) | 30 (10–50) "
+                    "| 80 (60–100) |"]
+    assert "within 1 cm and 15°" in text  # the tolerance the evaluation scores against
+    with pytest.raises(rr.ReadmeError, match="no task has perception results"):
+        rr.regenerate("<!-- generated: perception pybullet -->\n<!-- end generated -->\n", rr.Reports(tmp_path))
