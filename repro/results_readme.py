@@ -20,9 +20,9 @@ and this fills the block from the report files beside the README, in results/<pr
                 (crosssim.md's task tables)
     perception SIM
                 each task's depth student and grasp detector on held-out demo frames, over the
-                ten exposures: AbsRel per camera (mean, worst), the share of frames with a
+                ten exposures (mean and range): AbsRel per camera, the share of frames with a
                 detection and of grasps within tolerance with the student's and the true depth
-                (mean, range) (SIM/<task>/perception_{depth,grasp}.csv, `srg perception eval`)
+                (SIM/<task>/perception_{depth,grasp}.csv, `srg perception eval`)
     times       the run's wall time over its invocations and each stage kind's stages: how many,
                 their minutes (median and range) and their hours side by side
                 (pipeline_time.json, which repro/collect_run.py writes from the event log)
@@ -182,7 +182,7 @@ def _spread(values: list[float], fmt) -> str:
 
 def perception_block(reports: Reports, sim: str) -> list[str]:
     """Each task's perception models over the exposures: SIM/<task>/perception_{depth,grasp}.csv,
-    one row per depth provider (and detector) evaluated. Means over the exposures are computed
+    one row per depth provider evaluated. Means over the exposures are computed
     here: the perception evaluation writes its curves, not their summary."""
     from srg.perception.evaluate import ANGLE_TOLERANCE_DEG, POSITION_TOLERANCE_M
     from srg.tasks import TASKS
