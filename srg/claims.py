@@ -53,14 +53,17 @@ def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) ->
 
 
 def combine_verdicts(results: list[tuple[str, str]]) -> tuple[str, str]:
-    """A claim over several tasks holds if it holds in each evaluated one; fails if it fails in any."""
-    evaluated = [r for r in results if r[0] != NOT_EVALUATED]
+    """A claim over several parts (tasks, or the variants a model is compared with) is as strong
+    as its weakest part: it fails if any part fails, since one counterexample is enough; else it is
+    not evaluated if any part is, since a part without results could still fail it (a table in
+    the making must not read "holds" for "every task"); else inconclusive if any part is; else
+    it holds."""
     numbers = "; ".join(dict.fromkeys(r[1] for r in results))  # each distinct fact once
-    if not evaluated:
-        return NOT_EVALUATED, numbers
-    verdicts = {r[0] for r in evaluated}
-    verdict = "fails" if "fails" in verdicts else "inconclusive" if "inconclusive" in verdicts else "holds"
-    return verdict, numbers
+    verdicts = {r[0] for r in results}
+    for verdict in ("fails", NOT_EVALUATED, "inconclusive"):
+        if verdict in verdicts:
+            return verdict, numbers
+    return ("holds" if verdicts else NOT_EVALUATED), numbers
 
 
 def full_is_best(metric: str) -> Callable[[Table], tuple[str, str]]:

@@ -825,7 +825,9 @@ def claims_markdown(table: Table, claims) -> str:
     out = [f"# The paper's claims about Table 1, checked ({table.preset}, {table.sim}, {table.split} split)", "",
            "Each claim is a check in `srg/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
            "**fails** (the interval contradicts it), **inconclusive** (the intervals overlap), **not evaluated** "
-           "(its task or variants have no complete results here). Differences are paired over the shared trials. "
+           "(its task or variants have no complete results here). A claim about several tasks or variants fails "
+           "on one part that fails; else it is not evaluated while a part is not, inconclusive while a part is, "
+           "and holds when every part does. Differences are paired over the shared trials. "
            "Seeds: the training seeds behind each model the verdict reads. A model of one training seed has no "
            "seed part in its interval, so a verdict that reads one is about that trained model, not about training "
            "it again: a comparison of a model of several seeds with a model of one counts the first's training luck "

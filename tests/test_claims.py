@@ -74,3 +74,19 @@ def test_claims_markdown_names_tasks_and_models_as_table1_does_and_each_tasks_se
     line = next(x for x in text.splitlines() if x.startswith("| 1 |"))
     assert "PickBig: Ours 100 vs DP 10" in line and "PickCup: Ours 100 vs DP 10" in line
     assert line.endswith("| PickBig: DP 1, Ours 1; PickCup: DP 1, Ours 1 |")
+
+
+def test_a_claim_over_every_task_is_not_evaluated_while_a_task_lacks_the_model_and_fails_on_one_counterexample():
+    pickbig = rows("full", lambda t: 20) + rows("dp", lambda t: 2)
+    pickcup_dp_only = [{**r, "task": "pickcup"} for r in rows("dp", lambda t: 2)]
+    partial = Table(pickbig + pickcup_dp_only, "cpu", "mujoco")
+    assert verdict(Table(pickbig, "cpu", "mujoco"), 1)[0] == "holds"
+    for number in (1, 2, 7):  # highest AVG TSR, highest AVG GSR, beats DP at the extremes: "in every task"
+        found, numbers = verdict(partial, number)
+        assert found == "not evaluated", (number, numbers)
+        assert "PickCup: no complete" in numbers and "PickBig: Ours 100 vs DP 10" in numbers
+    pickcup_lost = [{**r, "task": "pickcup"} for r in rows("full", lambda t: 2) + rows("dp", lambda t: 20)]
+    assert verdict(Table(pickbig + pickcup_lost, "cpu", "mujoco"), 1)[0] == "fails"
+    pickgoods_lost = [{**r, "task": "pickgoods"} for r in pickcup_lost]
+    mixed = Table(pickbig + pickcup_dp_only + pickgoods_lost, "cpu", "mujoco")
+    assert verdict(mixed, 1)[0] == "fails"  # a counterexample outweighs a task not evaluated
