@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from srg.blas import environment_for_other_code
-from srg.data.demos import read_manifest
+from srg.data.demos import MANIFEST, read_manifest
 from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.provenance import machine, provenance
@@ -128,9 +128,12 @@ def record_again(checkout: Path, sim: str, task: str, preset: str, episodes: int
 
 
 def recorded_sets(layout: Layout) -> list[tuple[str, str, Path]]:
-    """(sim, task, demo folder) of every demo set recorded under the root."""
+    """(sim, task, demo folder) of every demo set recorded under the root on this machine: one with
+    its manifest. A restored root holds the provenance of sets recorded on earlier machines
+    (`repro/carry_run.py`), not their episodes."""
     return [(p.parent.parent.parent.name, p.parent.parent.name, p.parent)
-            for p in sorted(layout.root.glob(f"data/{layout.preset}/*/*/demos/provenance.json"))]
+            for p in sorted(layout.root.glob(f"data/{layout.preset}/*/*/demos/provenance.json"))
+            if (p.parent / MANIFEST).exists()]
 
 
 def repeat(layout: Layout, episodes: int, checkout: Path) -> dict:

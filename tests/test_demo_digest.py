@@ -86,3 +86,16 @@ def test_the_cpu_is_named_with_its_vector_extensions(digest):
     info = digest.cpu()
     assert set(info) == {"model", "flags_sha256", "vector"}
     assert all(f.startswith(("avx", "sse", "fma", "f16c", "amx")) for f in info["vector"])
+
+
+def test_a_restored_roots_sets_without_their_episodes_are_not_digested(tmp_path, digest):
+    from srg.layout import Layout
+
+    layout = Layout("smoke", tmp_path)
+    here = layout.demos("mujoco", "pickbig")
+    record_demos("pickbig", "mujoco", 1, here, image_size=SMALL_IMAGE, progress=False)
+    carried = layout.demos("pybullet", "pickbig")  # what carry_run.py restores of a set: its provenance
+    carried.mkdir(parents=True)
+    (carried / "provenance.json").write_text((here / "provenance.json").read_text())
+    assert [(sim, task) for sim, task, _ in digest.recorded_sets(layout)] == [("mujoco", "pickbig")]
+    assert list(digest.record(layout)["sets"]) == ["mujoco/pickbig"]
