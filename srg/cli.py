@@ -280,13 +280,13 @@ def cmd_bench(args) -> None:
         from srg.variants import VARIANTS
 
         variants = _names(args.variants, VARIANTS)
-        result = bench_train_profile(args.preset_obj, sim=sims[0], variants=variants, steps=args.steps,
+        result = bench_train_profile(args.preset_obj, sim=sims[0], task=args.task, variants=variants, steps=args.steps,
                                      rounds=args.repeats, threads=args.threads, layout=args.layout,
                                      device=args.device)
     elif args.what == "train":
         from srg.bench import bench_train
 
-        result = bench_train(args.preset_obj, sim=sims[0], variant=args.variant,
+        result = bench_train(args.preset_obj, sim=sims[0], task=args.task, variant=args.variant,
                              steps=args.steps, rounds=args.repeats, layout=args.layout, precision=args.precision)
     else:
         from srg.bench import bench_eval
@@ -477,6 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="`bench eval`: trials at each exposure (default: the preset's)")
     p.add_argument("--exposures", default=None,
                    help="`bench eval`: exposures in ms, comma-separated (default: the whole sweep's)")
+    p.add_argument("--task", default="pickbig", help="`bench train`: the task whose demos it trains on (see `srg list`)")
     p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
     p.add_argument("--precision", choices=PRECISIONS, default=None,
                    help="`bench train`: train in this precision instead of the preset's")
@@ -489,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, help="`bench eval --backend ray`: the cluster (default a local Ray)")
     p.add_argument("--device", default="cpu",
                    help=DEVICE_HELP + "; `bench policy|perception|eval|train --profile` (default cpu)")
-    p.set_defaults(func=cmd_bench, task=None, sim=None)
+    p.set_defaults(func=cmd_bench, sim=None)
     return parser
 
 

@@ -84,6 +84,19 @@ def test_bench_train_without_demos_says_how_to_record_them(tmp_path):
     assert p.returncode == 2 and "srg demos --task pickbig --sim pybullet --preset smoke" in p.stderr
 
 
+def test_bench_train_trains_on_the_task_it_is_given_and_refuses_an_unknown_one(tmp_path):
+    from srg.tasks import TASKS
+
+    task = TASKS.names()[-1]
+    common = ["bench", "train", "--preset", "smoke", "--sims", "mujoco", "--root", str(tmp_path)]
+    p = subprocess.run([sys.executable, "-m", "srg", *common, "--task", task],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert p.returncode == 2 and f"srg demos --task {task} --sim mujoco --preset smoke" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "srg", *common, "--task", "no-such-task"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert p.returncode != 0 and "no-such-task" in p.stderr and TASKS.names()[0] in p.stderr
+
+
 def test_a_pipeline_dry_run_says_what_would_run_and_about_how_long(tmp_path):
     p = srg("pipeline", "table1", "--preset", "smoke", "--tasks", "pickbig", "--variants", "dp", "--sims", "mujoco",
             "--root", str(tmp_path), "--dry-run")
