@@ -90,17 +90,22 @@ def native_bf16() -> bool:
 
 def precision_warning(precision: str, device: torch.device | str = "cpu") -> str | None:
     """None, or why training in `precision` on `device` will be far slower than the preset
-    expects: without bfloat16 hardware, oneDNN emulates bfloat16 autocast. On a 2-core AVX2 EPYC
-    (no AMX, no AVX512-BF16), two cpu-preset trainings side by side took 42-45 s a step in bfloat16
-    against 2.8-3.0 s in float32 (`srg bench train --precision bf16|fp32`,
-    results/bench/train_epyc_avx2_{bf16,fp32}.json), and 1.1-1.4 s in bfloat16 on AMX cores
-    (results/bench/train.json)."""
+    expects: without bfloat16 hardware, oneDNN emulates bfloat16 autocast, and how much that
+    costs depends on the vector unit. Two cpu-preset trainings side by side, a step each
+    (`srg bench train --precision bf16|fp32`): on a 2-core AVX2 EPYC 42-45 s in bfloat16 against
+    2.8-3.0 s in float32 (results/bench/train_epyc_avx2_{bf16,fp32}.json); on a 2-core AVX-512 Xeon
+    without BF16 5.0-6.4 s against 2.2-2.3 s (results/bench/train_xeon_avx512_{bf16,fp32}.json); and
+    1.1-1.4 s in bfloat16 on AMX cores (results/bench/train.json)."""
     if precision != "bf16" or torch.device(device).type != "cpu" or native_bf16():
         return None
-    name = torch.cpu.get_capabilities().get("cpu_name") or "this CPU"
-    return (f"bfloat16 training on {name}, which has no AMX or AVX512-BF16: its bfloat16 is emulated, about 15x "
-            "slower than float32 (42-45 s a cpu-preset step against 2.8-3.0 s on a 2-core AVX2 EPYC, "
-            "results/bench/train_epyc_avx2_{bf16,fp32}.json); train on a CPU with AMX or a GPU (--device cuda), "
+    caps = torch.cpu.get_capabilities()
+    name = caps.get("cpu_name") or "this CPU"
+    measured = ("5.0-6.4 s a cpu-preset step against 2.2-2.3 s in float32 on a 2-core AVX-512 Xeon without BF16, "
+                "results/bench/train_xeon_avx512_{bf16,fp32}.json" if caps.get("avx512_f") else
+                "42-45 s a cpu-preset step against 2.8-3.0 s in float32 on a 2-core AVX2 EPYC, "
+                "results/bench/train_epyc_avx2_{bf16,fp32}.json")
+    return (f"bfloat16 training on {name}, which has no AMX or AVX512-BF16: its bfloat16 is emulated, slower than "
+            f"float32 ({measured}); train on a CPU with AMX or AVX512-BF16 or a GPU (--device cuda), "
             "or with a preset whose [policy] precision is \"fp32\" (`srg bench train --precision fp32` and "
             "`--precision bf16` time both here)")
 
