@@ -111,7 +111,8 @@ class _Running:
     cores: int
     started: float
     log: object
-    start_units: int | None = None
+    start_units: int | None = None  # the stage's progress when it started, which its ETA's rate counts from
+    counted_from: float | None = None  # when start_units was read, if not at `started`
 
 
 @dataclass
@@ -365,9 +366,13 @@ class Scheduler:
                 except (OSError, ValueError, KeyError):
                     now, total = None, None
                 if now is not None and total:
+                    if r.start_units is not None and now < r.start_units:
+                        # It began again below where it stood at its start: a training without a
+                        # checkpoint here rewrites the train log carried from another machine.
+                        r.start_units, r.counted_from = now, time.perf_counter()
                     gained = now - (r.start_units or 0)
                     if gained > 0:
-                        eta = (total - now) * elapsed / gained
+                        eta = (total - now) * (time.perf_counter() - (r.counted_from or r.started)) / gained
                     text += f" {now}/{total} ETA {_fmt_seconds(eta)}"
             if eta is None and self._typical(r.stage.kind) is not None:
                 eta = max(0.0, self._typical(r.stage.kind) - self._earlier.get(name, 0.0) - elapsed)

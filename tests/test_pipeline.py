@@ -280,6 +280,25 @@ def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
     assert "1 waiting" in line and line.endswith("run ETA 1m05s")  # (70 s + 60 s) over 2 cores
 
 
+def test_a_stage_whose_progress_starts_again_lower_is_timed_from_where_it_went_back(tmp_path, monkeypatch):
+    from srg.pipeline import _Running
+
+    stage = fake(tmp_path, "train_x", seconds=0.0)
+    sched = Scheduler([stage], 1, tmp_path / "logs", show_progress=False)
+    sched._took = {}  # no training finished yet
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait(timeout=10)
+    clock = [1000.0]
+    monkeypatch.setattr(time, "perf_counter", lambda: clock[0])
+    # started at 1000 s with a log carried at 800 of 1000 steps, begun again from step 0
+    running = {"train_x": _Running(stage, proc, 1, 1000.0, None, start_units=800)}
+    for at, units in ((1030.0, 20), (1060.0, 50)):
+        clock[0] = at
+        stage.progress = lambda u=units: (u, 1000)
+        line = sched._status(running, {})
+    assert "50/1000 ETA 15m50s" in line  # 30 steps in the 30 s since it went back: 950 to go at 1 a second
+
+
 def test_events_time_a_scheduler_run_from_its_own_log(tmp_path, monkeypatch):
     def sleeper(name, kind, seconds):
         marker = tmp_path / name
