@@ -64,6 +64,9 @@ class Stage:
     done: Callable[[], bool] = lambda: False  # its outputs are complete; never done: it always runs
     cores: tuple[int, int] = (1, 1)  # the fewest and the most it can use
     progress: Callable[[], tuple[int, int]] | None = None  # (units done, units in all), for the ETA
+    # (units a new start keeps, units in all), where that is not what it ran before: a training
+    # keeps its checkpointed steps, which a checkpoint left on another machine are not
+    kept: Callable[[], tuple[int, int]] | None = None
     order: int = 0  # among stages of one kind (the paper's variant order)
 
     @property
@@ -405,7 +408,8 @@ def finished_seconds_by_kind(events: dict | None, stages: Sequence[Stage]) -> di
 
 def estimate_seconds(todo: Sequence[Stage], events: dict | None, stages: Sequence[Stage], cores: int) -> dict:
     """What `todo` will take on `cores` cores, guessed as the Scheduler's ETA guesses: each stage
-    at the mean of the finished stages of its kind in the event log, less what it ran already."""
+    at the mean of the finished stages of its kind in the event log, less what it ran already,
+    or, for a stage that says what it keeps (a training: its checkpointed steps), that share of it."""
     took = finished_seconds_by_kind(events, stages)
     earlier = (events or {}).get("stage_seconds", {})
     core_seconds, unknown = 0.0, set()
@@ -413,7 +417,12 @@ def estimate_seconds(todo: Sequence[Stage], events: dict | None, stages: Sequenc
         if stage.kind not in took:
             unknown.add(stage.kind)
             continue
-        core_seconds += max(0.0, sum(took[stage.kind]) / len(took[stage.kind]) - earlier.get(stage.name, 0.0))
+        typical = sum(took[stage.kind]) / len(took[stage.kind])
+        if stage.kept is not None:
+            kept, total = stage.kept()
+            core_seconds += typical * (1 - min(kept, total) / total) if total else typical
+        else:
+            core_seconds += max(0.0, typical - earlier.get(stage.name, 0.0))
     return {"seconds": round(core_seconds / max(1, cores), 1), "kinds_without_estimate": sorted(unknown),
             "finished_stages_behind_it": sum(len(v) for v in took.values())}
 
@@ -679,10 +688,15 @@ def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], si
 
         return trained_steps(run) >= preset.policy.steps
 
+    def checkpointed() -> tuple[int, int]:
+        from srg.train import trained_steps
+
+        return trained_steps(run), preset.policy.steps
+
     if train not in {s.name for s in stages}:
         stages.append(Stage(train, "train", train_cmd, deps=train_deps, done=trained, cores=(1, cores),
                             progress=_train_progress(layout, sim, trained_on, variant, preset.policy.steps, seed),
-                            order=order))
+                            kept=checkpointed, order=order))
     done, progress = _sweep_state(layout, preset, sim, task, variant, seed)
     sweep = f"sweep {label}"
     stages.append(Stage(sweep, "sweep",

@@ -377,6 +377,19 @@ def test_a_dry_runs_estimate_uses_the_finished_stages_of_each_kind_less_what_a_s
     assert est["seconds"] == 30.0 and est["kinds_without_estimate"] == []  # 60 s over 2 cores
 
 
+def test_a_dry_runs_estimate_of_a_training_counts_what_its_checkpoint_keeps_not_what_it_ran(tmp_path):
+    log = tmp_path / "pipeline.log"
+    log.write_text("2026-12-17T10:00:00 plan     2 to run, 0 done: -\n"
+                   "2026-12-17T10:00:00 start    train a on 1 core(s): srg train ...\n"
+                   "2026-12-17T10:00:00 start    train b on 1 core(s): srg train ...\n"
+                   "2026-12-17T10:01:40 done     train a (1m40s)\n"
+                   "2026-12-17T10:01:40 alive    train b\n")  # train b ran 100 s, on a machine since gone
+    stages = [fake(tmp_path, "train a"), fake(tmp_path, "train b")]
+    for kept, seconds in (((0, 4000), 100.0), ((1000, 4000), 75.0), ((4000, 4000), 0.0)):
+        stages[1].kept = lambda k=kept: k  # its checkpoint here: none, a quarter, all of it
+        assert estimate_seconds(stages[1:], read_event_log(log), stages, cores=1)["seconds"] == seconds
+
+
 def test_a_changed_tree_is_refused_for_what_results_rest_on(tmp_path):
     from srg.pipeline import run_pipeline
 
