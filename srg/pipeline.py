@@ -683,15 +683,14 @@ def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], si
         resume = ["--resume"] if (run / "checkpoint.pt").exists() else []
         return _srg("train", *at, "--variant", variant, *seed_args, "--threads", str(n), *resume)
 
-    def trained() -> bool:
-        from srg.train import trained_steps
-
-        return trained_steps(run) >= preset.policy.steps
-
     def checkpointed() -> tuple[int, int]:
         from srg.train import trained_steps
 
         return trained_steps(run), preset.policy.steps
+
+    def trained() -> bool:
+        steps, of = checkpointed()
+        return steps >= of
 
     if train not in {s.name for s in stages}:
         stages.append(Stage(train, "train", train_cmd, deps=train_deps, done=trained, cores=(1, cores),
