@@ -28,6 +28,9 @@ from srg.variants import VARIANTS
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 EXPOSURES = (10.0, 20.0, 40.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 170.0)
+# a rate written to 4 decimals is within half their last of the true one, inclusive: a tie such as
+# 0.03125 is written 0.0312, which float arithmetic puts a hair past 5e-5
+WRITTEN_4DP = 5e-5 + 1e-12
 
 
 def _table_dirs() -> list[Path]:
@@ -104,7 +107,7 @@ def test_every_cell_recomputes_from_episodes(table_dir):
         if expected is None:
             assert c["rate"] == "", f"{where}: the table has {c['rate']}, the episodes give no rate"
             continue
-        assert float(c["rate"]) == pytest.approx(expected, abs=5e-5), where
+        assert float(c["rate"]) == pytest.approx(expected, abs=WRITTEN_4DP), where
         k = sum(cells_[e][0] for cells_ in by_seed.values() for e in exposures if e in cells_)
         n = sum(cells_[e][1] for cells_ in by_seed.values() for e in exposures if e in cells_)
         assert (int(c["successes"]), int(c["trials"])) == (k, n), where
@@ -128,7 +131,7 @@ def test_every_training_seeds_avg_recomputes_from_episodes(table_dir):
         if expected is None:
             assert line["avg"] == "", where
             continue
-        assert float(line["avg"]) == pytest.approx(expected, abs=5e-5), where
+        assert float(line["avg"]) == pytest.approx(expected, abs=WRITTEN_4DP), where
         assert float(line["low"]) <= float(line["avg"]) <= float(line["high"]), where
     if lines:
         expected_keys = {(task, variant, m, str(seed)) for m in METRICS
@@ -177,10 +180,10 @@ def test_crosssim_cells_recompute_from_episodes(path):
     for c in cells:
         key = (c["task"], c["variant"], c["train_sim"], c["eval_sim"], c["metric"])
         assert avgs.get(key) is not None, f"{key}: a cross-simulator cell without complete episodes"
-        assert float(c["avg"]) == pytest.approx(avgs[key], abs=5e-5), key
+        assert float(c["avg"]) == pytest.approx(avgs[key], abs=WRITTEN_4DP), key
         if c["drop"]:
             own = avgs[(c["task"], c["variant"], c["train_sim"], c["train_sim"], c["metric"])]
-            assert float(c["drop"]) == pytest.approx(own - avgs[key], abs=5e-5), key
+            assert float(c["drop"]) == pytest.approx(own - avgs[key], abs=WRITTEN_4DP), key
 
 
 @pytest.mark.parametrize("run_file", [f for f in (Layout(p, RESULTS.parent).run_record() for p in sorted(PRESETS.names()))
