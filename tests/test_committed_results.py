@@ -28,8 +28,8 @@ from srg.variants import VARIANTS
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 EXPOSURES = (10.0, 20.0, 40.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 170.0)
-# a rate written to 4 decimals is within half their last of the true one, inclusive: a tie such as
-# 0.03125 is written 0.0312, which float arithmetic puts a hair past 5e-5
+# a rate written to 4 decimals is within half a unit of the last decimal, ties included: 0.03125 is
+# written 0.0312, and float arithmetic puts that difference a hair past 5e-5
 WRITTEN_4DP = 5e-5 + 1e-12
 
 
