@@ -3,7 +3,8 @@
 `srg report` runs every entry of `CLAIMS` on the cells of one (preset, simulator) and writes
 claims.md. A check returns (verdict, numbers): "holds" when the 95% interval supports the claim,
 "fails" when it contradicts it, "inconclusive" when the intervals overlap, "not evaluated" when
-the task or a variant has no complete results. A difference of two variants is paired over
+the task or a variant has no complete results, or when the rows give it no interval (one trial
+of one seed: the reason is marked, `srg.undefined`). A difference of two variants is paired over
 the trials they share (`Table.difference`: MOVER on the two trial-clustered intervals with the
 trials' correlation, training seeds as the outer level), and is centred on the table's own
 numbers. To add a claim, append a `Claim`.
@@ -16,6 +17,7 @@ from typing import Callable
 
 from srg.camera import EXPOSURES_MS
 from srg.report import Table, display_names, percent
+from srg.undefined import is_defined, mark
 
 NOT_EVALUATED = "not evaluated"
 EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
@@ -41,15 +43,24 @@ def _difference(table: Table, task: str, a: str, b: str, metric: str, exposures)
     return found, None
 
 
+def _delta_text(ca, cb, d: float, lo: float, hi: float) -> str:
+    """A paired difference as the claims write it, "Δ +12 [+3, +21]", its interval marked
+    undefined (with the reason) where the rows give none."""
+    if not is_defined(lo, hi):
+        why = ca.undefined or cb.undefined or "one-trial"
+        return f"Δ {100 * d:+.0f} [{mark(why)}]"
+    return f"Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]"
+
+
 def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) -> tuple[str, str, float | None]:
     """Is variant a's rate above b's (by more than `by`)? On the AVG (or over some exposures)."""
     found, why = _difference(table, task, a, b, metric, exposures)
     if found is None:
         return NOT_EVALUATED, why, None
     ca, cb, d, lo, hi = found
-    verdict = "holds" if lo > by else "fails" if hi < by else "inconclusive"
+    verdict = NOT_EVALUATED if not is_defined(lo, hi) else "holds" if lo > by else "fails" if hi < by else "inconclusive"
     return verdict, (f"{_task_name(task)}: {_model_name(a)} {percent(ca.rate)} vs {_model_name(b)} {percent(cb.rate)}, "
-                     f"Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]"), d
+                     f"{_delta_text(ca, cb, d, lo, hi)}"), d
 
 
 def combine_verdicts(results: list[tuple[str, str]]) -> tuple[str, str]:
@@ -89,10 +100,10 @@ def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", expo
         if found is None:
             return NOT_EVALUATED, why
         ca, cb, d, lo, hi = found
-        verdict = "holds" if lo > 0 and lo <= claimed <= hi else "fails" if not (lo <= claimed <= hi) else "inconclusive"
+        verdict = (NOT_EVALUATED if not is_defined(lo, hi) else "holds" if lo > 0 and lo <= claimed <= hi
+                   else "fails" if not (lo <= claimed <= hi) else "inconclusive")
         return verdict, (f"{_task_name(task)}: {_model_name(variant)} {percent(ca.rate)} vs {_model_name('dp')} "
-                         f"{percent(cb.rate)}, Δ {100 * d:+.0f} "
-                         f"[{100 * lo:+.0f}, {100 * hi:+.0f}] (paper: {100 * claimed:+.0f})")
+                         f"{percent(cb.rate)}, {_delta_text(ca, cb, d, lo, hi)} (paper: {100 * claimed:+.0f})")
     return check
 
 
@@ -105,9 +116,9 @@ def dp_collapses_at_extremes(table: Table) -> tuple[str, str]:
             results.append((NOT_EVALUATED, f"{_task_name(task)}: DP's row is incomplete"))
             continue
         bound = max(c.rate for c in row.values()) / 3
-        parts = ["holds" if row[t].interval[1] <= bound else "fails" if row[t].interval[0] > bound else "inconclusive"
-                 for t in (10, 170)]
-        verdict = "fails" if "fails" in parts else "inconclusive" if "inconclusive" in parts else "holds"
+        parts = [NOT_EVALUATED if row[t].undefined else "holds" if row[t].interval[1] <= bound
+                 else "fails" if row[t].interval[0] > bound else "inconclusive" for t in (10, 170)]
+        verdict = combine_verdicts([(v, "") for v in parts])[0]
         results.append((verdict, f"{_task_name(task)}: DP best {percent(3 * bound)}, a third {percent(bound)}; "
                                  f"10 ms {percent(row[10].rate)}, 170 ms {percent(row[170].rate)}"))
     return combine_verdicts(results) if results else (NOT_EVALUATED, "no tasks")

@@ -16,7 +16,10 @@ DEVICE_HELP = "where the networks run: auto (CUDA when there is a GPU, else the 
 
 
 def _emit(obj) -> None:
-    print(json.dumps(obj, sort_keys=True, default=str), flush=True)
+    """A command's result, its last line on stdout: JSON with undefined numbers (nan) as null."""
+    from srg.undefined import finite_or_none
+
+    print(json.dumps(finite_or_none(obj), sort_keys=True, default=str, allow_nan=False), flush=True)
 
 
 def _add_common(p, task=True, sim=True, preset=True, seed=True, out=False, out_required=False):
@@ -509,9 +512,64 @@ def main(argv=None) -> int:
         args.func(args)
     except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, StoreError, ConfigError,
             PipelineError, DemoLoadError, ClusterError) as e:
-        print(f"srg {args.command}: error: {e}", file=sys.stderr)
+        if _raised_by_srg(e):
+            print(f"srg {args.command}: error: {e}", file=sys.stderr)
+        else:
+            print(f"srg {args.command}: error: {_library_error(args, e)}", file=sys.stderr)
+        return 2
+    except Exception as e:  # noqa: BLE001 - anything else is a bug: one line, and the traceback kept
+        print(f"srg {args.command}: error: {_library_error(args, e)}", file=sys.stderr)
         return 2
     return 0
+
+
+SRG_PACKAGE = Path(__file__).resolve().parent
+
+
+def _frames(e: BaseException) -> list:
+    import traceback
+
+    return traceback.extract_tb(e.__traceback__)
+
+
+def _raised_by_srg(e: BaseException) -> bool:
+    """Whether srg's own code raised `e` (its message is written for the user), not a library
+    it called (whose message names the library's arguments, not the user's input)."""
+    frames = _frames(e)
+    return not frames or Path(frames[-1].filename).resolve().is_relative_to(SRG_PACKAGE)
+
+
+def _module_of(filename: str) -> str:
+    """The dotted module a source file is, as far as it can tell (`scipy.stats._resampling`)."""
+    parts = Path(filename).with_suffix("").parts
+    for anchor in ("site-packages", "dist-packages"):
+        if anchor in parts:
+            return ".".join(parts[parts.index(anchor) + 1:])
+    if Path(filename).resolve().is_relative_to(SRG_PACKAGE.parent):
+        return ".".join(Path(filename).resolve().relative_to(SRG_PACKAGE.parent).with_suffix("").parts)
+    return Path(filename).stem
+
+
+def _library_error(args, e: BaseException) -> str:
+    """One line for an exception srg did not write for the user: the command's input, where in
+    srg it happened and what raised it, the traceback kept in a file, and what to do."""
+    import tempfile
+    import traceback
+
+    frames = _frames(e)
+    ours = [f for f in frames if Path(f.filename).resolve().is_relative_to(SRG_PACKAGE)]
+    where = f"{_module_of(ours[-1].filename)}.{ours[-1].name}" if ours else "srg"
+    raiser = _module_of(frames[-1].filename).split(".")[0] if frames and frames[-1] not in ours else "srg"
+    given = {k: v for k, v in vars(args).items()
+             if k not in ("func", "command", "preset_obj", "layout") and v not in (None, False, "", [])}
+    inputs = " ".join(f"--{k.replace('_', '-')} {v}" if v is not True else f"--{k.replace('_', '-')}"
+                      for k, v in sorted(given.items())) or "no options"
+    with tempfile.NamedTemporaryFile("w", prefix=f"srg-{args.command}-", suffix=".log", delete=False) as log:
+        log.write(f"srg {args.command} {inputs}\n\n" + "".join(traceback.format_exception(e)))
+    message = " ".join(str(e).split())[:200] or "no message"
+    return (f"{raiser} raised {type(e).__name__} in {where} on `srg {args.command} {inputs}` ({message}); that is "
+            f"a bug in srg, not a fault of that input: the traceback is in {log.name}, please report it with that "
+            f"file")
 
 
 if __name__ == "__main__":

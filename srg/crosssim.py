@@ -53,6 +53,7 @@ from srg.files import read_csv
 from srg.layout import Layout
 from srg.report import percent
 from srg.stats import bootstrap_interval, mmrv, pearson_agreement
+from srg.undefined import ONE_TRIAL, finite_or_none, is_defined, mark, with_footnotes
 
 BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
                  "grasp_successes", "steps", "end_reason", "git_commit"]
@@ -258,7 +259,10 @@ CROSSSIM_FIELDS = ["task", "variant", "train_sim", "eval_sim", "metric", "avg", 
                    "drop", "drop_low", "drop_high"]
 
 
-def _interval(lo, hi) -> str:
+def _interval(lo, hi, why: str = ONE_TRIAL) -> str:
+    """A difference's interval in points, marked undefined (`srg.undefined`) where there is none."""
+    if not is_defined(lo, hi):
+        return f"[{mark(why)}]"
     return f"[{100 * lo:+.0f}, {100 * hi:+.0f}]"
 
 
@@ -314,9 +318,10 @@ def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
             for v in others:
                 vo, vc = cells[v]
                 d, lo, hi = paired_contrast([vo.estimate, vc.estimate, fo.estimate, fc.estimate], [1, -1, -1, 1])
-                verdicts.append("holds" if lo > 0 else "fails" if hi < 0 else "inconclusive")
+                verdicts.append(NOT_EVALUATED if not is_defined(lo, hi) else "holds" if lo > 0 else "fails" if hi < 0
+                                else "inconclusive")
                 parts.append(f"{variant_name(v)} {100 * d:+.0f} {_interval(lo, hi)}")
-            verdict = "fails" if "fails" in verdicts else "holds" if set(verdicts) == {"holds"} else "inconclusive"
+            verdict = combine_verdicts([(v, "") for v in verdicts])[0]
             results.append((verdict, f"{where}: {variant_name('full')} drops {100 * (fo.rate - fc.rate):+.0f}; "
                                      f"the others' drop minus its: {', '.join(parts)}"))
     return combine_verdicts(results) if results else (NOT_EVALUATED, "no cross-simulator rows")
@@ -511,7 +516,8 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
             if not tsr:
                 continue
             line = [variant_name(v)]
-            line += [f"{percent(tsr[p][0].rate)} [{percent(tsr[p][0].interval[0])}, {percent(tsr[p][0].interval[1])}]"
+            line += [(f"{percent(tsr[p][0].rate)} [{mark(tsr[p][0].undefined)}]" if tsr[p][0].undefined else
+                      f"{percent(tsr[p][0].rate)} [{percent(tsr[p][0].interval[0])}, {percent(tsr[p][0].interval[1])}]")
                      if p in tsr else "—" for p in pairs]
             line += [(f"{100 * tsr[p][1][0]:+.0f} {_interval(*tsr[p][1][1:])}" if p in tsr and tsr[p][1] else "—")
                      for p in pairs if p[0] != p[1]]
@@ -519,13 +525,15 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
             md.append("| " + " | ".join(line) + " |")
             for metric, found in (("TSR", tsr), ("GSR", gsr)):
                 for (train, evaluated), (cell, drop) in found.items():
+                    drop_defined = drop is not None and is_defined(*drop[1:])
                     csv_rows.append({"task": task, "variant": v, "train_sim": train, "eval_sim": evaluated,
                                      "metric": metric, "avg": round(cell.rate, 4),
-                                     "low": round(cell.interval[0], 4), "high": round(cell.interval[1], 4),
+                                     "low": "" if cell.undefined else round(cell.interval[0], 4),
+                                     "high": "" if cell.undefined else round(cell.interval[1], 4),
                                      "trials": cell.estimate.trials,
                                      "drop": "" if drop is None else round(drop[0], 4),
-                                     "drop_low": "" if drop is None else round(drop[1], 4),
-                                     "drop_high": "" if drop is None else round(drop[2], 4)})
+                                     "drop_low": round(drop[1], 4) if drop_defined else "",
+                                     "drop_high": round(drop[2], 4) if drop_defined else ""})
         bound_lines = [f"{policy} {source}→{sim}: {percent(k / n)} ({k}/{n})"
                        for (t, source, sim, policy), (k, n) in sorted(bounds_by.items()) if t == task and n]
         md += ["", "Floor and ceiling (TSR): " + ("; ".join(bound_lines) if bound_lines else "not measured"
@@ -595,16 +603,16 @@ def crosssim_report(preset: str, layout: Layout | None = None, split: str = "tes
     md += ["## Claim", "", f"The full model drops least: **{verdict}** ({numbers}). See crosssim/claims.md.", "",
            *survive, ""]
     stem = layout.crosssim()
-    write_text_atomic(stem.with_suffix(".md"), "\n".join(md))
+    write_text_atomic(stem.with_suffix(".md"), with_footnotes("\n".join(md)))
     text = io.StringIO(newline="")
     writer = csv.DictWriter(text, CROSSSIM_FIELDS)
     writer.writeheader()
     writer.writerows(csv_rows)
     write_text_atomic(stem.with_suffix(".csv"), text.getvalue())
-    write_text_atomic(stem / "claims.md", claims)
-    return {"preset": preset, "split": split, "report": str(stem.with_suffix(".md")), "pairs": [list(p) for p in pairs],
+    write_text_atomic(stem / "claims.md", with_footnotes(claims))
+    return finite_or_none({"preset": preset, "split": split, "report": str(stem.with_suffix(".md")), "pairs": [list(p) for p in pairs],
             "ranking": ranking, "shapes": shapes, "claim": verdict,
             "table1_claims": [{"claim": c["claim"], "across": c["across"],
                                **{sim: v for sim, (v, _) in c["checked"].items()}} for c in by_sim],
             "bounds": {"/".join(k): v for k, v in bounds_by.items()},
-            "pixels": pixels}
+            "pixels": pixels})

@@ -24,6 +24,10 @@ then whether the curves and the models' ranking follow the paper's: Pearson r an
 plots/<task>.png (a panel per model and metric, against the paper's),
 plots/perception_<task>.png (the perception models' held-out curves, where `srg perception
 eval` wrote them) and claims.md, each to a temporary file renamed into place.
+
+Any number of trials, training seeds and exposures makes a report: a statistic the rows cannot
+give (an interval from one trial, a correlation of flat rates, the peak of a flat curve) is
+written as undefined, its reason in a footnote (`srg.undefined`), and an empty CSV field.
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ from srg.layout import SOURCE_ROOT, Layout
 from srg.stats import (Estimate, bootstrap_interval, clustered_n_eff, estimate, mmrv, paired_difference,
                        peak_support, pearson_agreement, wilson)
 from srg.store import StoreError, duplicate_cells, is_v1, read_rows
+from srg.undefined import (FEW_POINTS, FLAT_CURVE, FLAT_RATES, ONE_TRIAL, ONE_TRIAL_BOOTSTRAP, finite_or_none,
+                           is_defined, mark, with_footnotes)
 
 METRICS = ("TSR", "GSR")
 PAPER_TABLE = SOURCE_ROOT / "repro" / "paper_table1.csv"
@@ -80,6 +86,19 @@ class Cell:
     @classmethod
     def of(cls, est: Estimate, k: float, n: float) -> "Cell":
         return cls(est.value, est.interval, k, n, est.n_eff, est.seeds, est)
+
+    @property
+    def undefined(self) -> str | None:
+        """Why the cell has no interval (`srg.undefined`), or None when it has one."""
+        if is_defined(*self.interval):
+            return None
+        return (self.estimate.undefined if self.estimate is not None else None) or ONE_TRIAL
+
+    def bound_text(self, digits: int = 4) -> tuple[str, str]:
+        """The interval's two ends as CSV fields: empty where it is undefined."""
+        if self.undefined:
+            return "", ""
+        return f"{self.interval[0]:.{digits}f}", f"{self.interval[1]:.{digits}f}"
 
 
 class Table:
@@ -320,7 +339,11 @@ def _header(table: Table, preset_obj) -> str:
 
 
 def _avg_text(c: Cell | None) -> str:
-    return "—" if c is None else f"{100 * c.rate:.0f} [{100 * c.interval[0]:.0f}–{100 * c.interval[1]:.0f}]"
+    if c is None:
+        return "—"
+    if c.undefined:
+        return f"{100 * c.rate:.0f} [{mark(c.undefined)}]"
+    return f"{100 * c.rate:.0f} [{100 * c.interval[0]:.0f}–{100 * c.interval[1]:.0f}]"
 
 
 def table_markdown(table: Table, preset_obj=None) -> str:
@@ -411,8 +434,7 @@ def seeds_csv(table: Table) -> str:
                     if c is None:
                         w.writerow([task, v, m, seed, "", "", "", "", ""])
                     else:
-                        w.writerow([task, v, m, seed, f"{c.rate:.4f}", int(c.k), int(c.n), f"{c.interval[0]:.4f}",
-                                    f"{c.interval[1]:.4f}"])
+                        w.writerow([task, v, m, seed, f"{c.rate:.4f}", int(c.k), int(c.n), *c.bound_text()])
     return buf.getvalue()
 
 
@@ -504,9 +526,8 @@ def cells_csv(table: Table) -> str:
                     if c is None:
                         w.writerow([task, v, m, label, "", "", "", "", "", "", table.seeds(task, v)])
                         continue
-                    lo, hi = c.interval
-                    w.writerow([task, v, m, label, f"{c.rate:.4f}", int(c.k), int(c.n), f"{lo:.4f}", f"{hi:.4f}",
-                                f"{c.n_eff:.2f}", c.seeds])
+                    w.writerow([task, v, m, label, f"{c.rate:.4f}", int(c.k), int(c.n), *c.bound_text(),
+                                "" if c.undefined else f"{c.n_eff:.2f}", c.seeds])
     return buf.getvalue()
 
 
@@ -622,9 +643,13 @@ def peaks(curve) -> list[float]:
 
 def measured_peaks(rates) -> dict:
     """The exposures a measured curve (exposures x trials) peaks at, and the share of bootstrap
-    resamples of its trials that peak there too (`srg.stats.peak_support`)."""
+    resamples of its trials that peak there too (`srg.stats.peak_support`); a flat curve has no
+    peak, and one trial no share (`undefined` says why)."""
     at = peaks(np.asarray(rates, float).mean(1))
-    return {"ms": at, "support": round(peak_support(rates, [EXPOSURES_MS.index(e) for e in at]), 3)}
+    if len(at) == len(EXPOSURES_MS):
+        return {"ms": [], "support": float("nan"), "undefined": FLAT_CURVE}
+    support = peak_support(rates, [EXPOSURES_MS.index(e) for e in at])
+    return {"ms": at, "support": round(support, 3), "undefined": None if is_defined(support) else ONE_TRIAL_BOOTSTRAP}
 
 
 PEAK_TEXT = ("A measured peak's share (in brackets): of the bootstrap's resamples of the trials, those whose curve "
@@ -650,25 +675,32 @@ MMRV_TEXT = (
 
 def r_cells(x: dict) -> str:
     """Two table cells: the corrected r with its interval (starred where it was clipped at ±1),
-    and the observed r."""
-    observed = "—" if x["pearson_r"] != x["pearson_r"] else f"{x['pearson_r']:.2f}"
-    corrected = with_interval(x["pearson_r_corrected"], x["pearson_r_corrected_ci"])
+    and the observed r; each undefined one marked with its reason."""
+    observed_why = FEW_POINTS if x.get("undefined") == FEW_POINTS else FLAT_RATES
+    observed = mark(observed_why) if not is_defined(x["pearson_r"]) else f"{x['pearson_r']:.2f}"
+    corrected = with_interval(x["pearson_r_corrected"], x["pearson_r_corrected_ci"],
+                              why=x.get("undefined") or FLAT_RATES)
     star = "*" if x["pearson_r_corrected_clipped"] else ""
     return f"{corrected.replace(' [', star + ' [', 1)} | {observed}"
 
 
-def with_interval(value: float, interval, digits: int = 2) -> str:
-    """A statistic and its interval, "—" where it is undefined (nan)."""
-    if value != value:
-        return "—"
+def with_interval(value: float, interval, digits: int = 2, why: str = ONE_TRIAL_BOOTSTRAP) -> str:
+    """A statistic and its interval, each undefined part (nan) marked with `why`."""
+    if not is_defined(value):
+        return mark(why)
+    if not is_defined(*interval):
+        return f"{value:.{digits}f} [{mark(why)}]"
     return f"{value:.{digits}f} [{interval[0]:.{digits}f}, {interval[1]:.{digits}f}]"
 
 
 def peaks_text(peaks_by: dict, order) -> str:
     """Each curve's peak exposures, a measured one's with its share (`measured_peaks`)."""
     def one(p) -> str:
+        if isinstance(p, dict) and p.get("undefined") == FLAT_CURVE:
+            return mark(FLAT_CURVE)
         if isinstance(p, dict):
-            return f"{', '.join(f'{e:g}' for e in p['ms'])} ({p['support']:.0%})"
+            support = f"{p['support']:.0%}" if is_defined(p["support"]) else mark(p["undefined"])
+            return f"{', '.join(f'{e:g}' for e in p['ms'])} ({support})"
         return ", ".join(f"{e:g}" for e in p)
     return " / ".join(one(peaks_by[k]) for k in order)
 
@@ -825,7 +857,7 @@ def claims_markdown(table: Table, claims) -> str:
     out = [f"# The paper's claims about Table 1, checked ({table.preset}, {table.sim}, {table.split} split)", "",
            "Each claim is a check in `srg/claims.py`. Verdicts: **holds** (the 95% interval supports it), "
            "**fails** (the interval contradicts it), **inconclusive** (the intervals overlap), **not evaluated** "
-           "(its task or variants have no complete results here). A claim about several tasks or variants fails "
+           "(its task or variants have no complete results here, or the rows give no interval: see its mark). A claim about several tasks or variants fails "
            "on one part that fails; else it is not evaluated while a part is not, inconclusive while a part is, "
            "and holds when every part does. Differences are paired over the shared trials. "
            "Seeds: the training seeds behind each model the verdict reads. A model of one training seed has no "
@@ -886,7 +918,7 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
     _write(out / "table1_cells.csv", cells_csv(table))
     _write(out / "table1_seeds.csv", seeds_csv(table))
     _write(out / "table1.tex", table_tex(table, preset_obj))
-    _write(out / "table1_vs_paper.md", vs_paper_markdown(table, paper))
+    _write(out / "table1_vs_paper.md", with_footnotes(vs_paper_markdown(table, paper)))
     plots, perceived = [], []
     for task in table.tasks:
         plot_task(table, task, paper, out / "plots" / f"{task}.png")
@@ -897,11 +929,11 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
                             out / "plots" / f"perception_{task}.png")
             plots.append(str(out / "plots" / f"perception_{task}.png"))
             perceived.append(task)
-    _write(out / "table1.md", table_markdown(table, preset_obj) + perception_markdown(perceived))
+    _write(out / "table1.md", with_footnotes(table_markdown(table, preset_obj) + perception_markdown(perceived)))
     claims = CLAIMS
-    _write(out / "claims.md", claims_markdown(table, claims))
+    _write(out / "claims.md", with_footnotes(claims_markdown(table, claims)))
     avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)
            for m in METRICS if (c := table.get(task, v, m, "AVG")) is not None}
-    return {"preset": preset, "sim": sim, "split": split, "episodes": table.n_rows, "table": str(out / "table1.md"),
-            "plots": plots, "claims": str(out / "claims.md"), "avg": avg,
-            "verdicts": [c.check(table)[0] for c in claims]}
+    return finite_or_none({"preset": preset, "sim": sim, "split": split, "episodes": table.n_rows,
+                           "table": str(out / "table1.md"), "plots": plots, "claims": str(out / "claims.md"),
+                           "avg": avg, "verdicts": [c.check(table)[0] for c in claims]})

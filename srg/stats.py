@@ -33,6 +33,10 @@ difference between it and a model of several seeds counts the latter's training 
 
 A single cell (one exposure, one seed) keeps Wilson's interval at its episodes (TSR) or at its
 attempts' clustered effective size (GSR, `clustered_n_eff`).
+
+Where a statistic does not exist for the data (a clustered interval from one trial of one
+seed, a bootstrap over one trial, a correlation of flat rates) it is nan, never an error, and
+carries the reason (`srg.undefined`) for the reports to footnote.
 """
 
 from __future__ import annotations
@@ -43,6 +47,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
+
+from srg.undefined import FEW_POINTS, FLAT_RATES, ONE_TRIAL, ONE_TRIAL_BOOTSTRAP
 
 Z95 = float(stats.norm.ppf(0.975))
 
@@ -126,6 +132,12 @@ class Estimate:
         return self.var_trial + self.var_seed
 
     @property
+    def undefined(self) -> str | None:
+        """Why the estimate has no interval (`srg.undefined`), or None: one trial of one seed leaves
+        nothing to estimate the variance from (its ten exposures share the one scene)."""
+        return ONE_TRIAL if self.trials < 2 and self.seeds < 2 else None
+
+    @property
     def df(self) -> float:
         """Welch–Satterthwaite degrees of freedom of the mean squares the variance is made of."""
         return _satterthwaite(self.variance_terms)
@@ -141,6 +153,8 @@ class Estimate:
 
     @property
     def interval(self) -> tuple[float, float]:
+        if self.undefined:
+            return math.nan, math.nan
         return wilson(self.value * self.n_eff, self.n_eff, float(stats.t.ppf(0.975, self.df)))
 
 
@@ -208,13 +222,15 @@ def paired_difference(a: Estimate, b: Estimate, same_models: bool = False) -> tu
     quantile is Student's t at the fewest degrees of freedom of a, b and that variance: a seed
     part resting on S − 1 degrees of freedom must not borrow the trials' N − 1."""
     d = a.value - b.value
+    if a.undefined or b.undefined:
+        return d, math.nan, math.nan
     if same_models:
         if set(a.seed_trial_values) != set(b.seed_trial_values):
             raise ValueError(f"same_models: the training seeds differ ({sorted(a.seed_trial_values)} against "
                              f"{sorted(b.seed_trial_values)})")
         variance, terms = _contrast_variance([a, b], [1, -1])
         if variance is None:
-            return d, -math.inf, math.inf
+            return d, math.nan, math.nan
         rho = 0.0
         if a.variance > 0 and b.variance > 0:
             rho = (a.variance + b.variance - variance) / (2 * math.sqrt(a.variance * b.variance))
@@ -270,11 +286,12 @@ def _contrast_variance(estimates: list[Estimate], weights: list[float]) -> tuple
 def paired_contrast(estimates: list[Estimate], weights: list[float]) -> tuple[float, float, float]:
     """Σ w_i · estimate_i and its 95% interval, for rates measured on the same trials (a
     difference of differences: how much more one model drops than another), with the variance
-    of `_contrast_variance` and Student's t at its Welch–Satterthwaite degrees of freedom."""
+    of `_contrast_variance` and Student's t at its Welch–Satterthwaite degrees of freedom; no
+    interval (nan) under two shared trials."""
     value = float(sum(w * e.value for w, e in zip(weights, estimates)))
     variance, terms = _contrast_variance(estimates, weights)
     if variance is None:
-        return value, -math.inf, math.inf
+        return value, math.nan, math.nan
     half = float(stats.t.ppf(0.975, _satterthwaite(terms))) * math.sqrt(variance)
     return value, value - half, value + half
 
@@ -389,13 +406,15 @@ def pearson_agreement(x, y) -> dict:
     if not paired and fixed.shape != mx.shape:
         raise ValueError(f"a fixed set of rates needs one rate per point: {fixed.shape} for {len(mx)} points")
     observed = pearson(mx, np.concatenate([b.mean(-1) for b in ys]) if paired else fixed)
-    nan = {"pearson_r": math.nan, "pearson_r_corrected": math.nan, "pearson_r_corrected_clipped": False,
+    nan = {"pearson_r": round(observed, 3), "pearson_r_corrected": math.nan, "pearson_r_corrected_clipped": False,
            "pearson_r_corrected_ci": [math.nan, math.nan]}
-    if len(mx) < 3 or any(b.shape[-1] < 2 for b in xs):
-        return {**nan, "pearson_r": round(observed, 3)}
+    if len(mx) < 3:
+        return {**nan, "undefined": FEW_POINTS}
+    if any(b.shape[-1] < 2 for b in xs):
+        return {**nan, "undefined": FLAT_RATES if math.isnan(observed) else ONE_TRIAL_BOOTSTRAP}
     unclipped = float(_corrected_r(xs, ys, fixed, at_limit=False, clip=False))
     if math.isnan(unclipped):
-        return {**nan, "pearson_r": round(observed, 3)}
+        return {**nan, "undefined": FLAT_RATES}
     corrected = max(-1.0, min(1.0, unclipped))
 
     def statistic(*indices, axis=-1):
@@ -407,19 +426,23 @@ def pearson_agreement(x, y) -> dict:
                           rng=np.random.default_rng(BOOTSTRAP_SEED))
     ci = [round(float(res.confidence_interval.low), 3), round(float(res.confidence_interval.high), 3)]
     return {"pearson_r": round(observed, 3), "pearson_r_corrected": round(corrected, 3),
-            "pearson_r_corrected_clipped": abs(unclipped) > 1.0 + 1e-9, "pearson_r_corrected_ci": ci}
+            "pearson_r_corrected_clipped": abs(unclipped) > 1.0 + 1e-9, "pearson_r_corrected_ci": ci,
+            "undefined": None}
 
 
 def peak_support(rates, peaks: list[int]) -> float:
     """How firmly a curve peaks where it does: of BOOTSTRAP_RESAMPLES resamples of the trials
     (`rates` is exposures x trials of per-trial outcomes), the share whose curve has its maximum
     (or one of its tied maxima) at one of `peaks` (indices into the exposures). Near 1: the peak
-    stands out of the trials' noise; near 1 / exposures: any exposure could have come out top."""
+    stands out of the trials' noise; near 1 / exposures: any exposure could have come out top.
+    nan for one trial: there is nothing to resample (`srg.undefined.ONE_TRIAL_BOOTSTRAP`)."""
     rates = np.asarray(rates, float)
     peaks = list(peaks)
     if rates.ndim != 2 or not peaks or not all(0 <= i < len(rates) for i in peaks):
         raise ValueError(f"a peak's support needs exposures x trials outcomes and peaks among the exposures, "
                          f"got shape {rates.shape} and peaks {peaks}")
+    if rates.shape[1] < 2:
+        return math.nan
 
     def peaks_there(indices, axis=-1):  # 1.0 for each resample whose curve tops out at one of `peaks`
         curves = rates[:, indices].mean(-1)  # exposures x resamples
@@ -434,10 +457,10 @@ def peak_support(rates, peaks: list[int]) -> float:
 
 def bootstrap_interval(statistic, samples: tuple) -> list[float]:
     """95% percentile bootstrap interval of `statistic(*resampled)`, each of `samples` (the trial
-    indices of one task) resampled on its own; [nan, nan] when no sample has two members. The
-    statistic must not return nan (a resample with a flat set of rates has no Pearson r: count
-    it as 0)."""
-    if all(len(s) < 2 for s in samples):
+    indices of one task) resampled on its own; [nan, nan] when a sample has fewer than two
+    members (`srg.undefined.ONE_TRIAL_BOOTSTRAP`). The statistic must not return nan (a resample
+    with a flat set of rates has no Pearson r: count it as 0)."""
+    if not samples or any(len(s) < 2 for s in samples):
         return [math.nan, math.nan]
     res = stats.bootstrap(samples, statistic, vectorized=False, paired=False, n_resamples=BOOTSTRAP_RESAMPLES,
                           method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED))

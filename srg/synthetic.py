@@ -282,3 +282,56 @@ def ranking_coverage(rates: tuple, reference: tuple, draws: int = 300, seed: int
             "mmrv_coverage": hits["mmrv"] / draws, "true_r": None if np.isnan(true_r) else round(true_r, 4),
             "r_coverage": hits["r"] / defined_r if defined_r else None,
             "r_undefined_share": round(1 - defined_r / draws, 4)}
+
+
+# ------------------------------------------------------------- whole sweeps, as episodes.csv rows
+
+RATES = ("zero", "one", "mixed")  # `sweep_rows`' kinds of outcome: every episode fails, succeeds, or drawn
+
+
+def sweep_rows(rng, *, tasks: tuple[str, ...], variants: tuple[str, ...], evaluated_in: str, trained_in: str,
+               trials: int, seeds: int, exposures: tuple[float, ...], rate: str, preset: str = "smoke",
+               split: str = "test", targets: dict[str, tuple[str, ...]] | None = None) -> list[dict]:
+    """The rows a sweep of `srg eval` would append to episodes.csv (every field of
+    `srg.store.EPISODE_FIELDS`), with outcomes drawn from a known truth rather than rolled out:
+    each model (task, variant, training seed) on the same `trials` scenes at each of `exposures`.
+    `rate`: "zero" (every episode fails, one attempt that misses), "one" (every episode succeeds at
+    its first grasp), or "mixed" (a `Design` of the variant's own level, its trials' successes and
+    grasp attempts drawn as `draw` draws them, some episodes with no attempt at all). `targets`:
+    per task, the objects its trials ask for in turn (empty target otherwise). The reports'
+    property tests (tests/test_report_grid.py) build every report from these."""
+    if rate not in RATES:
+        raise ValueError(f"rate {rate!r}: one of {', '.join(RATES)}")
+    rows = []
+    for task in tasks:
+        scene = rng.normal(0.0, 1.0, trials)
+        for level, variant in enumerate(variants):
+            for seed in range(seeds):
+                offset = rng.normal(0.0, 0.3)
+                if rate == "mixed":
+                    tsr_design = Design(metric="TSR", logit=-0.5 + 0.4 * level + offset, trials=trials)
+                    gsr_design = Design(metric="GSR", logit=-0.5 + 0.4 * level + offset, trials=trials)
+                    tsr, _ = _episodes(rng, tsr_design, scene, 0.0)
+                    successes, attempts = _episodes(rng, gsr_design, scene, 0.0)
+                    # an episode that succeeded grasped at least once
+                    attempts = np.where(tsr == 1, np.maximum(attempts, 1), attempts)
+                    successes = np.where(tsr == 1, np.maximum(successes, 1), np.minimum(successes, attempts))
+                else:
+                    shape = (trials, len(EXPOSURES_MS))
+                    tsr = np.full(shape, int(rate == "one"))
+                    attempts, successes = np.ones(shape, int), tsr.copy()
+                for i in range(trials):
+                    for exposure in exposures:
+                        j = list(EXPOSURES_MS).index(float(exposure))
+                        won = int(tsr[i, j])
+                        ask = targets.get(task, ()) if targets else ()
+                        rows.append({
+                            "task": task, "sim": evaluated_in, "train_sim": trained_in, "variant": variant,
+                            "train_seed": seed, "preset": preset, "split": split, "exposure_ms": f"{exposure:g}",
+                            "trial": i, "seed": 2_000_000 + i, "placement": "synthetic",
+                            "target": ask[i % len(ask)] if ask else "", "tsr": won,
+                            "grasp_attempts": int(attempts[i, j]), "grasp_successes": int(successes[i, j]),
+                            "air_closes": 0, "steps": 40, "sim_seconds": 4.0, "wall_seconds": 1.0,
+                            "end_reason": "success" if won else "time_limit", "checkpoint": f"synthetic{seed}",
+                            "git_commit": "synthetic", "device": "cpu"})
+    return rows

@@ -118,3 +118,36 @@ def test_bench_train_takes_a_precision_and_refuses_an_unknown_one(tmp_path):
     p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--precision", "fp16",
                         "--root", str(tmp_path)], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert p.returncode == 2 and "invalid choice: 'fp16'" in p.stderr
+
+
+def test_a_librarys_exception_reaches_the_user_as_one_line_naming_the_input(tmp_path, monkeypatch, capsys):
+    """scipy's own complaint (here: a bootstrap over one observation) is not the message: the
+    line names the command's input and where the traceback was kept, and says what to do."""
+    import tempfile
+
+    import numpy as np
+    from scipy import stats
+
+    import srg.report
+    from srg.cli import main
+
+    def broken_report(*args, **kwargs):
+        stats.bootstrap((np.zeros(1),), np.mean)
+
+    monkeypatch.setattr(srg.report, "report", broken_report)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    assert main(["report", "--preset", "smoke", "--sim", "mujoco", "--root", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert err.startswith("srg report: error: scipy raised ValueError in srg.cli.cmd_report")
+    assert "--preset smoke" in err and "--sim mujoco" in err and "a bug in srg" in err
+    log = next(tmp_path.glob("srg-report-*.log"))
+    assert str(log) in err and "Traceback" in log.read_text() and "broken_report" in log.read_text()
+
+
+def test_srgs_own_errors_keep_their_message(tmp_path, capsys):
+    from srg.cli import main
+
+    assert main(["report", "--preset", "smoke", "--sim", "mujoco", "--root", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("srg report: error: no episodes at") and "srg eval" in err

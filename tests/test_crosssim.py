@@ -128,11 +128,13 @@ def test_a_task_of_two_variants_has_no_ranking_r_but_its_mmrv(tmp_path):
                    EPISODE_FIELDS)
     task = crosssim_report("cpu", layout)["ranking"]["tasks"]["pickbig"]
     assert task["variants"] == ["dp", "full"]
-    assert math.isnan(task["pearson_r"]) and math.isnan(task["pearson_r_corrected"])
-    assert all(math.isnan(x) for x in task["pearson_r_corrected_ci"])
+    # undefined numbers come back as None (the JSON a command prints has no NaN)
+    assert task["pearson_r"] is None and task["pearson_r_corrected"] is None
+    assert task["pearson_r_corrected_ci"] == [None, None] and task["undefined"] == "few-points"
     assert task["mmrv"] == 0.0
     text = layout.crosssim().with_suffix(".md").read_text()
-    assert "| PickBig | 2 | — | — | 0.000 [0.000, 0.000] |" in text
+    assert "| PickBig | 2 | —[^few-points] | —[^few-points] | 0.000 [0.000, 0.000] |" in text
+    assert "[^few-points]: Undefined: a correlation needs three points or more" in text
 
 
 def test_no_cross_simulator_rows_is_an_error(tmp_path):
