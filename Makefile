@@ -16,7 +16,7 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
 # The stages, their order, what is already done and how the cores are shared are `srg pipeline`'s
-# (srg/pipeline.py); each target names a goal. TASKS and VARIANTS empty: every registered one;
+# (srg/pipeline/); each target names a goal. TASKS and VARIANTS empty: every registered one;
 # CORES empty: this machine's. Training and sweeping need committed code; ALLOW_DIRTY=1 runs
 # them from a changed tree for development, and its rows read <commit>+dirty. DEVICE: where
 # the networks run (auto: CUDA when there is a GPU, else the CPU; cpu; cuda; cuda:N).

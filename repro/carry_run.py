@@ -96,7 +96,7 @@ def _sha(data: bytes) -> str:
 def _run_of(layout: Layout) -> tuple[str | None, str | None]:
     """(the commit the run started at, the command line of its latest invocation, where its
     event log records one)."""
-    from srg.pipeline import read_event_log
+    from srg.pipeline.events import read_event_log
 
     log = layout.pipeline_logs() / "pipeline.log"
     invocations = read_event_log(log)["invocations"] if log.exists() else []

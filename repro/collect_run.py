@@ -14,7 +14,7 @@ A multi-session run (`make crosssim PRESET=cpu` with `SRG_ROOT` elsewhere) leave
 3. replaces results/<preset>/ with the run's (the old results stay in git history), and adds
    `run.json` (the commit, the re-runs, the report commit, and what the run's demos, models and
    perception recorded of their making: commits, package versions, platforms, physics), `pipeline_events.log` (the event
-   log itself) and `pipeline_time.json` (`srg.pipeline.read_event_log` of it: the wall time of
+   log itself) and `pipeline_time.json` (`srg.pipeline.events.read_event_log` of it: the wall time of
    every invocation and in all, the seconds per stage and per stage kind), and removes the copy
    of the run that repro/carry_run.py carried between machines (results/in_flight/<preset>/);
 4. writes every report again from the copied rows with this checkout's code, which must be a
@@ -32,7 +32,7 @@ from pathlib import Path
 
 from srg.files import read_csv, write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
-from srg.pipeline import read_event_log
+from srg.pipeline.events import read_event_log
 from srg.provenance import changed_files, describe_checkout
 from srg.store import EPISODE_FIELDS, read_rows
 
@@ -176,8 +176,8 @@ def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURC
     if layout.in_flight().parent.is_dir() and not any(layout.in_flight().parent.iterdir()):
         layout.in_flight().parent.rmdir()
 
-    from srg.crosssim import crosssim_report
-    from srg.report import report
+    from srg.report.crosssim import crosssim_report
+    from srg.report.table1 import report
 
     summary["reports"] = [report(preset, sim, layout=layout)["table"] for sim in sims]
     if len(sims) > 1:

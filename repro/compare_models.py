@@ -22,10 +22,11 @@ from pathlib import Path
 
 def model_rows(spec: str, split: str, exposures: list[float], layout_root: Path | None = None) -> tuple[dict, list]:
     """(the model's key and run folder, its rows of `split` at `exposures`) for `spec`."""
-    from srg.eval import canonical_exposures
+    from srg.exposures import canonical_exposures
     from srg.layout import Layout
     from srg.presets import PRESETS
-    from srg.store import model_key, model_rows as rows_of, read_rows
+    from srg.store import model_key, read_rows
+    from srg.store import model_rows as rows_of
     from srg.train import logged_training
 
     parts = spec.split("/")
@@ -47,7 +48,7 @@ def compare(a_rows: list[dict], b_rows: list[dict]) -> dict:
     """Both models' rates on their shared (exposure, trial) cells, and the paired difference."""
     from scipy.stats import binomtest
 
-    from srg.report import Table
+    from srg.report.table import Table
     from srg.stats import estimate, paired_difference, wilson
 
     key = lambda r: (float(r["exposure_ms"]), int(r["trial"]))

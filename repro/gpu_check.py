@@ -61,13 +61,14 @@ def main() -> None:
 
     from srg.device import describe, peak_memory_gib, resolve_device, synchronize
     from srg.env import make_env
-    from srg.eval import PolicyRunner, sweep
+    from srg.eval import sweep
     from srg.files import write_json_atomic
     from srg.layout import Layout
     from srg.perception.frames import load_frames
     from srg.perception.train import train_depth, train_grasp
     from srg.presets import PRESETS
     from srg.provenance import provenance
+    from srg.rollout import PolicyRunner
     from srg.tasks import TASKS
     from srg.train import load_policy, train_policy
     from srg.variants import VARIANTS

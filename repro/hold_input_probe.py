@@ -3,7 +3,7 @@
     python repro/hold_input_probe.py --checkpoint runs/cpu/mujoco/pickbig/depth/checkpoint.pt \
         --variant depth --hold wrist_depth [--exposure raw] [--depth-eval oracle] [--trials 20]
 
-A probe, not a table cell: the trials are the sweep's validation trials (`srg.eval.trial_seed`), the sensor
+A probe, not a table cell: the trials are the sweep's validation trials (`srg.rollout.trial_seed`), the sensor
 model is skipped with `--exposure raw` (the images the policy trained on) and `--depth-eval`
 swaps the variant's evaluation depth provider (`oracle`: the renderer's depth, the training
 distribution). `--hold X` gives the policy the episode's first frame of X at every step, so a
@@ -38,7 +38,7 @@ def main() -> None:
     torch.set_num_threads(1)
 
     from srg.env import make_env
-    from srg.eval import PolicyRunner, trial_seed
+    from srg.rollout import PolicyRunner, trial_seed
     from srg.tasks import TASKS
     from srg.train import load_policy
     from srg.variants import VARIANTS

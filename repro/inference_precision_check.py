@@ -3,7 +3,7 @@
     python repro/inference_precision_check.py --checkpoint runs/cpu/pybullet/pickbig/full/checkpoint.pt \
         --variant full --sim pybullet --trials 20 --out results/checks/inference_precision/full.json
 
-The sweep's own episode (`srg.eval.run_episode`, `PolicyRunner`) on the validation trials at one
+The sweep's own episode (`srg.rollout.run_episode`, `PolicyRunner`) on the validation trials at one
 exposure (100 ms unless told), each trial run twice from the same seeds: once with every graph in
 float32, once in the precision the policy trained in (`DiffusionPolicy.freeze_for_inference`).
 Writes each trial's outcome under both, both TSRs with their Wilson intervals, and the exact
@@ -35,9 +35,9 @@ def main() -> None:
     from scipy.stats import binomtest
 
     from srg.env import make_env
-    from srg.eval import PolicyRunner, run_episode, trial_seed
     from srg.files import write_json_atomic
     from srg.provenance import provenance
+    from srg.rollout import PolicyRunner, run_episode, trial_seed
     from srg.stats import wilson
     from srg.tasks import TASKS
     from srg.train import load_policy

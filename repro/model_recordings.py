@@ -28,7 +28,7 @@ from pathlib import Path
 
 from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
-from srg.pipeline import event_stage, log_events
+from srg.pipeline.events import event_stage, log_events
 
 DIGESTS = SOURCE_ROOT / "results" / "checks" / "demo_digests.json"
 OUT = SOURCE_ROOT / "results" / "checks" / "model_recordings.json"

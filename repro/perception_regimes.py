@@ -111,7 +111,7 @@ def plot(summary: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from srg.camera import EXPOSURES_MS
+    from srg.exposures import EXPOSURES_MS
     from srg.files import atomic_path
 
     sims = list(summary["sims"])

@@ -4,7 +4,7 @@
     python repro/pipeline_time.py --preset cpu --events [--stages] [--root R | --log FILE] [--json]
 
 `--events` reads the pipeline's own event log (`runs/<preset>/pipeline/pipeline.log`, parsed by
-`srg.pipeline.read_event_log`) instead:
+`srg.pipeline.events.read_event_log`) instead:
 the measured wall time of every `srg pipeline` invocation (from its "plan" to its last event;
 an invocation killed with its machine ends at its last "alive", written every few minutes, so
 the sum may be short by up to that interval for each: the line says how much at most; one
@@ -44,7 +44,7 @@ from datetime import datetime, timedelta
 from pathlib import Path
 
 from srg.layout import Layout
-from srg.pipeline import read_event_log
+from srg.pipeline.events import read_event_log
 from srg.presets import PRESETS
 from srg.train import logged_training
 from srg.variants import VARIANTS

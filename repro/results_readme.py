@@ -48,7 +48,7 @@ from pathlib import Path
 
 from srg.files import read_csv, write_text_atomic
 from srg.layout import Layout
-from srg.report import display_names
+from srg.report.table import display_names
 
 BEGIN = re.compile(r"^<!-- generated: (?P<spec>[^>]*?) -->$")
 END = "<!-- end generated -->"
@@ -218,7 +218,7 @@ def perception_block(reports: Reports, sim: str) -> list[str]:
 
 
 def times_block(reports: Reports) -> list[str]:
-    """Wall time and stage times from pipeline_time.json (`srg.pipeline.read_event_log`'s output)."""
+    """Wall time and stage times from pipeline_time.json (`srg.pipeline.events.read_event_log`'s output)."""
     source = reports.file("pipeline_time.json")
     times = json.loads(source.read_text())
     by_kind: dict[str, list[float]] = {}

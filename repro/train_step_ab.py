@@ -26,7 +26,7 @@ assert srg.__file__.startswith(sys.argv[5]), srg.__file__
 from pathlib import Path
 from srg.presets import PRESETS
 from srg.train import setup_training
-from srg.training import PhaseClock
+from srg.training_kit import PhaseClock
 from srg.variants import VARIANTS
 variant, demos, steps, threads = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 run = setup_training(VARIANTS.get(variant), PRESETS.get("cpu"), demos)

@@ -40,7 +40,7 @@ def main() -> None:
     from srg.files import write_json_atomic
     from srg.layout import Layout
     from srg.provenance import provenance
-    from srg.report import Table
+    from srg.report.table import Table
     from srg.store import read_rows
 
     root = args.root or Path(tempfile.mkdtemp(prefix="srg-two-seeds-"))

@@ -42,9 +42,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-EXPOSURES_MS = (10, 20, 40, 60, 80, 100, 120, 140, 160, 170)
-NOMINAL_EXPOSURE_MS = 100.0
-MAX_EXPOSURE_MS = 1000.0
+from srg.exposures import NOMINAL_EXPOSURE_MS, check_exposure
 
 
 @dataclass(frozen=True)
@@ -56,13 +54,6 @@ class SensorParams:
 
 
 DEFAULT_SENSOR = SensorParams()
-
-
-def check_exposure(exposure_ms: float) -> float:
-    t = float(exposure_ms)
-    if not (0.0 < t <= MAX_EXPOSURE_MS) or not np.isfinite(t):
-        raise ValueError(f"exposure must be in (0, {MAX_EXPOSURE_MS:g}] ms, got {exposure_ms!r}")
-    return t
 
 
 def srgb_to_linear(v: np.ndarray) -> np.ndarray:

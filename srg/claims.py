@@ -15,8 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from srg.camera import EXPOSURES_MS
-from srg.report import Table, display_names, percent
+from srg.exposures import EXPOSURES_MS
+from srg.report.table import Table, display_names, percent
 from srg.undefined import is_defined, mark
 
 NOT_EVALUATED = "not evaluated"

@@ -3,16 +3,13 @@ their last stdout line; progress bars and logs go to stderr."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
 import time
 from pathlib import Path
 
-from srg.layout import ROOT_ENV
-
-DEVICE_HELP = "where the networks run: auto (CUDA when there is a GPU, else the CPU), cpu, cuda or cuda:N"
+from srg.cli_parser import build_parser
 
 
 def _emit(obj) -> None:
@@ -20,21 +17,6 @@ def _emit(obj) -> None:
     from srg.undefined import finite_or_none
 
     print(json.dumps(finite_or_none(obj), sort_keys=True, default=str, allow_nan=False), flush=True)
-
-
-def _add_common(p, task=True, sim=True, preset=True, seed=True, out=False, out_required=False):
-    p.add_argument("--root", type=Path, default=None,
-                   help=f"where data/, runs/ and results/ live (default ${ROOT_ENV}, else the checkout)")
-    if task:
-        p.add_argument("--task", default="pickbig", help="task name (see `srg list`)")
-    if sim:
-        p.add_argument("--sim", default="mujoco", help="simulator: mujoco or pybullet")
-    if preset:
-        p.add_argument("--preset", default="cpu", help="preset name (repro/presets/*.toml)")
-    if seed:
-        p.add_argument("--seed", type=int, default=0, help="first episode seed")
-    if out:
-        p.add_argument("--out", required=out_required, type=Path, help="output path")
 
 
 def _validate(args) -> None:
@@ -63,7 +45,7 @@ def _validate(args) -> None:
 
 
 def cmd_list(args) -> None:
-    from srg.camera import EXPOSURES_MS, NOMINAL_EXPOSURE_MS
+    from srg.exposures import EXPOSURES_MS, NOMINAL_EXPOSURE_MS
     from srg.presets import PRESETS
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
@@ -134,7 +116,7 @@ def cmd_demos(args) -> None:
 
 
 def cmd_exposure_strip(args) -> None:
-    from srg.strip import exposure_strip
+    from srg.exposure_strip import exposure_strip
 
     _emit(exposure_strip(args.task, args.sim, args.out or args.layout.strip(args.sim, args.task),
                          image_size=args.preset_obj.image_size, seed=args.seed))
@@ -205,7 +187,8 @@ def cmd_train(args) -> None:
 
 
 def cmd_eval(args) -> None:
-    from srg.eval import missing_cells, parse_exposures, stale_rows, sweep
+    from srg.eval import missing_cells, stale_rows, sweep
+    from srg.exposures import parse_exposures
 
     if args.check:
         missing = missing_cells(args.task, args.sim, args.variant, args.preset_obj, parse_exposures(args.exposures),
@@ -233,10 +216,10 @@ def cmd_viz(args) -> None:
 
 
 def cmd_report(args) -> None:
-    from srg.report import report
+    from srg.report.table1 import report
 
     if args.crosssim:
-        from srg.crosssim import crosssim_report
+        from srg.report.crosssim import crosssim_report
 
         result = crosssim_report(args.preset, args.layout, split=args.split)
         print(f"cross-simulator report: {result['report']}", file=sys.stderr)
@@ -279,7 +262,7 @@ def cmd_bench(args) -> None:
 
         result = bench_policy(args.preset_obj, sim=sims[0], layout=args.layout, device=args.device)
     elif args.what == "train" and args.profile:
-        from srg.bench import bench_train_profile
+        from srg.bench_train import bench_train_profile
         from srg.variants import VARIANTS
 
         variants = _names(args.variants, VARIANTS)
@@ -287,13 +270,13 @@ def cmd_bench(args) -> None:
                                      rounds=args.repeats, threads=args.threads, layout=args.layout,
                                      device=args.device)
     elif args.what == "train":
-        from srg.bench import bench_train
+        from srg.bench_train import bench_train
 
         result = bench_train(args.preset_obj, sim=sims[0], task=args.task, variant=args.variant,
                              steps=args.steps, rounds=args.repeats, layout=args.layout, precision=args.precision)
     else:
         from srg.bench import bench_eval
-        from srg.eval import parse_exposures
+        from srg.exposures import parse_exposures
 
         result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, trials=args.episodes,
                             exposures=parse_exposures(args.exposures), layout=args.layout, device=args.device,
@@ -301,16 +284,6 @@ def cmd_bench(args) -> None:
     name = "train_profile" if args.what == "train" and args.profile else args.what
     write_json_atomic(args.out or args.layout.bench(name), result)
     _emit(result)
-
-
-def _train_seed(text: str) -> int:
-    try:
-        seed = int(text)
-    except ValueError:
-        seed = -1
-    if seed < 0:
-        raise argparse.ArgumentTypeError(f"a training seed is a whole number >= 0, got {text!r}")
-    return seed
 
 
 def _names(text: str | None, registry) -> list[str]:
@@ -322,7 +295,8 @@ def _names(text: str | None, registry) -> list[str]:
 
 
 def cmd_pipeline(args) -> None:
-    from srg.pipeline import PipelineStopped, SweepBackend, run_pipeline
+    from srg.pipeline.scheduler import PipelineStopped
+    from srg.pipeline.stages import SweepBackend, run_pipeline
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
@@ -347,161 +321,17 @@ def cmd_pipeline(args) -> None:
         sys.exit(1)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from srg.presets import PRECISIONS
-
-    parser = argparse.ArgumentParser(prog="srg", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    p = sub.add_parser("list", help="tasks, simulators, presets and exposures")
-    p.set_defaults(func=cmd_list)
-
-    p = sub.add_parser("expert", help="run the scripted expert and report TSR/GSR")
-    _add_common(p)
-    p.add_argument("--episodes", type=int, default=50)
-    p.set_defaults(func=cmd_expert)
-
-    p = sub.add_parser("demos", help="record expert demonstrations")
-    _add_common(p, out=True)
-    p.add_argument("--episodes", type=int, default=None, help="default: the preset's demos_per_task")
-    p.set_defaults(func=cmd_demos)
-
-    p = sub.add_parser("exposure-strip", help="one scene from both cameras at all ten exposures")
-    _add_common(p, out=True)
-    p.set_defaults(func=cmd_exposure_strip)
-
-    p = sub.add_parser("perception", help="train and evaluate the depth student and the grasp detector")
-    p.add_argument("action", choices=["train-depth", "train-grasp", "eval"])
-    _add_common(p, out=True)
-    p.add_argument("--kind", choices=["depth", "grasp"], default="depth", help="what `eval` measures")
-    p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
-    p.add_argument("--depth", default="student", help="depth provider evaluated / used for the grasp prompt")
-    p.add_argument("--detector", default="learned", help="grasp detector evaluated")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    p.add_argument("--device", default="auto", help=DEVICE_HELP)
-    p.set_defaults(func=cmd_perception)
-
-    p = sub.add_parser("train", help="train one variant's policy on the task's demos")
-    _add_common(p, out=True, seed=False)
-    p.add_argument("--variant", default="full", help="a file in ablations/ (see `srg list`)")
-    p.add_argument("--train-seed", "--seed", dest="train_seed", type=_train_seed, default=0,
-                   help="training seed: initialisation, data order, augmentation (default 0); seed N > 0 "
-                        "trains into the run folder's seed-N/")
-    p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
-    p.add_argument("--fresh", action="store_true", help="start the run folder's training again from step 0")
-    p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
-    p.add_argument("--threads", type=int, default=max(1, (os.cpu_count() or 1)), help="torch CPU threads")
-    p.add_argument("--device", default="auto", help=DEVICE_HELP)
-    p.set_defaults(func=cmd_train)
-
-    p = sub.add_parser("eval", help="the exposure sweep of one trained model -> results/<preset>/<sim>/episodes.csv")
-    _add_common(p, seed=False, out=True)
-    p.add_argument("--variant", default="full", help="a file in ablations/ (see `srg list`)")
-    p.add_argument("--train-seed", type=_train_seed, default=0, help="which training of the variant (default 0)")
-    p.add_argument("--split", choices=["test", "val"], default="test",
-                   help="trial seeds: test (default) for the tables alone, val for whatever chooses")
-    p.add_argument("--exposures", default=None, help="comma-separated ms (default: the ten of the paper)")
-    p.add_argument("--trials", type=int, default=None, help="episodes per exposure (default: the preset's)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="spawn processes, or Ray actors with --backend ray (default: the preset's)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
-                   help="local: spawn processes here; ray: Ray actors (pip install -e '.[cluster]')")
-    p.add_argument("--address", default=None,
-                   help="--backend ray: the cluster to join (auto, or host:port); default a local Ray")
-    p.add_argument("--train-sim", default=None, help="evaluate the model trained in this simulator (cross-sim)")
-    p.add_argument("--device", default="auto", help=DEVICE_HELP + "; auto spreads the workers over the GPUs")
-    p.add_argument("--fresh", action="store_true", help="replace this model's rows of the split from another checkpoint")
-    p.add_argument("--check", action="store_true",
-                   help="run nothing; exit 0 if every cell is written by the model on disk, 1 if not")
-    p.add_argument("--repair", action="store_true",
-                   help="drop rows of episodes.csv that do not parse (a backup of the file is kept beside it)")
-    p.add_argument("--allow-partial", action="store_true",
-                   help="sweep a checkpoint short of its preset's steps (its rows' checkpoint reads <hash>+partial<step>)")
-    p.add_argument("--record", type=int, default=0, metavar="N",
-                   help="keep the first N trials of every exposure as rerun recordings, under recordings/ beside the rows")
-    p.set_defaults(func=cmd_eval)
-
-    p = sub.add_parser("viz", help="re-run one evaluation episode from its seed into a rerun recording (.rrd)")
-    _add_common(p, task=False, sim=False, seed=False, out=True)
-    p.add_argument("--episode", required=True, help="task,sim,variant,exposure_ms,trial (e.g. pickcup,mujoco,full,100,3)")
-    p.add_argument("--split", choices=["test", "val"], default="test", help="the trial's seed range")
-    p.add_argument("--train-sim", default=None, help="the model trained in this simulator (default: the episode's)")
-    p.add_argument("--train-seed", type=_train_seed, default=0, help="which training of the variant (default 0)")
-    p.add_argument("--device", default="cpu", help=DEVICE_HELP)
-    p.set_defaults(func=cmd_viz, task=None, sim=None, variant=None)
-
-    p = sub.add_parser("report", help="Table 1, its comparison with the paper, plots and claims from episodes.csv")
-    _add_common(p, task=False, seed=False)
-    p.add_argument("--episodes", type=Path, default=None, help="default: results/<preset>/<sim>/episodes.csv")
-    p.add_argument("--split", choices=["test", "val"], default="test",
-                   help="the rows a table is made of (a table never mixes splits); val writes to val/")
-    p.add_argument("--crosssim", action="store_true",
-                   help="the cross-simulator report of every simulator's rows: results/<preset>/crosssim.{md,csv}")
-    p.set_defaults(func=cmd_report, task=None)
-
-    p = sub.add_parser("bounds", help="floor and ceiling of a task in a simulator: demonstrations replayed open loop")
-    _add_common(p, seed=False)
-    p.add_argument("--source-sim", default=None, help="where the demonstrations are recorded (default: --sim)")
-    p.add_argument("--trials", type=int, default=None, help="trials of the split (default: the preset's)")
-    p.add_argument("--split", choices=["test", "val"], default="test")
-    p.set_defaults(func=cmd_bounds)
-
-    p = sub.add_parser("pixels", help="MuJoCo's and PyBullet's first frames of the same scenes, compared")
-    _add_common(p, sim=False, seed=False)
-    p.add_argument("--trials", type=int, default=None, help="trials of the split (default: the preset's)")
-    p.add_argument("--split", choices=["test", "val"], default="test")
-    p.set_defaults(func=cmd_pixels, sim=None)
-
-    p = sub.add_parser("pipeline", help="the stage graph behind `make table1|demos|perception|strips`")
-    p.add_argument("goal", choices=["table1", "demos", "perception", "strips", "crosssim"])
-    _add_common(p, task=False, sim=False, seed=False)
-    p.add_argument("--sims", default="mujoco", help="simulators, comma- or space-separated (default mujoco)")
-    p.add_argument("--tasks", default="", help="tasks (default: every registered task)")
-    p.add_argument("--variants", default="", help="variants (default: every file in ablations/)")
-    p.add_argument("--cores", type=int, default=None, help="cores the stages share (default: this machine's)")
-    p.add_argument("--dry-run", action="store_true", help="print what would run and what is done; run nothing")
-    p.add_argument("--allow-dirty", action="store_true",
-                   help="train and sweep from uncommitted code (for development; rows read <commit>+dirty)")
-    p.add_argument("--device", default="auto", help=DEVICE_HELP + " (for every stage that runs a network)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
-                   help="where the sweep stages run their episodes: spawn workers here, or Ray actors")
-    p.add_argument("--address", default=None, help="--backend ray: the cluster to join (auto, or host:port)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="--backend ray: actors per sweep (default: the preset's [eval] workers)")
-    p.set_defaults(func=cmd_pipeline, task=None, sim=None)
-
-    p = sub.add_parser("bench", help="speed figures as JSON under results/bench/")
-    p.add_argument("what", choices=["sim", "perception", "policy", "train", "eval"])
-    _add_common(p, task=False, sim=False, seed=False, out=True)
-    p.add_argument("--sims", default="mujoco,pybullet")
-    p.add_argument("--repeats", type=int, default=3, help="timing repeats; medians are reported")
-    p.add_argument("--variant", default="full", help="`bench eval`: the trained model to sweep; `bench train`: the variant trained")
-    p.add_argument("--episodes", type=int, default=None,
-                   help="`bench eval`: trials at each exposure (default: the preset's)")
-    p.add_argument("--exposures", default=None,
-                   help="`bench eval`: exposures in ms, comma-separated (default: the whole sweep's)")
-    p.add_argument("--task", default="pickbig", help="`bench train`: the task whose demos it trains on (see `srg list`)")
-    p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
-    p.add_argument("--precision", choices=PRECISIONS, default=None,
-                   help="`bench train`: train in this precision instead of the preset's")
-    p.add_argument("--profile", action="store_true",
-                   help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
-    p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")
-    p.add_argument("--threads", type=int, default=None, help="`bench train --profile`: torch threads (default: all cores)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
-                   help="`bench eval`: ray also sweeps the cells on two Ray actors, beside the local pool")
-    p.add_argument("--address", default=None, help="`bench eval --backend ray`: the cluster (default a local Ray)")
-    p.add_argument("--device", default="cpu",
-                   help=DEVICE_HELP + "; `bench policy|perception|eval|train --profile` (default cpu)")
-    p.set_defaults(func=cmd_bench, sim=None)
-    return parser
+# `srg <command>` runs COMMANDS[command] (srg.cli_parser builds the arguments of each)
+COMMANDS = {"list": cmd_list, "expert": cmd_expert, "demos": cmd_demos, "exposure-strip": cmd_exposure_strip,
+            "perception": cmd_perception, "train": cmd_train, "eval": cmd_eval, "viz": cmd_viz, "report": cmd_report,
+            "bounds": cmd_bounds, "pixels": cmd_pixels, "pipeline": cmd_pipeline, "bench": cmd_bench}
 
 
 def main(argv=None) -> int:
     from srg.cluster import ClusterError
     from srg.config import ConfigError
     from srg.data.demos import DemoLoadError
-    from srg.pipeline import PipelineError
+    from srg.pipeline.scheduler import PipelineError
     from srg.registry import UnknownNameError
     from srg.sim.base import SimUnavailableError
     from srg.store import StoreError
@@ -509,7 +339,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         _validate(args)
-        args.func(args)
+        COMMANDS[args.command](args)
     except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, StoreError, ConfigError,
             PipelineError, DemoLoadError, ClusterError) as e:
         if _raised_by_srg(e):

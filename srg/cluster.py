@@ -2,7 +2,7 @@
 
 The local backend (`srg.eval.run_cells`) runs a sweep in spawn processes on this machine; this
 one runs the same episodes in Ray actors, each with its own simulator, renderer and models on
-one torch thread (`srg.eval.build_worker`, the same code a local worker runs), so a cell's row
+one torch thread (`srg.rollout.build_worker`, the same code a local worker runs), so a cell's row
 is the same whichever backend ran it. Each actor declares what it uses: one CPU, and a share
 of a GPU when the networks run on one. The driver (this process) hands out one cell per actor
 at a time and appends each row through the same resumable store the moment it arrives, so a
@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import os
 
+from srg.registry import check_choice
+
 BACKENDS = ("local", "ray")
 INSTALL_HINT = "the ray backend needs Ray: pip install -e '.[cluster]'"
 RENDER_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM")  # what a node's actors render with
@@ -35,9 +37,7 @@ class ClusterError(RuntimeError):
 
 
 def check_backend(name: str) -> str:
-    if name not in BACKENDS:
-        raise ValueError(f"--backend must be one of {', '.join(BACKENDS)}, got {name!r}")
-    return name
+    return check_choice(name, BACKENDS, "--backend")
 
 
 def import_ray():
@@ -90,15 +90,16 @@ def _actor_class(ray):
         def __init__(self, spec, device: str):
             import torch
 
-            from srg.eval import build_worker
+            from srg.rollout import build_worker
 
             torch.set_num_threads(1)
             self.worker = build_worker(spec, device)
 
         def run(self, cell):
-            from srg.eval import run_cell
+            from srg.recording import cell_recorder
+            from srg.rollout import run_cell
 
-            return run_cell(self.worker, cell)
+            return run_cell(self.worker, cell, cell_recorder(self.worker["spec"], *cell))
 
     return EpisodeWorker
 
@@ -107,7 +108,7 @@ def run_cells_ray(spec, cells: list, workers: int, on_outcome, address: str | No
                   device: str = "auto") -> None:
     """`srg.eval.run_cells` on Ray actors: every cell run, `on_outcome(exposure_ms, trial,
     outcome)` called in this process as each episode ends."""
-    from srg.eval import MAX_CELL_FAILURES, MAX_POOL_RESTARTS, EvalError
+    from srg.rollout import MAX_CELL_FAILURES, MAX_POOL_RESTARTS, EvalError
 
     ray, started = connect(address, num_cpus=workers)
     from ray.exceptions import RayActorError, RayTaskError

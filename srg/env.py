@@ -25,11 +25,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from srg.camera import NOMINAL_EXPOSURE_MS, check_exposure, expose_linear, linear_to_rgb8
+from srg.camera import expose_linear, linear_to_rgb8
+from srg.exposures import NOMINAL_EXPOSURE_MS, check_exposure
 from srg.geometry import make_transform, matrix_to_quat
+from srg.shutter import Shutter
 from srg.sim import make_backend
 from srg.sim.base import Frame
-from srg.shutter import Shutter
 from srg.sim.robot import (FINGER_MAX_SPEED, HAND_LINK, HOME_Q, MAX_FINGER_WIDTH, ROBOT_LINKS, PoseController,
                            panda_kinematics, top_down_quat)
 from srg.tasks import TASKS

@@ -100,7 +100,7 @@ class Layout:
         return self.preset_results() / "pipeline_events.log"
 
     def run_times(self) -> Path:
-        """Its wall time per invocation, stage and stage kind (`srg.pipeline.read_event_log`)."""
+        """Its wall time per invocation, stage and stage kind (`srg.pipeline.events.read_event_log`)."""
         return self.preset_results() / "pipeline_time.json"
 
     def in_flight(self) -> Path:

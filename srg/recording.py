@@ -41,14 +41,14 @@ def recording_path(episodes_csv: Path, model: dict, split: str, exposure_ms: flo
     """Where an episode's recording lives: under recordings/ beside the episodes.csv its row is in,
     by task and model (`<variant>`, `_trained-<sim>` for a cross-simulator model, `_seed-N` for
     training seed N > 0)."""
-    from srg.store import format_exposure
+    from srg.exposures import exposure_text
 
     run = model["variant"]
     if model.get("train_sim") and model["train_sim"] != model["sim"]:
         run += f"_trained-{model['train_sim']}"
     if int(model.get("train_seed") or 0):
         run += f"_seed-{int(model['train_seed'])}"
-    name = f"{split}-{format_exposure(exposure_ms)}ms-trial{int(trial):03d}.rrd"
+    name = f"{split}-{exposure_text(exposure_ms)}ms-trial{int(trial):03d}.rrd"
     return Path(episodes_csv).parent / "recordings" / model["task"] / run / name
 
 
@@ -178,9 +178,8 @@ def read_recording(path: Path) -> dict:
 
 def parse_episode(text: str) -> tuple[str, str, str, float, int]:
     """`task,sim,variant,exposure,trial` (as `srg viz --episode` takes it), each part checked."""
-    from srg.camera import check_exposure
+    from srg.exposures import canonical_exposure
     from srg.sim import SIMULATORS
-    from srg.store import canonical_exposure
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
 
@@ -191,12 +190,24 @@ def parse_episode(text: str) -> tuple[str, str, str, float, int]:
     task, sim, variant, exposure, trial = parts
     TASKS.get(task), SIMULATORS.get(sim), VARIANTS.get(variant)
     try:
-        exposure_ms, trial_index = canonical_exposure(check_exposure(float(exposure))), int(trial)
+        exposure_ms, trial_index = canonical_exposure(exposure), int(trial)
     except ValueError as e:
         raise ValueError(f"--episode {text!r}: {e}") from None
     if trial_index < 0:
         raise ValueError(f"--episode {text!r}: a trial is a whole number >= 0")
     return task, sim, variant, exposure_ms, trial_index
+
+
+def cell_recorder(spec, exposure_ms: float, trial: int) -> "EpisodeRecorder | None":
+    """The recorder of a sweep's cell (`srg.rollout.ModelSpec` `spec`), beside its episodes.csv,
+    when its trial is among the spec's recorded ones (`srg eval --record N`); else None."""
+    if trial >= spec.record_trials:
+        return None
+    model = dict(task=spec.task, sim=spec.sim, train_sim=spec.train_sim, variant=spec.variant,
+                 train_seed=spec.train_seed)
+    return EpisodeRecorder(recording_path(Path(spec.episodes_out), model, spec.split, exposure_ms, trial),
+                           {**model, "preset": spec.preset, "split": spec.split, "exposure_ms": exposure_ms,
+                            "trial": trial, "checkpoint": spec.checkpoint})
 
 
 def record_episode(episode: str, preset, layout=None, split: str = "test", train_sim: str | None = None,
@@ -205,9 +216,10 @@ def record_episode(episode: str, preset, layout=None, split: str = "test", train
     and write its recording; says whether the outcome agrees with the episode's logged row."""
     import torch
 
-    from srg.eval import ModelSpec, build_worker, check_split, run_episode, trial_seed
+    from srg.exposures import exposure_text
     from srg.layout import Layout
-    from srg.store import format_exposure, model_key, model_rows, read_rows
+    from srg.rollout import ModelSpec, build_worker, check_split, run_episode, trial_seed
+    from srg.store import model_key, model_rows, read_rows
 
     task, sim, variant, exposure_ms, trial = parse_episode(episode)
     layout = layout or Layout(preset.name)
@@ -237,7 +249,7 @@ def record_episode(episode: str, preset, layout=None, split: str = "test", train
         torch.set_num_threads(threads)
     outcome.pop("_timings", None)
     logged = [r for r in model_rows(read_rows(episodes), model_key(task, sim, variant, preset.name, train_sim, train_seed))
-              if r["split"] == split and r["exposure_ms"] == format_exposure(exposure_ms) and int(r["trial"]) == trial]
+              if r["split"] == split and r["exposure_ms"] == exposure_text(exposure_ms) and int(r["trial"]) == trial]
     agrees = None
     if logged:
         keys = ("tsr", "steps", "end_reason", "grasp_attempts", "grasp_successes")

@@ -20,6 +20,14 @@ class UnknownNameError(KeyError):
         return str(self.args[0])
 
 
+def check_choice(value: str, choices, option: str, error: type[Exception] = ValueError) -> str:
+    """`value` if it is one of `choices` (a fixed set, not a registry), else `error` naming the
+    option and the valid values."""
+    if value not in choices:
+        raise error(f"{option} must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
 class Registry(Generic[T]):
     def __init__(self, kind: str):
         self.kind = kind

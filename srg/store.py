@@ -23,6 +23,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from srg.exposures import canonical_exposure
 from srg.files import atomic_open
 
 EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "train_seed", "preset", "split", "exposure_ms", "trial",
@@ -70,16 +71,6 @@ def is_v1(row: dict) -> bool:
 NUMERIC_FIELDS = {"train_seed": int, "exposure_ms": float, "trial": int, "seed": int, "tsr": int,
                   "grasp_attempts": int, "grasp_successes": int, "air_closes": int, "steps": int,
                   "sim_seconds": float, "wall_seconds": float}
-
-
-def canonical_exposure(exposure_ms: float) -> float:
-    """An exposure as a cell's key: milliseconds to the microsecond, so 100 and 100.0000001 are one
-    cell and the value written is the value compared."""
-    return round(float(exposure_ms), 3)
-
-
-def format_exposure(exposure_ms: float) -> str:
-    return f"{canonical_exposure(exposure_ms):.3f}".rstrip("0").rstrip(".")
 
 
 @dataclass

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import expit
 
-from srg.camera import EXPOSURES_MS
+from srg.exposures import EXPOSURES_MS
 from srg.stats import Cells, estimate, paired_contrast, paired_difference
 
 # A DP-like exposure curve in logits: worst at the extremes, best mid-range.

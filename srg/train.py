@@ -41,7 +41,7 @@ from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
 from srg.device import (ddp_device_ids, describe, distributed_backend, forward_precision, make_current,
                         precision_warning, resolve_device, to_device)
-from srg.training import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_config, read_state,
+from srg.training_kit import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_config, read_state,
                           restore_loop_state, save_checkpoint, untimed, warmup_cosine)
 
 LOG_FIELDS = ["step", "loss", "lr", "samples_per_s"]
@@ -79,7 +79,7 @@ class PolicyTraining:
     gen: torch.Generator
     batch_size: int
     world: int
-    determinism: dict  # what `srg.training.deterministic` set: a run's config records it
+    determinism: dict  # what `srg.training_kit.deterministic` set: a run's config records it
     device: torch.device
 
     def step(self, step: int, clock=untimed) -> float:

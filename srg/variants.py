@@ -24,11 +24,9 @@ ABLATIONS_DIR = SOURCE_ROOT / "ablations"
 class Inputs:
     rgb: bool = True
     depth: bool = False
-    # The depth stream reads the front camera only unless this is set. With the wrist camera's
-    # depth as well, +Depth at the cpu preset leaned on it as a clock (how far the hand is above
-    # the table says which phase of the grasp comes next): holding the wrist depth at its first
-    # frame during a rollout took it from 7/20 to 0/20, holding the front depth changed nothing,
-    # and it closed its fingers over empty table (results/checks/policy_probes/README.md).
+    # The depth stream reads the front camera only unless this is set: a policy given the wrist
+    # camera's depth can use it as a clock (the hand's height says which phase of the grasp comes
+    # next) instead of locating the object (results/checks/policy_probes/README.md).
     wrist_depth: bool = False
     grasp_prompt: bool = False
 

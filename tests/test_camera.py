@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from srg.camera import EXPOSURES_MS, check_exposure, expose, image_motion_px, motion_blur_kernel
+from srg.camera import expose, image_motion_px, motion_blur_kernel
+from srg.exposures import EXPOSURES_MS, check_exposure
 from srg.geometry import look_at, make_transform
 from srg.sim.scene import Intrinsics
 

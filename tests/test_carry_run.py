@@ -5,10 +5,9 @@ cut at its last whole line, and a root that has gone on (or a damaged copy) is r
 import json
 
 import pytest
+from conftest import load_repro_script
 
 from srg.layout import Layout
-
-from conftest import load_repro_script
 
 EVENTS = ("2026-12-17T18:09:09 plan     3 to run, 0 done: -\n"
           f"2026-12-17T18:09:09 commit   {'c' * 40}\n"
@@ -122,13 +121,14 @@ def test_save_refuses_a_root_with_nothing_of_the_preset(tmp_path, carry):
 
 
 def test_a_restored_root_plans_only_what_its_records_leave_unfinished(tmp_path, carry):
-    from srg.pipeline import plan, table1_stages
+    from test_pipeline import _write_complete_results
+
+    from srg.pipeline.scheduler import plan
+    from srg.pipeline.stages import table1_stages
     from srg.presets import PRESETS
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
-
-    from test_pipeline import _write_complete_results
 
     sims = SIMULATORS.names()
     old = Layout("smoke", tmp_path / "old_machine")

@@ -3,9 +3,9 @@ leave no doubt, and differences centred on the table's own AVG."""
 
 import pytest
 
-from srg.camera import EXPOSURES_MS
 from srg.claims import CLAIMS
-from srg.report import Table
+from srg.exposures import EXPOSURES_MS
+from srg.report.table import Table
 
 
 def rows(variant, successes_at, trials=20, attempts_at=None):
@@ -66,7 +66,7 @@ def test_avg_gsr_difference_is_the_tables_difference_inside_its_interval():
 
 
 def test_claims_markdown_names_tasks_and_models_as_table1_does_and_each_tasks_seeds():
-    from srg.report import claims_markdown
+    from srg.report.render import claims_markdown
 
     pickbig = rows("full", lambda t: 20) + rows("dp", lambda t: 2)
     pickcup = [{**r, "task": "pickcup"} for r in pickbig]

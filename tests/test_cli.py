@@ -107,7 +107,7 @@ def test_a_pipeline_dry_run_says_what_would_run_and_about_how_long(tmp_path):
 
 
 def test_bench_train_takes_a_precision_and_refuses_an_unknown_one(tmp_path):
-    from srg.bench import _with_precision, bench_train
+    from srg.bench_train import _with_precision, bench_train
     from srg.layout import Layout
     from srg.presets import PRESETS
 
@@ -128,13 +128,13 @@ def test_a_librarys_exception_reaches_the_user_as_one_line_naming_the_input(tmp_
     import numpy as np
     from scipy import stats
 
-    import srg.report
+    import srg.report.table1
     from srg.cli import main
 
     def broken_report(*args, **kwargs):
         stats.bootstrap((np.zeros(1),), np.mean)
 
-    monkeypatch.setattr(srg.report, "report", broken_report)
+    monkeypatch.setattr(srg.report.table1, "report", broken_report)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     assert main(["report", "--preset", "smoke", "--sim", "mujoco", "--root", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()

@@ -80,7 +80,7 @@ def test_address_without_the_ray_backend_is_an_error(capsys):
 
 
 def _spec(root, image_size=(60, 80)):
-    from srg.eval import ModelSpec
+    from srg.rollout import ModelSpec
 
     task = root / "runs" / "smoke" / "mujoco" / "pickbig"
     return ModelSpec("pickbig", "mujoco", "mujoco", "dp", "smoke", "test", str(task / "dp" / "checkpoint.pt"),
@@ -89,7 +89,7 @@ def _spec(root, image_size=(60, 80)):
 
 def test_actors_that_cannot_start_stop_the_sweep_with_a_named_error(smoke_models, local_ray):
     from srg.cluster import run_cells_ray
-    from srg.eval import EvalError
+    from srg.rollout import EvalError
 
     written = []
     with pytest.raises(EvalError, match="Ray actors died"):  # no actor can build its renderer
@@ -99,7 +99,7 @@ def test_actors_that_cannot_start_stop_the_sweep_with_a_named_error(smoke_models
 
 def test_an_episode_that_raises_on_ray_is_retried_then_named(smoke_models, local_ray):
     from srg.cluster import run_cells_ray
-    from srg.eval import MAX_TRIALS, EvalError
+    from srg.rollout import MAX_TRIALS, EvalError
 
     written = []
     with pytest.raises(EvalError, match=f"trial {MAX_TRIALS} failed 2 times on Ray"):

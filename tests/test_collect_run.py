@@ -5,11 +5,10 @@ import csv
 import json
 
 import pytest
-
-from srg.camera import EXPOSURES_MS
-from srg.store import EPISODE_FIELDS
-
 from conftest import load_repro_script
+
+from srg.exposures import EXPOSURES_MS
+from srg.store import EPISODE_FIELDS
 
 RUN = "a" * 40
 RERUN = "b" * 40

@@ -34,6 +34,7 @@ def test_batches_rng_and_precision_go_through_the_device_helpers_on_the_cpu():
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device (the GPU check runs it)")
 def test_a_checkpoint_trained_on_one_device_loads_and_samples_alike_on_the_other(tmp_path):
     from conftest import SMALL_IMAGE
+
     from srg.data.demos import record_demos
     from srg.presets import PRESETS
     from srg.train import load_policy, train_policy
@@ -86,7 +87,7 @@ def test_a_pipeline_that_would_train_in_bfloat16_without_the_hardware_says_so(tm
     import torch
 
     from srg.layout import Layout
-    from srg.pipeline import run_pipeline
+    from srg.pipeline.stages import run_pipeline
     from srg.presets import PRESETS
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS

@@ -12,15 +12,16 @@ import sys
 import time
 
 import pytest
+from conftest import blank_row
 
-from srg.eval import EvalError, parse_exposures, sweep
+from srg.eval import sweep
+from srg.exposures import ExposureError, parse_exposures
 from srg.layout import Layout
 from srg.perception.frames import load_frames
 from srg.perception.train import train_grasp
 from srg.presets import PRESETS
+from srg.rollout import EvalError
 from srg.store import EPISODE_FIELDS, StoreError, read_rows
-
-from conftest import blank_row
 
 SMOKE = PRESETS.get("smoke")
 
@@ -116,7 +117,7 @@ def test_a_retrained_detector_is_a_different_model(root, tmp_path):
 
 
 def test_bad_sweep_inputs_get_clear_errors(root):
-    with pytest.raises(EvalError, match="comma-separated"):
+    with pytest.raises(ExposureError, match="comma-separated"):
         parse_exposures("10;100")
     with pytest.raises(ValueError, match="exposure must be"):
         parse_exposures("0,100")

@@ -13,12 +13,14 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from conftest import blank_row
-from srg.eval import EvalError, ModelSpec, canonical_exposures, parse_exposures, run_cells, sweep
+
+from srg.eval import run_cells, sweep
+from srg.exposures import canonical_exposures, parse_exposures
 from srg.layout import Layout
 from srg.presets import PRESETS
-from srg.report import report
+from srg.report.table1 import report
+from srg.rollout import EvalError, ModelSpec
 from srg.store import EPISODE_FIELDS, StoreError, prepare_for_append, read_episodes, read_rows
 from srg.train import lock_run, train_policy
 from srg.variants import VARIANTS
@@ -252,7 +254,7 @@ def test_a_finished_run_is_not_trained_over_and_a_running_one_is_locked(root):
 
 
 def test_a_temporary_file_left_by_a_killed_writer_is_removed_on_the_next_write(root):
-    from srg.training import save_checkpoint
+    from srg.training_kit import save_checkpoint
 
     own(root, "dp")
     stale = root / TASK / "dp" / ".checkpoint.999999999-dead.tmp.pt"
@@ -327,7 +329,7 @@ train_policy("pickbig", "mujoco", VARIANTS.get("dp"), preset, seed=5, out=out, d
 def test_a_training_killed_at_random_points_resumes_to_the_same_weights(smoke_models, tmp_path):
     import numpy as np
 
-    from srg.training import read_state
+    from srg.training_kit import read_state
 
     demos = smoke_models / "demos"
     train = lambda out, resume: [sys.executable, "-c", TRAIN, str(out), str(demos), "1" if resume else "0"]

@@ -4,17 +4,16 @@ import csv
 import json
 
 import numpy as np
-import torch
 import pytest
+import torch
+from conftest import SMALL_IMAGE
 
-from srg.camera import EXPOSURES_MS
 from srg.data.demos import record_demos
+from srg.exposures import EXPOSURES_MS
 from srg.perception.evaluate import evaluate
 from srg.perception.frames import load_frames
 from srg.perception.train import train_depth, train_grasp
 from srg.presets import PRESETS
-
-from conftest import SMALL_IMAGE
 
 
 @pytest.fixture(scope="module")

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import SMALL_IMAGE, run_expert
 
 import srg
 from srg.geometry import make_transform, yaw_quat
@@ -13,13 +14,11 @@ from srg.sim.robot import top_down_quat
 from srg.tasks import TASKS
 from srg.tasks.task import DEMO_SEED_LIMIT
 
-from conftest import SMALL_IMAGE, run_expert
-
 CUP, GOODS = TASKS.get("pickcup"), TASKS.get("pickgoods")
 
 
 def test_demo_seeds_below_the_evaluation_splits():
-    from srg.eval import SPLIT_SEED_BASE
+    from srg.rollout import SPLIT_SEED_BASE
 
     assert min(SPLIT_SEED_BASE.values()) >= DEMO_SEED_LIMIT
 

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import pytest
 
-from srg.camera import EXPOSURES_MS
+from srg.exposures import EXPOSURES_MS
 from srg.layout import Layout
-from srg.pipeline import (ALIVE_SECONDS, PipelineError, Scheduler, Stage, estimate_seconds, grant_cores, plan,
-                          read_event_log, table1_stages)
+from srg.pipeline.events import ALIVE_SECONDS, estimate_seconds, read_event_log
+from srg.pipeline.scheduler import PipelineError, Scheduler, Stage, grant_cores, plan
+from srg.pipeline.stages import table1_stages
 from srg.presets import PRESETS
 from srg.sim import SIMULATORS
 from srg.store import EPISODE_FIELDS
@@ -272,7 +273,7 @@ def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
     sched._took = {"train": [60.0]}  # one training finished in a minute
     proc = subprocess.Popen([sys.executable, "-c", "pass"])
     proc.wait(timeout=10)
-    from srg.pipeline import _Running
+    from srg.pipeline.scheduler import _Running
 
     running = {"train_x": _Running(stage, proc, 1, time.perf_counter() - 30.0, None, start_units=0)}
     line = sched._status(running, {"waiting": fake(tmp_path, "w")})
@@ -281,7 +282,7 @@ def test_the_progress_line_shows_each_running_stage_and_the_run_eta(tmp_path):
 
 
 def test_a_stage_whose_progress_starts_again_lower_is_timed_from_where_it_went_back(tmp_path, monkeypatch):
-    from srg.pipeline import _Running
+    from srg.pipeline.scheduler import _Running
 
     stage = fake(tmp_path, "train_x", seconds=0.0)
     sched = Scheduler([stage], 1, tmp_path / "logs", show_progress=False)
@@ -391,7 +392,7 @@ def test_a_dry_runs_estimate_of_a_training_counts_what_its_checkpoint_keeps_not_
 
 
 def test_a_changed_tree_is_refused_for_what_results_rest_on(tmp_path):
-    from srg.pipeline import run_pipeline
+    from srg.pipeline.stages import run_pipeline
 
     repo = tmp_path / "checkout"
     (repo / "srg").mkdir(parents=True)
@@ -433,7 +434,7 @@ def test_train_seeds_of_gives_the_named_models_their_own_number_of_trainings(tmp
     across simulators, and leaves every other model at train_seeds."""
     from dataclasses import replace
 
-    from srg.pipeline import crosssim_stages
+    from srg.pipeline.stages import crosssim_stages
 
     sims, tasks, variants = SIMULATORS.names(), TASKS.names(), VARIANTS.names()
     named_task, named_variant = tasks[0], variants[-1]
@@ -464,7 +465,7 @@ def test_the_crosssim_goal_sweeps_each_model_in_the_other_simulator_once_it_is_t
     the report waits for those sweeps, the own sweeps, the bounds and the pixels."""
     import itertools
 
-    from srg.pipeline import SweepBackend, crosssim_stages
+    from srg.pipeline.stages import SweepBackend, crosssim_stages
 
     layout = Layout("smoke", tmp_path)
     sims = SIMULATORS.names()

@@ -7,15 +7,16 @@ import math
 
 import numpy as np
 import pytest
-
-from srg.camera import EXPOSURES_MS
-from srg.layout import Layout
-from srg.store import EPISODE_FIELDS
 from scipy import stats
 
-from srg.report import Table, r_cells, report, table_markdown
+from srg.exposures import EXPOSURES_MS
+from srg.layout import Layout
+from srg.report.agreement import r_cells
+from srg.report.render import table_markdown
+from srg.report.table import Table
+from srg.report.table1 import report
 from srg.stats import clustered_n_eff, wilson
-from srg.store import StoreError
+from srg.store import EPISODE_FIELDS, StoreError
 
 
 def row(variant, exposure, trial, tsr, attempts, successes, sim="mujoco", train_sim=None, split="test", seed=0,
@@ -219,7 +220,7 @@ def test_each_training_seeds_avg_and_the_spread_between_them(tmp_path):
     assert "| PickBig | DP | TSR | 0: 100 [" in section and "; 1: 50 [" in section and "| 50 | 32 |" in section
     body = [line for line in section.splitlines() if line.startswith("| PickBig")]
     assert len(body) == 2  # DP's TSR and GSR; the single-seed full model has no row
-    from srg.report import seeds_csv
+    from srg.report.render import seeds_csv
 
     lines = list(csv.DictReader(seeds_csv(table).splitlines()))
     assert [(r["variant"], r["train_seed"], r["avg"]) for r in lines if r["metric"] == "TSR"] == \
@@ -244,7 +245,8 @@ def test_a_file_of_only_other_simulators_models_points_to_the_crosssim_report(tm
 
 
 def test_shapes_and_orderings_against_the_paper_by_hand():
-    from srg.report import COLUMNS, display_names, paper_agreement, shapes_and_orderings_markdown
+    from srg.report.paper import paper_agreement, shapes_and_orderings_markdown
+    from srg.report.table import COLUMNS, display_names
 
     # Four trials; at each exposure the first k of them succeed, so a rate is k / 4.
     successes = {"dp": [0, 1, 2, 3, 4, 4, 3, 2, 1, 0], "depth": [0, 0, 1, 1, 2, 2, 1, 1, 0, 0],
@@ -293,7 +295,7 @@ def test_shapes_and_orderings_against_the_paper_by_hand():
 
 
 def test_shapes_and_orderings_say_when_nothing_is_complete():
-    from srg.report import shapes_and_orderings_markdown
+    from srg.report.paper import shapes_and_orderings_markdown
 
     table = Table([row("dp", 100, 0, 1, 1, 1)], "cpu", "mujoco")
     assert "Not measured yet" in "\n".join(shapes_and_orderings_markdown(table, {}))

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from srg import stats
-from srg.camera import EXPOSURES_MS
-from srg.crosssim import crosssim_report
+from srg.exposures import EXPOSURES_MS
 from srg.layout import Layout
-from srg.report import report
+from srg.report.crosssim import crosssim_report
+from srg.report.table1 import report
 from srg.store import EPISODE_FIELDS
 from srg.synthetic import RATES, sweep_rows
 from srg.undefined import ONE_TRIAL, REASONS
@@ -116,7 +116,7 @@ def test_every_report_is_written_for_any_sweep_size(tmp_path, fast_bootstrap, tr
 
 
 def test_a_peak_of_one_trial_or_of_a_flat_curve_is_undefined_not_an_error():
-    from srg.report import measured_peaks
+    from srg.report.agreement import measured_peaks
 
     one_trial = np.eye(10)[:, :1]  # peaks at 10 ms, once
     assert math.isnan(stats.peak_support(one_trial, [0]))

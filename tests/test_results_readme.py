@@ -2,13 +2,12 @@
 it, finds a block that no longer matches them, and refuses a malformed or unknown block."""
 
 import pytest
+from conftest import load_repro_script
+from test_crosssim_report import RATES, two_simulators
 
 from srg.claims import CLAIMS
-from srg.crosssim import crosssim_report
-from srg.report import report
-
-from conftest import load_repro_script
-from test_crosssim import RATES, two_simulators
+from srg.report.crosssim import crosssim_report
+from srg.report.table1 import report
 
 BLOCKS = """# A reproduction
 
@@ -137,7 +136,7 @@ def _perception_files(folder, task, front, wrist, detected, within, within_true)
     """One task's perception CSVs: ten exposures whose values run from the first of each pair to the second."""
     import csv
 
-    from srg.camera import EXPOSURES_MS
+    from srg.exposures import EXPOSURES_MS
 
     (folder / task).mkdir(parents=True, exist_ok=True)
     step = lambda pair, i: pair[0] + (pair[1] - pair[0]) * i / (len(EXPOSURES_MS) - 1)

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import SMALL_IMAGE
 
 from srg.data.demos import record_demos
 from srg.layout import Layout, tasks_key
@@ -13,8 +14,6 @@ from srg.perception.frames import load_frames
 from srg.perception.grasp import LearnedDetector, prompted_ids
 from srg.presets import PRESETS
 from srg.tasks import TASKS, class_names_of
-
-from conftest import SMALL_IMAGE
 
 SMOKE = PRESETS.get("smoke")
 # pickbig and the task with the most objects: the label sets and the padding differ
@@ -78,7 +77,7 @@ def test_the_pipeline_trains_shared_perception_once_for_all_its_tasks(tmp_path):
     shared = tuple(TASKS.names())
     preset = dataclasses.replace(SMOKE, name="smoke-sp",
                                  perception=dataclasses.replace(SMOKE.perception, train_tasks=shared))
-    from srg.pipeline import table1_stages
+    from srg.pipeline.stages import table1_stages
 
     layout = Layout("smoke-sp", tmp_path)
     stages, targets = table1_stages(preset, ["mujoco"], list(shared), ["full"], layout, cores=2)

@@ -6,9 +6,10 @@ import subprocess
 
 import pytest
 
-from srg.eval import MAX_TRIALS, SPLIT_SEED_BASE, EvalError, sweep, trial_seed
+from srg.eval import sweep
 from srg.layout import SOURCE_ROOT, Layout
 from srg.presets import PRESETS
+from srg.rollout import MAX_TRIALS, SPLIT_SEED_BASE, EvalError, trial_seed
 from srg.store import read_rows
 
 
@@ -63,6 +64,7 @@ def test_another_models_rows_of_one_split_do_not_block_the_other(smoke_models, t
     """First-protocol validation rows from an older model stay; the test sweep of today's model
     runs beside them, and --fresh on a split replaces that split's rows alone."""
     from conftest import blank_row
+
     from srg.store import append_row
 
     layout, out = Layout("smoke", smoke_models), tmp_path / "episodes.csv"

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from srg.camera import EXPOSURES_MS
+from srg.exposures import EXPOSURES_MS
 from srg.stats import estimate, paired_difference, peak_support, wilson
 from srg.synthetic import EXPOSURE_EFFECT, Design, ShapeDesign, coverage, draw, shape_coverage, true_value
 

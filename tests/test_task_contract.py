@@ -5,6 +5,7 @@ task's own labels, and a training step and an evaluation episode of every varian
 import numpy as np
 import pytest
 import torch
+from conftest import SMALL_IMAGE, reset_to, train_toy_models
 from gymnasium.utils.env_checker import check_env
 
 import srg
@@ -13,8 +14,6 @@ from srg.geometry import quat_to_matrix
 from srg.sim import SIMULATORS, make_backend
 from srg.tasks import TASKS
 from srg.variants import VARIANTS
-
-from conftest import SMALL_IMAGE, reset_to, train_toy_models
 
 # seeds of both kinds: demonstrations (below the evaluation splits) and validation trials
 SEEDS = (0, 1, 3, 1_000_000, 1_000_001, 1_000_002, 1_000_003, 1_000_004)
@@ -114,8 +113,8 @@ def trained(task_name, demo_dirs, tmp_path_factory):
 
 @pytest.mark.parametrize("variant", VARIANTS.names())
 def test_every_variant_trains_and_rolls_out_an_episode(task_name, trained, variant):
-    from srg.eval import PolicyRunner, run_episode
     from srg.presets import PRESETS
+    from srg.rollout import PolicyRunner, run_episode
     from srg.tasks import END_REASONS
     from srg.train import load_policy
 

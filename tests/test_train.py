@@ -199,7 +199,7 @@ def test_the_same_model_trained_twice_is_the_same_model(demos, tmp_path):
 
     from srg.perception.frames import load_frames
     from srg.perception.train import train_depth
-    from srg.training import read_state
+    from srg.training_kit import read_state
 
     for name in ("a", "b"):
         subprocess.run([sys.executable, "-c", TWICE, str(tmp_path / name), str(demos)], check=True, timeout=300,
@@ -222,7 +222,7 @@ def test_the_same_model_trained_twice_is_the_same_model(demos, tmp_path):
 def test_ema_update_is_the_per_tensor_average_and_copies_integer_buffers():
     import copy
 
-    from srg.training import EMA
+    from srg.training_kit import EMA
 
     torch.manual_seed(0)
     model = torch.nn.Sequential(torch.nn.Linear(4, 3), torch.nn.BatchNorm1d(3))  # num_batches_tracked: an int
@@ -248,7 +248,7 @@ def test_ema_update_is_the_per_tensor_average_and_copies_integer_buffers():
 
 def test_the_phase_clock_times_every_phase_of_a_training_step(demos):
     from srg.train import setup_training
-    from srg.training import PhaseClock
+    from srg.training_kit import PhaseClock
 
     run = setup_training(VARIANTS.get("augfusion"), PRESETS.get("smoke"), demos)
     clock = PhaseClock()

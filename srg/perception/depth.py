@@ -96,7 +96,7 @@ class StudentDepth:
     name = "student"
 
     def __init__(self, checkpoint: Path, device: str = "cpu"):
-        from srg.training import load_checkpoint
+        from srg.training_kit import load_checkpoint
 
         state, config = load_checkpoint(checkpoint, "train-depth", device)
         self.net = DepthStudentNet(width=config["width"]).to(device).eval()

@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from srg.camera import EXPOSURES_MS
 from srg.device import resolve_device
+from srg.exposures import EXPOSURES_MS
+from srg.files import atomic_open, write_json_atomic
 from srg.perception import build_depth, build_detector
 from srg.perception.depth import MAX_DEPTH, depth_metrics
 from srg.perception.frames import CAMERAS, load_frames
 from srg.perception.grasp import grasp_pose_from_box, wrap_half_turn
 from srg.perception.train import exposed_batch
-from srg.files import atomic_open, write_json_atomic
 from srg.provenance import provenance
 from srg.sim.scene import Intrinsics
 

@@ -282,7 +282,7 @@ class LearnedDetector:
     name = "learned"
 
     def __init__(self, checkpoint: Path, device: str = "cpu"):
-        from srg.training import load_checkpoint
+        from srg.training_kit import load_checkpoint
 
         state, cfg = load_checkpoint(checkpoint, "train-grasp", device)
         self.net = GraspNet(cfg["n_classes"], cfg["width"]).to(device).eval()

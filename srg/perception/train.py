@@ -27,13 +27,14 @@ from typing import Callable
 import numpy as np
 import torch
 
-from srg.camera import NOMINAL_EXPOSURE_MS, expose
+from srg.camera import expose
 from srg.device import describe, forward_precision, resolve_device, to_device
+from srg.exposures import NOMINAL_EXPOSURE_MS
+from srg.files import write_json_atomic
 from srg.perception.augfusion import augfusion
 from srg.perception.frames import CAMERAS, FrameSet
-from srg.files import write_json_atomic
 from srg.provenance import provenance
-from srg.training import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_state,
+from srg.training_kit import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_state,
                           restore_loop_state, save_checkpoint, untimed, warmup_cosine)
 
 EXPOSURE_RANGE_MS = (8.0, 190.0)  # the "exposure_sweep" regime's

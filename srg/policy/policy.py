@@ -25,7 +25,7 @@ from srg.policy.diffusion import HeadConfig, TransformerDenoiser, make_scheduler
 from srg.policy.encoder import STATE_DIM, ConvStream, EncoderConfig, ObservationEncoder
 from srg.policy.normalizer import RangeNormalizer
 from srg.policy.observations import ObservationAdapter
-from srg.training import untimed
+from srg.training_kit import untimed
 
 INFERENCE_DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 OBS_KEYS = ("front_rgb", "wrist_rgb", "front_depth", "wrist_depth", "grasp_prompt", "state")

@@ -7,14 +7,14 @@ import math
 
 import numpy as np
 import pytest
-
-from srg.camera import EXPOSURES_MS
-from srg.crosssim import BOUNDS_FIELDS, across_simulators, crosssim_report
-from srg.layout import Layout
-from srg.stats import mmrv, pearson
-from srg.store import EPISODE_FIELDS, format_exposure
-
 from conftest import blank_row
+
+from srg.crosssim import BOUNDS_FIELDS
+from srg.exposures import EXPOSURES_MS, exposure_text
+from srg.layout import Layout
+from srg.report.crosssim import across_simulators, crosssim_report
+from srg.stats import mmrv, pearson
+from srg.store import EPISODE_FIELDS
 
 TRIALS = 20
 # (train_sim, eval_sim) -> variant -> TSR of every cell; a model's own simulator first
@@ -27,7 +27,7 @@ RATES = {("mujoco", "mujoco"): {"dp": 0.5, "depth": 0.6, "full": 0.9},
 def rows_for(train_sim, sim, variant, rate, task="pickbig"):
     successes = round(rate * TRIALS)
     return [blank_row(task=task, sim=sim, train_sim=train_sim, variant=variant, preset="cpu", split="test",
-                      exposure_ms=format_exposure(e), trial=str(i), tsr=str(int(i < successes)),
+                      exposure_ms=exposure_text(e), trial=str(i), tsr=str(int(i < successes)),
                       grasp_attempts="1", grasp_successes=str(int(i < successes)), end_reason="time_limit",
                       checkpoint="c", git_commit="g")
             for e in EXPOSURES_MS for i in range(TRIALS)]
@@ -204,7 +204,7 @@ def test_a_contrast_of_paired_estimates_covers_its_value():
 
 def test_table1s_claims_are_checked_in_each_simulator_side_by_side(root):
     from srg.claims import CLAIMS
-    from srg.report import Table
+    from srg.report.table import Table
     from srg.store import read_rows
 
     result = crosssim_report("cpu", root)
@@ -262,7 +262,7 @@ def test_exposure_curves_compared_across_the_simulators(tmp_path):
 
     def rows(train, sim, variant, ks):
         return [blank_row(task="pickbig", sim=sim, train_sim=train, variant=variant, preset="cpu", split="test",
-                          exposure_ms=format_exposure(e), trial=str(i), tsr=str(int(i < k)), grasp_attempts="1",
+                          exposure_ms=exposure_text(e), trial=str(i), tsr=str(int(i < k)), grasp_attempts="1",
                           grasp_successes=str(int(i < k)), end_reason="time_limit", checkpoint="c", git_commit="g")
                 for e, k in zip(EXPOSURES_MS, ks) for i in range(TRIALS)]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from srg.camera import EXPOSURES_MS
+from srg.exposures import EXPOSURES_MS
 from srg.files import atomic_path
 
 LABEL_HEIGHT = 18
