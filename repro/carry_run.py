@@ -6,7 +6,7 @@
 
 A run root lives on one machine, and a machine may be replaced between sessions, taking every
 checkpoint and row with it. `save` copies the run's small, finished records into the checkout
-(`Layout.in_flight()`, results/in_flight/<preset>/), where a commit keeps them:
+(`run_files.in_flight`, results/in_flight/<preset>/), where a commit keeps them:
 
 - results/<preset>/ of the root: every episodes row, the perception evaluations, the floors and
   ceilings, the pixel comparisons and the reports written so far;
@@ -42,6 +42,8 @@ from pathlib import Path
 from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.provenance import machine
+
+from run_files import in_flight
 
 INDEX = "carried.json"
 README = """# A run in flight: {preset}
@@ -185,7 +187,7 @@ def main() -> None:
     ap.add_argument("--carried", type=Path, default=None,
                     help="where the records are carried (default: this checkout's results/in_flight/<preset>)")
     args = ap.parse_args()
-    carried = (args.carried or Layout(args.preset, SOURCE_ROOT).in_flight()).resolve()
+    carried = (args.carried or in_flight(Layout(args.preset, SOURCE_ROOT))).resolve()
     root = args.root.resolve()
     try:
         if args.action == "save":

@@ -36,6 +36,8 @@ from srg.pipeline.events import read_event_log
 from srg.provenance import changed_files, describe_checkout
 from srg.store import EPISODE_FIELDS, read_rows
 
+from run_files import in_flight, run_events, run_record, run_times
+
 RERUN_KEYS = ("sim", "train_sim", "task", "variant", "train_seed", "commit", "why")
 
 
@@ -163,18 +165,18 @@ def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURC
     staging = Layout(preset, dest_root / "results" / f".{preset}.collect")
     shutil.rmtree(staging.root, ignore_errors=True)
     shutil.copytree(source.preset_results(), staging.preset_results())
-    shutil.copyfile(event_log, staging.run_events())
-    write_json_atomic(staging.run_times(), {"command": f"read_event_log({layout.run_events().name})", **times})
-    write_json_atomic(staging.run_record(), {**run, "report_commit": report_commit, "run_root": str(root),
+    shutil.copyfile(event_log, run_events(staging))
+    write_json_atomic(run_times(staging), {"command": f"read_event_log({run_events(layout).name})", **times})
+    write_json_atomic(run_record(staging), {**run, "report_commit": report_commit, "run_root": str(root),
                                              "made_with": run_provenance(source),
                                              "collected_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
                                              "command": "python repro/collect_run.py " + " ".join(sys.argv[1:])})
     shutil.rmtree(layout.preset_results(), ignore_errors=True)
     staging.preset_results().rename(layout.preset_results())
     shutil.rmtree(staging.root)
-    shutil.rmtree(layout.in_flight(), ignore_errors=True)  # its records, carried between machines, are in now
-    if layout.in_flight().parent.is_dir() and not any(layout.in_flight().parent.iterdir()):
-        layout.in_flight().parent.rmdir()
+    shutil.rmtree(in_flight(layout), ignore_errors=True)  # its records, carried between machines, are in now
+    if in_flight(layout).parent.is_dir() and not any(in_flight(layout).parent.iterdir()):
+        in_flight(layout).parent.rmdir()
 
     from srg.report.crosssim import crosssim_report
     from srg.report.table1 import report

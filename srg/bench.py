@@ -276,7 +276,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     from srg.perception import build_depth, build_detector
     from srg.perception.grasp import grasp_pose_from_box
     from srg.policy.observations import rgb_tensor
-    from srg.rollout import depth_cameras_for
+    from srg.rollout import policy_depth_stream
     from srg.sim.scene import Intrinsics
     from srg.train import setup_training
     from srg.training_kit import PhaseClock, untimed
@@ -300,10 +300,11 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
         step_ms = _median_ms(lambda: run.step(0), train_steps)  # .item() of the loss waits for the device
         policy = run.policy.eval()
         adapter = policy.adapter()
-        uses_depth = v.inputs.depth or v.inputs.grasp_prompt
-        depth = build_depth(v.depth.eval, perception_dir, device=str(device)) if uses_depth else None
-        detector = build_detector(v.grasp.eval, perception_dir, device=str(device)) if v.inputs.grasp_prompt else None
-        depth_cameras, estimated_cameras = depth_cameras_for(policy, v.inputs.grasp_prompt)
+        reads = v.reads
+        depth = build_depth(reads.depth_provider, perception_dir, device=str(device)) if reads.depth_provider else None
+        detector = build_detector(reads.prompt_provider, perception_dir, device=str(device)) \
+            if reads.prompt_provider else None
+        depth_cameras, estimated_cameras = policy_depth_stream(policy, reads), reads.estimated_cameras
         ep = run.data.episodes[0]
         H, W = ep["front_rgb"].shape[1:3]
         fx, fy, cx, cy = ep["intrinsics"][0]

@@ -90,24 +90,6 @@ class Layout:
         """Everything this preset's reproduction reports: a folder per simulator and crosssim."""
         return self.root / "results" / self.preset
 
-    def run_record(self) -> Path:
-        """A reproduction brought in from another root (repro/collect_run.py): its commit and
-        re-runs. Beside it: run_events() and run_times()."""
-        return self.preset_results() / "run.json"
-
-    def run_events(self) -> Path:
-        """That reproduction's pipeline event log, as its run root had it."""
-        return self.preset_results() / "pipeline_events.log"
-
-    def run_times(self) -> Path:
-        """Its wall time per invocation, stage and stage kind (`srg.pipeline.events.read_event_log`)."""
-        return self.preset_results() / "pipeline_time.json"
-
-    def in_flight(self) -> Path:
-        """A run going on under another root, its finished records carried here between machines
-        (repro/carry_run.py) until it is collected into preset_results()."""
-        return self.root / "results" / "in_flight" / self.preset
-
     def results(self, sim: str) -> Path:
         """The report of one simulator: table1.*, plots/, claims.md and episodes.csv."""
         return self.preset_results() / sim

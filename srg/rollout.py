@@ -22,7 +22,6 @@ import numpy as np
 from srg.policy.observations import rgb_tensor
 from srg.registry import check_choice
 from srg.store import StoreError
-from srg.variants import perception_used
 
 # Trial i of a split starts from seed base + i. Both ranges are far from the demo seeds (0, 1,
 # ...), so no trial replays a training episode, and from each other. `val` is the range every
@@ -49,12 +48,15 @@ def trial_seed(trial: int, split: str) -> int:
 # ------------------------------------------------------------------------------ the rollout
 
 
-def depth_cameras_for(policy, grasp_prompt: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """(the cameras the policy's depth stream reads, as its checkpoint says; the cameras whose
-    depth must be estimated: those, and the front camera whenever a grasp prompt needs it)."""
+def policy_depth_stream(policy, reads) -> tuple[str, ...]:
+    """The cameras the policy's depth stream reads, as its checkpoint was built; an error where
+    that is not what its variant declares (`Variant.reads`: a checkpoint of another variant)."""
     enc = policy.cfg.encoder
     stream = tuple(enc.depth_cameras) if enc.use_depth else ()
-    return stream, tuple(dict.fromkeys(stream + (("front",) if grasp_prompt else ())))
+    if stream != reads.depth_stream:
+        raise EvalError(f"the checkpoint's depth stream reads {stream or 'no camera'}, its variant declares "
+                        f"{reads.depth_stream or 'no camera'}: a checkpoint of another variant?")
+    return stream
 
 
 class PolicyRunner:
@@ -77,13 +79,14 @@ class PolicyRunner:
         self.variant, self.task = variant, task
         self.policy = policy.to(self.device).freeze_for_inference(precision or policy.trained_precision)
         self.adapter = policy.adapter()
-        uses = variant.inputs
-        depth, detector = perception_used(variant)
-        self.depth = build_depth(depth, perception_dir, device=str(self.device)) if depth else None
-        self.depth_cameras, self.estimated_cameras = depth_cameras_for(self.policy, uses.grasp_prompt)
-        self.detector = build_detector(detector, perception_dir, device=str(self.device)) if detector else None
-        self.smoother = GraspPromptSmoother() if uses.grasp_prompt and variant.grasp.smooth else None
-        self.needs_segmentation = uses.grasp_prompt and variant.grasp.eval == "oracle"
+        reads = variant.reads
+        self.depth_cameras, self.estimated_cameras = policy_depth_stream(self.policy, reads), reads.estimated_cameras
+        self.depth = build_depth(reads.depth_provider, perception_dir, device=str(self.device)) \
+            if reads.depth_provider else None
+        self.detector = build_detector(reads.prompt_provider, perception_dir, device=str(self.device)) \
+            if reads.prompt_provider else None
+        self.smoother = GraspPromptSmoother() if reads.smooth_prompt else None
+        self.needs_segmentation = reads.prompt_provider == "oracle"
         self.timings = {"perception": 0.0, "policy": 0.0}  # wall seconds, for `srg bench eval`
         self.tracing = False  # set while an episode is recorded: `trace` then holds each step's outputs
         self.trace: dict = {}

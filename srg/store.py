@@ -238,10 +238,10 @@ def model_hash(checkpoint: Path, variant, perception_dir: Path) -> str:
     variant reads: a retrained depth student or detector changes the episodes as a retrained
     policy does. A variant that reads none gets its checkpoint's own hash."""
     from srg.perception import weights_files
-    from srg.variants import perception_used
 
     h = hashlib.sha256()
-    for path in [checkpoint, *weights_files(*perception_used(variant), perception_dir)]:
+    reads = variant.reads
+    for path in [checkpoint, *weights_files(reads.depth_provider, reads.prompt_provider, perception_dir)]:
         if not path.exists():
             raise StoreError(f"{variant.name} reads {path}, which does not exist; train it first "
                              "(`make perception` or `srg perception train-depth|train-grasp`)")

@@ -120,8 +120,8 @@ def setup_training(variant, preset, demo_dir: Path | list[Path], seed: int = 0, 
     determinism = deterministic(seed + 1000 * rank)
     rng = np.random.default_rng([seed, rank])
     gen = torch.Generator().manual_seed(seed + 1 + 1000 * rank)
-    data = DemoWindows(demo_dir, n_obs_steps=2, horizon=16, use_depth=variant.inputs.depth,
-                       use_prompt=variant.inputs.grasp_prompt, image_size=(p.image_height, p.image_width))
+    data = DemoWindows(demo_dir, n_obs_steps=2, horizon=16, use_depth=bool(variant.reads.depth_stream),
+                       use_prompt=variant.reads.grasp_prompt, image_size=(p.image_height, p.image_width))
     policy = build_policy(variant, preset, n_prompts=len(data.prompts) + 1)
     policy.prompts = tuple(data.prompts)
     policy.trained_precision = preset.policy.precision
@@ -250,6 +250,19 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         lock.close()
     return {"task": task, "sim": sim, "variant": variant.name, "steps": last, "out": str(out), "world_size": world,
             "final_loss": float(np.mean(losses[-20:])) if losses else None, "checkpoint": str(ckpt)}
+
+
+def logged_steps(run_dir: Path) -> int:
+    """How many steps the run in `run_dir` has logged in its train_log.csv so far (0 without
+    one): finer than `trained_steps`, for a running training's progress."""
+    import csv
+
+    log = Path(run_dir) / "train_log.csv"
+    if not log.exists():
+        return 0
+    with open(log, newline="") as f:
+        rows = list(csv.reader(f))
+    return int(rows[-1][0]) + 1 if len(rows) > 1 and rows[-1] and rows[-1][0].isdigit() else 0
 
 
 def trained_steps(run_dir: Path) -> int:

@@ -53,6 +53,38 @@ class GraspChoice:
     smooth: bool = False  # Kalman-smooth the prompt over each episode
 
 
+# The providers `srg perception` trains (a depth student, a grasp detector): a variant that
+# evaluates with one of them needs that model trained first.
+TRAINED_PROVIDERS = {"depth": "student", "grasp": "learned"}
+
+
+@dataclass(frozen=True)
+class Reads:
+    """What a variant reads, declared once and derived from its file: the policy's streams (the
+    encoder's config is built from them), the providers its evaluation runs on the exposed
+    images, and so the perception models it needs trained (the pipeline's dependencies) and the
+    weights its rows' model hash covers."""
+
+    rgb: bool
+    depth_stream: tuple[str, ...]  # the cameras the policy's depth stream reads; () without one
+    grasp_prompt: bool
+    depth_provider: str | None  # the evaluation's depth (srg.perception.DEPTH_PROVIDERS); None: none
+    prompt_provider: str | None  # the evaluation's grasp detector (GRASP_DETECTORS); None: none
+    smooth_prompt: bool
+
+    @property
+    def estimated_cameras(self) -> tuple[str, ...]:
+        """The cameras whose depth the evaluation estimates: the depth stream's, and the front
+        camera's whenever a grasp prompt is back-projected through it."""
+        return tuple(dict.fromkeys(self.depth_stream + (("front",) if self.grasp_prompt else ())))
+
+    @property
+    def trained_perception(self) -> tuple[str, ...]:
+        """The perception models ("depth", "grasp") that `srg perception` must train for it."""
+        used = {"depth": self.depth_provider, "grasp": self.prompt_provider}
+        return tuple(kind for kind, provider in TRAINED_PROVIDERS.items() if used[kind] == provider)
+
+
 @dataclass(frozen=True)
 class Variant:
     name: str
@@ -63,6 +95,16 @@ class Variant:
     augmentation: Augmentation = field(default_factory=Augmentation)
     depth: DepthChoice = field(default_factory=DepthChoice)
     grasp: GraspChoice = field(default_factory=GraspChoice)
+
+    @property
+    def reads(self) -> Reads:
+        uses = self.inputs
+        stream = (("front", "wrist") if uses.wrist_depth else ("front",)) if uses.depth else ()
+        # a grasp prompt needs depth under its box even when the policy takes no depth stream
+        return Reads(rgb=uses.rgb, depth_stream=stream, grasp_prompt=uses.grasp_prompt,
+                     depth_provider=self.depth.eval if uses.depth or uses.grasp_prompt else None,
+                     prompt_provider=self.grasp.eval if uses.grasp_prompt else None,
+                     smooth_prompt=uses.grasp_prompt and self.grasp.smooth)
 
 
 def _merge(parent: dict, child: dict) -> dict:
@@ -132,9 +174,3 @@ def in_paper_order(names) -> list[str]:
     return [v for v in PAPER_ORDER if v in names] + sorted(names - set(PAPER_ORDER))
 
 
-def perception_used(variant) -> tuple[str | None, str | None]:
-    """(depth provider, grasp detector) that an evaluated variant builds; None where it builds none.
-    A grasp prompt needs depth under its box even when the policy takes no depth stream."""
-    uses = variant.inputs
-    return (variant.depth.eval if uses.depth or uses.grasp_prompt else None,
-            variant.grasp.eval if uses.grasp_prompt else None)

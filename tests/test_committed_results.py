@@ -20,7 +20,6 @@ from pathlib import Path
 import pytest
 
 from srg.files import read_csv
-from srg.layout import Layout
 from srg.presets import PRESETS
 from srg.store import read_rows  # the file format's reader (older files' columns get their defaults)
 from srg.tasks import TASKS
@@ -186,7 +185,7 @@ def test_crosssim_cells_recompute_from_episodes(path):
             assert float(c["drop"]) == pytest.approx(own - avgs[key], abs=WRITTEN_4DP), key
 
 
-@pytest.mark.parametrize("run_file", [f for f in (Layout(p, RESULTS.parent).run_record() for p in sorted(PRESETS.names()))
+@pytest.mark.parametrize("run_file", [f for f in (RESULTS / p / "run.json" for p in sorted(PRESETS.names()))
                                       if f.exists()], ids=lambda p: p.parent.name)
 def test_every_row_of_a_collected_run_is_of_its_commit_the_test_split_and_todays_columns(run_file):
     """results/<preset>/run.json (written by repro/collect_run.py) names the run's commit and the

@@ -75,3 +75,24 @@ def test_bad_extends_and_names(folder):
     p.write_text('name = "right"\ndisplay_name = "X"\n')
     with pytest.raises(ConfigError, match="match the file name"):
         load_variant(p)
+
+
+@pytest.mark.parametrize("name", VARIANTS.names())
+def test_what_a_variant_reads_is_declared_once_and_everything_derives_from_it(name):
+    """The policy's streams, the sweep's providers, the perception it needs trained and the
+    weights its model hash covers all come from `Variant.reads`."""
+    from srg.policy.policy import config_for_variant
+
+    v = VARIANTS.get(name)
+    reads = v.reads
+    enc = config_for_variant(v).encoder
+    assert (enc.use_rgb, enc.use_depth, enc.use_grasp_prompt) == (reads.rgb, bool(reads.depth_stream), reads.grasp_prompt)
+    if reads.depth_stream:
+        assert tuple(enc.depth_cameras) == reads.depth_stream
+    # the evaluation estimates depth wherever the policy or the prompt needs it, and only there
+    assert (reads.depth_provider is not None) == bool(reads.estimated_cameras)
+    assert set(reads.depth_stream) <= set(reads.estimated_cameras)
+    assert ("front" in reads.estimated_cameras) == (bool(reads.depth_stream) or reads.grasp_prompt)
+    assert (reads.prompt_provider is not None) == reads.grasp_prompt
+    for kind in reads.trained_perception:
+        assert {"depth": reads.depth_provider, "grasp": reads.prompt_provider}[kind] is not None

@@ -80,14 +80,9 @@ def _perception_eval_done(layout: Layout, sim: str, task: str, kind: str, models
 
 def _train_progress(layout: Layout, sim: str, task: str | Sequence[str], variant: str, steps: int, seed: int):
     def progress() -> tuple[int, int]:
-        import csv
+        from srg.train import logged_steps
 
-        log = layout.policy_run(sim, task, variant, seed) / "train_log.csv"
-        if not log.exists():
-            return 0, steps
-        with open(log, newline="") as f:
-            rows = list(csv.reader(f))
-        return (int(rows[-1][0]) + 1 if len(rows) > 1 and rows[-1] and rows[-1][0].isdigit() else 0), steps
+        return logged_steps(layout.policy_run(sim, task, variant, seed)), steps
     return progress
 
 
@@ -122,7 +117,7 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
     make goal (`table1`, `demos`, `perception`); the stages that run networks run them on
     `device` (`srg ... --device`)."""
     from srg.perception import DEPTH_WEIGHTS, DETECTOR_WEIGHTS
-    from srg.variants import VARIANTS, in_paper_order, perception_used
+    from srg.variants import VARIANTS, in_paper_order
 
     p = preset.name
     root = ["--root", str(layout.root)]
@@ -170,9 +165,7 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
                 targets["perception"].append(name)
                 targets["table1"].append(name)
             for order, v in enumerate(in_paper_order(variants)):
-                depth, detector = perception_used(VARIANTS.get(v))
-                reads = tuple(perception[k] for k, used in (("depth", depth == "student"),
-                                                            ("grasp", detector == "learned")) if used)
+                reads = tuple(perception[kind] for kind in VARIANTS.get(v).reads.trained_perception)
                 for seed in range(preset.swept_seeds(task, v)):
                     sweeps.append(_model_stages(stages, layout, preset, [*at, *dev], sim, task, v, seed, order,
                                                 cores, demos, reads, backend))
@@ -238,7 +231,7 @@ def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Seq
     perception models it reads, so it runs as soon as the model is trained, beside the model's
     own sweep), the floor and ceiling of every task for each (source, evaluating) simulator
     pair, the simulators' pixel comparison of every task, and the report; returns the targets."""
-    from srg.variants import VARIANTS, in_paper_order, perception_used
+    from srg.variants import VARIANTS, in_paper_order
 
     if len(sims) != 2:
         raise PipelineError(f"the cross-simulator goal takes two simulators, got {', '.join(sims) or 'none'} "
@@ -250,10 +243,9 @@ def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Seq
         for task in tasks:
             at = ["--task", task, "--sim", sim, "--train-sim", train_sim, "--preset", p, *root, *dev]
             for order, v in enumerate(in_paper_order(variants)):
-                depth, detector = perception_used(VARIANTS.get(v))
                 seen_by = tasks_key(preset.perception_tasks(task))
-                reads = tuple(f"perception {train_sim}/{seen_by}/{k}" for k, used in
-                              (("depth", depth == "student"), ("grasp", detector == "learned")) if used)
+                reads = tuple(f"perception {train_sim}/{seen_by}/{kind}"
+                              for kind in VARIANTS.get(v).reads.trained_perception)
                 for seed in range(preset.swept_seeds(task, v)):
                     suffix = f"/{v}" + (f"/seed-{seed}" if seed else "")
                     train = f"train {train_sim}/{tasks_key(preset.training_tasks(task))}{suffix}"

@@ -161,10 +161,10 @@ class DiffusionPolicy(nn.Module):
 
 
 def config_for_variant(variant, encoder: dict | None = None, head: dict | None = None) -> PolicyConfig:
-    """The policy a variant asks for: its [inputs] switch the encoder's streams; sizes come
-    from the preset (passed as keyword dicts)."""
-    depth_cameras = ("front", "wrist") if variant.inputs.wrist_depth else ("front",)
-    enc = EncoderConfig(**{**(encoder or {}), "use_rgb": variant.inputs.rgb, "use_depth": variant.inputs.depth,
-                           "depth_cameras": depth_cameras, "use_grasp_prompt": variant.inputs.grasp_prompt})
+    """The policy a variant asks for: what it reads (`Variant.reads`) switches the encoder's
+    streams; sizes come from the preset (passed as keyword dicts)."""
+    reads = variant.reads  # `depth_cameras` stays ("front",) where there is no depth stream, as it always has
+    enc = EncoderConfig(**{**(encoder or {}), "use_rgb": reads.rgb, "use_depth": bool(reads.depth_stream),
+                           "depth_cameras": reads.depth_stream or ("front",), "use_grasp_prompt": reads.grasp_prompt})
     hd = HeadConfig(**{**(head or {}), "d_model": enc.d_model})
     return PolicyConfig(encoder=enc, head=hd)
