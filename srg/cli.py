@@ -262,11 +262,12 @@ def cmd_bench(args) -> None:
 
         result = bench_policy(args.preset_obj, sim=sims[0], layout=args.layout, device=args.device)
     elif args.what == "train" and args.profile:
-        from srg.bench_train import bench_train_profile
+        from srg.bench_train import _with_precision, bench_train_profile
         from srg.variants import VARIANTS
 
         variants = _names(args.variants, VARIANTS)
-        result = bench_train_profile(args.preset_obj, sim=sims[0], task=args.task, variants=variants, steps=args.steps,
+        preset = _with_precision(args.preset_obj, args.precision)  # the step and its trunk reference, in it
+        result = bench_train_profile(preset, sim=sims[0], task=args.task, variants=variants, steps=args.steps,
                                      rounds=args.repeats, threads=args.threads, layout=args.layout,
                                      device=args.device)
     elif args.what == "train":

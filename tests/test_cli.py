@@ -120,6 +120,18 @@ def test_bench_train_takes_a_precision_and_refuses_an_unknown_one(tmp_path):
     assert p.returncode == 2 and "invalid choice: 'fp16'" in p.stderr
 
 
+def test_bench_train_profile_trains_in_the_precision_it_is_given(tmp_path, monkeypatch):
+    import srg.bench_train
+    from srg.cli import main
+
+    seen = []
+    monkeypatch.setattr(srg.bench_train, "bench_train_profile", lambda preset, **kw: seen.append(preset) or {})
+    for precision, expected in (("fp32", "fp32"), ("bf16", "bf16"), (None, "fp32")):  # smoke's own: fp32
+        assert main(["bench", "train", "--profile", "--preset", "smoke", "--root", str(tmp_path),
+                     *(["--precision", precision] if precision else [])]) == 0
+        assert seen[-1].policy.precision == expected
+
+
 def test_a_librarys_exception_reaches_the_user_as_one_line_naming_the_input(tmp_path, monkeypatch, capsys):
     """scipy's own complaint (here: a bootstrap over one observation) is not the message: the
     line names the command's input and where the traceback was kept, and says what to do."""
