@@ -88,30 +88,19 @@ def native_bf16() -> bool:
     return bool(caps.get("amx_bf16") or caps.get("avx512_bf16"))
 
 
-# What emulated bfloat16 cost where it was measured: two cpu-preset trainings side by side, a step
-# each (`srg bench train --precision bf16|fp32`), by the CPU's widest vector unit; on AMX cores a
-# step takes 1.1-1.4 s in bfloat16 (results/bench/train.json).
-EMULATED_BF16_STEP = {
-    "avx512": "5.0-6.4 s a cpu-preset step against 2.2-2.3 s in float32 on a 2-core AVX-512 Xeon without BF16, "
-              "results/bench/train_xeon_avx512_{bf16,fp32}.json",
-    "avx2": "42-45 s a cpu-preset step against 2.8-3.0 s in float32 on a 2-core AVX2 EPYC, "
-            "results/bench/train_epyc_avx2_{bf16,fp32}.json",
-}
-
-
 def precision_warning(precision: str, device: torch.device | str = "cpu") -> str | None:
     """None, or why training in `precision` on `device` will be far slower than the preset
-    expects: without bfloat16 hardware, oneDNN emulates bfloat16 autocast, at a cost that
-    depends on the vector unit (EMULATED_BF16_STEP)."""
+    expects: without bfloat16 hardware, oneDNN emulates bfloat16 autocast, many times slower
+    than float32 (how much depends on the vector unit: `srg bench train --precision` measures
+    it on the machine at hand)."""
     if precision != "bf16" or torch.device(device).type != "cpu" or native_bf16():
         return None
     caps = torch.cpu.get_capabilities()
     name = caps.get("cpu_name") or "this CPU"
-    measured = EMULATED_BF16_STEP["avx512" if caps.get("avx512_f") else "avx2"]
-    return (f"bfloat16 training on {name}, which has no AMX or AVX512-BF16: its bfloat16 is emulated, slower than "
-            f"float32 ({measured}); train on a CPU with AMX or AVX512-BF16 or a GPU (--device cuda), "
-            "or with a preset whose [policy] precision is \"fp32\" (`srg bench train --precision fp32` and "
-            "`--precision bf16` time both here)")
+    return (f"bfloat16 training on {name}, which has no AMX or AVX512-BF16: its bfloat16 is emulated, many times "
+            "slower than float32; train on a CPU with AMX or AVX512-BF16 or a GPU (--device cuda), or with a preset "
+            "whose [policy] precision is \"fp32\" (`srg bench train --precision fp32` and `--precision bf16` time "
+            "both here)")
 
 
 @contextmanager

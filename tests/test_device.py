@@ -70,9 +70,9 @@ def test_bfloat16_training_on_a_cpu_without_bfloat16_hardware_gets_a_warning(mon
     assert not native_bf16()
     message = precision_warning("bf16", "cpu")
     assert "AMD EPYC" in message and "no AMX or AVX512-BF16" in message and 'precision is "fp32"' in message
-    assert "AVX2 EPYC" in message  # the figures of the CPU kind it is: AVX2 here, AVX-512 below
+    assert "srg bench train --precision" in message  # how to measure it here; no figure of another machine
     monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {**caps, "cpu_name": "Intel Xeon", "avx512_f": True})
-    assert "Intel Xeon" in precision_warning("bf16", "cpu") and "AVX-512 Xeon" in precision_warning("bf16", "cpu")
+    assert "Intel Xeon" in precision_warning("bf16", "cpu")
     monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: caps)
     assert precision_warning("fp32", "cpu") is None  # float32 needs no bfloat16 hardware
     assert precision_warning("bf16", "cuda") is None  # a GPU's autocast is its own
