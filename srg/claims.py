@@ -17,7 +17,7 @@ from typing import Callable
 
 from srg.exposures import EXPOSURES_MS
 from srg.report.table import Table, display_names, percent
-from srg.undefined import is_defined, mark
+from srg.undefined import ONE_TRIAL, is_defined, mark
 
 NOT_EVALUATED = "not evaluated"
 EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
@@ -47,7 +47,7 @@ def _delta_text(ca, cb, d: float, lo: float, hi: float) -> str:
     """A paired difference as the claims write it, "Δ +12 [+3, +21]", its interval marked
     undefined (with the reason) where the rows give none."""
     if not is_defined(lo, hi):
-        why = ca.undefined or cb.undefined or "one-trial"
+        why = ca.undefined or cb.undefined or ONE_TRIAL
         return f"Δ {100 * d:+.0f} [{mark(why)}]"
     return f"Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]"
 

@@ -363,11 +363,15 @@ def _frames(e: BaseException) -> list:
     return traceback.extract_tb(e.__traceback__)
 
 
+def _in_srg(frame) -> bool:
+    return Path(frame.filename).resolve().is_relative_to(SRG_PACKAGE)
+
+
 def _raised_by_srg(e: BaseException) -> bool:
     """Whether srg's own code raised `e` (its message is written for the user), not a library
     it called (whose message names the library's arguments, not the user's input)."""
     frames = _frames(e)
-    return not frames or Path(frames[-1].filename).resolve().is_relative_to(SRG_PACKAGE)
+    return not frames or _in_srg(frames[-1])
 
 
 def _module_of(filename: str) -> str:
@@ -388,11 +392,11 @@ def _library_error(args, e: BaseException) -> str:
     import traceback
 
     frames = _frames(e)
-    ours = [f for f in frames if Path(f.filename).resolve().is_relative_to(SRG_PACKAGE)]
+    ours = [f for f in frames if _in_srg(f)]
     where = f"{_module_of(ours[-1].filename)}.{ours[-1].name}" if ours else "srg"
     raiser = _module_of(frames[-1].filename).split(".")[0] if frames and frames[-1] not in ours else "srg"
     given = {k: v for k, v in vars(args).items()
-             if k not in ("func", "command", "preset_obj", "layout") and v not in (None, False, "", [])}
+             if k not in ("command", "preset_obj", "layout") and v not in (None, False, "", [])}
     inputs = " ".join(f"--{k.replace('_', '-')} {v}" if v is not True else f"--{k.replace('_', '-')}"
                       for k, v in sorted(given.items())) or "no options"
     with tempfile.NamedTemporaryFile("w", prefix=f"srg-{args.command}-", suffix=".log", delete=False) as log:
