@@ -229,6 +229,7 @@ def _perception_training_steps(preset, demos: Path, steps: int, device="cpu") ->
     step counted (the first included), by phase; and what the preset's steps would take."""
     import tempfile
 
+    from srg.device import resolve_precision
     from srg.perception.frames import load_frames
     from srg.perception.train import train_depth, train_grasp
     from srg.training_kit import PhaseClock
@@ -243,7 +244,8 @@ def _perception_training_steps(preset, demos: Path, steps: int, device="cpu") ->
             clock = PhaseClock(device)
             t0 = time.perf_counter()
             train(frames, Path(tmp) / name, steps=steps, lr=p.lr, augment_prob=p.augment_prob,
-                  training_images=p.training_images, precision=p.precision, progress=False, clock=clock,
+                  training_images=p.training_images, precision=resolve_precision(p.precision, device),
+                  progress=False, clock=clock,
                   device=str(device), **kw)
             step_s = (time.perf_counter() - t0) / steps
             preset_steps = p.depth_steps if name == "depth_student" else p.grasp_steps
@@ -272,7 +274,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     import torch
 
     from srg.camera import expose
-    from srg.device import describe, resolve_device, synchronize, to_device
+    from srg.device import describe, inference_precision, resolve_device, resolve_precision, synchronize, to_device
     from srg.perception import build_depth, build_detector
     from srg.perception.grasp import grasp_pose_from_box
     from srg.policy.observations import rgb_tensor
@@ -290,7 +292,8 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     perception_dir = layout.perception(sim, task)
     result = {"bench": "policy", "preset": preset.name, "sim": sim, "cores": cores, "torch_threads": 1,
               "all_cores": machine,
-              "training_precision": preset.policy.precision, "inference_precision": preset.policy.precision,
+              "training_precision": resolve_precision(preset.policy.precision, device),
+              "inference_precision": inference_precision(resolve_precision(preset.policy.precision, device), device),
               "batch": preset.policy.batch, "control_period_ms": 100.0,
               "full_chunk_target_ms": {"one_core": 65.0, "all_cores": 50.0}, **describe(device), "variants": {}}
     for name in variants or [v for v in PAPER_ORDER if v in VARIANTS]:
@@ -340,7 +343,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
             return _median_ms(infer, repeats)  # median: this machine is noisy
 
         fp32_one_core_ms = chunk_ms("fp32")
-        one_core_ms = chunk_ms(policy.trained_precision)
+        one_core_ms = chunk_ms(result["inference_precision"])
         chunk = infer()
         clock = PhaseClock(device)
         for _ in range(repeats):

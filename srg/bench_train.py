@@ -15,13 +15,14 @@ from srg.layout import Layout
 from srg.provenance import provenance
 
 
-def _with_precision(preset, precision: str | None):
-    """The preset, training in `precision` instead of its own where one is given."""
+def _with_precision(preset, precision: str | None, section: str = "policy"):
+    """The preset, its `section` ("policy" or "perception") in `precision` instead of its own
+    where one is given."""
     import dataclasses
 
     if precision is None:
         return preset
-    return dataclasses.replace(preset, policy=dataclasses.replace(preset.policy, precision=precision))
+    return dataclasses.replace(preset, **{section: dataclasses.replace(getattr(preset, section), precision=precision)})
 
 
 def _train_worker(preset_name: str, precision: str | None, sim: str, task: str, variant: str, steps: int,
@@ -59,15 +60,14 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
     loop in spawn processes for `steps` steps on the preset's demos; a mode's figure is the sum of
     its trainings' steps per second, the median over `rounds` (the modes alternate, so a drift in
     the machine's speed reaches both), with the host's CPU steal during it. `precision` trains in
-    fp32 or bf16 instead of the preset's: bfloat16 is fast only on a CPU with bfloat16 hardware,
-    which the result names."""
+    fp32, bf16 or auto instead of the preset's: bfloat16 is fast only on a CPU with bfloat16
+    hardware, which the result names."""
     import multiprocessing as mp
     import tempfile
 
     import torch
 
-    from srg.device import native_bf16
-    from srg.presets import PRECISIONS
+    from srg.device import PRECISIONS, cpu_kind, native_bf16, resolve_precision
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)
@@ -106,7 +106,8 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
     median = {m: float(np.median([x["steps_per_s"] for x in v])) for m, v in runs.items()}
     return {"bench": "train", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
             "cores": cores, "steps": steps, "rounds": rounds, "batch": preset.policy.batch,
-            "precision": preset.policy.precision, "cpu_name": torch.cpu.get_capabilities().get("cpu_name"),
+            "precision": resolve_precision(preset.policy.precision), "precision_asked": preset.policy.precision,
+            "cpu_name": torch.cpu.get_capabilities().get("cpu_name"), "cpu": cpu_kind(),
             "native_bf16": native_bf16(), "steps_per_s": {m: round(v, 3) for m, v in median.items()},
             "one_per_core_over_one_on_all_cores": round(median["one_per_core"] / median["one_on_all_cores"], 3),
             "runs": runs, "provenance": provenance(preset=preset.name, sim=sim, task=task)}
@@ -118,24 +119,29 @@ TRAIN_STEP_TARGETS = {"full": 1.25, "dp": 1.15}  # a variant's step over the tru
 def trunk_reference(preset, threads: int, device="cpu"):
     """What the convolutions alone cost: a GroupNorm ResNet trunk (the policy's backbone,
     stem to stage 4) forward and backward over as many images as a training step encodes
-    (2 cameras x To x batch at the policy's input size), in the preset's precision, on
-    `device`. A function that runs it once (and waits for the device)."""
+    (2 cameras x To x batch at the policy's input size), at the backbone's width, in the layout
+    the policy's streams train in and the precision its step runs in (the preset's, "auto"
+    resolved for `device`). A function that runs it once (and waits for the device)."""
     import torch
 
-    from srg.device import forward_precision, resolve_device, synchronize
-    from srg.policy.encoder import resnet_backbone
+    from srg.device import forward_precision, resolve_device, resolve_precision, synchronize
+    from srg.policy.encoder import ConvStream, resnet_backbone
 
     p = preset.policy
     device = resolve_device(device)
+    precision = resolve_precision(p.precision, device)
     torch.set_num_threads(threads)
-    net = resnet_backbone(p.backbone)
+    net = resnet_backbone(p.backbone, width=p.backbone_width)
+    # the layout the policy's streams train in (ConvStream.memory_format), so that the reference
+    # is the same convolutions as the step's, a floor under it on any CPU kind
+    layout = ConvStream.memory_format
     trunk = torch.nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1, net.layer2, net.layer3,
-                                net.layer4).train().to(device)
-    images = torch.rand(2 * 2 * p.batch, 3, p.image_height, p.image_width, device=device)
+                                net.layer4).train().to(device, memory_format=layout)
+    images = torch.rand(2 * 2 * p.batch, 3, p.image_height, p.image_width, device=device).to(memory_format=layout)
 
     def run():
         trunk.zero_grad(set_to_none=True)
-        with forward_precision(p.precision, device):
+        with forward_precision(precision, device):
             out = trunk(images)
         out.float().mean().backward()
         synchronize(device)
@@ -158,7 +164,7 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
     (`device`) the phases are timed to the device's completion."""
     import torch
 
-    from srg.device import describe, resolve_device
+    from srg.device import cpu_kind, describe, resolve_device, resolve_precision
     from srg.train import setup_training
     from srg.training_kit import PhaseClock
     from srg.variants import VARIANTS, in_paper_order
@@ -200,10 +206,13 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
 
     ref = float(np.median([t for r in per_round for t in r["reference_s"].values()]))
     result = {"bench": "train_profile", "preset": preset.name, "sim": sim, "task": task, "threads": threads,
-              "cores": cores, "batch": preset.policy.batch, "precision": preset.policy.precision, **describe(device),
+              "cores": cores, "batch": preset.policy.batch, "precision": resolve_precision(preset.policy.precision, device),
+              "precision_asked": preset.policy.precision, "backbone": preset.policy.backbone,
+              "backbone_width": preset.policy.backbone_width, **describe(device), "cpu": cpu_kind(),
               "image_size": [preset.policy.image_height, preset.policy.image_width], "steps": steps, "rounds": rounds,
-              "reference": {"what": f"GroupNorm {preset.policy.backbone} stem..stage4 forward+backward over "
-                                    f"{4 * preset.policy.batch} images", "seconds": round(ref, 4)},
+              "reference": {"what": f"GroupNorm {preset.policy.backbone} (width {preset.policy.backbone_width:g}) "
+                                    f"stem..stage4 forward+backward over {4 * preset.policy.batch} images, "
+                                    "channels-last, in the step's precision", "seconds": round(ref, 4)},
               "targets_over_reference": TRAIN_STEP_TARGETS, "variants": {}}
     for v, run in runs.items():
         keys = per_round[0]["variants"][v].keys()

@@ -143,8 +143,11 @@ def cmd_perception(args) -> None:
 
     from srg.perception.frames import load_frames
 
+    from srg.device import resolve_precision
+
     torch.set_num_threads(args.threads)
     p = args.preset_obj.perception
+    precision = resolve_precision(p.precision, args.device)  # "auto": bfloat16 where it is native here
     demos = _training_demo_dirs(args)
     cfg = {"task": args.task, "sim": args.sim, "preset": args.preset,
            "demos": str(demos[0]) if len(demos) == 1 else [str(d) for d in demos]}
@@ -156,14 +159,14 @@ def cmd_perception(args) -> None:
         frames = load_frames(demos, "train", p.train_fraction)
         _emit(train_depth(frames, _perception_dir(args), steps=p.depth_steps, batch=p.depth_batch, lr=p.lr,
                           width=p.depth_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
-                          training_images=p.training_images, precision=p.precision, device=args.device))
+                          training_images=p.training_images, precision=precision, device=args.device))
     elif args.action == "train-grasp":
         from srg.perception.train import train_grasp
 
         frames = load_frames(demos, "train", p.train_fraction, cameras=("front",))
         _emit(train_grasp(frames, _perception_dir(args), steps=p.grasp_steps, batch=p.grasp_batch, lr=p.lr,
                           width=p.grasp_width, augment_prob=p.augment_prob, seed=args.seed, config=cfg,
-                          training_images=p.training_images, precision=p.precision, device=args.device))
+                          training_images=p.training_images, precision=precision, device=args.device))
     else:
         from srg.perception.evaluate import evaluate
 
@@ -255,12 +258,17 @@ def cmd_bench(args) -> None:
     if args.what == "sim":
         result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
     elif args.what == "perception":
-        result = bench_perception(args.preset_obj, sim=sims[0], repeats=max(args.repeats, 5), layout=args.layout,
+        from srg.bench_train import _with_precision
+
+        result = bench_perception(_with_precision(args.preset_obj, args.precision, "perception"), sim=sims[0], repeats=max(args.repeats, 5), layout=args.layout,
                                   device=args.device)
     elif args.what == "policy":
         from srg.bench import bench_policy
 
-        result = bench_policy(args.preset_obj, sim=sims[0], layout=args.layout, device=args.device)
+        from srg.bench_train import _with_precision
+
+        result = bench_policy(_with_precision(args.preset_obj, args.precision), sim=sims[0], layout=args.layout,
+                              device=args.device)
     elif args.what == "train" and args.profile:
         from srg.bench_train import _with_precision, bench_train_profile
         from srg.variants import VARIANTS

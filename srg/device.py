@@ -7,6 +7,9 @@ training loop, the sweep and the perception models run the same code on both.
   `worker_devices`: what a sweep's workers spread over.
 - `to_device(batch, device)`: a batch of host tensors onto the device (pinned, non-blocking to a
   GPU).
+- `resolve_precision(precision, device)`: "auto" made "bf16" where the device runs bfloat16
+  natively (a CUDA device with it, a CPU with AMX or AVX512-BF16) and "fp32" elsewhere, once per
+  run; `inference_precision(trained, device)`: what a rollout's convolutions run in.
 - `forward_precision(precision, device)`: autocast for the device's type;
   `precision_warning(precision, device)`: what to tell whoever trains in bfloat16 on a CPU that
   has no bfloat16 hardware.
@@ -88,18 +91,64 @@ def native_bf16() -> bool:
     return bool(caps.get("amx_bf16") or caps.get("avx512_bf16"))
 
 
+PRECISIONS = ("auto", "fp32", "bf16")  # what a preset or --precision may ask for
+RESOLVED_PRECISIONS = ("fp32", "bf16")  # what a run trains and runs in
+
+
+def runs_bf16_natively(device: torch.device | str = "cpu") -> bool:
+    """Whether `device` computes bfloat16 in hardware: a CUDA device that supports it, or a CPU
+    with AMX or AVX512-BF16. Elsewhere bfloat16 is emulated, many times slower than float32."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported(including_emulation=False)
+    return native_bf16()
+
+
+def cpu_kind() -> dict:
+    """What a timing or a training depends on of this CPU: its name, the vector unit torch
+    dispatches to, and whether it computes bfloat16 natively."""
+    caps = torch.cpu.get_capabilities()
+    return {"cpu_name": caps.get("cpu_name") or "unknown", "capability": torch.backends.cpu.get_cpu_capability(),
+            "native_bf16": native_bf16(), "cores": len(os.sched_getaffinity(0))}
+
+
+def check_precision(precision: str, where: str = "precision") -> str:
+    if precision not in PRECISIONS:
+        raise ValueError(f"{where} must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    return precision
+
+
+def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str:
+    """The precision a run on `device` trains in: "auto" is bfloat16 where the device runs it
+    natively and float32 elsewhere (on a CPU without bfloat16 hardware, emulated bfloat16 is
+    slower than float32: `srg bench train --precision` measures both); "fp32" and "bf16" are
+    taken as asked."""
+    check_precision(precision)
+    if precision != "auto":
+        return precision
+    return "bf16" if runs_bf16_natively(device) else "fp32"
+
+
+def inference_precision(trained: str, device: torch.device | str = "cpu") -> str:
+    """What a rollout runs a policy's convolutions in: the precision it trained in where the device
+    runs that natively, float32 where it would be emulated (a bfloat16-trained policy on a CPU
+    without bfloat16 hardware: its rows stay within the intervals of the bfloat16 ones,
+    results/checks/inference_precision/)."""
+    return trained if trained == "fp32" or runs_bf16_natively(device) else "fp32"
+
+
 def precision_warning(precision: str, device: torch.device | str = "cpu") -> str | None:
     """None, or why training in `precision` on `device` will be far slower than the preset
     expects: without bfloat16 hardware, oneDNN emulates bfloat16 autocast, many times slower
     than float32 (how much depends on the vector unit: `srg bench train --precision` measures
     it on the machine at hand)."""
     if precision != "bf16" or torch.device(device).type != "cpu" or native_bf16():
-        return None
+        return None  # "auto" never picks emulated bfloat16
     caps = torch.cpu.get_capabilities()
     name = caps.get("cpu_name") or "this CPU"
     return (f"bfloat16 training on {name}, which has no AMX or AVX512-BF16: its bfloat16 is emulated, many times "
             "slower than float32; train on a CPU with AMX or AVX512-BF16 or a GPU (--device cuda), or with a preset "
-            "whose [policy] precision is \"fp32\" (`srg bench train --precision fp32` and `--precision bf16` time "
+            "whose [policy] precision is \"auto\" or \"fp32\" (`srg bench train --precision fp32` and `--precision bf16` time "
             "both here)")
 
 

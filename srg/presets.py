@@ -48,7 +48,8 @@ class PerceptionSection:
     # first regime, through the sensor model at 8-190 ms (the test range): an ablation only
     training_images: str = "nominal"
     # "bf16" runs the models' forward passes under torch.autocast in bfloat16 (losses, weights,
-    # optimiser and EMA stay float32), as [policy] precision does
+    # optimiser and EMA stay float32), "auto" picks it where the device runs bfloat16 natively,
+    # as [policy] precision does
     precision: str = "fp32"
     # Empty: a depth student and a detector per (simulator, task). A list of tasks: one of each
     # per simulator over all their demos (the detector's classes: every listed task's
@@ -73,10 +74,16 @@ class PolicySection:
     ema_decay: float
     checkpoint_every: int
     # "bf16" runs the training forward pass under torch.autocast in bfloat16 (the weights, the
-    # optimiser and the EMA stay float32): on CPUs with AMX/AVX-512 BF16 a step is ~1.7x faster.
-    # A rollout runs the encoder's convolutions in the precision the policy trained in and the
-    # denoiser float32 (DiffusionPolicy.freeze_for_inference; results/checks/inference_precision).
+    # optimiser and the EMA stay float32): on CPUs with AMX/AVX-512 BF16 a step is ~1.7x faster,
+    # on one without, emulated, many times slower. "auto" is bfloat16 where the device runs it
+    # natively and float32 elsewhere, resolved once when a training starts and recorded in its
+    # config (srg.device.resolve_precision). A rollout runs the encoder's convolutions in the
+    # precision the policy trained in where the device runs it natively, else float32, and the
+    # denoiser float32 (srg.device.inference_precision; results/checks/inference_precision).
     precision: str = "fp32"
+    # the channels of the backbone's stages as a share of the ResNet's (64-512): 1.0, 0.5 or 0.25
+    # (srg.policy.encoder.BACKBONE_WIDTHS); a narrower trunk buys more steps for the same time
+    backbone_width: float = 1.0
     # Independent trainings of each variant (training seeds 0..N-1), each its own model and rows;
     # the report averages over them with the seed as the outer level of its intervals.
     train_seeds: int = 1
@@ -88,9 +95,6 @@ class PolicySection:
     # their demonstrations in each simulator, told apart by the task prompt (as the paper's
     # policy is conditioned on one), which is then the model of each of those tasks.
     train_tasks: tuple[str, ...] = ()
-
-
-PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -166,6 +170,8 @@ def _preset_table(path: Path, children: tuple[str, ...] = ()) -> dict:
 
 def load_preset(path: Path) -> Preset:
     path = Path(path)
+    from srg.device import PRECISIONS
+
     preset = from_table(Preset, _preset_table(path), str(path))
     for section in ("perception", "policy"):
         precision = getattr(preset, section).precision
@@ -187,6 +193,12 @@ def load_preset(path: Path) -> Preset:
     if preset.eval.max_steps < 0:
         raise ConfigError(f"{path}: [eval] max_steps must be 0 (each task's own) or a number of control steps, "
                           f"got {preset.eval.max_steps}")
+    from srg.policy.encoder import BACKBONE_WIDTHS, BACKBONES
+
+    if preset.policy.backbone not in BACKBONES or preset.policy.backbone_width not in BACKBONE_WIDTHS:
+        raise ConfigError(f"{path}: [policy] backbone must be one of {', '.join(BACKBONES)} and backbone_width one of "
+                          f"{', '.join(map(str, BACKBONE_WIDTHS))}, got {preset.policy.backbone!r} at "
+                          f"{preset.policy.backbone_width!r}")
     if preset.policy.train_seeds < 1:
         raise ConfigError(f"{path}: [policy] train_seeds must be at least 1, got {preset.policy.train_seeds}")
     from srg.variants import VARIANTS

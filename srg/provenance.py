@@ -85,9 +85,11 @@ def machine() -> str:
 
 
 def provenance(**config) -> dict:
+    from srg.device import cpu_kind
+
     return {
         "git_commit": git_commit(), "packages": package_versions(), "python": sys.version.split()[0],
-        "platform": platform.platform(), "cpu_count": os.cpu_count(), "blas": kernels_provenance(),
-        "config": config,
+        "platform": platform.platform(), "cpu_count": os.cpu_count(), "cpu": cpu_kind(),
+        "blas": kernels_provenance(), "config": config,
     }
 

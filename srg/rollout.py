@@ -68,16 +68,17 @@ class PolicyRunner:
                  device: str = "cpu"):
         import torch
 
-        from srg.device import resolve_device
+        from srg.device import inference_precision, resolve_device
         from srg.perception import build_depth, build_detector
         from srg.perception.grasp import GraspPromptSmoother
 
         self.torch = torch
         self.device = resolve_device(device)
-        # the frozen graphs, in the precision the policy trained in unless `precision` says
-        # otherwise (DiffusionPolicy.freeze_for_inference)
+        # the frozen graphs, in the precision the policy trained in where the device runs it
+        # natively, unless `precision` says otherwise (DiffusionPolicy.freeze_for_inference)
         self.variant, self.task = variant, task
-        self.policy = policy.to(self.device).freeze_for_inference(precision or policy.trained_precision)
+        self.precision = precision or inference_precision(policy.trained_precision, self.device)
+        self.policy = policy.to(self.device).freeze_for_inference(self.precision)
         self.adapter = policy.adapter()
         reads = variant.reads
         self.depth_cameras, self.estimated_cameras = policy_depth_stream(self.policy, reads), reads.estimated_cameras
@@ -185,7 +186,7 @@ def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float, record
             "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
             "air_closes": info["air_closes"], "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
             "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"],
-            "device": str(runner.device),
+            "device": str(runner.device), "precision": runner.precision,
             "_timings": {k: v - before.get(k, 0.0) for k, v in {**env.timings, **runner.timings}.items()}}
 
 

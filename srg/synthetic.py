@@ -333,5 +333,6 @@ def sweep_rows(rng, *, tasks: tuple[str, ...], variants: tuple[str, ...], evalua
                             "grasp_attempts": int(attempts[i, j]), "grasp_successes": int(successes[i, j]),
                             "air_closes": 0, "steps": 40, "sim_seconds": 4.0, "wall_seconds": 1.0,
                             "end_reason": "success" if won else "time_limit", "checkpoint": f"synthetic{seed}",
-                            "git_commit": "synthetic", "device": "cpu"})
+                            "git_commit": "synthetic", "device": "cpu",
+                            "precision": "fp32"})
     return rows

@@ -40,7 +40,7 @@ from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
 from srg.provenance import provenance
 from srg.device import (ddp_device_ids, describe, distributed_backend, forward_precision, make_current,
-                        precision_warning, resolve_device, to_device)
+                        precision_warning, resolve_device, resolve_precision, to_device)
 from srg.training_kit import (EMA, CheckpointError, deterministic, loop_state, optimizer_step, read_config, read_state,
                           restore_loop_state, save_checkpoint, untimed, warmup_cosine)
 
@@ -52,7 +52,8 @@ def build_policy(variant, preset, n_prompts: int) -> DiffusionPolicy:
     p = preset.policy
     cfg = config_for_variant(
         variant,
-        encoder={"image_size": (p.image_height, p.image_width), "backbone": p.backbone, "fpn_channels": p.fpn_channels, "d_model": p.d_model,
+        encoder={"image_size": (p.image_height, p.image_width), "backbone": p.backbone,
+                 "backbone_width": p.backbone_width, "fpn_channels": p.fpn_channels, "d_model": p.d_model,
                  "transformer_layers": p.encoder_layers, "n_heads": p.n_heads, "n_prompts": n_prompts},
         head={"layers": p.head_layers, "n_heads": p.n_heads})
     return DiffusionPolicy(cfg)
@@ -81,6 +82,7 @@ class PolicyTraining:
     world: int
     determinism: dict  # what `srg.training_kit.deterministic` set: a run's config records it
     device: torch.device
+    precision: str  # "fp32" or "bf16": the preset's, "auto" resolved for the device once
 
     def step(self, step: int, clock=untimed) -> float:
         """One optimiser step on a fresh batch; returns its loss. `clock` times its phases
@@ -95,7 +97,7 @@ class PolicyTraining:
                     if cam in batch:
                         batch[cam] = augment_windows(self.augment, batch[cam], aug.prob, self.gen)
         self.model.train()
-        with clock("forward"), forward_precision(self.preset.policy.precision, self.device):
+        with clock("forward"), forward_precision(self.precision, self.device):
             loss, _ = self.model(batch)
         return optimizer_step(loss, self.policy, self.opt, self.sched, self.ema, self.variant.name, step, clock)
 
@@ -113,9 +115,12 @@ class PolicyTraining:
 
 
 def setup_training(variant, preset, demo_dir: Path | list[Path], seed: int = 0, rank: int = 0, world: int = 1,
-                   device: torch.device | str = "cpu") -> PolicyTraining:
+                   device: torch.device | str = "cpu", precision: str | None = None) -> PolicyTraining:
+    """The training of `variant`, in `precision` ("fp32"/"bf16"; default: the preset's, "auto"
+    resolved for the device)."""
     p = preset.policy
     device = resolve_device(device)
+    precision = resolve_precision(precision or p.precision, device)
     # every process draws its own samples and noise; the gradients are averaged by DDP
     determinism = deterministic(seed + 1000 * rank)
     rng = np.random.default_rng([seed, rank])
@@ -124,7 +129,7 @@ def setup_training(variant, preset, demo_dir: Path | list[Path], seed: int = 0, 
                        use_prompt=variant.reads.grasp_prompt, image_size=(p.image_height, p.image_width))
     policy = build_policy(variant, preset, n_prompts=len(data.prompts) + 1)
     policy.prompts = tuple(data.prompts)
-    policy.trained_precision = preset.policy.precision
+    policy.trained_precision = precision
     policy.action_norm.fit(data.all_actions())
     policy.state_norm.fit(data.all_states())
     policy.to(device)
@@ -140,7 +145,8 @@ def setup_training(variant, preset, demo_dir: Path | list[Path], seed: int = 0, 
     sched = warmup_cosine(opt, p.warmup_steps, p.steps)
     ema = EMA(policy, p.ema_decay)
     return PolicyTraining(variant, preset, data, policy, model, augment, opt, sched, ema, rng, gen,
-                          batch_size=max(1, p.batch // world), world=world, determinism=determinism, device=device)
+                          batch_size=max(1, p.batch // world), world=world, determinism=determinism, device=device,
+                          precision=precision)
 
 
 RUN_FILES = ("checkpoint.pt", PROGRESS_FILE, "config.json", "train_log.csv")
@@ -180,8 +186,6 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     demo_dirs = [Path(demo_dir)] if isinstance(demo_dir, (str, Path)) else [Path(d) for d in demo_dir]
     task = tasks_key(tasks)  # what the run is of: the task, or the tasks it serves
     device = resolve_device(device)
-    if slow := precision_warning(preset.policy.precision, device):
-        warnings.warn(slow, RuntimeWarning, stacklevel=2)
     make_current(device)
     rank, world = _distributed(device)
     ckpt = out / "checkpoint.pt"
@@ -194,12 +198,21 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
     if fresh and rank == 0:
         for name in RUN_FILES:
             (out / name).unlink(missing_ok=True)
-    run = setup_training(variant, preset, demo_dirs, seed, rank, world, device)
+    # resolved once per run: a resumed run keeps the precision it started in, on any machine
+    precision = _started_precision(out) if resume else None
+    here = resolve_precision(p.precision, device)
+    if precision and precision != here:
+        warnings.warn(f"{out} trained its first steps in {precision}; it goes on in {precision}, though "
+                      f"[policy] precision {p.precision!r} is {here} on this machine", RuntimeWarning, stacklevel=2)
+    precision = precision or here
+    if slow := precision_warning(precision, device):
+        warnings.warn(slow, RuntimeWarning, stacklevel=2)
+    run = setup_training(variant, preset, demo_dirs, seed, rank, world, device, precision)
     step = 0
     demos = str(demo_dirs[0]) if len(demo_dirs) == 1 else [str(d) for d in demo_dirs]
     config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
               "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": demos, "seed": seed,
-              "world_size": world, **run.determinism, **describe(device)}
+              "world_size": world, "precision": precision, **run.determinism, **describe(device)}
     if resume:
         if not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
@@ -215,7 +228,8 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         return {"task": task, "sim": sim, "variant": variant.name, "steps": step, "out": str(out),
                     "world_size": world, "final_loss": None, "checkpoint": str(ckpt), "up_to_date": True}
     if main:
-        write_json_atomic(out / "config.json", {**config, "provenance": provenance(**config)})
+        segments = _segments(out, step, precision, resume)
+        write_json_atomic(out / "config.json", {**config, "segments": segments, "provenance": provenance(**config)})
 
     def save(at_step: int) -> None:
         if main:
@@ -276,6 +290,38 @@ def trained_steps(run_dir: Path) -> int:
     if progress.exists():
         return int(json.loads(progress.read_text())["step"])
     return int(read_state(run_dir / "checkpoint.pt", mmap=True)["step"])
+
+
+def _segments(out: Path, step: int, precision: str, resume: bool) -> list[dict]:
+    """The machines a run has trained on: one entry per start or resume (its first step, the CPU
+    kind, the machine, the precision, the commit). A resume on another CPU kind is warned of, so
+    that no step time is read as the first machine's without saying so."""
+    import json
+
+    from srg.device import cpu_kind
+    from srg.provenance import git_commit, machine
+
+    before = []
+    if resume and (out / "config.json").exists():
+        before = [s for s in json.loads((out / "config.json").read_text()).get("segments", []) if s["from_step"] < step]
+    now = {"from_step": step, "cpu": cpu_kind(), "machine": machine(), "precision": precision,
+           "git_commit": git_commit()}
+    if before and before[-1]["cpu"] != now["cpu"]:
+        warnings.warn(f"{out}: resumed at step {step} on another CPU kind ({now['cpu']}) than its steps "
+                      f"{before[-1]['from_step']}.. ran on ({before[-1]['cpu']}); its config.json records both",
+                      RuntimeWarning, stacklevel=3)
+    return before + [now]
+
+
+def _started_precision(run_dir: Path) -> str | None:
+    """The precision the run in `run_dir` trains in (its config's; None for a run of none yet)."""
+    import json
+
+    config = Path(run_dir) / "config.json"
+    if not (Path(run_dir) / "checkpoint.pt").exists() or not config.exists():
+        return None
+    saved = json.loads(config.read_text())
+    return saved.get("precision") or saved["preset"]["policy"]["precision"]
 
 
 # A run's steps differ by ~3x at most (a neighbour, host steal); a step logged over this many
@@ -358,10 +404,14 @@ def _run_identity(c: dict) -> dict:
     every window (1.0), one written before `depth_cameras` read both cameras' depth; and an
     augmentation probability without an augmentation, or depth cameras without a depth stream,
     do not make two runs differ. How many trainings a preset makes of each model
-    (`train_seeds`, `train_seeds_of`) is not part of one training."""
+    (`train_seeds`, `train_seeds_of`) is not part of one training; a run written before the
+    backbone had a width is of width 1.0."""
     variant, encoder = c["variant"], c["policy"]["encoder"]
-    for key in ("train_seeds", "train_seeds_of"):
+    # a resumed run keeps the precision it started in (`_started_precision`), whatever "auto" is here
+    for key in ("train_seeds", "train_seeds_of", "precision"):
         c["schedule"].pop(key, None)
+    c["schedule"].setdefault("backbone_width", 1.0)
+    encoder.setdefault("backbone_width", 1.0)
     variant["augmentation"].setdefault("prob", 1.0)
     variant["inputs"].setdefault("wrist_depth", True)
     encoder.setdefault("depth_cameras", ["front", "wrist"])

@@ -69,7 +69,7 @@ def test_bfloat16_training_on_a_cpu_without_bfloat16_hardware_gets_a_warning(mon
     monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: caps)
     assert not native_bf16()
     message = precision_warning("bf16", "cpu")
-    assert "AMD EPYC" in message and "no AMX or AVX512-BF16" in message and 'precision is "fp32"' in message
+    assert "AMD EPYC" in message and "no AMX or AVX512-BF16" in message and 'precision is "auto" or "fp32"' in message
     assert "srg bench train --precision" in message  # how to measure it here; no figure of another machine
     monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {**caps, "cpu_name": "Intel Xeon", "avx512_f": True})
     assert "Intel Xeon" in precision_warning("bf16", "cpu")
@@ -79,6 +79,64 @@ def test_bfloat16_training_on_a_cpu_without_bfloat16_hardware_gets_a_warning(mon
     for hardware in ("amx_bf16", "avx512_bf16"):
         monkeypatch.setattr(torch.cpu, "get_capabilities", lambda h=hardware: {**caps, h: True})
         assert native_bf16() and precision_warning("bf16", "cpu") is None
+
+
+def test_auto_precision_is_bfloat16_only_where_the_hardware_runs_it(monkeypatch):
+    import pytest
+    import torch
+
+    from srg.device import inference_precision, resolve_precision
+
+    caps = {"cpu_name": "AMD EPYC", "avx2": True, "amx_bf16": False, "avx512_bf16": False}
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: caps)
+    assert resolve_precision("auto", "cpu") == "fp32"
+    assert inference_precision("bf16", "cpu") == "fp32"  # a bfloat16-trained policy runs float32 here
+    assert resolve_precision("bf16", "cpu") == "bf16" and resolve_precision("fp32", "cpu") == "fp32"  # as asked
+    for hardware in ("amx_bf16", "avx512_bf16"):
+        monkeypatch.setattr(torch.cpu, "get_capabilities", lambda h=hardware: {**caps, h: True})
+        assert resolve_precision("auto", "cpu") == "bf16"
+        assert inference_precision("bf16", "cpu") == "bf16" and inference_precision("fp32", "cpu") == "fp32"
+    with pytest.raises(ValueError, match="auto, fp32, bf16"):
+        resolve_precision("fp16", "cpu")
+
+
+def test_a_training_records_the_precision_auto_resolved_to_and_keeps_it_on_resume(tmp_path, monkeypatch):
+    import dataclasses
+    import json
+
+    import torch
+
+    from srg.data.demos import record_demos
+    from srg.presets import PRESETS
+    from srg.train import load_policy, train_policy
+    from srg.variants import VARIANTS
+
+    demos = tmp_path / "demos"
+    record_demos("pickbig", "mujoco", 1, demos, image_size=(48, 64), progress=False)
+    smoke = PRESETS.get("smoke")
+    auto = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="auto", steps=2,
+                                                                 checkpoint_every=1))
+    no_bf16 = {"cpu_name": "AMD EPYC", "amx_bf16": False, "avx512_bf16": False}
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: no_bf16)
+    out = tmp_path / "run"
+    train_policy("pickbig", "mujoco", VARIANTS.get("dp"), auto, out=out, demo_dir=demos, progress=False,
+                 stop_after=1, device="cpu")
+    config = json.loads((out / "config.json").read_text())
+    assert config["precision"] == "fp32" and config["preset"]["policy"]["precision"] == "auto"
+    assert config["segments"][0]["from_step"] == 0 and config["segments"][0]["precision"] == "fp32"
+    # resumed on a CPU whose "auto" is bfloat16: it goes on in the precision it started in, and says so
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {**no_bf16, "amx_bf16": True})
+    import pytest
+
+    with pytest.warns(RuntimeWarning) as caught:
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), auto, out=out, demo_dir=demos, progress=False,
+                     resume=True, device="cpu")
+    said = " ".join(str(w.message) for w in caught)
+    assert "goes on in fp32" in said and "another CPU kind" in said
+    config = json.loads((out / "config.json").read_text())
+    assert config["precision"] == "fp32" and [s["from_step"] for s in config["segments"]] == [0, 1]
+    assert config["segments"][1]["cpu"]["native_bf16"] and not config["segments"][0]["cpu"]["native_bf16"]
+    assert load_policy(out / "checkpoint.pt").trained_precision == "fp32"
 
 
 def test_a_pipeline_that_would_train_in_bfloat16_without_the_hardware_says_so(tmp_path, monkeypatch):

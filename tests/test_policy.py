@@ -158,3 +158,31 @@ def test_every_backbone_builds_a_trunk_with_resnet_stage_widths_and_a_bad_name_i
         resnet_backbone("vgg16")
     with pytest.raises(ValueError, match="no pretrained weights"):
         resnet_backbone("resnet10", weights="IMAGENET1K_V1")
+
+
+def test_a_narrower_backbone_has_its_channels_scaled_and_a_bad_width_is_refused():
+    import pytest
+    import torch
+
+    from srg.policy.encoder import BACKBONES, BACKBONE_WIDTHS, CameraEncoder, EncoderConfig, resnet_backbone
+
+    x = torch.rand(2, 3, 48, 64)
+    for backbone in BACKBONES:
+        params = {}
+        for width in BACKBONE_WIDTHS:
+            net = resnet_backbone(backbone, width=width)
+            stages = [net.conv1, net.layer1, net.layer2, net.layer3, net.layer4]
+            y = net.maxpool(net.relu(net.bn1(net.conv1(x))))
+            for i, stage in enumerate(stages[1:]):
+                y = stage(y)
+                assert y.shape[1] == int([64, 128, 256, 512][i] * width)
+            enc = CameraEncoder(EncoderConfig(backbone=backbone, backbone_width=width, fpn_channels=8,
+                                              image_size=(48, 64)))
+            assert enc(x).shape == (2, 12 * 8)
+            params[width] = sum(p.numel() for p in enc.stages.parameters())
+        assert params[0.25] < params[0.5] < params[1.0]  # convolutions' weights scale about as width²
+        assert params[1.0] / params[0.25] > 10
+    with pytest.raises(ValueError, match="backbone_width must be one of"):
+        resnet_backbone("resnet18", width=0.3)
+    with pytest.raises(ValueError, match="no pretrained weights"):
+        resnet_backbone("resnet18", weights="IMAGENET1K_V1", width=0.5)

@@ -311,7 +311,7 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
     rests on (demos, perception, training, sweeps) run only from committed code: with code or
     configs changed since the commit the run stops and names the files, unless `allow_dirty`
     (every row it writes then carries '<commit>+dirty')."""
-    from srg.device import precision_warning, resolve_device
+    from srg.device import precision_warning, resolve_device, resolve_precision
     from srg.layout import SOURCE_ROOT
     from srg.provenance import changed_files
 
@@ -328,7 +328,7 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
             if goal == "crosssim" else goals[goal]
     todo, done = plan(stages, targets)
     changed = changed_files(source_root or SOURCE_ROOT) or []
-    slow = precision_warning(preset.policy.precision, resolve_device(device)) \
+    slow = precision_warning(resolve_precision(preset.policy.precision, resolve_device(device)), resolve_device(device)) \
         if any(s.kind == "train" for s in todo) and str(device).lower() in ("auto", "cpu") else None
     if dry_run:
         log = layout.pipeline_logs() / "pipeline.log"

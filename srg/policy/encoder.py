@@ -64,6 +64,7 @@ def grasp_prompt_features(prompt: torch.Tensor) -> torch.Tensor:
 @dataclass(frozen=True)
 class EncoderConfig:
     backbone: str = "resnet18"  # a name of BACKBONES
+    backbone_width: float = 1.0  # its stages' channels as a share of the ResNet's (BACKBONE_WIDTHS)
     fpn_channels: int = 64
     d_model: int = 256
     image_size: tuple[int, int] = (120, 160)  # (H, W) the encoder sees; inputs are resized to it
@@ -97,19 +98,68 @@ def _group_norm(channels: int) -> nn.GroupNorm:
 # weights): its checkpoints are under half the size, and writing them is most of what a smoke
 # training costs.
 BACKBONES = ("resnet18", "resnet34", "resnet10")
+BLOCKS = {"resnet10": (1, 1, 1, 1), "resnet18": (2, 2, 2, 2), "resnet34": (3, 4, 6, 3)}  # BasicBlocks a stage
+STAGE_CHANNELS = (64, 128, 256, 512)
+# A narrower trunk: every stage's channels times the width (0.25: 16-128), the same depth and
+# strides. Its convolutions cost about width² of the full one's, so a preset can buy steps with
+# cheaper images; no pretrained weights exist for it.
+BACKBONE_WIDTHS = (1.0, 0.5, 0.25)
 
 
-def resnet_backbone(name: str, weights: str | None = None):
-    """A GroupNorm ResNet of BACKBONES (with torchvision's `weights`, where it has them)."""
+def stage_channels(width: float = 1.0) -> tuple[int, ...]:
+    if width not in BACKBONE_WIDTHS:
+        raise ValueError(f"backbone_width must be one of {', '.join(map(str, BACKBONE_WIDTHS))}, got {width!r}")
+    return tuple(int(c * width) for c in STAGE_CHANNELS)
+
+
+def resnet_backbone(name: str, weights: str | None = None, width: float = 1.0):
+    """A GroupNorm ResNet of BACKBONES, its stages `width` of the ResNet's channels (with
+    torchvision's `weights`, where it has them: at full width)."""
     if name not in BACKBONES:
         raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {name!r}")
+    channels = stage_channels(width)
+    if weights and (name == "resnet10" or width != 1.0):
+        raise ValueError(f"{name} at width {width:g} has no pretrained weights; use resnet18 or resnet34 at width 1.0 "
+                         "with them")
+    if width != 1.0:
+        return NarrowResNet(BLOCKS[name], channels)
     if name == "resnet10":
-        if weights:
-            raise ValueError("resnet10 has no pretrained weights; use resnet18 or resnet34 with them")
         from torchvision.models.resnet import BasicBlock, ResNet
 
-        return ResNet(BasicBlock, [1, 1, 1, 1], norm_layer=_group_norm)
+        return ResNet(BasicBlock, list(BLOCKS[name]), norm_layer=_group_norm)
     return getattr(torchvision.models, name)(weights=weights, norm_layer=_group_norm)
+
+
+class NarrowResNet(nn.Module):
+    """torchvision's ResNet of BasicBlocks (its stem, its stages' strides, its initialisation) with
+    the stages' channels given: the module names the encoder reads (conv1, bn1, relu, maxpool,
+    layer1-4) are torchvision's."""
+
+    def __init__(self, blocks: tuple[int, ...], channels: tuple[int, ...]):
+        super().__init__()
+        from torchvision.models.resnet import BasicBlock, conv1x1
+
+        self.conv1 = nn.Conv2d(3, channels[0], kernel_size=7, stride=2, padding=3, bias=False)
+        self.bn1 = _group_norm(channels[0])
+        self.relu = nn.ReLU(inplace=True)
+        self.maxpool = nn.MaxPool2d(kernel_size=3, stride=2, padding=1)
+        inplanes = channels[0]
+        for i, (n, planes) in enumerate(zip(blocks, channels)):
+            stride = 1 if i == 0 else 2
+            layers = []
+            for j in range(n):
+                down = None
+                if j == 0 and (stride != 1 or inplanes != planes):
+                    down = nn.Sequential(conv1x1(inplanes, planes, stride), _group_norm(planes))
+                layers.append(BasicBlock(inplanes, planes, stride if j == 0 else 1, down, norm_layer=_group_norm))
+                inplanes = planes
+            setattr(self, f"layer{i + 1}", nn.Sequential(*layers))
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+            elif isinstance(m, nn.GroupNorm):
+                nn.init.constant_(m.weight, 1)
+                nn.init.constant_(m.bias, 0)
 
 
 class SpatialPool(nn.Module):
@@ -167,10 +217,10 @@ class CameraEncoder(ConvStream):
 
     def __init__(self, cfg: EncoderConfig):
         super().__init__()
-        resnet = resnet_backbone(cfg.backbone, cfg.weights)
+        resnet = resnet_backbone(cfg.backbone, cfg.weights, cfg.backbone_width)
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
         self.stages = nn.ModuleList([resnet.layer1, resnet.layer2, resnet.layer3, resnet.layer4])
-        self.fpn = FeaturePyramidNetwork([64, 128, 256, 512], cfg.fpn_channels)
+        self.fpn = FeaturePyramidNetwork(list(stage_channels(cfg.backbone_width)), cfg.fpn_channels)
         self.pools = nn.ModuleList([SpatialPool() for _ in range(4)])
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
