@@ -393,14 +393,15 @@ def _steal_share(before, after) -> float | None:
 
 def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", trials: int | None = None,
                exposures: list[float] | None = None, layout: Layout | None = None, device: str = "cpu",
-               backend: str = "local", address: str | None = None) -> dict:
+               backend: str = "local", address: str | None = None, precision: str = "auto") -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells: by default a trained
     model's whole validation sweep (every exposure, the preset's trials at each), as `make table1`
     runs it. Episodes per minute on the wall clock of the whole sweep (the parent's model check,
     workers' start-up and first episodes included: the figure the targets are on), and after each
     worker's first episode (steady state); and where an episode's time goes (from the one-worker
     run). With `backend="ray"`, the same cells once more on two Ray actors (a local Ray, or the
-    cluster at `address`), beside the two-worker local pool, and whether its rows are the pool's."""
+    cluster at `address`), beside the two-worker local pool, and whether its rows are the pool's.
+    `precision`: the policy's graphs (auto: as a sweep runs them)."""
     import tempfile
 
     from srg.cluster import check_backend
@@ -414,6 +415,7 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
     episodes = trials * len(exposures)
     result = {"bench": "eval", "preset": preset.name, "sim": sim, "task": task, "variant": variant,
               "split": "val", "exposures_ms": exposures, "trials": trials, "episodes": episodes,
+              "precision_asked": precision,
               "target_two_over_one": 1.9, "workers": {}}
     runs = [("local", 1), ("local", 2)] + ([("ray", 2)] if backend == "ray" else [])
     with tempfile.TemporaryDirectory() as tmp:
@@ -422,7 +424,7 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
             before = cpu_steal()
             r = sweep(task, sim, variant, preset, exposures=exposures, trials=trials, workers=workers, out=out,
                       progress=False, layout=layout, split="val", device=device, backend=run_backend,
-                      address=address)
+                      address=address, precision=precision)
             steal = _steal_share(before, cpu_steal())
             rows = r.pop("seconds_by_part")
             figures = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),
@@ -442,6 +444,7 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
                 result["share_of_episode_time"] = {k: round(v, 3) for k, v in parts.items()}
                 result["seconds_per_episode"] = round(episode_seconds / episodes, 3)
             result["devices"] = r["devices"]
+            result["precision"] = sorted({x["precision"] for x in read_rows(out)})
     one, two = (result["workers"][w]["episodes_per_minute"] for w in ("1", "2"))
     result["two_over_one"] = round(two / one, 2)
     one, two = (result["workers"][w]["steady_episodes_per_minute"] for w in ("1", "2"))

@@ -289,7 +289,7 @@ def cmd_bench(args) -> None:
 
         result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, trials=args.episodes,
                             exposures=parse_exposures(args.exposures), layout=args.layout, device=args.device,
-                            backend=args.backend, address=args.address)
+                            backend=args.backend, address=args.address, precision=args.precision or "auto")
     name = "train_profile" if args.what == "train" and args.profile else args.what
     write_json_atomic(args.out or args.layout.bench(name), result)
     _emit(result)

@@ -166,8 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default="pickbig", help="`bench train`: the task whose demos it trains on (see `srg list`)")
     p.add_argument("--steps", type=int, default=12, help="`bench train`: timed training steps per run")
     p.add_argument("--precision", choices=PRECISIONS, default=None,
-                   help="`bench train`, `bench perception`, `bench policy`: train (or run) in this precision instead of the "
-                        "preset's (auto: bfloat16 where this machine runs it natively, else float32)")
+                   help="every bench but sim: train (or run) in this precision instead of the preset's (auto: "
+                        "bfloat16 where this machine runs it natively, else float32); `bench eval`: the policy's "
+                        "graphs in it (default: as a sweep runs them)")
     p.add_argument("--profile", action="store_true",
                    help="`bench train`: each variant's step by phase beside the trunk reference, and its top operators")
     p.add_argument("--variants", default="", help="`bench train --profile`: variants (default all)")

@@ -163,14 +163,15 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
           workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
           progress: bool = True, layout: Layout | None = None, repair: bool = False,
           allow_partial: bool = False, split: str = "test", train_seed: int = 0, device: str = "auto",
-          backend: str = "local", address: str | None = None, record: int = 0) -> dict:
+          backend: str = "local", address: str | None = None, record: int = 0, precision: str = "auto") -> dict:
     """Run every missing (exposure, trial) cell of one model on one split, the workers' networks
     on `device` (auto: spread over the visible GPUs, else the CPU), in spawn processes here
     (`backend="local"`) or in Ray actors (`"ray"`, on the cluster at `address`, else a local
     one: `srg.cluster`); the first `record` trials of every exposure are kept as rerun recordings
-    beside the episodes file (`srg.recording`); returns a summary."""
+    beside the episodes file (`srg.recording`); `precision` sets the policy's graphs ("auto": the
+    precision it trained in where the device runs it natively, else float32); returns a summary."""
     from srg.cluster import check_backend
-    from srg.device import worker_devices
+    from srg.device import check_precision, worker_devices
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
@@ -207,7 +208,7 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
         return _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh,
                              progress, repair, f"+partial{steps}" if partial else "", devices,
                              dict(backend=backend, address=address, device=device, record=int(record),
-                                  train_seed=int(train_seed)))
+                                  train_seed=int(train_seed), precision=check_precision(precision, "--precision")))
 
 
 def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress,
@@ -239,7 +240,7 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
         return {**summary, "wall_seconds": 0.0}
     spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint), str(perception_dir),
                      preset.image_size, devices, preset.eval.max_steps, options["train_seed"], options["record"],
-                     str(out))
+                     str(out), "" if options["precision"] == "auto" else options["precision"])
     commit = git_commit()
     t0 = time.perf_counter()
     successes = 0

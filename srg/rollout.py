@@ -211,6 +211,7 @@ class ModelSpec:
     train_seed: int = 0
     record_trials: int = 0  # trials below this are recorded (srg.recording), at every exposure
     episodes_out: str = ""  # the episodes.csv the rows go to; recordings/ lies beside it
+    precision: str = ""  # the policy's graphs in this precision ("": `inference_precision`'s choice)
 
 
 def build_runner(spec: ModelSpec, device: str = "cpu") -> PolicyRunner:
@@ -221,7 +222,7 @@ def build_runner(spec: ModelSpec, device: str = "cpu") -> PolicyRunner:
     from srg.variants import VARIANTS
 
     return PolicyRunner(VARIANTS.get(spec.variant), load_policy(Path(spec.checkpoint)), TASKS.get(spec.task),
-                        Path(spec.perception_dir), device=device)
+                        Path(spec.perception_dir), precision=spec.precision or None, device=device)
 
 
 def check_model(spec: ModelSpec) -> None:

@@ -116,6 +116,16 @@ def test_a_retrained_detector_is_a_different_model(root, tmp_path):
         sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
 
 
+def test_a_sweep_runs_the_policy_in_the_precision_asked_and_its_rows_say_which(root):
+    once = dict(exposures=[100], trials=1, workers=1, progress=False, layout=Layout("smoke", root))
+    sweep("pickbig", "mujoco", "dp", SMOKE, out=root / "auto.csv", **once)
+    sweep("pickbig", "mujoco", "dp", SMOKE, out=root / "bf16.csv", precision="bf16", **once)
+    assert [r["precision"] for r in read_rows(root / "auto.csv")] == ["fp32"]  # trained in float32
+    assert [r["precision"] for r in read_rows(root / "bf16.csv")] == ["bf16"]
+    with pytest.raises(ValueError, match="--precision must be one of auto, fp32, bf16"):
+        sweep("pickbig", "mujoco", "dp", SMOKE, out=root / "x.csv", precision="fp16", **once)
+
+
 def test_bad_sweep_inputs_get_clear_errors(root):
     with pytest.raises(ExposureError, match="comma-separated"):
         parse_exposures("10;100")
