@@ -36,6 +36,7 @@ are one cell.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import time
 from pathlib import Path
@@ -177,6 +178,7 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
     check_split(split)
     check_backend(backend)
+    check_precision(precision, "--precision")
     layout = layout or Layout(preset.name)
     train_sim = train_sim or sim
     SIMULATORS.get(train_sim)
@@ -205,26 +207,48 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
         # on Ray the actors take the cluster's GPUs; the driver, which need not have one, checks
         # the model on its CPU
         devices = ("cpu",) if backend == "ray" else tuple(str(d) for d in worker_devices(device))
-        return _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh,
-                             progress, repair, f"+partial{steps}" if partial else "", devices,
-                             dict(backend=backend, address=address, device=device, record=int(record),
-                                  train_seed=int(train_seed), precision=check_precision(precision, "--precision")))
+        spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint), str(perception_dir),
+                         preset.image_size, devices, preset.eval.max_steps, int(train_seed), int(record), str(out),
+                         "" if precision == "auto" else precision)
+        return _sweep_locked(SweepRun(spec, out, model, exposures, trials, workers,
+                                      mark=f"+partial{steps}" if partial else "", fresh=fresh, repair=repair,
+                                      progress=progress, backend=backend, address=address, device=device))
 
 
-def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, trials, workers, preset, fresh, progress,
-                  repair, mark, devices, options) -> dict:
+@dataclasses.dataclass(frozen=True)
+class SweepRun:
+    """One sweep's resolved inputs, taken under its model's lock: what the workers rebuild, the
+    rows file and the model's key in it, the cells asked for and how they are run."""
+
+    spec: ModelSpec
+    out: Path
+    model: dict
+    exposures: list[float]
+    trials: int
+    workers: int
+    mark: str  # "+partial<step>" for a checkpoint short of its preset's steps, else ""
+    fresh: bool
+    repair: bool
+    progress: bool
+    backend: str
+    address: str | None
+    device: str
+
+
+def _sweep_locked(run: SweepRun) -> dict:
     from tqdm import tqdm
 
     from srg.provenance import git_commit
     from srg.variants import VARIANTS
 
+    spec, out, model, split, workers = run.spec, run.out, run.model, run.spec.split, run.workers
     task, sim, train_sim, variant = model["task"], model["sim"], model["train_sim"], model["variant"]
     # a partial checkpoint's rows say so: "<hash>+partial<step>"
-    ckpt_hash = model_hash(checkpoint, VARIANTS.get(variant), perception_dir) + mark
-    rows = prepare_for_append(out, repair).rows
+    ckpt_hash = model_hash(Path(spec.checkpoint), VARIANTS.get(variant), Path(spec.perception_dir)) + run.mark
+    rows = prepare_for_append(out, run.repair).rows
     mine = [r for r in model_rows(rows, model) if r["split"] == split]
     stale = {r["checkpoint"] for r in mine} - {ckpt_hash}
-    if stale and not fresh:
+    if stale and not run.fresh:
         raise EvalError(f"{out} holds {len(mine)} {split} rows of {variant} ({task}, {sim}, trained on {train_sim}) from "
                         f"model {', '.join(sorted(str(h) for h in stale))}, not the current {ckpt_hash} (the hash of the policy "
                         "checkpoint and the perception weights it reads); rerun with --fresh to replace them, or "
@@ -232,20 +256,17 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
     if stale:
         rows = drop_model_rows(out, model, split)
         mine = []
-    cells = cells_left(mine, exposures, trials, split)
-    summary = {**model, "split": split, "out": str(out), "checkpoint": ckpt_hash, "cells": len(exposures) * trials,
-               "already_done": len(exposures) * trials - len(cells), "ran": 0, "workers": workers,
-               "backend": options["backend"], "devices": list(devices)}
+    cells = cells_left(mine, run.exposures, run.trials, split)
+    summary = {**model, "split": split, "out": str(out), "checkpoint": ckpt_hash, "cells": len(run.exposures) * run.trials,
+               "already_done": len(run.exposures) * run.trials - len(cells), "ran": 0, "workers": workers,
+               "backend": run.backend, "devices": list(spec.devices)}
     if not cells:
         return {**summary, "wall_seconds": 0.0}
-    spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint), str(perception_dir),
-                     preset.image_size, devices, preset.eval.max_steps, options["train_seed"], options["record"],
-                     str(out), "" if options["precision"] == "auto" else options["precision"])
     commit = git_commit()
     t0 = time.perf_counter()
     successes = 0
     check_model(spec)
-    bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not progress)
+    bar = tqdm(total=len(cells), desc=f"eval {variant} {sim}", unit="ep", disable=not run.progress)
     seconds_by_part: dict[str, float] = {}
     arrivals = []
     def record(exposure_ms, trial, outcome):
@@ -261,10 +282,10 @@ def _sweep_locked(out, model, split, checkpoint, perception_dir, exposures, tria
         bar.set_postfix(tsr=f"{successes / summary['ran']:.2f}")
 
     try:
-        if options["backend"] == "ray":
+        if run.backend == "ray":
             from srg.cluster import run_cells_ray
 
-            run_cells_ray(spec, cells, workers, record, address=options["address"], device=options["device"])
+            run_cells_ray(spec, cells, workers, record, address=run.address, device=run.device)
         else:
             run_cells(spec, cells, workers, record)
     finally:

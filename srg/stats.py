@@ -26,7 +26,7 @@ variance of their trial-by-trial and seed-by-seed difference implies, since a se
 in one simulator tends to do well in the other. A contrast of several estimates (how much more
 one model drops than another when moved to the other simulator) combines their pseudo-values
 trial by trial and, for the same training seeds, seed by seed (`paired_contrast`). Coverage is
-checked by simulation in tests/test_stats.py and repro/interval_coverage.py.
+checked by simulation in tests/test_stats.py and repro/probes/interval_coverage.py.
 
 A model of one training seed has no seed part: its interval is about that trained model, and a
 difference between it and a model of several seeds counts the latter's training luck only.

@@ -5,7 +5,7 @@ variant, each scene with its own difficulty (a logit offset), each training seed
 offset, and per episode a success (TSR) or a few grasp attempts whose successes share the
 episode's luck (GSR). The truth is the expectation over scenes and seeds of what the estimator
 estimates: the mean over exposures of the per-exposure rate (for GSR a ratio of expected
-successes to expected attempts). tests/test_stats.py and repro/interval_coverage.py draw from
+successes to expected attempts). tests/test_stats.py and repro/probes/interval_coverage.py draw from
 here.
 """
 

@@ -28,16 +28,18 @@ def pickbig_backends():
 
 
 def load_repro_script(name: str):
-    """A script of repro/ as a module, for the tests of its functions, with repro/ on the import
-    path as `python repro/<name>.py` has it (a script may import another's functions)."""
+    """A script of repro/ (a tool) or repro/probes/ as a module, for the tests of its functions,
+    with its folder on the import path as `python repro/[probes/]<name>.py` has it (a script may
+    import another's functions)."""
     import importlib.util
     import sys
     from pathlib import Path
 
     repro = Path(__file__).resolve().parents[1] / "repro"
-    if str(repro) not in sys.path:
-        sys.path.append(str(repro))
-    path = repro / f"{name}.py"
+    folder = repro if (repro / f"{name}.py").exists() else repro / "probes"
+    if str(folder) not in sys.path:
+        sys.path.append(str(folder))
+    path = folder / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # where a dataclass of the script looks its module up, as for an import

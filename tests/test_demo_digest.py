@@ -1,4 +1,4 @@
-"""repro/demo_digest.py: two recordings of the same seeds digest alike, whatever their zip files'
+"""repro/probes/demo_digest.py: two recordings of the same seeds digest alike, whatever their zip files'
 bytes, and a changed array does not; the earlier records at the same commit are compared."""
 
 import numpy as np

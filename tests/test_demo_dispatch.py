@@ -1,4 +1,4 @@
-"""repro/demo_dispatch.py: a recording compared with another says which arrays differ, in how
+"""repro/probes/demo_dispatch.py: a recording compared with another says which arrays differ, in how
 many episodes, from which step and by how much; NaNs in the same places are no difference."""
 
 import shutil

@@ -1,4 +1,4 @@
-"""repro/model_recordings.py: which recording of the demos each model learnt from."""
+"""repro/probes/model_recordings.py: which recording of the demos each model learnt from."""
 
 import json
 import subprocess

@@ -97,7 +97,7 @@ def test_a_difference_of_drops_covers_when_seeds_transfer_unequally(seeds, drop_
     """The cross-simulator claim's contrast, (A − A′) − (B − B′) with A′, B′ the same trained
     models elsewhere: a training seed that drops more than its siblings is part of its model's
     drop, and the interval covers with it. The trials' spread alone covers 57% in the last
-    design (repro/interval_coverage.py); with three seeds the seed part rests on two degrees of
+    design (repro/probes/interval_coverage.py); with three seeds the seed part rests on two degrees of
     freedom and covers about 92.5% there (seven runs of 1,000 draws: 91.9-93.3%), a little under
     nominal, hence the wider band. No interval is wider than a difference of rates can be."""
     from srg.synthetic import drop_contrast_coverage
@@ -113,7 +113,7 @@ def test_a_models_drop_with_its_seeds_paired_covers(seeds, seed_sd, drop_sd):
     """One model's drop to the other simulator, its training seeds evaluated in both. A seed
     that does well in one simulator does well in the other, so its luck cancels in the drop:
     pairing the seeds keeps coverage and, when the seeds transfer alike, is far narrower than the
-    trials' correlation alone (repro/interval_coverage.py: 0.17 against 0.55 wide in the
+    trials' correlation alone (repro/probes/interval_coverage.py: 0.17 against 0.55 wide in the
     second design). With three seeds, Student's t at their two degrees of freedom makes it a
     little conservative there (about 0.98), hence the band."""
     from srg.synthetic import drop_coverage

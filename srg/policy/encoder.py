@@ -183,7 +183,7 @@ class SpatialPool(nn.Module):
 class ConvStream(nn.Module):
     """A convolutional stream of the encoder (a camera's RGB, a camera's depth). Its layers run
     in channels-last layout, oneDNN's faster one on this CPU for a training batch (DP's step ~18%
-    faster, repro/train_step_ab.py), the same arithmetic. For a rollout, `for_inference` sets
+    faster, repro/probes/train_step_ab.py), the same arithmetic. For a rollout, `for_inference` sets
     the layout and dtype its frozen copy runs in (`DiffusionPolicy.freeze_for_inference`)."""
 
     memory_format = torch.channels_last  # of the activations

@@ -51,7 +51,7 @@ R_CORRECTED_TEXT = (
     "trials alone contribute), with a 95% percentile bootstrap interval over the trials (scenes); the "
     "observed r beside it. The interval can lie below the corrected r: a resample's own truth is the "
     "observed, noisy set of rates; how often it covers the true r on synthetic sweeps is measured by "
-    "`python repro/r_coverage.py` (results/checks/r_coverage.json). A marked \"—\": no r, for the reason its "
+    "`python repro/probes/r_coverage.py` (results/checks/r_coverage.json). A marked \"—\": no r, for the reason its "
     "footnote gives. \"*\": the correction came out past ±1, as it can where the rates spread little beyond "
     "the trials' noise, and is shown at the bound: read its interval, not the point.")
 MMRV_TEXT = (

@@ -1,7 +1,7 @@
 """Which recording of the demos each trained model of a run learnt from, from its event log.
 
-    python repro/model_recordings.py --root /tmp/v2root --preset cpu   # the run's own event log
-    python repro/model_recordings.py --log results/cpu/pipeline_events.log --preset cpu
+    python repro/probes/model_recordings.py --root /tmp/v2root --preset cpu   # the run's own event log
+    python repro/probes/model_recordings.py --log results/cpu/pipeline_events.log --preset cpu
 
 A run that outlives its machine records its demos again on the next one (they are not carried),
 and recordings made at one commit on different CPUs are not the same array for array
@@ -115,7 +115,7 @@ def main() -> None:
         ap.error(f"no event log at {log}")
     digests = json.loads(args.digests.read_text())["records"] if args.digests.is_file() else []
     out = {"what": __doc__.splitlines()[0], "event_log": str(log),
-           "command": "python repro/model_recordings.py " + (f"--log {args.log}" if args.log else
+           "command": "python repro/probes/model_recordings.py " + (f"--log {args.log}" if args.log else
                                                             f"--root {args.root} --preset {args.preset}"),
            **model_recordings(log, digests, args.commit)}
     write_json_atomic(args.out, out)

@@ -1,6 +1,6 @@
 """Perception trained on nominal frames against the ablation trained on the test exposures.
 
-    python repro/perception_regimes.py --root DIR [--run] [--sims mujoco,pybullet] [--task pickbig]
+    python repro/probes/perception_regimes.py --root DIR [--run] [--sims mujoco,pybullet] [--task pickbig]
         [--presets cpu,cpu-exposure-sweep] [--first-camera-at eccb5aa] [--out results/checks/perception_regimes]
 
 With `--run`, first runs `srg pipeline perception` under `--root` for the `cpu` preset (the depth
@@ -30,7 +30,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-SOURCE = Path(__file__).resolve().parents[1]
+SOURCE = Path(__file__).resolve().parents[2]
 LABELS = {"cpu": "nominal (100 ms frames)", "cpu-exposure-sweep": "exposure_sweep (8-190 ms frames)",
           "cpu-shared-perception": "nominal, one model over all tasks' demos"}
 
@@ -168,7 +168,7 @@ def main() -> None:
     from srg.presets import PRESETS
 
     summary = {"what": __doc__.split("\n")[0], "task": args.task, "presets": presets, "sims": {},
-               "command": f"python repro/perception_regimes.py --root DIR --run --sims {','.join(sims)} "
+               "command": f"python repro/probes/perception_regimes.py --root DIR --run --sims {','.join(sims)} "
                           f"--task {args.task} --presets {','.join(presets)}"
                           + (f" --first-camera-at {args.first_camera_at}" if args.first_camera_at else "")}
     for sim in sims:

@@ -1,6 +1,6 @@
 """Does running the encoder's convolutions in bfloat16 at inference change what a policy does?
 
-    python repro/inference_precision_check.py --checkpoint runs/cpu/pybullet/pickbig/full/checkpoint.pt \
+    python repro/probes/inference_precision_check.py --checkpoint runs/cpu/pybullet/pickbig/full/checkpoint.pt \
         --variant full --sim pybullet --trials 20 --out results/checks/inference_precision/full.json
 
 The sweep's own episode (`srg.rollout.run_episode`, `PolicyRunner`) on the validation trials at one

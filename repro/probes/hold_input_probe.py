@@ -1,6 +1,6 @@
 """Which input a trained policy steers by: roll it out with one input held at its first frame.
 
-    python repro/hold_input_probe.py --checkpoint runs/cpu/mujoco/pickbig/depth/checkpoint.pt \
+    python repro/probes/hold_input_probe.py --checkpoint runs/cpu/mujoco/pickbig/depth/checkpoint.pt \
         --variant depth --hold wrist_depth [--exposure raw] [--depth-eval oracle] [--trials 20]
 
 A probe, not a table cell: the trials are the sweep's validation trials (`srg.rollout.trial_seed`), the sensor

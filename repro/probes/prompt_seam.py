@@ -1,7 +1,7 @@
 """How far apart two nearly identical grasps are as policy inputs, before and after the prompt
 features: the raw 6-DoF prompt (x, y, z, quaternion, width) against `grasp_prompt_features`.
 
-    python repro/prompt_seam.py
+    python repro/probes/prompt_seam.py
 
 Box angles are swept in 0.1 degree steps over a full turn with the front camera's pose (the
 prompt in the robot base frame, as the policy sees it); for each pair of neighbouring angles
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-SOURCE = Path(__file__).resolve().parents[1]
+SOURCE = Path(__file__).resolve().parents[2]
 
 
 def _tilted_camera_cost(world_T_cam: np.ndarray) -> dict:
@@ -65,7 +65,7 @@ def main() -> None:
     step_feat = torch.linalg.norm(feats[1:] - feats[:-1], dim=1)
     i, j = int(np.argmin(np.abs(thetas - np.radians(89.9)))), int(np.argmin(np.abs(thetas - np.radians(-89.9))))
     result = {
-        "command": "python repro/prompt_seam.py",
+        "command": "python repro/probes/prompt_seam.py",
         "angles_deg": [-180.0, 180.0, 0.1],
         "largest_neighbour_distance": {"raw_prompt": round(float(step_raw.max()), 5),
                                        "features": round(float(step_feat.max()), 5)},

@@ -1,11 +1,11 @@
 """Which library that picks its floating-point code by CPU makes a demo recording machine-dependent?
 
-    python repro/demo_dispatch.py --root /tmp/v2root --preset cpu --checkout /tmp/v2 [--episodes 2]
+    python repro/probes/demo_dispatch.py --root /tmp/v2root --preset cpu --checkout /tmp/v2 [--episodes 2]
         [--sets mujoco/pickbig,pybullet/pickcup] [--settings default,as_avx2]
         [--against-record 2026-12-18T23:09:15] [--out results/checks/demo_dispatch.json]
 
 Demos recorded again on another machine, at the same commit, differ from the first recording
-(`repro/demo_digest.py`), while two recordings on one machine are the same. The expert and the
+(`repro/probes/demo_digest.py`), while two recordings on one machine are the same. The expert and the
 simulators are seeded, so what changes from one machine to the next is the code that numerical
 libraries choose at run time from the CPU's instruction set: numpy's SIMD loops, OpenBLAS's
 kernels (the expert's inverse kinematics solves small linear systems every control step), Mesa
@@ -163,7 +163,7 @@ def main() -> None:
             print(f"{name:22s} {sim + '/' + task:18s} {time.perf_counter() - start:5.1f} s  {summary}", flush=True)
     controls = results.get("default", {})
     write_json_atomic(args.out, {
-        "what": __doc__.splitlines()[0], "command": "python repro/demo_dispatch.py " + " ".join(
+        "what": __doc__.splitlines()[0], "command": "python repro/probes/demo_dispatch.py " + " ".join(
             f"--{k} {v}" for k, v in (("root", args.root), ("preset", args.preset), ("checkout", args.checkout),
                                       ("episodes", args.episodes), ("sets", args.sets), ("settings", args.settings),
                                       ("against-record", args.against_record))

@@ -3,7 +3,7 @@ across the simulators, a ranking) covers the true r, on synthetic sweeps of know
 curves (srg/synthetic.py, ShapeDesign), against the interval the reports gave before: the
 percentile bootstrap of the observed r, which the trials' noise pulls toward 0.
 
-    python repro/r_coverage.py [--draws 400]
+    python repro/probes/r_coverage.py [--draws 400]
 
 Writes results/checks/r_coverage.json: per design (the model's curve, how far it varies next to
 the trials' noise, and whether it is compared with a fixed curve or with a second model on the
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-SOURCE = Path(__file__).resolve().parents[1]
+SOURCE = Path(__file__).resolve().parents[2]
 PAPER_DP_PICKBIG = (0.09, 0.19, 0.27, 0.53, 0.59, 0.87, 0.68, 0.39, 0.33, 0.28)  # Table 1, DP PickBig TSR
 # Table 1's AVG TSR of DP, +Depth, +AugFusion, +GraspPrompt and Ours: PickBig, PickGoods
 PAPER_AVG_PICKBIG = (0.42, 0.76, 0.67, 0.72, 0.82)
@@ -89,7 +89,7 @@ def main() -> None:
         rankings.append(r)
         print(json.dumps(r), file=sys.stderr)
     out = SOURCE / "results" / "checks" / "r_coverage.json"
-    write_json_atomic(out, {"command": "python repro/r_coverage.py " + " ".join(sys.argv[1:]), "nominal": 0.95,
+    write_json_atomic(out, {"command": "python repro/probes/r_coverage.py " + " ".join(sys.argv[1:]), "nominal": 0.95,
                             "fixed_curve": list(PAPER_DP_PICKBIG), "results": results, "rankings": rankings,
                             "provenance": provenance(draws=args.draws)})
     print(json.dumps({"out": str(out), "coverage": [round(r["coverage"], 3) for r in results],

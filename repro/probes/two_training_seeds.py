@@ -1,6 +1,6 @@
 """Two training seeds of one variant, swept and reported as one pooled model.
 
-    python repro/two_training_seeds.py [--preset smoke] [--variant dp] [--trials 2] [--root DIR]
+    python repro/probes/two_training_seeds.py [--preset smoke] [--variant dp] [--trials 2] [--root DIR]
 
 Records the demos, trains the variant with training seeds 0 and 1, sweeps both on the
 validation seeds (`--split val`: a check, not a table) at the ten exposures, and reports.
@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-SOURCE = Path(__file__).resolve().parents[1]
+SOURCE = Path(__file__).resolve().parents[2]
 
 
 def srg(*args: str) -> None:
@@ -71,7 +71,7 @@ def main() -> None:
                "interval": [round(v, 4) for v in pooled.interval], "var_trial": pooled.estimate.var_trial,
                "var_seed": pooled.estimate.var_seed, "df": round(pooled.estimate.df, 2),
                "checkpoints": sorted({r["checkpoint"] for r in rows}),
-               "command": "python repro/two_training_seeds.py " + " ".join(sys.argv[1:]),
+               "command": "python repro/probes/two_training_seeds.py " + " ".join(sys.argv[1:]),
                "provenance": provenance(preset=args.preset, variant=args.variant)}
     write_json_atomic(out / "summary.json", summary)
     print(json.dumps({k: v for k, v in summary.items() if k != "provenance"}))

@@ -1,7 +1,7 @@
 """Are demos recorded again on a new machine the same as before? A digest of their contents.
 
-    python repro/demo_digest.py --root /tmp/v2root --preset cpu   # record this machine's, compare
-    python repro/demo_digest.py --root /tmp/v2root --preset cpu --repeat 3 --checkout /tmp/v2
+    python repro/probes/demo_digest.py --root /tmp/v2root --preset cpu   # record this machine's, compare
+    python repro/probes/demo_digest.py --root /tmp/v2root --preset cpu --repeat 3 --checkout /tmp/v2
         # and record each set's first 3 episodes again here, with the run's checkout, to compare
 
 A run that outlives its machine records its demos again (they are not carried: hundreds of MB),
@@ -103,7 +103,7 @@ def record(layout: Layout) -> dict:
     if not sets:
         raise SystemExit(f"demo_digest: no demo set of preset {layout.preset} under {layout.root}")
     return {"machine": machine(), "cpu": cpu(), "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
-            "root": str(layout.root), "command": "python repro/demo_digest.py " + " ".join(sys.argv[1:]),
+            "root": str(layout.root), "command": "python repro/probes/demo_digest.py " + " ".join(sys.argv[1:]),
             "provenance": provenance(), "sets": sets}
 
 

@@ -1,7 +1,7 @@
 """The grasp metric against known answers: the scripted expert, as recorded and with deliberate
 deviations, in each simulator; what the episode monitor counts.
 
-    python repro/gsr_expert_probe.py [--seeds 8] [--sims mujoco,pybullet]
+    python repro/probes/gsr_expert_probe.py [--seeds 8] [--sims mujoco,pybullet]
 
 Deviations (srg/tasks/expert.py): grasping 22 mm off centre along the big block's long side
 (across the same faces: the task's strategy), the closing axis 25 degrees off at first contact
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-SOURCE = Path(__file__).resolve().parents[1]
+SOURCE = Path(__file__).resolve().parents[2]
 DEVIATIONS = {
     "as_recorded": {},
     "off_centre_22mm_long_side": {"grasp_shift": (0.0, 0.022)},
@@ -67,7 +67,7 @@ def main() -> None:
         finally:
             env.close()
     out = SOURCE / "results" / "checks" / "gsr_expert_probe.json"
-    write_json_atomic(out, {"command": "python repro/gsr_expert_probe.py " + " ".join(sys.argv[1:]),
+    write_json_atomic(out, {"command": "python repro/probes/gsr_expert_probe.py " + " ".join(sys.argv[1:]),
                             "task": "pickbig", "seeds": args.seeds, "deviations": DEVIATIONS, "results": results,
                             "provenance": provenance(seeds=args.seeds, sims=args.sims)})
     print(json.dumps({"out": str(out), **{k: v["gsr"] for k, v in results.items()}}))

@@ -2,7 +2,7 @@
 effect (srg/synthetic.py), against the interval the report used before (Wilson on the pooled
 episodes, as if the 200 episodes of an AVG were independent).
 
-    python repro/interval_coverage.py [--draws 1000]
+    python repro/probes/interval_coverage.py [--draws 1000]
 
 Writes results/checks/interval_coverage.json: per design (metric, level, scene spread, seeds,
 seed spread, or a paired difference), the coverage and mean width of srg.stats' interval, and
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-SOURCE = Path(__file__).resolve().parents[1]
+SOURCE = Path(__file__).resolve().parents[2]
 
 
 def naive_tsr_coverage(design, draws: int, seed: int) -> float:
@@ -96,7 +96,7 @@ def main() -> None:
         drop_intervals.append(r)
         print(json.dumps(r), file=sys.stderr)
     out = SOURCE / "results" / "checks" / "interval_coverage.json"
-    write_json_atomic(out, {"command": "python repro/interval_coverage.py " + " ".join(sys.argv[1:]),
+    write_json_atomic(out, {"command": "python repro/probes/interval_coverage.py " + " ".join(sys.argv[1:]),
                             "nominal": 0.95, "results": results, "drops": drop_intervals,
                             "drop_contrasts": contrasts,
                             "provenance": provenance(draws=args.draws)})

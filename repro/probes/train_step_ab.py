@@ -1,7 +1,7 @@
 """Two commits' training step, measured alternately on the same demos, so that the shared host's
 drift reaches both (a speed-up's figure from two runs minutes apart carries that drift).
 
-    python repro/train_step_ab.py --before DIR --after DIR --demos DIR [--variants dp,full]
+    python repro/probes/train_step_ab.py --before DIR --after DIR --demos DIR [--variants dp,full]
         [--rounds 3] [--steps 8] [--threads 2] [--out results/checks/train_layout/alternating.json]
 
 `--before` and `--after` are checkouts (`git worktree add DIR <commit>`). Each round runs, per
@@ -78,7 +78,7 @@ def main() -> None:
         summary[v] = {"after_over_before": round(ratios[len(ratios) // 2], 3),
                       "before_step_s": [round(rd[v]["before"]["step_s"], 4) for rd in rounds],
                       "after_step_s": [round(rd[v]["after"]["step_s"], 4) for rd in rounds]}
-    result = {"what": __doc__.splitlines()[0], "command": " ".join(["python", "repro/train_step_ab.py", *sys.argv[1:]]),
+    result = {"what": __doc__.splitlines()[0], "command": " ".join(["python", "repro/probes/train_step_ab.py", *sys.argv[1:]]),
               "commits": {k: _commit(t) for k, t in trees.items()}, "threads": args.threads, "steps": args.steps,
               "summary": summary, "rounds": rounds}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """Open-loop action error of trained policies on training and on held-out demonstrations.
 
-    python repro/heldout_action_error.py --preset cpu --sim mujoco --task pickbig \
+    python repro/probes/heldout_action_error.py --preset cpu --sim mujoco --task pickbig \
         --heldout /tmp/heldout/demos [--variants dp depth ...] [--windows 256]
 
 A probe, not a metric of the table: for each variant's checkpoint it samples the Ta executed
