@@ -22,7 +22,6 @@ from srg.undefined import ONE_TRIAL, is_defined, mark
 NOT_EVALUATED = "not evaluated"
 EXTREME_EXPOSURES = (10, 20, 40, 160, 170)  # the paper's "low (10-40 ms) and high (160-170 ms)"
 MID_EXPOSURES = (60, 80, 100, 120)  # "mid-range exposures"
-ALL = "AVG"
 
 # the numbers name tasks and models as Table 1 does (PickBig, DP, Ours)
 _task_name, _model_name, _ = display_names()
@@ -38,7 +37,7 @@ def _difference(table: Table, task: str, a: str, b: str, metric: str, exposures)
     """(a's cell, b's cell, a − b, low, high), or (None, why) when either is incomplete."""
     found = table.difference(task, a, b, metric, exposures)
     if found is None:
-        missing = a if table.pooled(task, a, metric, EXPOSURES_MS if exposures == ALL else exposures) is None else b
+        missing = a if table.pooled(task, a, metric, exposures) is None else b
         return None, f"{_task_name(task)}: no complete {metric} of {_model_name(missing)}"
     return found, None
 
@@ -52,8 +51,8 @@ def _delta_text(ca, cb, d: float, lo: float, hi: float) -> str:
     return f"Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]"
 
 
-def _greater(table, task, a, b, metric="TSR", exposures=ALL, by: float = 0.0) -> tuple[str, str, float | None]:
-    """Is variant a's rate above b's (by more than `by`)? On the AVG (or over some exposures)."""
+def _greater(table, task, a, b, metric="TSR", exposures=EXPOSURES_MS, by: float = 0.0) -> tuple[str, str, float | None]:
+    """Is variant a's rate above b's (by more than `by`)? Over all ten exposures (the AVG) unless told."""
     found, why = _difference(table, task, a, b, metric, exposures)
     if found is None:
         return NOT_EVALUATED, why, None
@@ -88,7 +87,7 @@ def full_is_best(metric: str) -> Callable[[Table], tuple[str, str]]:
     return check
 
 
-def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", exposures=ALL):
+def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", exposures=EXPOSURES_MS):
     """`variant` raises `task`'s rate over DP by about `claimed` (a fraction): holds if the
     difference's interval excludes 0 and contains `claimed`, fails if it excludes `claimed`
     (the effect is absent, reversed, or clearly of another size), else inconclusive."""

@@ -25,7 +25,7 @@ from srg.layout import Layout
 from srg.report.agreement import (MMRV_TEXT, PEAK_TEXT, R_CORRECTED_TEXT, curve_agreement, measured_peaks, peaks_text,
                                   r_cells, with_interval)
 from srg.report.render import end_reason_columns, per_episode_text
-from srg.report.table import Table, display_names, ordered_variants, percent
+from srg.report.table import AVG, Table, display_names, ordered_variants, percent
 from srg.sim import SIMULATORS
 from srg.stats import bootstrap_interval, mmrv, paired_contrast, paired_difference, pearson_agreement
 from srg.store import read_rows
@@ -103,13 +103,13 @@ def drops(tables: dict[tuple[str, str], object], task: str, variant: str, metric
 
     out = {}
     for (train, evaluated), table in tables.items():
-        cell = table.get(task, variant, metric, "AVG")
+        cell = table.get(task, variant, metric, AVG)
         if cell is None:
             continue
         drop = None
         if evaluated != train:
             own = tables.get((train, train))
-            own_cell = own.get(task, variant, metric, "AVG") if own is not None else None
+            own_cell = own.get(task, variant, metric, AVG) if own is not None else None
             # a model whose seeds are not all swept in both simulators (a run part-way) has no drop yet
             if own_cell is not None and set(own_cell.estimate.seed_trial_values) == set(cell.estimate.seed_trial_values):
                 drop = paired_difference(own_cell.estimate, cell.estimate, same_models=True)
@@ -132,7 +132,7 @@ def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
             if own is None:
                 results.append((NOT_EVALUATED, f"{where}: no rows of {train}'s models in {train}"))
                 continue
-            cells = {v: (own.get(task, v, "TSR", "AVG"), cross.get(task, v, "TSR", "AVG")) for v in variants}
+            cells = {v: (own.get(task, v, "TSR", AVG), cross.get(task, v, "TSR", AVG)) for v in variants}
             if any(c is None for c in cells.get("full", (None, None))):
                 results.append((NOT_EVALUATED, f"{where}: no complete {variant_name('full')} model"))
                 continue
@@ -203,7 +203,7 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
         for k, train in enumerate(pairs):
             xs, ys, errs = [], [], [[], []]
             for i, v in enumerate(variants):
-                c = tables[(train, evaluated)].get(task, v, "TSR", "AVG")
+                c = tables[(train, evaluated)].get(task, v, "TSR", AVG)
                 if c is None:
                     continue
                 xs.append(i + (k - (len(pairs) - 1) / 2) * width)

@@ -14,7 +14,7 @@ from srg.exposures import EXPOSURES_MS
 from srg.layout import SOURCE_ROOT
 from srg.report.agreement import (MMRV_TEXT, PEAK_TEXT, R_CORRECTED_TEXT, curve_agreement, measured_peaks, peaks,
                                   peaks_text, r_cells, with_interval)
-from srg.report.table import COLUMNS, METRICS, Table, display_names, ordered_variants
+from srg.report.table import AVG, COLUMNS, METRICS, Table, display_names, ordered_variants
 from srg.stats import bootstrap_interval, mmrv, pearson_agreement
 
 PAPER_TABLE = SOURCE_ROOT / "repro" / "paper_table1.csv"
@@ -38,7 +38,7 @@ def vs_paper_markdown(table: Table, paper: dict) -> str:
             for m in METRICS:
                 ref = paper.get((task_name(task), variant_name(v), m))
                 cells = []
-                for col, t in zip(COLUMNS, list(EXPOSURES_MS) + ["AVG"]):
+                for col, t in zip(COLUMNS, list(EXPOSURES_MS) + [AVG]):
                     c = table.get(task, v, m, t)
                     ours = None if c is None else 100 * c.rate
                     theirs = None if ref is None else ref[col]
@@ -73,7 +73,7 @@ def paper_agreement(table: Table, paper: dict) -> dict:
             if ref is None or rates is None:
                 continue
             theirs = np.array([ref[f"{e:g}"] / 100 for e in EXPOSURES_MS])
-            models[v] = (rates, theirs, ref["AVG"] / 100)
+            models[v] = (rates, theirs, ref[AVG] / 100)
             out["shapes"].append({"task": task, "variant": v, **curve_agreement(rates, theirs),
                                   "peaks": {"here": measured_peaks(rates), "paper": peaks(theirs)}})
         if len(models) < 2 or len({m[0].shape for m in models.values()}) > 1:

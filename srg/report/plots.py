@@ -8,7 +8,7 @@ from pathlib import Path
 
 from srg.exposures import EXPOSURES_MS
 from srg.files import read_csv, save_figure
-from srg.report.table import METRICS, Table, _pct, display_names, ordered_variants
+from srg.report.table import AVG, METRICS, Table, _pct, display_names, ordered_variants
 
 
 def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
@@ -34,7 +34,7 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
                                 color="C0", alpha=0.18, lw=0)
                 ax.plot(xs, [100 * c.rate for _, c in pts], "o-", color="C0", lw=1.8, ms=3.5,
                         label=f"{table.sim} (95% band)")
-            avg = table.get(task, v, m, "AVG")
+            avg = table.get(task, v, m, AVG)
             if avg is not None:
                 ax.axhline(100 * avg.rate, color="C0", ls=":", lw=1.2, label=f"{table.sim} AVG")
             ref = paper.get((task_name(task), variant_name(v), m))
@@ -42,7 +42,7 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
                 ax.plot(list(EXPOSURES_MS), [ref[f"{t:g}"] for t in EXPOSURES_MS], "--", color="0.35", lw=1.2,
                         label="paper")
             title = f"{variant_name(v)} {m}: AVG {_pct(avg)}"
-            if ref is not None and "AVG" in ref:
+            if ref is not None and AVG in ref:
                 title += f" (paper {ref['AVG']:.0f})"
             ax.set_title(title, fontsize=9)
             ax.set_ylim(-3, 103)

@@ -10,7 +10,7 @@ import csv
 import io
 
 from srg.exposures import EXPOSURES_MS
-from srg.report.table import (ALL_METRICS, COLUMNS, GSR_PER_TRIAL, METRICS, Cell, Table, _pct, display_names,
+from srg.report.table import (ALL_METRICS, AVG, COLUMNS, GSR_PER_TRIAL, METRICS, Cell, Table, _pct, display_names,
                               ordered_variants)
 from srg.undefined import mark
 
@@ -53,7 +53,7 @@ def _avg_text(c: Cell | None) -> str:
 def table_markdown(table: Table, preset_obj=None) -> str:
     task_name, variant_name, _ = display_names()
     out = [f"# Table 1 — TSR and GSR across exposures ({table.sim})", "", _header(table, preset_obj), "",
-           "| Task | Model | Metric | " + " | ".join(f"{c} ms" if c != "AVG" else c for c in COLUMNS) + " |",
+           "| Task | Model | Metric | " + " | ".join(f"{c} ms" if c != AVG else c for c in COLUMNS) + " |",
            "|" + "---|" * (3 + len(COLUMNS))]
     for task in table.tasks:
         for v in ordered_variants(table):
@@ -114,7 +114,7 @@ def seeds_markdown(table: Table) -> str:
     for task, v in models:
         for m in METRICS:
             per_seed = {seed: table.seed_cell(task, v, m, seed) for seed in table.train_seeds(task, v)}
-            pooled = table.get(task, v, m, "AVG")
+            pooled = table.get(task, v, m, AVG)
             done = [c.rate for c in per_seed.values() if c is not None]
             spread = f"{100 * (max(done) - min(done)):.0f}" if len(done) > 1 else "—"
             sigma = "—" if pooled is None or pooled.estimate is None else \
@@ -212,7 +212,7 @@ def table_csv(table: Table) -> str:
         for v in ordered_variants(table):
             for m in METRICS:
                 w.writerow([task_name(task), variant_name(v), m]
-                           + [_pct(table.get(task, v, m, t), 1).replace("—", "") for t in list(EXPOSURES_MS) + ["AVG"]])
+                           + [_pct(table.get(task, v, m, t), 1).replace("—", "") for t in list(EXPOSURES_MS) + [AVG]])
     return buf.getvalue()
 
 
@@ -224,9 +224,9 @@ def cells_csv(table: Table) -> str:
     for task in table.tasks:
         for v in ordered_variants(table):
             for m in ALL_METRICS:
-                for t in list(EXPOSURES_MS) + ["AVG"]:
+                for t in list(EXPOSURES_MS) + [AVG]:
                     c = table.get(task, v, m, t)
-                    label = t if t == "AVG" else f"{t:g}"
+                    label = t if t == AVG else f"{t:g}"
                     if c is None:
                         w.writerow([task, v, m, label, "", "", "", "", "", "", table.seeds(task, v)])
                         continue
@@ -246,7 +246,7 @@ def table_tex(table: Table, preset_obj=None) -> str:
             for k, m in enumerate(METRICS):
                 first = (r"\multirow{%d}{*}{%s}" % (2 * len(variants), task_name(task))) if j == 0 and k == 0 else ""
                 model = (r"\multirow{2}{*}{%s}" % variant_name(v).replace("+", r"+")) if k == 0 else ""
-                cells = [_pct(table.get(task, v, m, t)).replace("—", "--") for t in list(EXPOSURES_MS) + ["AVG"]]
+                cells = [_pct(table.get(task, v, m, t)).replace("—", "--") for t in list(EXPOSURES_MS) + [AVG]]
                 lines.append(f"{first} & {model} & {m} & " + " & ".join(cells) + r" \\")
         lines.append(r"\bottomrule" if i == len(table.tasks) - 1 else r"\midrule")
     caption = (f"TSR and GSR (\\%) across exposure (ms), preset \\texttt{{{table.preset}}}, simulator "

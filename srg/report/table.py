@@ -19,6 +19,8 @@ from srg.stats import Estimate, clustered_n_eff, estimate, paired_difference, wi
 from srg.store import StoreError, is_v1
 from srg.undefined import ONE_TRIAL, is_defined
 
+AVG = "AVG"  # Table 1's last column: the mean over the ten exposures
+
 METRICS = ("TSR", "GSR")
 
 
@@ -70,8 +72,9 @@ class Cell:
 
 
 class Table:
-    """Cells of one (preset, sim, split): `get(task, variant, metric, exposure)` -> Cell or None;
-    exposure "AVG" for the row mean.
+    """Cells of one (preset, sim, split): `get(task, variant, metric, column)` -> Cell or None, a
+    column of Table 1: an exposure in ms, or `AVG`, the row mean; `pooled` and `difference` take
+    the exposures themselves.
 
     A cell of one exposure of one training seed is Wilson's interval at its episodes (TSR) or at
     its attempts' clustered effective size (GSR). AVG cells, cells pooled over exposures or over
@@ -139,10 +142,10 @@ class Table:
         by_seed = self.outcomes.get((task, variant), {}).get(metric, {})
         return {seed: {c: v for c, v in cells.items() if c[0] in exposures} for seed, cells in by_seed.items()}
 
-    def get(self, task: str, variant: str, metric: str, exposure) -> Cell | None:
-        if exposure == "AVG":
+    def get(self, task: str, variant: str, metric: str, column) -> Cell | None:
+        if column == AVG:
             return self.pooled(task, variant, metric, EXPOSURES_MS)
-        return self._cell(task, variant, metric, (float(exposure),))
+        return self._cell(task, variant, metric, (float(column),))
 
     def pooled(self, task: str, variant: str, metric: str, exposures) -> Cell | None:
         """The mean over `exposures` of the per-exposure rates (all must be there), averaged
@@ -215,10 +218,9 @@ class Table:
                     out[a, b] += cells[(float(e), i)][0] / len(by_seed)
         return out
 
-    def difference(self, task: str, a: str, b: str, metric: str = "TSR", exposures="AVG") -> tuple | None:
-        """(a's cell, b's cell, a − b, low, high): the paired difference over the shared trials;
-        None when either has no complete cell."""
-        exposures = EXPOSURES_MS if exposures == "AVG" else exposures
+    def difference(self, task: str, a: str, b: str, metric: str = "TSR", exposures=EXPOSURES_MS) -> tuple | None:
+        """(a's cell, b's cell, a − b, low, high): the paired difference over the shared trials,
+        pooled over `exposures` (all ten: the AVG's); None when either has no complete cell."""
         ca, cb = self.pooled(task, a, metric, exposures), self.pooled(task, b, metric, exposures)
         if ca is None or cb is None:
             return None
@@ -261,7 +263,7 @@ def ordered_variants(table: Table) -> list[str]:
     return in_paper_order(table.variants)
 
 
-COLUMNS = [f"{t:g}" for t in EXPOSURES_MS] + ["AVG"]
+COLUMNS = [f"{t:g}" for t in EXPOSURES_MS] + [AVG]
 
 
 def percent(x: float | None, digits: int = 0) -> str:
