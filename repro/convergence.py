@@ -31,6 +31,7 @@ import csv
 import dataclasses
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -332,6 +333,9 @@ def collect(root: Path, dest: Path = RESULTS) -> dict:
     the_plan = json.loads((root / "convergence_plan.json").read_text())
     dest.mkdir(parents=True, exist_ok=True)
     write_json_atomic(dest / "plan.json", the_plan)
+    inputs_log = Layout(BASE_PRESET, root).pipeline_logs() / "pipeline.log"
+    if inputs_log.exists():  # how long the demos and perception took here (repro/run_budget.py)
+        shutil.copyfile(inputs_log, dest / "inputs_pipeline.log")
     episodes, tsr, loss, trainings = [], [], [], {}
     for config, c in the_plan["configs"].items():
         layout = Layout(config, root)

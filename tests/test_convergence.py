@@ -65,6 +65,7 @@ def test_the_study_plans_trains_rung_by_rung_evaluates_each_on_val_seeds_and_col
         tsr = list(csv.DictReader(f))
     assert len([r for r in tsr if r["exposure_ms"] == "all"]) == 6
     assert all(float(r["ci_low"]) <= float(r["tsr"]) <= float(r["ci_high"]) for r in tsr)
+    assert "done     perception" in (dest / "inputs_pipeline.log").read_text()  # the inputs' stage times
     assert (dest / "val_tsr.png").stat().st_size > 0 and (dest / "loss.csv").exists() is False  # < 100 steps
     with open(dest / "episodes.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == len(rows)

@@ -1,7 +1,7 @@
 """What the v2 reproduction (three tasks, two simulators, Table 1 and the cross-simulator sweeps)
 costs this 2-core machine under each way of training, from unit costs measured and committed:
 
-    python repro/v2_budget.py [--json]
+    python repro/probes/v2_budget.py [--json]
 
 Unit costs, each from a committed file:
 - a training step, when two trainings run side by side one thread each (make table1's
@@ -28,7 +28,7 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SIMS = ("mujoco", "pybullet")
 TASKS = ("pickbig", "pickcup", "pickgoods")
 VARIANTS = ("dp", "depth", "augfusion", "graspprompt", "full")
