@@ -378,6 +378,8 @@ def collect(root: Path, dest: Path = RESULTS) -> dict:
     summary = {"trainings": trainings, "winner": winner(root, the_plan),
                "collected": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "command": "python repro/convergence.py collect --root DIR"}
+    if tsr:
+        summary["choice"] = choose([{k: str(v) for k, v in r.items()} for r in tsr], the_plan)
     write_json_atomic(dest / "trainings.json", summary)
     if tsr:
         _plot(tsr, dest / "val_tsr.png")
@@ -436,6 +438,44 @@ def _plot(rows: list[dict], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- choose
+# The cpu preset's rule, written before any rung was evaluated: the cheapest (configuration,
+# steps) in CPU-hours per training whose last doubling of steps gained less than GAIN of val TSR
+# for both variants (seed 0), and whose two training seeds differ there by less than SEED_GAP
+# for both; where none does, the winner at its budget, marked as not converged.
+GAIN, SEED_GAP = 0.05, 0.10
+
+
+def choose(tsr_rows: list[dict], the_plan: dict) -> dict:
+    """The rule above, on `collect`'s val_tsr.csv rows (all three exposures pooled)."""
+    tsr = {(r["config"], r["variant"], int(r["seed"]), int(r["step"])): float(r["tsr"])
+           for r in tsr_rows if r["exposure_ms"] == "all"}
+    candidates = []
+    for config, c in the_plan["configs"].items():
+        ladder_ = sorted(set.intersection(*(set(c["ladders"][v]) for v in VARIANTS)))  # rungs both variants have
+        for before, rung in zip(ladder_, ladder_[1:]):
+            seed0 = [tsr.get((config, v, 0, s)) for v in VARIANTS for s in (before, rung)]
+            seed1 = [tsr.get((config, v, 1, rung)) for v in VARIANTS]
+            if None in seed0 or None in seed1:
+                continue
+            gains = {v: tsr[(config, v, 0, rung)] - tsr[(config, v, 0, before)] for v in VARIANTS}
+            gaps = {v: abs(tsr[(config, v, 0, rung)] - tsr[(config, v, 1, rung)]) for v in VARIANTS}
+            hours = max(cpu_hours(the_plan, config, v, rung) for v in VARIANTS)
+            candidates.append({"config": config, "width": c["width"], "steps": rung, "cpu_hours": round(hours, 2),
+                               "gain_of_last_doubling": {v: round(g, 4) for v, g in gains.items()},
+                               "seed_gap": {v: round(g, 4) for v, g in gaps.items()},
+                               "val_tsr": {v: [tsr[(config, v, s, rung)] for s in (0, 1)] for v in VARIANTS},
+                               "converged": all(g < GAIN for g in gains.values()),
+                               "seeds_agree": all(g < SEED_GAP for g in gaps.values())})
+    chosen = min((c for c in candidates if c["converged"] and c["seeds_agree"]), key=lambda c: c["cpu_hours"],
+                 default=None)
+    if chosen is None:  # the winner at its budget (the higher seed-0 val TSR, DP and full averaged)
+        at_budget = [c for c in candidates if c["steps"] == max(the_plan["configs"][c["config"]]["steps"].values())]
+        chosen = max(at_budget, key=lambda c: sum(t[0] for t in c["val_tsr"].values()), default=None)
+    return {"rule": {"gain_below": GAIN, "seed_gap_below": SEED_GAP}, "candidates": candidates, "chosen": chosen,
+            "chosen_by_rule": chosen is not None and chosen["converged"] and chosen["seeds_agree"]}
 
 
 def main() -> None:

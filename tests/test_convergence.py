@@ -69,3 +69,29 @@ def test_the_study_plans_trains_rung_by_rung_evaluates_each_on_val_seeds_and_col
     assert (dest / "val_tsr.png").stat().st_size > 0 and (dest / "loss.csv").exists() is False  # < 100 steps
     with open(dest / "episodes.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == len(rows)
+
+
+def test_the_preset_rule_takes_the_cheapest_converged_rung_whose_seeds_agree():
+    conv = load_repro_script("convergence")
+    plan = {"configs": {"wide": {"width": 1.0, "steps": {"dp": 4000, "full": 4000},
+                                 "ladders": {"dp": [1000, 2000, 4000], "full": [1000, 2000, 4000]},
+                                 "step_seconds": {"dp": 4.0, "full": 6.0}},
+                        "narrow": {"width": 0.25, "steps": {"dp": 16000, "full": 16000},
+                                   "ladders": {v: [1000, 2000, 4000, 8000, 16000] for v in ("dp", "full")},
+                                   "step_seconds": {"dp": 1.0, "full": 1.5}}}}
+    curve = {"wide": {1000: 0.3, 2000: 0.5, 4000: 0.6}, "narrow": {1000: 0.2, 2000: 0.4, 4000: 0.6, 8000: 0.63,
+                                                                   16000: 0.64}}
+    rows = [{"config": c, "variant": v, "seed": "0", "step": str(s), "exposure_ms": "all", "tsr": str(t)}
+            for c, pts in curve.items() for v in ("dp", "full") for s, t in pts.items()]
+    seed1 = {8000: 0.5, 16000: 0.6}  # at 8000 the seeds differ by 13 points, at 16000 by 4
+    rows += [{"config": "narrow", "variant": v, "seed": "1", "step": str(s), "exposure_ms": "all", "tsr": str(t)}
+             for v in ("dp", "full") for s, t in seed1.items()]
+    got = conv.choose(rows, plan)
+    assert got["chosen_by_rule"] and (got["chosen"]["config"], got["chosen"]["steps"]) == ("narrow", 16000)
+    assert got["chosen"]["cpu_hours"] == round(16000 * 1.5 / 3600, 2)
+    # no second seed agrees: the winner at its budget, and the rule says it did not choose it
+    rows = [r for r in rows if not (r["seed"] == "1" and r["step"] == "16000")]
+    rows += [{"config": "narrow", "variant": v, "seed": "1", "step": "16000", "exposure_ms": "all", "tsr": "0.3"}
+             for v in ("dp", "full")]
+    got = conv.choose(rows, plan)
+    assert not got["chosen_by_rule"] and (got["chosen"]["config"], got["chosen"]["steps"]) == ("narrow", 16000)
