@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
+import os
 import time
 from pathlib import Path
 
@@ -124,6 +125,19 @@ def run_cells(spec: ModelSpec, cells: list, workers: int, on_outcome) -> None:
                                 "a rerun continues from there")
 
 
+def check_workers(workers, backend: str = "local") -> int:
+    """The sweep's workers: at least 1, and here at most this machine's cores, each worker being
+    a ~1 GB spawn process with its own simulator (a Ray cluster's actors are bounded by it)."""
+    workers, cores = int(workers), _cores()
+    if workers < 1 or (backend == "local" and workers > cores):
+        raise EvalError(f"--workers must be between 1 and {cores} (this machine's cores), got {workers}")
+    return workers
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None,
                   trials: int | None = None, train_sim: str | None = None, out: Path | None = None,
                   layout: Layout | None = None, split: str = "test", train_seed: int = 0) -> list:
@@ -184,7 +198,8 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     SIMULATORS.get(train_sim)
     exposures = canonical_exposures(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
-    workers = max(1, int(workers if workers is not None else preset.eval.workers))
+    # the preset's workers are a default, fitted to a smaller machine; a number asked for is checked
+    workers = min(preset.eval.workers, _cores()) if workers is None else check_workers(workers, backend)
     if not 1 <= trials <= MAX_TRIALS:
         raise EvalError(f"--trials must be between 1 and {MAX_TRIALS}, got {trials}")
     checkpoint = layout.checkpoint(train_sim, preset.training_tasks(task), variant, seed=train_seed)

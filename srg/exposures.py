@@ -57,4 +57,6 @@ def parse_exposures(option: str | None) -> list[float]:
         values = [float(v) for v in option.split(",") if v.strip()]
     except ValueError:
         raise ExposureError(f"--exposures takes comma-separated milliseconds (e.g. 10,100,170), got {option!r}") from None
+    if not values:  # "," or " ": asked for some exposures and named none
+        raise ExposureError(f"--exposures names no exposure in {option!r}; leave it out for all ten")
     return canonical_exposures(values)

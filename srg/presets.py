@@ -168,6 +168,16 @@ def _preset_table(path: Path, children: tuple[str, ...] = ()) -> dict:
     return merged
 
 
+# the counts and sizes a preset sets that mean nothing below 1 (a step count of 0 would divide by
+# zero, a batch of 0 train on nothing, an image of 0 pixels stop the renderer)
+AT_LEAST_ONE = (("sim", "image_height"), ("sim", "image_width"), ("data", "demos_per_task"),
+                ("perception", "depth_steps"), ("perception", "depth_batch"), ("perception", "depth_width"),
+                ("perception", "grasp_steps"), ("perception", "grasp_batch"), ("perception", "grasp_width"),
+                ("perception", "eval_every"), ("policy", "image_height"), ("policy", "image_width"),
+                ("policy", "batch"), ("policy", "steps"), ("policy", "checkpoint_every"), ("policy", "d_model"),
+                ("policy", "n_heads"), ("eval", "trials"), ("eval", "workers"))
+
+
 def load_preset(path: Path) -> Preset:
     path = Path(path)
     from srg.device import PRECISIONS
@@ -190,6 +200,13 @@ def load_preset(path: Path) -> Preset:
         if any(t not in TASKS for t in shared) or len(set(shared)) != len(shared):
             raise ConfigError(f"{path}: [{section}] train_tasks must name registered tasks once each "
                               f"({', '.join(TASKS.names())}), got {list(shared)}")
+    for section, key in AT_LEAST_ONE:
+        value = getattr(getattr(preset, section), key)
+        if value < 1:
+            raise ConfigError(f"{path}: [{section}] {key} must be at least 1, got {value}")
+    if not 0 < preset.perception.train_fraction < 1:
+        raise ConfigError(f"{path}: [perception] train_fraction must be between 0 and 1 (the rest is held out), "
+                          f"got {preset.perception.train_fraction}")
     if preset.eval.max_steps < 0:
         raise ConfigError(f"{path}: [eval] max_steps must be 0 (each task's own) or a number of control steps, "
                           f"got {preset.eval.max_steps}")

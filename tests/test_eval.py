@@ -129,6 +129,12 @@ def test_a_sweep_runs_the_policy_in_the_precision_asked_and_its_rows_say_which(r
 def test_bad_sweep_inputs_get_clear_errors(root):
     with pytest.raises(ExposureError, match="comma-separated"):
         parse_exposures("10;100")
+    with pytest.raises(ExposureError, match="names no exposure"):
+        parse_exposures(",")
+    for workers in (0, -1, 1000):
+        with pytest.raises(EvalError, match=f"--workers must be between 1 and .*, got {workers}"):
+            sweep("pickbig", "mujoco", "dp", SMOKE, trials=1, workers=workers, progress=False,
+                  layout=Layout("smoke", root))
     with pytest.raises(ValueError, match="exposure must be"):
         parse_exposures("0,100")
     with pytest.raises(EvalError, match="srg train"):

@@ -19,6 +19,13 @@ BAD_PRESETS = [
     ("[policy]", 'precision = "fp8"\n\n[policy]', r"mine.toml.*\[perception\] precision.*auto, fp32, bf16.*fp8"),
     ("train_seeds = 1", "train_seeds = 1\nbackbone_width = 0.3", r"mine.toml.*backbone_width one of 1.0, 0.5, 0.25"),
     ('backbone = "resnet10"', 'backbone = "resnet50"', r"mine.toml.*backbone must be one of"),
+    # numbers below 1 that would divide by zero, train on nothing or stop the renderer
+    ("checkpoint_every = 2", "checkpoint_every = 0", r"mine.toml.*\[policy\] checkpoint_every must be at least 1, got 0"),
+    ("steps = 4", "steps = 0", r"mine.toml.*\[policy\] steps must be at least 1"),
+    ("batch = 2", "batch = 0", r"mine.toml.*\[policy\] batch must be at least 1"),
+    ("image_height = 60", "image_height = 0", r"mine.toml.*\[sim\] image_height must be at least 1"),
+    ("demos_per_task = 4", "demos_per_task = 0", r"mine.toml.*\[data\] demos_per_task must be at least 1"),
+    ("train_fraction = 0.5", "train_fraction = 1.0", r"mine.toml.*train_fraction must be between 0 and 1"),
     ("[policy]", 'training_images = "test_exposures"\n\n[policy]',
      r"mine.toml.*training_images.*nominal, exposure_sweep"),
     ("train_seeds = 1", "train_seeds = 0", r"mine.toml.*train_seeds.*at least 1"),
