@@ -16,6 +16,7 @@ import csv
 import fcntl
 import hashlib
 import io
+import math
 import os
 import shutil
 import time
@@ -92,12 +93,12 @@ class EpisodesFile:
         if self.bad_lines:
             shown = "; ".join(f"line {n}: {why}" for n, why in self.bad_lines[:10])
             more = f" (and {len(self.bad_lines) - 10} more)" if len(self.bad_lines) > 10 else ""
-            raise StoreError(f"{self.path}: {len(self.bad_lines)} row(s) do not parse: {shown}{more}; "
+            raise StoreError(f"{self.path}: {len(self.bad_lines)} row(s) are not valid episodes: {shown}{more}; "
                              "`srg eval ... --repair` drops them (keeping a backup beside the file)")
         return self
 
 
-def _parse_problem(row: dict) -> str | None:
+def _parse_problem(row: dict, names: dict[str, frozenset]) -> str | None:
     if None in row or any(v is None for v in row.values()):  # DictReader's marks of a short or long row
         given = sum(v is not None for k, v in row.items() if k is not None) + len(row.get(None) or [])
         return f"{given} fields where {len(EPISODE_FIELDS)} belong"
@@ -110,7 +111,63 @@ def _parse_problem(row: dict) -> str | None:
             return f"{field} = {row[field]!r} is not a number"
     if row["split"] not in SPLITS:
         return f"split = {row['split']!r} is not one of {', '.join(SPLITS)}"
+    return _range_problem(row, names)
+
+
+def _range_problem(row: dict, names: dict[str, frozenset]) -> str | None:
+    """Why a row that parses cannot be an episode: a value out of its range, or a name that is
+    not registered (a report would count it as it stands)."""
+    if row["tsr"] not in ("0", "1"):
+        return f"tsr = {row['tsr']!r} is not 0 or 1"
+    for field in ("train_seed", "trial", "seed", "grasp_attempts", "grasp_successes", "steps"):
+        if int(row[field]) < 0:
+            return f"{field} = {row[field]} is negative"
+    if row["air_closes"] != "" and int(row["air_closes"]) < 0:
+        return f"air_closes = {row['air_closes']} is negative"
+    if int(row["grasp_successes"]) > int(row["grasp_attempts"]):
+        return f"grasp_successes = {row['grasp_successes']} is more than grasp_attempts = {row['grasp_attempts']}"
+    exposure = float(row["exposure_ms"])
+    if not (math.isfinite(exposure) and exposure > 0):
+        return f"exposure_ms = {row['exposure_ms']!r} is not a positive number of milliseconds"
+    for field in ("sim_seconds", "wall_seconds"):
+        if not (math.isfinite(float(row[field])) and float(row[field]) >= 0):
+            return f"{field} = {row[field]!r} is not a duration"
+    for field, known in names.items():
+        if row[field] not in known:
+            return f"{field} = {row[field]!r} is not registered ({', '.join(sorted(known))})"
     return None
+
+
+def registered_names() -> dict[str, frozenset]:
+    """The names a row may carry: the tasks, simulators and variants registered now (a task or
+    variant file a user adds included)."""
+    from srg.sim import SIMULATORS
+    from srg.tasks import TASKS
+    from srg.variants import VARIANTS
+
+    sims = frozenset(SIMULATORS.names())
+    return {"task": frozenset(TASKS.names()), "sim": sims, "train_sim": sims, "variant": frozenset(VARIANTS.names())}
+
+
+def _file_problems(rows: list[tuple[int, dict]]) -> list[tuple[int, str]]:
+    """Rows that parse and are in range, but contradict the file: a cell (model, split, exposure,
+    trial) written twice (the later is the extra), or a model's rows of one split from two models
+    (a checkpoint hash other than its first row's: the rows of a retrained model replace the
+    old ones, `srg eval --fresh`, and are never mixed with them)."""
+    seen, first_hash, problems = set(), {}, []
+    for _, row in rows:
+        first_hash.setdefault((*(row[k] for k in MODEL_KEYS), row["split"]), row["checkpoint"])
+    for line, row in rows:
+        model = (*(row[k] for k in MODEL_KEYS), row["split"])
+        cell = (*model, canonical_exposure(row["exposure_ms"]), int(row["trial"]))
+        if cell in seen:
+            problems.append((line, f"the cell ({row['variant']}, {row['split']}, {row['exposure_ms']} ms, trial "
+                                   f"{row['trial']}) is written twice"))
+        elif row["checkpoint"] != first_hash[model]:
+            problems.append((line, f"checkpoint {row['checkpoint']} is not the model's of its other rows "
+                                   f"({first_hash[model]}): two models' rows mixed"))
+        seen.add(cell)
+    return problems
 
 
 def read_episodes(path: Path) -> EpisodesFile:
@@ -134,18 +191,21 @@ def read_episodes(path: Path) -> EpisodesFile:
             raise StoreError(f"{path}: not an episodes file: its columns {reader.fieldnames} are not "
                              f"{EPISODE_FIELDS}; write to another --out")
         defaults = OLDER_COLUMNS.get(header)
-        rows, bad = [], []
+        parsed, bad, names = [], [], registered_names()
         for row in reader:
             if defaults is not None and None not in row and None not in row.values():
                 row = {f: row[f] if f in row else defaults[f] for f in EPISODE_FIELDS}
-            problem = _parse_problem(row)
+            problem = _parse_problem(row, names)
             if problem:
                 bad.append((reader.line_num, problem))
             else:
-                rows.append(row)
+                parsed.append((reader.line_num, row))
     except csv.Error as e:
         raise StoreError(f"{path}: not readable as CSV ({e})") from None
-    return EpisodesFile(path, rows, bad, torn, defaults is not None)
+    contradicting = _file_problems(parsed)
+    dropped = {line for line, _ in contradicting}
+    bad = sorted(bad + contradicting)
+    return EpisodesFile(path, [row for line, row in parsed if line not in dropped], bad, torn, defaults is not None)
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -204,15 +264,6 @@ def _rewrite(path: Path, rows: list[dict]) -> None:
         w = csv.DictWriter(f, EPISODE_FIELDS)
         w.writeheader()
         w.writerows(rows)
-
-
-def duplicate_cells(rows: list[dict]) -> dict[tuple, int]:
-    """Cells (model keys, split, exposure, trial) that more than one row holds, with their counts."""
-    counts: dict[tuple, int] = {}
-    for r in rows:
-        key = (*(r[k] for k in MODEL_KEYS), r["split"], canonical_exposure(float(r["exposure_ms"])), int(r["trial"]))
-        counts[key] = counts.get(key, 0) + 1
-    return {k: n for k, n in counts.items() if n > 1}
 
 
 def model_rows(rows: list[dict], model: dict) -> list[dict]:

@@ -56,10 +56,14 @@ def reset_to(backend, task, seed, q=HOME_Q, settle=100):
 
 
 def blank_row(**fields) -> dict:
-    """An episodes.csv row that parses, every value zero but the split, with `fields` over it."""
+    """A valid episodes.csv row (a failed PickBig DP episode of the smoke preset at 100 ms, every
+    count zero), with `fields` over it."""
     from srg.store import EPISODE_FIELDS
 
-    return {f: "0" for f in EPISODE_FIELDS} | {"split": "test"} | fields
+    return {f: "0" for f in EPISODE_FIELDS} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
+                                               "variant": "dp", "preset": "smoke", "split": "test",
+                                               "exposure_ms": "100", "end_reason": "time_limit",
+                                               "checkpoint": "abc"} | fields
 
 
 def run_expert(env, seed, expert_cls=None, **expert_kwargs):

@@ -132,9 +132,7 @@ def write_rows(path: Path, rows: list[dict], tail: str = "") -> None:
 
 
 def a_row(**kw) -> dict:
-    return blank_row() | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
-                                              "variant": "dp", "preset": "smoke", "exposure_ms": "100",
-                                              "end_reason": "time_limit", "checkpoint": "abc"} | kw
+    return blank_row(**kw)
 
 
 def test_a_foreign_file_is_an_error_for_every_reader_and_stays_as_it_was(root):
@@ -197,12 +195,31 @@ def test_repeated_and_near_equal_exposures_are_one_cell(root):
     assert row["exposure_ms"] == "12.346"
 
 
-def test_the_report_refuses_duplicate_cells_naming_them(tmp_path):
+# a hand-edit of a valid file, and the reason a reader gives for the line it made invalid
+HAND_EDITS = [({"tsr": "2"}, "tsr = '2' is not 0 or 1"),
+              ({"trial": "-1"}, "trial = -1 is negative"),
+              ({"grasp_attempts": "1", "grasp_successes": "2"}, "grasp_successes = 2 is more than grasp_attempts = 1"),
+              ({"variant": "bogus"}, "variant = 'bogus' is not registered"),
+              ({"task": "pickmoon"}, "task = 'pickmoon' is not registered"),
+              ({"exposure_ms": "nan"}, "exposure_ms = 'nan' is not a positive number"),
+              ({"exposure_ms": "100.0"}, r"the cell \(dp, test, 100.0 ms, trial 0\) is written twice"),
+              ({"checkpoint": "another", "trial": "1"}, "checkpoint another is not the model's of its other rows")]
+
+
+@pytest.mark.parametrize("edit,why", HAND_EDITS, ids=[e[1].split(" ")[0] for e in HAND_EDITS])
+def test_a_hand_edited_row_is_refused_by_the_report_and_the_sweep_naming_its_line(tmp_path, edit, why):
     path = tmp_path / "results" / "smoke" / "mujoco" / "episodes.csv"
     path.parent.mkdir(parents=True)
-    write_rows(path, [a_row(trial="0"), a_row(trial="0", exposure_ms="100.0")])
-    with pytest.raises(StoreError, match=r"pickbig/mujoco/mujoco/dp/0/smoke/test at 100 ms, trial 0: 2 rows"):
+    valid = [a_row(trial="0"), a_row(trial="0", exposure_ms="10", checkpoint="abc")]
+    write_rows(path, valid)
+    assert read_rows(path) == valid  # a valid file reads as before
+    write_rows(path, [*valid, a_row(trial="0") | edit])
+    before = digest(path)
+    with pytest.raises(StoreError, match=f"line 4: {why}"):
         report("smoke", "mujoco", layout=Layout("smoke", tmp_path))
+    with pytest.raises(StoreError, match=f"line 4: {why}"):
+        prepare_for_append(path)  # what the sweep does first
+    assert digest(path) == before
 
 
 # ----------------------------------------------------------------------------- model identity

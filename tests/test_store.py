@@ -46,8 +46,8 @@ def test_dropping_a_model_keeps_the_other_models_rows(tmp_path):
     path = tmp_path / "episodes.csv"
     base = blank_row() | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
                                               "preset": "smoke", "exposure_ms": "100"}
-    for v in ("dp", "full", "dp"):
-        append_row(path, base | {"variant": v})
+    for v, trial in (("dp", "0"), ("full", "0"), ("dp", "1")):
+        append_row(path, base | {"variant": v, "trial": trial})
     kept = drop_model_rows(path, model_key("pickbig", "mujoco", "dp", "smoke"))
     assert [r["variant"] for r in kept] == ["full"] and [r["variant"] for r in read_rows(path)] == ["full"]
 
@@ -57,7 +57,8 @@ def test_a_first_protocol_file_is_read_as_validation_rows_and_upgraded_by_the_fi
 
     path = tmp_path / "episodes.csv"
     old = {f: "0" for f in EPISODE_FIELDS_V1} | {"task": "pickbig", "sim": "mujoco", "train_sim": "mujoco",
-                                                "variant": "dp", "preset": "cpu", "seed": "1000000"}
+                                                "variant": "dp", "preset": "cpu", "seed": "1000000",
+                                                "exposure_ms": "100"}
     path.write_text(",".join(EPISODE_FIELDS_V1) + "\n" + ",".join(old[f] for f in EPISODE_FIELDS_V1) + "\n")
     before = path.read_bytes()
     (row,) = read_rows(path)

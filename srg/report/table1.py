@@ -42,7 +42,7 @@ from srg.report.plots import plot_perception, plot_task
 from srg.report.render import (cells_csv, claims_markdown, perception_markdown, seeds_csv, table_csv, table_markdown,
                                table_tex)
 from srg.report.table import AVG, METRICS, Table, ordered_variants
-from srg.store import StoreError, duplicate_cells, read_rows
+from srg.store import read_rows
 from srg.undefined import finite_or_none, with_footnotes
 
 _write = write_text_atomic
@@ -59,14 +59,8 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
     episodes = Path(episodes or layout.episodes(sim))
     if not episodes.exists():
         raise FileNotFoundError(f"no episodes at {episodes}; run `srg eval --preset {preset} --sim {sim}` first")
-    every_row = read_rows(episodes)
+    every_row = read_rows(episodes)  # every row valid: in range, registered, one row and one model per cell
     rows = [r for r in every_row if r["split"] == split]
-    duplicates = duplicate_cells(rows)
-    if duplicates:
-        shown = "; ".join(f"{'/'.join(map(str, k[:7]))} at {k[7]:g} ms, trial {k[8]}: {n} rows"
-                          for k, n in list(duplicates.items())[:10])
-        raise StoreError(f"{episodes}: {len(duplicates)} cell(s) hold more than one row ({shown}); a table needs "
-                         "one row per cell")
     table = Table(rows, preset, sim)
     if table.n_rows == 0:
         own = [r for r in every_row if r["preset"] == preset and r["sim"] == sim]
