@@ -304,20 +304,15 @@ def _names(text: str | None, registry) -> list[str]:
 
 
 def cmd_pipeline(args) -> None:
-    from srg.pipeline.scheduler import PipelineStopped
     from srg.pipeline.stages import SweepBackend, run_pipeline
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
 
-    try:
-        result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
-                              _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
-                              allow_dirty=args.allow_dirty, device=args.device,
-                              backend=SweepBackend(args.backend, args.address, args.workers))
-    except PipelineStopped as e:
-        print(f"srg pipeline: {e}; its stages were stopped; run it again to continue", file=sys.stderr)
-        sys.exit(128 + e.signum)
+    result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
+                          _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
+                          allow_dirty=args.allow_dirty, device=args.device,
+                          backend=SweepBackend(args.backend, args.address, args.workers))
     if args.dry_run:
         est = result["estimate"]
         unknown = f"; no estimate yet for {', '.join(est['kinds_without_estimate'])}" if est["kinds_without_estimate"] else ""
@@ -342,13 +337,18 @@ def main(argv=None) -> int:
     from srg.data.demos import DemoLoadError
     from srg.pipeline.scheduler import PipelineError
     from srg.registry import UnknownNameError
+    from srg.signals import Stopped, stop_on_signals
     from srg.sim.base import SimUnavailableError
     from srg.store import StoreError
 
     args = build_parser().parse_args(argv)
     try:
-        _validate(args)
-        COMMANDS[args.command](args)
+        with stop_on_signals():
+            _validate(args)
+            COMMANDS[args.command](args)
+    except Stopped as e:  # what was written is whole (rows, checkpoints); a rerun continues from it
+        print(f"srg {args.command}: {e}; what it wrote is kept, run it again to continue", file=sys.stderr)
+        return 128 + e.signum
     except (UnknownNameError, SimUnavailableError, ValueError, FileNotFoundError, StoreError, ConfigError,
             PipelineError, DemoLoadError, ClusterError) as e:
         if _raised_by_srg(e):

@@ -115,6 +115,11 @@ def run_cells(spec: ModelSpec, cells: list, workers: int, on_outcome) -> None:
                     on_outcome(exposure_ms, trial, outcome)
                 if broken is not None:
                     break
+        except BaseException:  # an error or a signal (srg.signals): the running episodes are not waited for
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()
+            broken = broken or "stopped"  # the pool's queues are not drained: shut down without waiting
+            raise
         finally:
             pool.shutdown(wait=broken is None, cancel_futures=True)
         if broken is not None:

@@ -76,6 +76,36 @@ def test_a_killed_sweep_resumes_with_every_row_exactly_once(root):
     assert sorted(cells) == sorted((e, t) for e in ("10", "60", "100") for t in ("0", "1"))
 
 
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP], ids=lambda s: s.name)
+def test_a_signal_stops_the_sweep_and_its_workers_with_one_line_and_a_rerun_finishes_it(root, signum):
+    out = root / f"signalled-{signum.name}.csv"
+    cmd = [sys.executable, "-m", "srg", "eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp",
+           "--preset", "smoke", "--exposures", "10,60,100", "--trials", "3", "--workers", "2", "--out", str(out),
+           "--root", str(root)]
+    proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and (not out.exists() or len(read_rows(out)) < 1):
+        time.sleep(0.2)
+    proc.send_signal(signum)  # the command alone, as `kill`, a batch system or a closed terminal sends it
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signum
+    assert err.decode().strip().splitlines()[-1] == \
+        f"srg eval: stopped by {signum.name}; what it wrote is kept, run it again to continue"
+    gone = time.time() + 10
+    while time.time() < gone:  # its spawn workers and their resource tracker go with it
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(proc.pid, 0)
+    assert 1 <= len(read_rows(out)) < 9
+    subprocess.run(cmd, cwd=root, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=300)
+    cells = [(r["exposure_ms"], r["trial"]) for r in read_rows(out)]
+    assert sorted(cells) == sorted((e, t) for e in ("10", "60", "100") for t in ("0", "1", "2"))
+
+
 def test_rows_of_another_checkpoint_are_not_mixed_in(root):
     out, layout = root / "stale.csv", Layout("smoke", root)
     sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False,

@@ -171,7 +171,7 @@ def test_sigterm_stops_the_pipeline_and_its_stages_and_logs_them(tmp_path):
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)  # the pipeline alone, as a batch system's time limit sends it
     _, err = proc.communicate(timeout=60)
-    assert b"PipelineStopped: stopped by SIGTERM" in err
+    assert b"srg.signals.Stopped: stopped by SIGTERM" in err  # the Scheduler alone: no cli to print one line
     time.sleep(0.5)
     with pytest.raises(ProcessLookupError):  # the 30 s stage went with it
         os.killpg(proc.pid, 0)

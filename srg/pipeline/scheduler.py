@@ -8,16 +8,15 @@ child on a signal. It knows nothing of srg's commands (`srg.pipeline.stages` bui
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
 from srg.pipeline.events import ALIVE_SECONDS, finished_seconds_by_kind, read_event_log
+from srg.signals import raise_stopped_on_signals
 
 # What starts first among stages that are ready at the same time (lower first). Demos and
 # perception come before training: a model's cross-simulator sweep reads the other simulator's
@@ -48,15 +47,6 @@ class Stage:
 
 class PipelineError(RuntimeError):
     pass
-
-
-class PipelineStopped(BaseException):
-    """The pipeline was told to stop (SIGTERM, SIGHUP: a batch system's time limit, a closed
-    terminal): its stages were stopped and logged, and a run started again continues them."""
-
-    def __init__(self, signum: int):
-        super().__init__(f"stopped by {signal.Signals(signum).name}")
-        self.signum = signum
 
 
 @dataclass
@@ -151,21 +141,6 @@ def _fmt_seconds(s: float | None) -> str:
 
 
 
-STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
-
-
-def _stop_on_signals() -> dict:
-    """Make SIGTERM and SIGHUP stop a run as Ctrl-C does (its stages terminated and logged);
-    returns the handlers to put back. Signals reach only the main thread's handlers."""
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-
-    def stop(signum, frame):
-        raise PipelineStopped(signum)
-
-    return {signum: signal.signal(signum, stop) for signum in STOP_SIGNALS}
-
-
 class Scheduler:
     """Runs a plan's stages as processes, at most `cores` cores at a time. Its event log
     (`pipeline.log`, appended; `read_event_log` parses it) is what a run is timed from: "plan"
@@ -210,7 +185,7 @@ class Scheduler:
         bar = tqdm(total=len(todo), desc="pipeline", unit="stage", disable=not self.show_progress,
                    bar_format="{desc} {n_fmt}/{total_fmt} stages {elapsed}{postfix}", file=sys.stderr)
         last_status, last_alive = 0.0, time.perf_counter()
-        handlers = _stop_on_signals()
+        restore_handlers = raise_stopped_on_signals()  # SIGTERM, SIGHUP, Ctrl-C: its stages are stopped, logged
         try:
             while pending or running:
                 for name, r in list(running.items()):
@@ -264,8 +239,7 @@ class Scheduler:
                 self._event("stopped", r.stage.name)
             raise
         finally:
-            for signum, handler in handlers.items():
-                signal.signal(signum, handler)
+            restore_handlers()
             bar.close()
             result.wall_seconds = time.perf_counter() - t0
             self._event("end", json.dumps(result.to_dict()))
