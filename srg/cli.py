@@ -3,6 +3,7 @@ their last stdout line; progress bars and logs go to stderr."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import sys
@@ -356,6 +357,12 @@ def main(argv=None) -> int:
         else:
             print(f"srg {args.command}: error: {_library_error(args, e)}", file=sys.stderr)
         return 2
+    except OSError as e:
+        if (why := filesystem_error(e)) is None:
+            print(f"srg {args.command}: error: {_library_error(args, e)}", file=sys.stderr)
+        else:
+            print(f"srg {args.command}: error: {why}", file=sys.stderr)
+        return 2
     except Exception as e:  # noqa: BLE001 - anything else is a bug: one line, and the traceback kept
         print(f"srg {args.command}: error: {_library_error(args, e)}", file=sys.stderr)
         return 2
@@ -363,6 +370,24 @@ def main(argv=None) -> int:
 
 
 SRG_PACKAGE = Path(__file__).resolve().parent
+# what the machine's filesystem refused, and what to do about it (files are written whole:
+# rows appended one at a time, checkpoints and reports through a temporary file)
+FILESYSTEM_ERRORS = {errno.ENOSPC: "no space left on its device; free some and run it again (what was written is "
+                                   "whole)",
+                     errno.EDQUOT: "the disk quota is used up; free some and run it again (what was written is whole)",
+                     errno.EROFS: "the filesystem is read-only; give a writable --root (or --out)",
+                     errno.EISDIR: "is a directory where a file belongs; name a file",
+                     errno.ENOTDIR: "a part of the path is a file where a directory belongs",
+                     errno.EACCES: "permission denied; give a --root (or --out) this user can write",
+                     errno.EPERM: "operation not permitted; give a --root (or --out) this user can write"}
+
+
+def filesystem_error(e: OSError) -> str | None:
+    """One line for an OSError of the filesystem, naming the path; None for any other."""
+    what = FILESYSTEM_ERRORS.get(e.errno)
+    if what is None:
+        return None
+    return f"{e.filename}: {what}" if e.filename else what[0].upper() + what[1:]
 
 
 def _frames(e: BaseException) -> list:

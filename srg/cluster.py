@@ -30,6 +30,7 @@ BACKENDS = ("local", "ray")
 INSTALL_HINT = "the ray backend needs Ray: pip install -e '.[cluster]'"
 RENDER_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM")  # what a node's actors render with
 WORKER_NICENESS_ENV = "RAY_worker_niceness"  # read by the raylet a local Ray starts
+AUTH_MODE_ENV = "RAY_AUTH_MODE"  # Ray's client authentication: "token" (its default) or "disabled"
 
 
 class ClusterError(RuntimeError):
@@ -48,6 +49,18 @@ def import_ray():
     return ray
 
 
+def _require_token_auth() -> None:
+    """A Ray that srg starts asks every client for its token: its servers listen on the node's
+    network address (ray.init turns a loopback address into it), and without the token anyone
+    who reaches that address could run code in it."""
+    mode = os.environ.get(AUTH_MODE_ENV, "token")
+    if mode != "token":
+        raise ClusterError(f"{AUTH_MODE_ENV}={mode}: srg starts a local Ray only with token authentication, since "
+                           "its servers listen on this machine's network address; unset it, or start a Ray you "
+                           "secure yourself and pass --address")
+    os.environ[AUTH_MODE_ENV] = mode
+
+
 def connect(address: str | None = None, num_cpus: int | None = None):
     """Ray, initialised: the running session if there is one, else the cluster at `address`
     (`auto`: the one this node belongs to), else a local one with `num_cpus` CPUs. Returns
@@ -64,6 +77,7 @@ def connect(address: str | None = None, num_cpus: int | None = None):
             # Ray runs its workers at niceness 15, as background work; here they are the work, and
             # beside any busy process (a training) they would all but stop
             os.environ.setdefault(WORKER_NICENESS_ENV, "0")
+            _require_token_auth()
             ray.init(num_cpus=num_cpus, **kwargs)
     except (ConnectionError, RuntimeError, ValueError) as e:
         raise ClusterError(f"cannot start or reach Ray{f' at {address}' if address else ''}: {e}") from e

@@ -163,3 +163,24 @@ def test_srgs_own_errors_keep_their_message(tmp_path, capsys):
     assert main(["report", "--preset", "smoke", "--sim", "mujoco", "--root", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("srg report: error: no episodes at") and "srg eval" in err
+
+
+def test_the_filesystem_refusing_a_write_is_one_line_naming_the_path(tmp_path):
+    # --out naming a directory: IsADirectoryError from the store, one line that says what to do
+    out = tmp_path / "a_directory"
+    out.mkdir()
+    p = subprocess.run([sys.executable, "-m", "srg", "report", "--preset", "smoke", "--sim", "mujoco",
+                        "--episodes", str(out), "--root", str(tmp_path)], capture_output=True, text=True)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert str(out) in p.stderr and "Traceback" not in p.stderr
+
+
+def test_every_filesystem_error_srg_names_has_its_line():
+    import errno
+    import os
+
+    from srg.cli import FILESYSTEM_ERRORS, filesystem_error
+
+    for code, what in FILESYSTEM_ERRORS.items():
+        assert filesystem_error(OSError(code, os.strerror(code), "/data/x.csv")) == f"/data/x.csv: {what}"
+    assert filesystem_error(OSError(errno.ECONNREFUSED, "refused")) is None  # not the filesystem's: a bug's path

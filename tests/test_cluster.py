@@ -71,6 +71,24 @@ def test_a_missing_ray_says_how_to_install_it(monkeypatch):
         import_ray()
 
 
+def test_a_local_ray_srg_starts_asks_its_clients_for_a_token(monkeypatch, local_ray):
+    import os
+
+    from srg.cluster import connect
+
+    # its servers listen on this machine's network address: without the token, anyone who
+    # reaches it could run code; the Ray the fixture started through srg requires it
+    assert local_ray.is_initialized() and os.environ["RAY_AUTH_MODE"] == "token"
+    local_ray.shutdown()
+    try:
+        monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
+        with pytest.raises(ClusterError, match="RAY_AUTH_MODE=disabled: srg starts a local Ray only with token"):
+            connect(num_cpus=1)
+    finally:
+        monkeypatch.setenv("RAY_AUTH_MODE", "token")
+        connect(num_cpus=2)  # the module's other tests go on with a local Ray
+
+
 def test_address_without_the_ray_backend_is_an_error(capsys):
     from srg.cli import main
 
