@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("list", help="tasks, simulators, presets and exposures")
+    _add_common(p, task=False, sim=False, preset=False, seed=False)  # --root, taken as every command takes it
     
     p = sub.add_parser("expert", help="run the scripted expert and report TSR/GSR")
     _add_common(p)

@@ -184,3 +184,10 @@ def test_every_filesystem_error_srg_names_has_its_line():
     for code, what in FILESYSTEM_ERRORS.items():
         assert filesystem_error(OSError(code, os.strerror(code), "/data/x.csv")) == f"/data/x.csv: {what}"
     assert filesystem_error(OSError(errno.ECONNREFUSED, "refused")) is None  # not the filesystem's: a bug's path
+
+
+def test_list_takes_the_root_every_command_takes(tmp_path, capsys):
+    from srg.cli import main
+
+    assert main(["list", "--root", str(tmp_path)]) == 0
+    assert '"tasks"' in capsys.readouterr().out

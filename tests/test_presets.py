@@ -54,6 +54,9 @@ def test_bad_preset_files_name_the_file_and_key(tmp_path):
     f.write_text("name = [")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_preset(f)
+    f.write_bytes(b'name = "mine"\n# caf\xe9 in Latin-1\n')
+    with pytest.raises(ConfigError, match=r"mine.toml: not UTF-8 text"):
+        load_preset(f)
 
 
 def test_an_extending_preset_changes_only_what_it_sets(tmp_path):
