@@ -147,7 +147,9 @@ def read_state(path: Path, device: str = "cpu", mmap: bool = False) -> dict:
     except FileNotFoundError:
         raise
     except Exception as e:  # torch raises RuntimeError, EOFError, UnpicklingError, ... for a damaged file
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e}); "
+        # torch's own message runs to several lines of advice about weights_only: its first line says what failed
+        first = next((line.strip() for line in str(e).splitlines() if line.strip()), "no message")[:200]
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {first}); "
                               "train it again") from e
 
 

@@ -74,8 +74,9 @@ def test_a_model_that_cannot_load_is_one_error_naming_the_file(root, broken):
     before = digest(path)
     variant = "dp" if broken.startswith("dp") else "graspprompt"
     t0 = time.perf_counter()
-    with pytest.raises(EvalError, match=broken.split("/")[1]):
+    with pytest.raises(EvalError, match=broken.split("/")[1]) as raised:
         once(root, variant)
+    assert "\n" not in str(raised.value)  # one line, not torch's paragraphs of advice
     assert time.perf_counter() - t0 < 60  # checked in the parent, before any worker starts
     assert not (root / "results" / "smoke" / "mujoco" / "episodes.csv").exists()
     assert digest(path) == before
