@@ -30,7 +30,7 @@ BACKENDS = ("local", "ray")
 INSTALL_HINT = "the ray backend needs Ray: pip install -e '.[cluster]'"
 RENDER_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM")  # what a node's actors render with
 WORKER_NICENESS_ENV = "RAY_worker_niceness"  # read by the raylet a local Ray starts
-AUTH_MODE_ENV = "RAY_AUTH_MODE"  # Ray's client authentication: "token" (its default) or "disabled"
+AUTH_MODE_ENV = "RAY_AUTH_MODE"  # Ray's client authentication: "token" (its default, unset) or "disabled"
 
 
 class ClusterError(RuntimeError):
@@ -53,12 +53,13 @@ def _require_token_auth() -> None:
     """A Ray that srg starts asks every client for its token: its servers listen on the node's
     network address (ray.init turns a loopback address into it), and without the token anyone
     who reaches that address could run code in it."""
+    # set here it would reach the servers Ray starts and not the driver's client, which read its
+    # configuration when ray was imported: only a choice against it is refused
     mode = os.environ.get(AUTH_MODE_ENV, "token")
     if mode != "token":
         raise ClusterError(f"{AUTH_MODE_ENV}={mode}: srg starts a local Ray only with token authentication, since "
                            "its servers listen on this machine's network address; unset it, or start a Ray you "
                            "secure yourself and pass --address")
-    os.environ[AUTH_MODE_ENV] = mode
 
 
 def connect(address: str | None = None, num_cpus: int | None = None):

@@ -78,14 +78,14 @@ def test_a_local_ray_srg_starts_asks_its_clients_for_a_token(monkeypatch, local_
 
     # its servers listen on this machine's network address: without the token, anyone who
     # reaches it could run code; the Ray the fixture started through srg requires it
-    assert local_ray.is_initialized() and os.environ["RAY_AUTH_MODE"] == "token"
+    assert local_ray.is_initialized() and os.environ.get("RAY_AUTH_MODE", "token") == "token"
     local_ray.shutdown()
     try:
         monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
         with pytest.raises(ClusterError, match="RAY_AUTH_MODE=disabled: srg starts a local Ray only with token"):
             connect(num_cpus=1)
     finally:
-        monkeypatch.setenv("RAY_AUTH_MODE", "token")
+        monkeypatch.delenv("RAY_AUTH_MODE")
         connect(num_cpus=2)  # the module's other tests go on with a local Ray
 
 
