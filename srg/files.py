@@ -46,6 +46,18 @@ def _alive(pid: int) -> bool:
 
 
 @contextmanager
+def naming(path: Path):
+    """Within the block, an OSError that names no file (a write that found no space, a flush on
+    a read-only mount) names `path`, as open's own errors do: its message is what a user sees."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is None and e.errno is not None:
+            raise type(e)(e.errno, e.strerror, str(path)) from e
+        raise
+
+
+@contextmanager
 def atomic_path(path: Path):
     """Yields the temporary path to write to; renames it over `path` when the block succeeds
     and removes it when the block raises."""
@@ -54,10 +66,11 @@ def atomic_path(path: Path):
     remove_stale_temporaries(path)
     tmp = temporary_path(path)
     try:
-        yield tmp
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        with naming(path):
+            yield tmp
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
 

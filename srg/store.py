@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from srg.exposures import canonical_exposure
-from srg.files import atomic_open
+from srg.files import atomic_open, naming
 
 EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "train_seed", "preset", "split", "exposure_ms", "trial",
                   "seed", "placement", "target", "tsr", "grasp_attempts", "grasp_successes", "air_closes", "steps",
@@ -330,7 +330,7 @@ def append_row(path: Path, row: dict, fields: list[str] = EPISODE_FIELDS) -> Non
     default)."""
     line = io.StringIO(newline="")
     writer = csv.DictWriter(line, fields)
-    with _file_lock(path), open(path, "a+b") as f:
+    with naming(path), _file_lock(path), open(path, "a+b") as f:
         _drop_torn_tail(f)
         f.seek(0, os.SEEK_END)
         if f.tell() == 0:

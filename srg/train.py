@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from srg.files import atomic_open, write_json_atomic
+from srg.files import atomic_open, naming, write_json_atomic
 from srg.layout import Layout, tasks_key
 from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
@@ -242,7 +242,7 @@ def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path 
         _drop_log_rows_from(log_path, step)  # a run killed between checkpoints logged steps it redoes now
     last = p.steps if stop_after is None else min(p.steps, stop_after)
     losses = []
-    with open(log_path, mode, newline="") as f:
+    with naming(log_path), open(log_path, mode, newline="") as f:
         log = csv.writer(f)
         if mode == "w":
             log.writerow(LOG_FIELDS)

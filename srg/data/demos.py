@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from srg.data.labels import grasp_labels
-from srg.files import atomic_open, write_json_atomic
+from srg.files import atomic_open, naming, write_json_atomic
 from srg.provenance import provenance
 
 DEPTH_SCALE = 1e-4  # metres per stored uint16 unit: 0.1 mm resolution up to 6.5 m
@@ -201,7 +201,7 @@ def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(
         physics=env.backend.physics_parameters()))
     t_start = time.perf_counter()
     try:
-        with open(manifest_path, "a", newline="") as mf:
+        with naming(manifest_path), open(manifest_path, "a", newline="") as mf:
             writer = csv.DictWriter(mf, fieldnames=MANIFEST_FIELDS)
             if new_file:
                 writer.writeheader()
