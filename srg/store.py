@@ -170,10 +170,12 @@ def _file_problems(rows: list[tuple[int, dict]]) -> list[tuple[int, str]]:
     return problems
 
 
-def read_episodes(path: Path) -> EpisodesFile:
+def read_episodes(path: Path, registered: bool = True) -> EpisodesFile:
     """Read an episodes file; never writes. A file whose header is not the episode columns (of
     today, or of an older version: its rows are read with `OLDER_COLUMNS`' defaults) is an error
-    naming it (nothing is read or changed); a torn last line is left out."""
+    naming it (nothing is read or changed); a torn last line is left out. `registered=False`
+    accepts names that are not registered today: a committed probe's rows of a variant file
+    that was not kept, read as a record, never counted into a table."""
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         return EpisodesFile(path, [], [], False)
@@ -191,7 +193,7 @@ def read_episodes(path: Path) -> EpisodesFile:
             raise StoreError(f"{path}: not an episodes file: its columns {reader.fieldnames} are not "
                              f"{EPISODE_FIELDS}; write to another --out")
         defaults = OLDER_COLUMNS.get(header)
-        parsed, bad, names = [], [], registered_names()
+        parsed, bad, names = [], [], registered_names() if registered else {}
         for row in reader:
             if defaults is not None and None not in row and None not in row.values():
                 row = {f: row[f] if f in row else defaults[f] for f in EPISODE_FIELDS}
@@ -208,10 +210,10 @@ def read_episodes(path: Path) -> EpisodesFile:
     return EpisodesFile(path, [row for line, row in parsed if line not in dropped], bad, torn, defaults is not None)
 
 
-def read_rows(path: Path) -> list[dict]:
-    """The rows of an episodes file, for readers: never writes; rows that do not parse are an
-    error listing their lines."""
-    return read_episodes(path).check().rows
+def read_rows(path: Path, registered: bool = True) -> list[dict]:
+    """The rows of an episodes file, for readers: never writes; rows that are not valid
+    episodes are an error listing their lines (`registered`: as `read_episodes`)."""
+    return read_episodes(path, registered).check().rows
 
 
 @contextmanager

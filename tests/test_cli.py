@@ -113,7 +113,7 @@ def test_bench_train_takes_a_precision_and_refuses_an_unknown_one(tmp_path):
 
     smoke = PRESETS.get("smoke")
     assert _with_precision(smoke, "bf16").policy.precision == "bf16" and _with_precision(smoke, None) is smoke
-    with pytest.raises(ValueError, match="precision must be one of fp32, bf16"):
+    with pytest.raises(ValueError, match="precision must be one of auto, fp32, bf16"):
         bench_train(smoke, precision="fp16", layout=Layout("smoke", tmp_path))
     p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--precision", "fp16",
                         "--root", str(tmp_path)], capture_output=True, text=True, cwd=tmp_path, timeout=300)

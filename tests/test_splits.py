@@ -55,7 +55,7 @@ def test_no_committed_row_outside_the_test_split_holds_a_test_seed():
     files = committed_episode_files()
     assert files, "the repository's committed sweeps were not found"
     for path in files:
-        for r in read_rows(path):
+        for r in read_rows(path, registered=False):  # probes' rows of variant files not kept included
             # a first-protocol row is read as val: it was made on what is now the validation range
             assert split_of_seed(int(r["seed"])) == r["split"], (path, r["variant"], r["seed"], r["split"])
 
