@@ -319,8 +319,9 @@ def _advance(root: Path, the_plan: dict, trainings: list[tuple], at_once: int) -
 
 # ---------------------------------------------------------------------------- collect
 def collect(root: Path, dest: Path = RESULTS) -> dict:
-    """What is committed: the plan, every rung's rows (one CSV), val TSR per rung with Wilson
-    intervals over its episodes, the loss curves (mean per 100 steps), the step seconds each
+    """What is committed: the plan, every rung's rows (rung_rows.csv: episodes.csv's columns and
+    the rung's step, named so that no reader of episodes files takes it for one), val TSR per
+    rung with Wilson intervals over its episodes, the loss curves (mean per 100 steps), the step seconds each
     training logged and the machines it ran on. A rung's CPU-hours are its steps at the step
     time `plan` measured (the budget's unit); the logged step time, which the host's other
     work inflates, is reported beside it."""
@@ -372,7 +373,7 @@ def collect(root: Path, dest: Path = RESULTS) -> dict:
                                     "exposure_ms": "all" if exposure is None else f"{exposure:g}", "episodes": n,
                                     "successes": k, "tsr": round(k / n, 4), "ci_low": round(ci.low, 4),
                                     "ci_high": round(ci.high, 4)})
-    for name, part in (("episodes.csv", episodes), ("val_tsr.csv", tsr), ("loss.csv", loss)):
+    for name, part in (("rung_rows.csv", episodes), ("val_tsr.csv", tsr), ("loss.csv", loss)):
         if part:
             _write_csv(dest / name, part)
     summary = {"trainings": trainings, "winner": winner(root, the_plan),

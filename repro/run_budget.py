@@ -14,7 +14,7 @@ Unit costs, each from a committed file:
 - a 200-episode sweep on two workers: the mean episode seconds of the v2 run's rows per
   simulator, task, variant and own or other simulator (`results/cpu/<sim>/episodes.csv`,
   machines with bfloat16 hardware mostly), times this machine's factor: the study's own
-  MuJoCo PickBig validation episodes of DP and full (`results/checks/convergence/episodes.csv`)
+  MuJoCo PickBig validation episodes of DP and full (`results/checks/convergence/rung_rows.csv`)
   over the v2 rows of the same three, so that the sweep is costed on the study's machine;
 - demos, the two perception models side by side and their evaluations: the study's own stages,
   from its pipeline event log (`results/checks/convergence/inputs_pipeline.log`), the same for
@@ -58,22 +58,30 @@ def v2_episode_seconds(results: Path = ROOT / "results" / "cpu") -> dict:
     return {k: _mean(v) for k, v in walls.items()}
 
 
-def machine_factor(v2: dict, study: Path = STUDY) -> dict:
-    """This machine's episode time over the v2 run's, on the episodes both have (MuJoCo PickBig,
-    DP and full, own simulator): None where the study has evaluated nothing yet."""
-    path = study / "episodes.csv"
-    if not path.exists():
-        return {"factor": None, "why": f"{path} does not exist yet"}
-    walls = defaultdict(list)
+def seconds_per_step(path: Path, keep=lambda r: True) -> dict:
+    """{variant: wall seconds per control step} of an episodes file's rows: per step, since a
+    failing episode runs to its time limit and a young model's episodes fail."""
+    wall, steps = defaultdict(float), defaultdict(int)
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
-            walls[r["variant"]].append(float(r["wall_seconds"]))
-    here = {v: _mean(w) for v, w in walls.items()}
-    there = {v: v2[("mujoco", True, "pickbig", v)] for v in here}
-    return {"factor": round(_mean([here[v] for v in here]) / _mean([there[v] for v in here]), 3),
-            "episodes_here": sum(len(w) for w in walls.values()),
-            "seconds_here": {v: round(s, 2) for v, s in here.items()},
-            "seconds_v2": {v: round(s, 2) for v, s in there.items()}}
+            if keep(r):
+                wall[r["variant"]] += float(r["wall_seconds"])
+                steps[r["variant"]] += int(r["steps"])
+    return {v: wall[v] / steps[v] for v in wall if steps[v]}
+
+
+def machine_factor(study: Path = STUDY, results: Path = ROOT / "results" / "cpu") -> dict:
+    """This machine's seconds per control step over the v2 run's, on the episodes both have
+    (MuJoCo PickBig, DP and full, own simulator); None where the study has evaluated nothing."""
+    path = study / "rung_rows.csv"
+    if not path.exists():
+        return {"factor": None, "why": f"{path} does not exist yet"}
+    here = seconds_per_step(path)
+    there = seconds_per_step(results / "mujoco" / "episodes.csv",
+                             lambda r: r["train_sim"] == "mujoco" and r["task"] == "pickbig" and r["variant"] in here)
+    return {"factor": round(_mean([here[v] / there[v] for v in here]), 3),
+            "seconds_per_step_here": {v: round(s, 4) for v, s in here.items()},
+            "seconds_per_step_v2": {v: round(s, 4) for v, s in there.items()}}
 
 
 def stage_seconds(study: Path = STUDY) -> dict:
@@ -95,14 +103,18 @@ def unit_costs(study: Path = STUDY) -> dict:
     return {"step_seconds": {c["width"]: c["step_seconds"] for c in plan["configs"].values()},
             "study_cpu": plan["cpu"], "study_machine": plan["machine"],
             "episode_seconds_v2": {"|".join(map(str, k)): round(s, 3) for k, s in sorted(v2.items())},
-            "machine": machine_factor(v2, study), "stages": stage_seconds(study), "_v2": v2}
+            "machine": machine_factor(study), "stages": stage_seconds(study), "_v2": v2}
 
 
-def design(name: str, costs: dict, width: float, steps: int, seeds: int, tasks=TASKS, cross: bool = True) -> dict:
+def design(name: str, costs: dict, width: float, steps: int | dict, seeds: int, tasks=TASKS,
+           cross: bool = True) -> dict:
     """Hours of one design on the 2-core machine: trainings two at a time, sweeps on two workers,
-    the inputs' stages as the study ran them, one task and simulator after another."""
+    the inputs' stages as the study ran them, one task and simulator after another. `steps`:
+    every training's, or {"dp": n, "full": m} (every variant but DP trains as long as full)."""
     step = costs["step_seconds"][width]
-    train = sum(steps * step["dp" if v == "dp" else "full"] for v in VARIANTS) * seeds * len(tasks) * len(SIMS)
+    steps_of = steps if isinstance(steps, dict) else {"dp": steps, "full": steps}
+    train = sum(steps_of[k] * step[k] for k in ("dp" if v == "dp" else "full" for v in VARIANTS))
+    train *= seeds * len(tasks) * len(SIMS)
     factor = costs["machine"]["factor"] or 1.0
     sweep = 0.0
     for sim in SIMS:  # the simulator swept in
@@ -112,7 +124,7 @@ def design(name: str, costs: dict, width: float, steps: int, seeds: int, tasks=T
                     sweep += costs["_v2"][(sim, own, task, v)] * factor * EPISODES / WORKERS * seeds
     inputs = sum(costs["stages"].values()) * len(tasks) * len(SIMS)
     hours = {"training": train / TRAIN_JOBS / 3600, "sweeps": sweep / 3600, "inputs": inputs / 3600}
-    return {"design": name, "width": width, "steps": steps, "seeds": seeds, "tasks": list(tasks),
+    return {"design": name, "width": width, "steps": steps_of, "seeds": seeds, "tasks": list(tasks),
             "cross_sim_sweeps": cross, "trainings": len(VARIANTS) * seeds * len(tasks) * len(SIMS),
             **{f"{k}_hours": round(h, 1) for k, h in hours.items()}, "total_hours": round(sum(hours.values()), 1)}
 
@@ -120,15 +132,13 @@ def design(name: str, costs: dict, width: float, steps: int, seeds: int, tasks=T
 def designs(costs: dict, study: Path = STUDY) -> list[dict]:
     plan = json.loads((study / "plan.json").read_text())
     out = [design("the cpu preset as it was (resnet18 w1.0, 4000 steps), 3 seeds", costs, 1.0, 4000, 3)]
-    for c in plan["configs"].values():
-        budget = max(c["steps"].values())
-        out.append(design(f"resnet18 w{c['width']:g} at the study's budget ({budget} steps), 3 seeds",
-                          costs, c["width"], budget, 3))
-        out.append(design(f"resnet18 w{c['width']:g}, {budget} steps, 1 seed", costs, c["width"], budget, 1))
-        out.append(design(f"resnet18 w{c['width']:g}, {budget} steps, 3 seeds, own simulator only",
-                          costs, c["width"], budget, 3, cross=False))
-        out.append(design(f"resnet18 w{c['width']:g}, {budget} steps, 3 seeds, PickBig only",
-                          costs, c["width"], budget, 3, tasks=("pickbig",)))
+    for c in plan["configs"].values():  # the study's budget: the same core-hours for every training
+        budget, w = c["steps"], f"resnet18 w{c['width']:g}"
+        at = f"the study's budget (DP {budget['dp']}, the others {budget['full']} steps)"
+        out.append(design(f"{w} at {at}, 3 seeds", costs, c["width"], budget, 3))
+        out.append(design(f"{w} at {at}, 1 seed", costs, c["width"], budget, 1))
+        out.append(design(f"{w} at {at}, 3 seeds, own simulator only", costs, c["width"], budget, 3, cross=False))
+        out.append(design(f"{w} at {at}, 3 seeds, PickBig only", costs, c["width"], budget, 3, tasks=("pickbig",)))
     return out
 
 

@@ -67,7 +67,7 @@ def test_the_study_plans_trains_rung_by_rung_evaluates_each_on_val_seeds_and_col
     assert all(float(r["ci_low"]) <= float(r["tsr"]) <= float(r["ci_high"]) for r in tsr)
     assert "done     perception" in (dest / "inputs_pipeline.log").read_text()  # the inputs' stage times
     assert (dest / "val_tsr.png").stat().st_size > 0 and (dest / "loss.csv").exists() is False  # < 100 steps
-    with open(dest / "episodes.csv", newline="") as f:
+    with open(dest / "rung_rows.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == len(rows)
 
 

@@ -18,11 +18,12 @@ def study(tmp_path):
                                       "step_seconds": {"dp": 0.8, "full": 1.2}}}
     (tmp_path / "plan.json").write_text(json.dumps({"configs": configs, "cpu": {"capability": "AVX2"},
                                                      "machine": "test"}))
-    v2 = rb.v2_episode_seconds()
-    with open(tmp_path / "episodes.csv", "w", newline="") as f:  # twice the v2 run's episode time
-        w = csv.DictWriter(f, ["variant", "wall_seconds"])
+    v2 = rb.seconds_per_step(rb.ROOT / "results" / "cpu" / "mujoco" / "episodes.csv",
+                             lambda r: r["train_sim"] == "mujoco" and r["task"] == "pickbig")
+    with open(tmp_path / "rung_rows.csv", "w", newline="") as f:  # twice the v2 run's seconds a step
+        w = csv.DictWriter(f, ["variant", "wall_seconds", "steps"])
         w.writeheader()
-        w.writerows([{"variant": v, "wall_seconds": 2 * v2[("mujoco", True, "pickbig", v)]} for v in ("dp", "full")])
+        w.writerows([{"variant": v, "wall_seconds": 2 * v2[v] * 150, "steps": 150} for v in ("dp", "full")])
     (tmp_path / "inputs_pipeline.log").write_text(
         "2026-12-22T09:00:00 plan     3 to run, 0 done: -\n"
         "2026-12-22T09:00:00 start    demos mujoco/pickbig on 1 core(s): x\n"
@@ -51,5 +52,8 @@ def test_a_designs_hours_follow_from_the_unit_costs(study):
     assert own["sweeps_hours"] < three["sweeps_hours"] and own["training_hours"] == three["training_hours"]
     assert rb.design("narrow", costs, 0.25, 4000, 3)["training_hours"] == pytest.approx(three["training_hours"] / 5,
                                                                                         abs=0.2)
+    budget = rb.design("budget", costs, 0.25, {"dp": 30000, "full": 20000}, 1)  # the same core-hours each
+    assert budget["training_hours"] == pytest.approx(round(6 * (30000 * 0.8 + 4 * 20000 * 1.2) / 2 / 3600, 1))
     names = [d["design"] for d in rb.designs(costs, study)]
-    assert len(names) == 1 + 4 * 2 and any("w0.25 at the study's budget (30000 steps)" in n for n in names)
+    assert len(names) == 1 + 4 * 2 and any("w0.25 at the study's budget (DP 30000, the others 20000" in n
+                                           for n in names)
