@@ -27,6 +27,23 @@ def pickbig_backends():
         b.close()
 
 
+def process_group_gone(pgid: int, within: float) -> bool:
+    """Whether every process of the group `pgid` (a command started with start_new_session=True,
+    and all it started) has exited within `within` seconds."""
+    import os
+    import time
+
+    deadline = time.time() + within
+    while True:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        if time.time() > deadline:
+            return False
+        time.sleep(0.2)
+
+
 def load_repro_script(name: str):
     """A script of repro/ (a tool) or repro/probes/ as a module, for the tests of its functions,
     with its folder on the import path as `python repro/[probes/]<name>.py` has it (a script may

@@ -12,7 +12,7 @@ import sys
 import time
 
 import pytest
-from conftest import blank_row
+from conftest import blank_row, process_group_gone
 
 from srg.eval import sweep
 from srg.exposures import ExposureError, parse_exposures
@@ -91,15 +91,7 @@ def test_a_signal_stops_the_sweep_and_its_workers_with_one_line_and_a_rerun_fini
     assert proc.returncode == 128 + signum
     assert err.decode().strip().splitlines()[-1] == \
         f"srg eval: stopped by {signum.name}; what it wrote is kept, run it again to continue"
-    gone = time.time() + 10
-    while time.time() < gone:  # its spawn workers and their resource tracker go with it
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.2)
-    with pytest.raises(ProcessLookupError):
-        os.killpg(proc.pid, 0)
+    assert process_group_gone(proc.pid, within=10)  # its spawn workers and their resource tracker with it
     assert 1 <= len(read_rows(out)) < 9
     subprocess.run(cmd, cwd=root, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=300)
     cells = [(r["exposure_ms"], r["trial"]) for r in read_rows(out)]

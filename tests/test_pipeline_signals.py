@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from conftest import process_group_gone
 
 from srg.exposures import EXPOSURES_MS
 from srg.layout import Layout
@@ -53,15 +54,7 @@ def test_a_signal_during_a_sweep_stops_the_pipeline_and_all_its_processes(traine
     assert proc.returncode == 128 + signum
     assert err.decode().strip().splitlines()[-1] == \
         f"srg pipeline: stopped by {signum.name}; what it wrote is kept, run it again to continue"
-    gone = time.time() + 10
-    while time.time() < gone:
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.2)
-    with pytest.raises(ProcessLookupError):
-        os.killpg(proc.pid, 0)
+    assert process_group_gone(proc.pid, within=10)  # its stages, their workers and resource trackers
     subprocess.run(cmd, check=True, capture_output=True, timeout=900, **kw)
     cells = sorted((float(r["exposure_ms"]), int(r["trial"])) for r in read_rows(rows))
     assert cells == sorted((e, t) for e in EXPOSURES_MS for t in range(SMOKE.eval.trials))
