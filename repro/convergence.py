@@ -321,7 +321,7 @@ def _advance(root: Path, the_plan: dict, trainings: list[tuple], at_once: int) -
 def collect(root: Path, dest: Path = RESULTS) -> dict:
     """What is committed: the plan, every rung's rows (rung_rows.csv: episodes.csv's columns and
     the rung's step, named so that no reader of episodes files takes it for one), val TSR per
-    rung with Wilson intervals over its episodes, the loss curves (mean per 100 steps), the step seconds each
+    rung whose evaluation is complete, with Wilson intervals over its episodes, the loss curves (mean per 100 steps), the step seconds each
     training logged and the machines it ran on. A rung's CPU-hours are its steps at the step
     time `plan` measured (the budget's unit); the logged step time, which the host's other
     work inflates, is reported beside it."""
@@ -362,6 +362,8 @@ def collect(root: Path, dest: Path = RESULTS) -> dict:
                     with open(path, newline="") as f:
                         got = list(csv.DictReader(f))
                     episodes += [{**r, "step": rung} for r in got]
+                    if len(got) < len(EXPOSURES) * TRIALS:
+                        continue  # an evaluation under way: its rows are kept, its rate waits for all of them
                     for exposure in (*EXPOSURES, None):
                         cell = [r for r in got if exposure is None or float(r["exposure_ms"]) == exposure]
                         if not cell:
