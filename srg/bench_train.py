@@ -4,7 +4,6 @@ under results/bench/. Medians over rounds, with the CPU steal of each."""
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -67,7 +66,7 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
 
     import torch
 
-    from srg.device import PRECISIONS, cpu_kind, native_bf16, resolve_precision
+    from srg.device import PRECISIONS, cpu_kind, native_bf16, resolve_precision, usable_cores
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)
@@ -78,7 +77,7 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
     if not (demos / "manifest.csv").exists():
         raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
                                 f"--preset {preset.name}` first")
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = usable_cores()
     modes = {"one_on_all_cores": (1, cores), "one_per_core": (cores, 1)}
     ctx = mp.get_context("spawn")  # a forked torch (or GL context) is not safe to use
     runs: dict[str, list[dict]] = {m: [] for m in modes}
@@ -164,13 +163,13 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
     (`device`) the phases are timed to the device's completion."""
     import torch
 
-    from srg.device import cpu_kind, describe, resolve_device, resolve_precision
+    from srg.device import cpu_kind, describe, resolve_device, resolve_precision, usable_cores
     from srg.train import setup_training
     from srg.training_kit import PhaseClock
     from srg.variants import VARIANTS, in_paper_order
 
     device = resolve_device(device)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = usable_cores()
     threads = threads or cores
     names = list(variants or in_paper_order(VARIANTS.names()))
     demos = (layout or Layout(preset.name)).demos(sim, task)

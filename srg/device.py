@@ -104,12 +104,17 @@ def runs_bf16_natively(device: torch.device | str = "cpu") -> bool:
     return native_bf16()
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity where the OS says, else the machine's)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def cpu_kind() -> dict:
     """What a timing or a training depends on of this CPU: its name, the vector unit torch
     dispatches to, and whether it computes bfloat16 natively."""
     caps = torch.cpu.get_capabilities()
     return {"cpu_name": caps.get("cpu_name") or "unknown", "capability": torch.backends.cpu.get_cpu_capability(),
-            "native_bf16": native_bf16(), "cores": len(os.sched_getaffinity(0))}
+            "native_bf16": native_bf16(), "cores": usable_cores()}
 
 
 def check_precision(precision: str, where: str = "precision") -> str:

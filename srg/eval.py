@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
-import os
 import time
 from pathlib import Path
 
@@ -133,14 +132,12 @@ def run_cells(spec: ModelSpec, cells: list, workers: int, on_outcome) -> None:
 def check_workers(workers, backend: str = "local") -> int:
     """The sweep's workers: at least 1, and here at most this machine's cores, each worker being
     a ~1 GB spawn process with its own simulator (a Ray cluster's actors are bounded by it)."""
-    workers, cores = int(workers), _cores()
+    from srg.device import usable_cores
+
+    workers, cores = int(workers), usable_cores()
     if workers < 1 or (backend == "local" and workers > cores):
         raise EvalError(f"--workers must be between 1 and {cores} (this machine's cores), got {workers}")
     return workers
-
-
-def _cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None,
@@ -191,7 +188,7 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     beside the episodes file (`srg.recording`); `precision` sets the policy's graphs ("auto": the
     precision it trained in where the device runs it natively, else float32); returns a summary."""
     from srg.cluster import check_backend
-    from srg.device import check_precision, worker_devices
+    from srg.device import check_precision, usable_cores, worker_devices
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
@@ -204,7 +201,7 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     exposures = canonical_exposures(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
     # the preset's workers are a default, fitted to a smaller machine; a number asked for is checked
-    workers = min(preset.eval.workers, _cores()) if workers is None else check_workers(workers, backend)
+    workers = min(preset.eval.workers, usable_cores()) if workers is None else check_workers(workers, backend)
     if not 1 <= trials <= MAX_TRIALS:
         raise EvalError(f"--trials must be between 1 and {MAX_TRIALS}, got {trials}")
     checkpoint = layout.checkpoint(train_sim, preset.training_tasks(task), variant, seed=train_seed)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -311,14 +310,14 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
     rests on (demos, perception, training, sweeps) run only from committed code: with code or
     configs changed since the commit the run stops and names the files, unless `allow_dirty`
     (every row it writes then carries '<commit>+dirty')."""
-    from srg.device import precision_warning, resolve_device, resolve_precision
+    from srg.device import precision_warning, resolve_device, resolve_precision, usable_cores
     from srg.layout import SOURCE_ROOT
     from srg.provenance import changed_files
 
     if goal not in GOALS:
         raise PipelineError(f"unknown goal {goal!r}; goals: {', '.join(GOALS)}")
     if not cores:
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        cores = usable_cores()
     if goal == "strips":
         stages = strip_stages(preset, sims, tasks, layout)
         targets = [s.name for s in stages]
