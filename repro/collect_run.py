@@ -178,12 +178,15 @@ def collect(root: Path, preset: str, reruns: list[dict], dest_root: Path = SOURC
     if in_flight(layout).parent.is_dir() and not any(in_flight(layout).parent.iterdir()):
         in_flight(layout).parent.rmdir()
 
+    from srg.context import RunContext
+    from srg.presets import PRESETS
     from srg.report.crosssim import crosssim_report
     from srg.report.table1 import report
 
-    summary["reports"] = [report(preset, sim, layout=layout)["table"] for sim in sims]
+    ctx = RunContext(PRESETS.get(preset), layout)
+    summary["reports"] = [report(ctx, sim)["table"] for sim in sims]
     if len(sims) > 1:
-        summary["reports"].append(crosssim_report(preset, layout)["report"])
+        summary["reports"].append(crosssim_report(ctx)["report"])
     return summary
 
 

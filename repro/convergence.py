@@ -82,6 +82,7 @@ def _time_steps(config_width: float, variant: str, demos: str, out: str, steps: 
     """One spawn process: `srg train`'s loop on one thread; its median step seconds (steps 2..)."""
     import torch
 
+    from srg.context import RunContext
     from srg.presets import PRESETS
     from srg.train import train_policy
     from srg.variants import VARIANTS as REGISTRY
@@ -90,8 +91,8 @@ def _time_steps(config_width: float, variant: str, demos: str, out: str, steps: 
     base = PRESETS.get(BASE_PRESET)
     preset = dataclasses.replace(base, policy=dataclasses.replace(base.policy, backbone_width=config_width,
                                                                    precision=precision))
-    train_policy(TASK, SIM, REGISTRY.get(variant), preset, out=Path(out), demo_dir=Path(demos), progress=False,
-                 stop_after=steps, device="cpu")
+    train_policy(TASK, SIM, REGISTRY.get(variant), RunContext.of(preset, device="cpu"), out=Path(out),
+                 demo_dir=Path(demos), progress=False, stop_after=steps)
     with open(Path(out) / "train_log.csv", newline="") as f:
         seconds = [preset.policy.batch / float(r["samples_per_s"]) for r in list(csv.DictReader(f))[2:]]
     seconds.sort()
@@ -172,6 +173,7 @@ def run_job(root: Path, config: str, variant: str, seed: int, until: int | None 
     the rung (resuming), keep its checkpoint, evaluate it on the val seeds (on this one core)."""
     import torch
 
+    from srg.context import RunContext
     from srg.eval import sweep
     from srg.layout import Layout
     from srg.train import train_policy, trained_steps
@@ -181,15 +183,15 @@ def run_job(root: Path, config: str, variant: str, seed: int, until: int | None 
     the_plan = json.loads((root / "convergence_plan.json").read_text())
     preset = study_preset(the_plan, config, variant)
     layout = Layout(config, root)
+    ctx = RunContext(preset, layout, device="cpu", split="val")
     _share_inputs(root, config)
     run_dir = layout.policy_run(SIM, TASK, variant, seed)
     for rung in the_plan["configs"][config]["ladders"][variant]:
         if until is not None and rung > until:
             break
         if trained_steps(run_dir) < rung:
-            train_policy(TASK, SIM, REGISTRY.get(variant), preset, seed=seed, resume=(run_dir / "checkpoint.pt").exists(),
-                         stop_after=rung, layout=layout, demo_dir=Layout(BASE_PRESET, root).demos(SIM, TASK),
-                         progress=False, device="cpu")
+            train_policy(TASK, SIM, REGISTRY.get(variant), ctx, seed=seed, resume=(run_dir / "checkpoint.pt").exists(),
+                         stop_after=rung, demo_dir=Layout(BASE_PRESET, root).demos(SIM, TASK), progress=False)
         kept = run_dir / f"checkpoint-{rung}.pt"
         if not kept.exists() and trained_steps(run_dir) == rung:
             os.link(run_dir / "checkpoint.pt", kept)  # the rung's weights, for evaluating again later
@@ -203,9 +205,9 @@ def run_job(root: Path, config: str, variant: str, seed: int, until: int | None 
         if trained_steps(run_dir) != rung:
             raise SystemExit(f"{run_dir} is at step {trained_steps(run_dir)}, past rung {rung} whose evaluation is not "
                              f"complete; evaluate {kept} (srg eval with it as the checkpoint) or retrain")
-        summary = sweep(TASK, SIM, variant, preset, exposures=list(EXPOSURES), trials=TRIALS, workers=1,
-                        out=rung_rows(root, config, variant, seed, rung),
-                        progress=False, layout=layout, allow_partial=True, split="val", train_seed=seed, device="cpu")
+        summary = sweep(TASK, SIM, variant, ctx, exposures=list(EXPOSURES), trials=TRIALS, workers=1,
+                        out=rung_rows(root, config, variant, seed, rung), progress=False, allow_partial=True,
+                        train_seed=seed)
         print(json.dumps({"job": f"{config}/{variant}/seed{seed}", "rung": rung, "ran": summary["ran"],
                           "tsr_of_ran": summary.get("tsr_of_ran"), "time": time.strftime("%H:%M:%S")}), flush=True)
 

@@ -59,6 +59,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
 
+    from srg.context import RunContext
     from srg.device import describe, peak_memory_gib, resolve_device, synchronize
     from srg.env import make_env
     from srg.eval import sweep
@@ -83,8 +84,8 @@ def main() -> None:
         shutil.copytree(args.demos, demos)
 
         t0 = time.perf_counter()
-        train_policy(task, sim, variant, preset, demo_dir=demos, layout=layout, progress=False, stop_after=args.steps,
-                     device=str(device))
+        ctx = RunContext(preset, layout, device=str(device), split="val")
+        train_policy(task, sim, variant, ctx, demo_dir=demos, progress=False, stop_after=args.steps)
         with open(layout.policy_run(sim, task, variant.name) / "train_log.csv") as f:
             rows = [line.split(",") for line in f.read().splitlines()[1:]]
         per_s = [float(r[3]) / preset.policy.batch for r in rows[10:]] or [float(rows[-1][3]) / preset.policy.batch]
@@ -118,9 +119,8 @@ def main() -> None:
                               "first": round(1000 * times[0], 1), "repeats": args.repeats,
                               "precision": runner.policy.trained_precision}
 
-        r = sweep(task, sim, variant.name, preset, exposures=[100.0], trials=args.trials, workers=2,
-                  out=Path(tmp) / "episodes.csv", progress=False, layout=layout, split="val", allow_partial=True,
-                  device=str(device))
+        r = sweep(task, sim, variant.name, ctx, exposures=[100.0], trials=args.trials, workers=2,
+                  out=Path(tmp) / "episodes.csv", progress=False, allow_partial=True)
         result["sweep"] = {"episodes": r["ran"], "workers": 2, "devices": r["devices"],
                            "wall_seconds": r["wall_seconds"],
                            "episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),

@@ -29,7 +29,12 @@ from srg.presets import PRESETS
 from srg.train import train_policy
 from srg.variants import VARIANTS
 torch.set_num_threads(int(sys.argv[5]))
-train_policy("pickbig", sys.argv[7], VARIANTS.get(sys.argv[1]), PRESETS.get(sys.argv[2]), seed=0,
+try:
+    from srg.context import RunContext
+    run = RunContext.of(sys.argv[2])
+except ImportError:  # a checkout from before the run context takes the preset itself
+    run = PRESETS.get(sys.argv[2])
+train_policy("pickbig", sys.argv[7], VARIANTS.get(sys.argv[1]), run, seed=0,
              out=Path(sys.argv[3]), demo_dir=Path(sys.argv[4]), progress=False, stop_after=int(sys.argv[6]))
 """
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from srg.layout import Layout
+from srg.context import RunContext
 from srg.provenance import provenance
 
 
@@ -149,12 +149,12 @@ def bench_sim(sims: list[str], preset, repeats: int = 3, episodes: int = 2) -> d
     return result
 
 
-def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats: int = 5,
-                     layout: Layout | None = None, train_steps: int = 8, device: str = "cpu") -> dict:
+def bench_perception(ctx: RunContext, sim: str = "mujoco", task: str = "pickbig", repeats: int = 5,
+                     train_steps: int = 8) -> dict:
     """AugFusion throughput on a batch of 64 at the preset's resolution and its share of a
     training step; the depth student's and the grasp detector's milliseconds per frame; and,
     where the demos are, each model's training step by phase (`_perception_training_steps`);
-    all on `device` (each timing waits for it)."""
+    all on the context's device (each timing waits for it)."""
     import torch
     import torchvision
 
@@ -162,7 +162,7 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
     from srg.perception import build_depth, build_detector
     from srg.perception.augfusion import augfusion
 
-    device = resolve_device(device)
+    preset, device = ctx.preset, resolve_device(ctx.device)
     cores = _pin_to_one_core()
     torch.set_num_threads(1)
     H, W = preset.image_size
@@ -193,7 +193,7 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
         "augfusion_share_of_train_step": round(2 * aug_ms / step_ms, 3),  # both views are augmented
         "target_share": 0.20,
     }
-    perception_dir = (layout or Layout(preset.name)).perception(sim, task)
+    perception_dir = ctx.layout.perception(sim, task)
     frame = torch.rand(1, 3, H, W, generator=g).to(device)
     for name, build in (("depth_student", lambda: build_depth("student", perception_dir, device=str(device))),
                         ("grasp_detector", lambda: build_detector("learned", perception_dir, device=str(device)))):
@@ -210,7 +210,7 @@ def bench_perception(preset, sim: str = "mujoco", task: str = "pickbig", repeats
             fn = lambda: model.detect(frame, depth, (0,))  # returns host arrays: it has waited
         fn()
         result[f"{name}_ms_per_frame"] = round(_median_ms(fn, 20), 2)
-    demos = (layout or Layout(preset.name)).demos(sim, task)
+    demos = ctx.layout.demos(sim, task)
     if (demos / "manifest.csv").exists():
         result["training"] = _perception_training_steps(preset, demos, train_steps, device)
     else:
@@ -258,8 +258,8 @@ def _perception_training_steps(preset, demos: Path, steps: int, device="cpu") ->
     return out
 
 
-def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
-                 train_steps: int = 5, repeats: int = 15, layout: Layout | None = None, device: str = "cpu") -> dict:
+def bench_policy(ctx: RunContext, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
+                 train_steps: int = 5, repeats: int = 15) -> dict:
     """Per variant: training samples per second of `srg train`'s own step (`PolicyTraining.step`:
     batch, augmentation, forward under the preset's precision, backward, clipping, optimiser,
     EMA), and milliseconds per action chunk for the whole inference pipeline at one control
@@ -269,7 +269,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     previous step's results are kept in the observation history. Inference runs as `srg eval`
     runs it (frozen graphs, the encoder's convolutions in the precision the policy trained in),
     timed on one core (as an evaluation worker runs it) and on all of the process's cores; the
-    float32 figure on one core, from the same run, is the comparison. On a GPU (`device`) the
+    float32 figure on one core, from the same run, is the comparison. On a GPU (the context's device) the
     networks run there and each timing waits for the device."""
     import torch
 
@@ -284,8 +284,7 @@ def bench_policy(preset, sim: str = "mujoco", task: str = "pickbig", variants: l
     from srg.training_kit import PhaseClock, untimed
     from srg.variants import PAPER_ORDER, VARIANTS
 
-    layout = layout or Layout(preset.name)
-    device = resolve_device(device)
+    preset, layout, device = ctx.preset, ctx.layout, resolve_device(ctx.device)
     machine = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     cores = _pin_to_one_core()
     torch.set_num_threads(1)
@@ -391,9 +390,9 @@ def _steal_share(before, after) -> float | None:
     return round((after[0] - before[0]) / (after[1] - before[1]), 3)
 
 
-def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", trials: int | None = None,
-               exposures: list[float] | None = None, layout: Layout | None = None, device: str = "cpu",
-               backend: str = "local", address: str | None = None, precision: str = "auto") -> dict:
+def bench_eval(ctx: RunContext, sim: str = "mujoco", task: str = "pickbig", variant: str = "full",
+               trials: int | None = None, exposures: list[float] | None = None, backend: str = "local",
+               address: str | None = None, precision: str = "auto") -> dict:
     """Sweep throughput with one and with two spawn workers on the same cells: by default a trained
     model's whole validation sweep (every exposure, the preset's trials at each), as `make table1`
     runs it. Episodes per minute on the wall clock of the whole sweep (the parent's model check,
@@ -410,6 +409,7 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
     from srg.store import read_rows
 
     check_backend(backend)
+    preset, device = ctx.preset, ctx.device
     trials = trials or preset.eval.trials
     exposures = list(exposures or EXPOSURES_MS)  # as `srg eval --exposures` parses them
     episodes = trials * len(exposures)
@@ -422,9 +422,8 @@ def bench_eval(preset, sim: str = "mujoco", task: str = "pickbig", variant: str 
         for run_backend, workers in runs:
             out = Path(tmp) / f"{run_backend}{workers}.csv"
             before = cpu_steal()
-            r = sweep(task, sim, variant, preset, exposures=exposures, trials=trials, workers=workers, out=out,
-                      progress=False, layout=layout, split="val", device=device, backend=run_backend,
-                      address=address, precision=precision)
+            r = sweep(task, sim, variant, ctx.with_split("val"), exposures=exposures, trials=trials, workers=workers,
+                      out=out, progress=False, backend=run_backend, address=address, precision=precision)
             steal = _steal_share(before, cpu_steal())
             rows = r.pop("seconds_by_part")
             figures = {"episodes_per_minute": round(r["ran"] / r["wall_seconds"] * 60, 2),

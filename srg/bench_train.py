@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from srg.bench import _steal_share, cpu_steal
-from srg.layout import Layout
+from srg.context import RunContext
 from srg.provenance import provenance
 
 
@@ -32,27 +32,28 @@ def _train_worker(preset_name: str, precision: str | None, sim: str, task: str, 
 
     import torch
 
-    from srg.presets import PRESETS
+    from srg.context import RunContext
     from srg.train import train_policy
     from srg.variants import VARIANTS
 
     torch.set_num_threads(threads)
-    preset = _with_precision(PRESETS.get(preset_name), precision)
+    ctx = RunContext.of(preset_name, device="cpu")  # the modes share out this machine's cores
+    ctx = ctx.with_preset(_with_precision(ctx.preset, precision))
     # a warm-up run loads the demos into the page cache and the allocator, then the group starts
     # together so that the timed steps of side-by-side trainings overlap
-    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "warmup", demo_dir=Path(demos),
-                 progress=False, stop_after=2, device="cpu")  # the modes share out this machine's cores
+    train_policy(task, sim, VARIANTS.get(variant), ctx, out=Path(out) / "warmup", demo_dir=Path(demos),
+                 progress=False, stop_after=2)
     start.wait()
-    train_policy(task, sim, VARIANTS.get(variant), preset, out=Path(out) / "timed", demo_dir=Path(demos),
-                 progress=False, stop_after=steps, device="cpu")
+    train_policy(task, sim, VARIANTS.get(variant), ctx, out=Path(out) / "timed", demo_dir=Path(demos),
+                 progress=False, stop_after=steps)
     with open(Path(out) / "timed" / "train_log.csv", newline="") as f:
         rows = list(csv.DictReader(f))[2:]  # the first steps of a run are slower (allocations)
-    seconds = [preset.policy.batch / float(r["samples_per_s"]) for r in rows]
+    seconds = [ctx.preset.policy.batch / float(r["samples_per_s"]) for r in rows]
     results.put(float(np.median(seconds)))
 
 
-def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", steps: int = 12,
-                rounds: int = 2, layout: Layout | None = None, precision: str | None = None) -> dict:
+def bench_train(ctx: RunContext, sim: str = "mujoco", task: str = "pickbig", variant: str = "full", steps: int = 12,
+                rounds: int = 2, precision: str | None = None) -> dict:
     """Training throughput of the two ways `make table1` can use the machine's cores: one
     training on all of them (torch threads = cores, TRAIN_JOBS=1) or one training per core side
     by side on one thread each (the default, TRAIN_JOBS = cores). Each mode runs `srg train`'s
@@ -72,8 +73,8 @@ def bench_train(preset, sim: str = "mujoco", task: str = "pickbig", variant: str
     VARIANTS.get(variant)
     if precision is not None and precision not in PRECISIONS:
         raise ValueError(f"bench train: precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    preset_name, preset = preset.name, _with_precision(preset, precision)
-    demos = (layout or Layout(preset.name)).demos(sim, task)
+    preset_name, preset = ctx.preset.name, _with_precision(ctx.preset, precision)
+    demos = ctx.layout.demos(sim, task)
     if not (demos / "manifest.csv").exists():
         raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
                                 f"--preset {preset.name}` first")
@@ -148,9 +149,8 @@ def trunk_reference(preset, threads: int, device="cpu"):
     return run
 
 
-def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
-                        steps: int = 6, rounds: int = 3, threads: int | None = None,
-                        layout: Layout | None = None, device: str = "cpu") -> dict:
+def bench_train_profile(ctx: RunContext, sim: str = "mujoco", task: str = "pickbig", variants: list[str] | None = None,
+                        steps: int = 6, rounds: int = 3, threads: int | None = None) -> dict:
     """Where a training step's seconds go, per variant: `srg train`'s own step (PolicyTraining.step)
     timed by phase (data, augmentation, forward, backward, optimiser, ema), beside the trunk
     reference (`trunk_reference`) measured in the same rounds, on `threads` torch threads (all
@@ -168,11 +168,11 @@ def bench_train_profile(preset, sim: str = "mujoco", task: str = "pickbig", vari
     from srg.training_kit import PhaseClock
     from srg.variants import VARIANTS, in_paper_order
 
-    device = resolve_device(device)
+    preset, device = ctx.preset, resolve_device(ctx.device)
     cores = usable_cores()
     threads = threads or cores
     names = list(variants or in_paper_order(VARIANTS.names()))
-    demos = (layout or Layout(preset.name)).demos(sim, task)
+    demos = ctx.layout.demos(sim, task)
     if not (demos / "manifest.csv").exists():
         raise FileNotFoundError(f"bench train needs the demos at {demos}; run `srg demos --task {task} --sim {sim} "
                                 f"--preset {preset.name}` first")

@@ -22,8 +22,8 @@ def _emit(obj) -> None:
 
 def _validate(args) -> None:
     """Unknown names fail early with the list of valid ones."""
-    from srg.layout import Layout, set_root
-    from srg.presets import PRESETS
+    from srg.context import RunContext
+    from srg.layout import set_root
     from srg.sim import SIMULATORS
     from srg.tasks import TASKS
 
@@ -34,9 +34,9 @@ def _validate(args) -> None:
             SIMULATORS.get(getattr(args, name))
     if getattr(args, "root", None) is not None:
         set_root(args.root)  # for this process and the ones it starts
-    if getattr(args, "preset", None) is not None:
-        args.preset_obj = PRESETS.get(args.preset)
-        args.layout = Layout(args.preset)
+    if getattr(args, "preset", None) is not None:  # the one context every step of the command is given
+        args.ctx = RunContext.of(args.preset, device=getattr(args, "device", "auto"),
+                                 split=getattr(args, "split", None) or "test")
     if getattr(args, "variant", None) is not None:
         from srg.variants import VARIANTS
 
@@ -67,7 +67,7 @@ def cmd_expert(args) -> None:
     from srg.env import make_env
     from srg.provenance import provenance
 
-    env = make_env(args.task, args.sim, image_size=args.preset_obj.image_size)
+    env = make_env(args.task, args.sim, image_size=args.ctx.preset.image_size)
     prov = provenance(task=args.task, sim=args.sim, preset=args.preset, first_seed=args.seed,
                       episodes=args.episodes, physics=env.backend.physics_parameters())
     t0 = time.perf_counter()
@@ -110,21 +110,21 @@ def cmd_expert(args) -> None:
 def cmd_demos(args) -> None:
     from srg.data.demos import record_demos
 
-    episodes = args.episodes if args.episodes is not None else args.preset_obj.data.demos_per_task
-    out = args.out or args.layout.demos(args.sim, args.task)
-    _emit(record_demos(args.task, args.sim, episodes, out, image_size=args.preset_obj.image_size,
+    episodes = args.episodes if args.episodes is not None else args.ctx.preset.data.demos_per_task
+    out = args.out or args.ctx.layout.demos(args.sim, args.task)
+    _emit(record_demos(args.task, args.sim, episodes, out, image_size=args.ctx.preset.image_size,
                        first_seed=args.seed))
 
 
 def cmd_exposure_strip(args) -> None:
     from srg.exposure_strip import exposure_strip
 
-    _emit(exposure_strip(args.task, args.sim, args.out or args.layout.strip(args.sim, args.task),
-                         image_size=args.preset_obj.image_size, seed=args.seed))
+    _emit(exposure_strip(args.task, args.sim, args.out or args.ctx.layout.strip(args.sim, args.task),
+                         image_size=args.ctx.preset.image_size, seed=args.seed))
 
 
 def _demo_dir(args) -> Path:
-    return args.demos or args.layout.demos(args.sim, args.task)
+    return args.demos or args.ctx.layout.demos(args.sim, args.task)
 
 
 def _training_demo_dirs(args) -> list[Path]:
@@ -132,11 +132,11 @@ def _training_demo_dirs(args) -> list[Path]:
     preset trains them over."""
     if args.demos:
         return [args.demos]
-    return [args.layout.demos(args.sim, t) for t in args.preset_obj.perception_tasks(args.task)]
+    return [args.ctx.layout.demos(args.sim, t) for t in args.ctx.preset.perception_tasks(args.task)]
 
 
 def _perception_dir(args) -> Path:
-    return args.out or args.layout.perception(args.sim, args.preset_obj.perception_tasks(args.task))
+    return args.out or args.ctx.layout.perception(args.sim, args.ctx.preset.perception_tasks(args.task))
 
 
 def cmd_perception(args) -> None:
@@ -147,13 +147,13 @@ def cmd_perception(args) -> None:
     from srg.device import resolve_precision
 
     torch.set_num_threads(args.threads)
-    p = args.preset_obj.perception
+    p = args.ctx.preset.perception
     precision = resolve_precision(p.precision, args.device)  # "auto": bfloat16 where it is native here
     demos = _training_demo_dirs(args)
     cfg = {"task": args.task, "sim": args.sim, "preset": args.preset,
            "demos": str(demos[0]) if len(demos) == 1 else [str(d) for d in demos]}
     if len(demos) > 1:
-        cfg["tasks"] = list(args.preset_obj.perception_tasks(args.task))
+        cfg["tasks"] = list(args.ctx.preset.perception_tasks(args.task))
     if args.action == "train-depth":
         from srg.perception.train import train_depth
 
@@ -171,8 +171,8 @@ def cmd_perception(args) -> None:
     else:
         from srg.perception.evaluate import evaluate
 
-        out = args.layout.perception_results(args.sim, args.task, args.kind)
-        _emit(evaluate(args.kind, _demo_dir(args), _perception_dir(args), out, args.preset_obj, args.sim,
+        out = args.ctx.layout.perception_results(args.sim, args.task, args.kind)
+        _emit(evaluate(args.kind, _demo_dir(args), _perception_dir(args), out, args.ctx.preset, args.sim,
                        seed=args.seed, depth_provider=args.depth, detector=args.detector, device=args.device))
 
 
@@ -183,9 +183,8 @@ def cmd_train(args) -> None:
     from srg.variants import VARIANTS
 
     torch.set_num_threads(args.threads)
-    result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.preset_obj, seed=args.train_seed,
-                          out=args.out, resume=args.resume, demo_dir=args.demos, layout=args.layout, fresh=args.fresh,
-                          device=args.device)
+    result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.ctx, seed=args.train_seed,
+                          out=args.out, resume=args.resume, demo_dir=args.demos, fresh=args.fresh)
     if os.environ.get("RANK", "0") == "0":  # under torchrun, one JSON line from the first process
         _emit(result)
 
@@ -195,26 +194,25 @@ def cmd_eval(args) -> None:
     from srg.exposures import parse_exposures
 
     if args.check:
-        missing = missing_cells(args.task, args.sim, args.variant, args.preset_obj, parse_exposures(args.exposures),
-                                args.trials, args.train_sim, args.out, layout=args.layout, split=args.split,
-                                train_seed=args.train_seed)
-        stale = stale_rows(args.task, args.sim, args.variant, args.preset_obj, args.train_sim, args.out, args.layout,
-                           train_seed=args.train_seed, split=args.split)
+        missing = missing_cells(args.task, args.sim, args.variant, args.ctx, parse_exposures(args.exposures),
+                                args.trials, args.train_sim, args.out, train_seed=args.train_seed)
+        stale = stale_rows(args.task, args.sim, args.variant, args.ctx, args.train_sim, args.out,
+                           train_seed=args.train_seed)
         _emit({"variant": args.variant, "task": args.task, "sim": args.sim, "train_seed": args.train_seed,
                "split": args.split, "missing_cells": len(missing), "rows_of_another_model": stale})
         sys.exit(1 if missing or stale else 0)
-    _emit(sweep(args.task, args.sim, args.variant, args.preset_obj, exposures=parse_exposures(args.exposures),
+    _emit(sweep(args.task, args.sim, args.variant, args.ctx, exposures=parse_exposures(args.exposures),
                 trials=args.trials, workers=args.workers, train_sim=args.train_sim, out=args.out, fresh=args.fresh,
-                layout=args.layout, repair=args.repair, allow_partial=args.allow_partial, split=args.split,
-                train_seed=args.train_seed, device=args.device, backend=args.backend, address=args.address,
+                repair=args.repair, allow_partial=args.allow_partial,
+                train_seed=args.train_seed, backend=args.backend, address=args.address,
                 record=args.record))
 
 
 def cmd_viz(args) -> None:
     from srg.recording import record_episode
 
-    result = record_episode(args.episode, args.preset_obj, args.layout, split=args.split, train_sim=args.train_sim,
-                            train_seed=args.train_seed, out=args.out, device=args.device)
+    result = record_episode(args.episode, args.ctx, train_sim=args.train_sim, train_seed=args.train_seed,
+                            out=args.out)
     print(f"recording: {result['recording']} (open it with `rerun {result['recording']}`)", file=sys.stderr)
     _emit(result)
 
@@ -225,12 +223,11 @@ def cmd_report(args) -> None:
     if args.crosssim:
         from srg.report.crosssim import crosssim_report
 
-        result = crosssim_report(args.preset, args.layout, split=args.split)
+        result = crosssim_report(args.ctx)
         print(f"cross-simulator report: {result['report']}", file=sys.stderr)
         _emit(result)
         return
-    result = report(args.preset, args.sim, episodes=args.episodes, preset_obj=args.preset_obj, layout=args.layout,
-                    split=args.split)
+    result = report(args.ctx, args.sim, episodes=args.episodes)
     print(f"table: {result['table']}", file=sys.stderr)
     _emit(result)
 
@@ -238,14 +235,13 @@ def cmd_report(args) -> None:
 def cmd_bounds(args) -> None:
     from srg.crosssim import bounds
 
-    _emit(bounds(args.task, args.sim, args.source_sim or args.sim, args.preset_obj, args.layout, trials=args.trials,
-                 split=args.split))
+    _emit(bounds(args.task, args.sim, args.source_sim or args.sim, args.ctx, trials=args.trials))
 
 
 def cmd_pixels(args) -> None:
     from srg.crosssim import pixel_difference
 
-    _emit(pixel_difference(args.task, args.preset_obj, args.layout, trials=args.trials, split=args.split))
+    _emit(pixel_difference(args.task, args.ctx, trials=args.trials))
 
 
 def cmd_bench(args) -> None:
@@ -257,42 +253,41 @@ def cmd_bench(args) -> None:
     for s in sims:
         SIMULATORS.get(s)
     if args.what == "sim":
-        result = bench_sim(sims, args.preset_obj, repeats=args.repeats)
+        result = bench_sim(sims, args.ctx.preset, repeats=args.repeats)
     elif args.what == "perception":
         from srg.bench_train import _with_precision
 
-        result = bench_perception(_with_precision(args.preset_obj, args.precision, "perception"), sim=sims[0], repeats=max(args.repeats, 5), layout=args.layout,
-                                  device=args.device)
+        ctx = args.ctx.with_preset(_with_precision(args.ctx.preset, args.precision, "perception"))
+        result = bench_perception(ctx, sim=sims[0], repeats=max(args.repeats, 5))
     elif args.what == "policy":
         from srg.bench import bench_policy
 
         from srg.bench_train import _with_precision
 
-        result = bench_policy(_with_precision(args.preset_obj, args.precision), sim=sims[0], layout=args.layout,
-                              device=args.device)
+        result = bench_policy(args.ctx.with_preset(_with_precision(args.ctx.preset, args.precision)), sim=sims[0])
     elif args.what == "train" and args.profile:
         from srg.bench_train import _with_precision, bench_train_profile
         from srg.variants import VARIANTS
 
         variants = _names(args.variants, VARIANTS)
-        preset = _with_precision(args.preset_obj, args.precision)  # the step and its trunk reference, in it
-        result = bench_train_profile(preset, sim=sims[0], task=args.task, variants=variants, steps=args.steps,
-                                     rounds=args.repeats, threads=args.threads, layout=args.layout,
-                                     device=args.device)
+        # the step and its trunk reference, in the precision asked for
+        ctx = args.ctx.with_preset(_with_precision(args.ctx.preset, args.precision))
+        result = bench_train_profile(ctx, sim=sims[0], task=args.task, variants=variants, steps=args.steps,
+                                     rounds=args.repeats, threads=args.threads)
     elif args.what == "train":
         from srg.bench_train import bench_train
 
-        result = bench_train(args.preset_obj, sim=sims[0], task=args.task, variant=args.variant,
-                             steps=args.steps, rounds=args.repeats, layout=args.layout, precision=args.precision)
+        result = bench_train(args.ctx, sim=sims[0], task=args.task, variant=args.variant,
+                             steps=args.steps, rounds=args.repeats, precision=args.precision)
     else:
         from srg.bench import bench_eval
         from srg.exposures import parse_exposures
 
-        result = bench_eval(args.preset_obj, sim=sims[0], variant=args.variant, trials=args.episodes,
-                            exposures=parse_exposures(args.exposures), layout=args.layout, device=args.device,
+        result = bench_eval(args.ctx, sim=sims[0], variant=args.variant, trials=args.episodes,
+                            exposures=parse_exposures(args.exposures),
                             backend=args.backend, address=args.address, precision=args.precision or "auto")
     name = "train_profile" if args.what == "train" and args.profile else args.what
-    write_json_atomic(args.out or args.layout.bench(name), result)
+    write_json_atomic(args.out or args.ctx.layout.bench(name), result)
     _emit(result)
 
 
@@ -310,9 +305,9 @@ def cmd_pipeline(args) -> None:
     from srg.tasks import TASKS
     from srg.variants import VARIANTS
 
-    result = run_pipeline(args.goal, args.preset_obj, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
-                          _names(args.variants, VARIANTS), args.layout, cores=args.cores, dry_run=args.dry_run,
-                          allow_dirty=args.allow_dirty, device=args.device,
+    result = run_pipeline(args.goal, args.ctx, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
+                          _names(args.variants, VARIANTS), cores=args.cores, dry_run=args.dry_run,
+                          allow_dirty=args.allow_dirty,
                           backend=SweepBackend(args.backend, args.address, args.workers))
     if args.dry_run:
         est = result["estimate"]
@@ -429,7 +424,7 @@ def _library_error(args, e: BaseException) -> str:
     where = f"{_module_of(ours[-1].filename)}.{ours[-1].name}" if ours else "srg"
     raiser = _module_of(frames[-1].filename).split(".")[0] if frames and frames[-1] not in ours else "srg"
     given = {k: v for k, v in vars(args).items()
-             if k not in ("command", "preset_obj", "layout") and v not in (None, False, "", [])}
+             if k not in ("command", "ctx") and v not in (None, False, "", [])}
     inputs = " ".join(f"--{k.replace('_', '-')} {v}" if v is not True else f"--{k.replace('_', '-')}"
                       for k, v in sorted(given.items())) or "no options"
     with tempfile.NamedTemporaryFile("w", prefix=f"srg-{args.command}-", suffix=".log", delete=False) as log:

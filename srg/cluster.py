@@ -123,7 +123,8 @@ def run_cells_ray(spec, cells: list, workers: int, on_outcome, address: str | No
                   device: str = "auto") -> None:
     """`srg.eval.run_cells` on Ray actors: every cell run, `on_outcome(exposure_ms, trial,
     outcome)` called in this process as each episode ends."""
-    from srg.rollout import MAX_CELL_FAILURES, MAX_POOL_RESTARTS, EvalError
+    from srg.context import EvalError
+    from srg.rollout import MAX_CELL_FAILURES, MAX_POOL_RESTARTS
 
     ray, started = connect(address, num_cpus=workers)
     from ray.exceptions import RayActorError, RayTaskError

@@ -47,8 +47,8 @@ import io
 
 import numpy as np
 
+from srg.context import RunContext, trial_seed
 from srg.files import read_csv
-from srg.layout import Layout
 
 BOUNDS_FIELDS = ["task", "sim", "source_sim", "policy", "preset", "split", "trial", "seed", "tsr", "grasp_attempts",
                  "grasp_successes", "steps", "end_reason", "git_commit"]
@@ -90,22 +90,21 @@ def play_open_loop(env, seed: int, actions: list[np.ndarray]) -> dict:
             return info
 
 
-def bounds(task: str, sim: str, source_sim: str, preset, layout: Layout | None = None, trials: int | None = None,
-           split: str = "test", progress: bool = True) -> dict:
+def bounds(task: str, sim: str, source_sim: str, ctx: RunContext, trials: int | None = None,
+           progress: bool = True) -> dict:
     """The floor and ceiling of `task` in `sim` from the demonstrations of `source_sim` on the
-    split's trials: one row per (policy, trial) appended to `Layout.bounds(sim)`, skipping the
-    rows already there (a killed run resumes)."""
+    trials of the context's split: one row per (policy, trial) appended to `Layout.bounds(sim)`,
+    skipping the rows already there (a killed run resumes)."""
     from tqdm import tqdm
 
     from srg.env import make_env
     from srg.provenance import git_commit
-    from srg.rollout import check_split, trial_seed
     from srg.sim import SIMULATORS
     from srg.store import append_row
     from srg.tasks import TASKS
 
-    TASKS.get(task), SIMULATORS.get(sim), SIMULATORS.get(source_sim), check_split(split)
-    layout = layout or Layout(preset.name)
+    TASKS.get(task), SIMULATORS.get(sim), SIMULATORS.get(source_sim)
+    preset, layout, split = ctx.preset, ctx.layout, ctx.split
     trials = int(trials if trials is not None else preset.eval.trials)
     out = layout.bounds(sim)
     done = {(r["policy"], int(r["trial"])) for r in read_csv(out)
@@ -140,18 +139,16 @@ def bounds(task: str, sim: str, source_sim: str, preset, layout: Layout | None =
     return summary
 
 
-def pixel_difference(task: str, preset, layout: Layout | None = None, trials: int | None = None,
-                     split: str = "test", sims: tuple[str, str] | None = None) -> dict:
-    """The two simulators' first frames of the split's trials, compared pixel by pixel (mean
+def pixel_difference(task: str, ctx: RunContext, trials: int | None = None,
+                     sims: tuple[str, str] | None = None) -> dict:
+    """The two simulators' first frames of the trials of the context's split, compared pixel by pixel (mean
     absolute difference of the 8-bit images, per camera), noise-free at the nominal exposure
     and after the sensor model at PIXEL_EXPOSURE_MS; written whole to `Layout.pixels(task)`."""
     from srg.env import make_env
     from srg.files import write_text_atomic
-    from srg.rollout import check_split, trial_seed
     from srg.sim import SIMULATORS
 
-    layout = layout or Layout(preset.name)
-    check_split(split)
+    preset, layout, split = ctx.preset, ctx.layout, ctx.split
     sims = tuple(sims or SIMULATORS.names())
     if len(sims) != 2:
         raise CrossSimError(f"the pixel comparison takes two simulators, got {', '.join(sims)}")

@@ -41,11 +41,10 @@ import multiprocessing as mp
 import time
 from pathlib import Path
 
+from srg.context import MAX_TRIALS, EvalError, RunContext
 from srg.exposures import EXPOSURES_MS, canonical_exposures, exposure_text
-from srg.layout import Layout
 from srg.recording import cell_recorder
-from srg.rollout import (MAX_CELL_FAILURES, MAX_POOL_RESTARTS, MAX_TRIALS, EvalError, ModelSpec, build_worker,
-                         check_model, check_split, run_cell)
+from srg.rollout import MAX_CELL_FAILURES, MAX_POOL_RESTARTS, ModelSpec, build_worker, check_model, run_cell
 from srg.sim import SIMULATORS
 from srg.store import (StoreError, append_row, cells_left, drop_model_rows, model_hash, model_key, model_lock,
                        model_rows, prepare_for_append, read_rows)
@@ -140,32 +139,32 @@ def check_workers(workers, backend: str = "local") -> int:
     return workers
 
 
-def missing_cells(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None,
+def missing_cells(task: str, sim: str, variant: str, ctx: RunContext, exposures: list[float] | None = None,
                   trials: int | None = None, train_sim: str | None = None, out: Path | None = None,
-                  layout: Layout | None = None, split: str = "test", train_seed: int = 0) -> list:
-    """The (exposure, trial) cells of one model and split that its episodes.csv does not hold yet."""
-    layout = layout or Layout(preset.name)
+                  train_seed: int = 0) -> list:
+    """The (exposure, trial) cells of one model and the context's split that its episodes.csv
+    does not hold yet."""
+    preset, layout = ctx.preset, ctx.layout
     exposures = canonical_exposures(exposures or EXPOSURES_MS)
     trials = int(trials if trials is not None else preset.eval.trials)
     model = model_key(task, sim, variant, preset.name, train_sim, train_seed)
-    return cells_left(model_rows(read_rows(Path(out or layout.episodes(sim))), model), exposures, trials,
-                      check_split(split))
+    return cells_left(model_rows(read_rows(Path(out or layout.episodes(sim))), model), exposures, trials, ctx.split)
 
 
-def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None = None, out: Path | None = None,
-               layout: Layout | None = None, train_seed: int = 0, split: str = "test") -> int:
-    """How many of the model's rows of `split` were not made by the model on disk, fully trained
-    (0 when it is not on disk: committed rows stand as they are). Rows of a partial sweep count.
+def stale_rows(task: str, sim: str, variant: str, ctx: RunContext, train_sim: str | None = None,
+               out: Path | None = None, train_seed: int = 0) -> int:
+    """How many of the model's rows of the context's split were not made by the model on disk,
+    fully trained (0 when it is not on disk: committed rows stand as they are). Rows of a partial sweep count.
     Each split is checked apart: a split's rows come from one model, which need not be the
     one that made another split's (first-protocol validation rows predate today's models)."""
     from srg.variants import VARIANTS
 
-    layout = layout or Layout(preset.name)
+    preset, layout = ctx.preset, ctx.layout
     train_sim = train_sim or sim
     checkpoint = layout.checkpoint(train_sim, preset.training_tasks(task), variant, seed=train_seed)
     mine = [r for r in model_rows(read_rows(Path(out or layout.episodes(sim))),
                                   model_key(task, sim, variant, preset.name, train_sim, train_seed))
-            if r["split"] == check_split(split)]
+            if r["split"] == ctx.split]
     if not checkpoint.exists() or not mine:
         return 0
     try:
@@ -176,13 +175,13 @@ def stale_rows(task: str, sim: str, variant: str, preset, train_sim: str | None 
     return sum(r["checkpoint"] != current for r in mine)
 
 
-def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | None = None, trials: int | None = None,
-          workers: int | None = None, train_sim: str | None = None, out: Path | None = None, fresh: bool = False,
-          progress: bool = True, layout: Layout | None = None, repair: bool = False,
-          allow_partial: bool = False, split: str = "test", train_seed: int = 0, device: str = "auto",
-          backend: str = "local", address: str | None = None, record: int = 0, precision: str = "auto") -> dict:
-    """Run every missing (exposure, trial) cell of one model on one split, the workers' networks
-    on `device` (auto: spread over the visible GPUs, else the CPU), in spawn processes here
+def sweep(task: str, sim: str, variant: str, ctx: RunContext, exposures: list[float] | None = None,
+          trials: int | None = None, workers: int | None = None, train_sim: str | None = None, out: Path | None = None,
+          fresh: bool = False, progress: bool = True, repair: bool = False, allow_partial: bool = False,
+          train_seed: int = 0, backend: str = "local", address: str | None = None, record: int = 0,
+          precision: str = "auto") -> dict:
+    """Run every missing (exposure, trial) cell of one model on the context's split, the workers'
+    networks on its device (auto: spread over the visible GPUs, else the CPU), in spawn processes here
     (`backend="local"`) or in Ray actors (`"ray"`, on the cluster at `address`, else a local
     one: `srg.cluster`); the first `record` trials of every exposure are kept as rerun recordings
     beside the episodes file (`srg.recording`); `precision` sets the policy's graphs ("auto": the
@@ -192,10 +191,9 @@ def sweep(task: str, sim: str, variant: str, preset, exposures: list[float] | No
     from srg.variants import VARIANTS
 
     VARIANTS.get(variant)  # an unknown variant is an error naming the valid ones
-    check_split(split)
     check_backend(backend)
     check_precision(precision, "--precision")
-    layout = layout or Layout(preset.name)
+    preset, layout, split, device = ctx.preset, ctx.layout, ctx.split, ctx.device
     train_sim = train_sim or sim
     SIMULATORS.get(train_sim)
     exposures = canonical_exposures(exposures or EXPOSURES_MS)

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from srg.context import RunContext
+
 APPLICATION_ID = "srg"
 DEPTH_UNITS_PER_METRE = 1000  # depth logged as uint16 millimetres: half of float32's bytes
 # Depth is logged at most this wide (area-averaged): at the cpu preset's 160 px, two cameras'
@@ -210,26 +212,26 @@ def cell_recorder(spec, exposure_ms: float, trial: int) -> "EpisodeRecorder | No
                             "trial": trial, "checkpoint": spec.checkpoint})
 
 
-def record_episode(episode: str, preset, layout=None, split: str = "test", train_sim: str | None = None,
-                   train_seed: int = 0, out: Path | None = None, device: str = "cpu") -> dict:
-    """Re-run one evaluation episode from its seed (one torch thread, as a sweep's worker runs it)
-    and write its recording; says whether the outcome agrees with the episode's logged row."""
+def record_episode(episode: str, ctx: RunContext, train_sim: str | None = None, train_seed: int = 0,
+                   out: Path | None = None) -> dict:
+    """Re-run one evaluation episode of the context's split from its seed, on its device (one
+    torch thread, as a sweep's worker runs it), and write its recording; says whether the outcome agrees with the episode's logged row."""
     import torch
 
+    from srg.context import trial_seed
     from srg.exposures import exposure_text
-    from srg.layout import Layout
-    from srg.rollout import ModelSpec, build_worker, check_split, run_episode, trial_seed
+    from srg.rollout import ModelSpec, build_worker, run_episode
     from srg.store import model_key, model_rows, read_rows
 
     task, sim, variant, exposure_ms, trial = parse_episode(episode)
-    layout = layout or Layout(preset.name)
+    preset, layout, split, device = ctx.preset, ctx.layout, ctx.split, ctx.device
     train_sim = train_sim or sim
     checkpoint = layout.checkpoint(train_sim, preset.training_tasks(task), variant, seed=train_seed)
     if not checkpoint.exists():
         raise FileNotFoundError(f"no trained model at {checkpoint}; train it with `srg train --task {task} --sim "
                                 f"{train_sim} --variant {variant} --preset {preset.name}`")
     episodes = layout.episodes(sim)
-    spec = ModelSpec(task, sim, train_sim, variant, preset.name, check_split(split), str(checkpoint),
+    spec = ModelSpec(task, sim, train_sim, variant, preset.name, split, str(checkpoint),
                      str(layout.perception(train_sim, preset.perception_tasks(task))), preset.image_size, (device,),
                      preset.eval.max_steps, train_seed)
     model = dict(task=task, sim=sim, train_sim=train_sim, variant=variant, train_seed=train_seed)

@@ -19,31 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from srg.context import EvalError, trial_seed
 from srg.policy.observations import rgb_tensor
-from srg.registry import check_choice
-from srg.store import StoreError
-
-# Trial i of a split starts from seed base + i. Both ranges are far from the demo seeds (0, 1,
-# ...), so no trial replays a training episode, and from each other. `val` is the range every
-# evaluation used before the split existed (presets, defaults and probes were chosen on it);
-# `test` is a range no evaluation had used, for the tables alone (tests/test_splits.py).
-SPLIT_SEED_BASE = {"val": 1_000_000, "test": 2_000_000}
-MAX_TRIALS = 1_000_000  # per split, so the ranges cannot meet
-
-
-class EvalError(StoreError):
-    pass
-
-
-def check_split(split: str) -> str:
-    return check_choice(split, SPLIT_SEED_BASE, "--split", EvalError)
-
-
-def trial_seed(trial: int, split: str) -> int:
-    if not 0 <= int(trial) < MAX_TRIALS:
-        raise EvalError(f"trial {trial} is outside 0..{MAX_TRIALS - 1}")
-    return SPLIT_SEED_BASE[check_split(split)] + int(trial)
-
 
 # ------------------------------------------------------------------------------ the rollout
 

@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from srg.context import RunContext
 from srg.files import atomic_open, naming, write_json_atomic
-from srg.layout import Layout, tasks_key
+from srg.layout import tasks_key
 from srg.perception import build_augmentation
 from srg.policy.data import DemoWindows
 from srg.policy.policy import DiffusionPolicy, config_for_variant
@@ -167,25 +168,26 @@ def lock_run(out: Path):
     return lock
 
 
-def train_policy(task: str, sim: str, variant, preset, seed: int = 0, out: Path | None = None, resume: bool = False,
-                 demo_dir: Path | list[Path] | None = None, progress: bool = True, stop_after: int | None = None,
-                 layout: Layout | None = None, fresh: bool = False, device: str = "auto") -> dict:
-    """Train the model of `variant` that `task` is evaluated with: on the task's demos, or on
-    the demos of every task the preset trains one policy over (`Preset.training_tasks`).
+def train_policy(task: str, sim: str, variant, ctx: RunContext, seed: int = 0, out: Path | None = None,
+                 resume: bool = False, demo_dir: Path | list[Path] | None = None, progress: bool = True,
+                 stop_after: int | None = None, fresh: bool = False) -> dict:
+    """Train the model of `variant` that `task` is evaluated with, at the context's preset and on
+    its device: on the task's demos, or on the demos of every task the preset trains one policy
+    over (`Preset.training_tasks`).
     `stop_after` ends the run early at that step (after writing a checkpoint), which is how the
     resume test interrupts it. A folder that holds a run is continued with `resume` or started
     again with `fresh`, never overwritten silently."""
     from tqdm import tqdm
 
+    preset, layout = ctx.preset, ctx.layout
     p = preset.policy
-    layout = layout or Layout(preset.name)
     tasks = preset.training_tasks(task)
     out = Path(out or layout.policy_run(sim, tasks, variant.name, seed))
     if demo_dir is None:
         demo_dir = [layout.demos(sim, t) for t in tasks]
     demo_dirs = [Path(demo_dir)] if isinstance(demo_dir, (str, Path)) else [Path(d) for d in demo_dir]
     task = tasks_key(tasks)  # what the run is of: the task, or the tasks it serves
-    device = resolve_device(device)
+    device = resolve_device(ctx.device)
     make_current(device)
     rank, world = _distributed(device)
     ckpt = out / "checkpoint.pt"

@@ -5,6 +5,7 @@ pin_kernels()  # before numpy loads, as in an `srg` command (`import srg` does i
 import numpy as np  # noqa: E402
 import pytest
 
+from srg.context import RunContext
 from srg.sim import SIMULATORS, make_backend
 from srg.sim.robot import HOME_Q, MAX_FINGER_WIDTH
 from srg.tasks import TASKS
@@ -106,8 +107,8 @@ def train_toy_models(task: str, demos, task_dir) -> dict:
     toy = dict(steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, progress=False)
     train_depth(load_frames(demos, "train", 0.5, every=3), task_dir / "perception", **toy)
     train_grasp(load_frames(demos, "train", 0.5, cameras=("front",), every=3), task_dir / "perception", **toy)
-    return {name: train_policy(task, "mujoco", VARIANTS.get(name), PRESETS.get("smoke"), out=task_dir / name,
-                               demo_dir=demos, progress=False) for name in VARIANTS.names()}
+    return {name: train_policy(task, "mujoco", VARIANTS.get(name), RunContext.of(PRESETS.get("smoke")),
+                               out=task_dir / name, demo_dir=demos, progress=False) for name in VARIANTS.names()}
 
 
 @pytest.fixture(scope="session")

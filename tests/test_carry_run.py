@@ -7,6 +7,7 @@ import json
 import pytest
 from conftest import load_repro_script
 
+from srg.context import RunContext
 from srg.layout import Layout
 
 EVENTS = ("2026-12-17T18:09:09 plan     3 to run, 0 done: -\n"
@@ -137,6 +138,7 @@ def test_a_restored_root_plans_only_what_its_records_leave_unfinished(tmp_path, 
     carry.save(old.root, "smoke", tmp_path / "carried")
     new = Layout("smoke", tmp_path / "new_machine")
     carry.restore(new.root, "smoke", tmp_path / "carried")
-    stages, targets = table1_stages(PRESETS.get("smoke"), sims, TASKS.names(), VARIANTS.names(), new, cores=2)
+    stages, targets = table1_stages(RunContext.of(PRESETS.get("smoke"), new.root), sims, TASKS.names(),
+                                    VARIANTS.names(), cores=2)
     todo, _ = plan(stages, targets["table1"])
     assert sorted(s.name for s in todo) == sorted(f"report {sim}" for sim in sims)

@@ -108,13 +108,13 @@ def test_a_pipeline_dry_run_says_what_would_run_and_about_how_long(tmp_path):
 
 def test_bench_train_takes_a_precision_and_refuses_an_unknown_one(tmp_path):
     from srg.bench_train import _with_precision, bench_train
-    from srg.layout import Layout
+    from srg.context import RunContext
     from srg.presets import PRESETS
 
     smoke = PRESETS.get("smoke")
     assert _with_precision(smoke, "bf16").policy.precision == "bf16" and _with_precision(smoke, None) is smoke
     with pytest.raises(ValueError, match="precision must be one of auto, fp32, bf16"):
-        bench_train(smoke, precision="fp16", layout=Layout("smoke", tmp_path))
+        bench_train(RunContext.of(smoke, tmp_path), precision="fp16")
     p = subprocess.run([sys.executable, "-m", "srg", "bench", "train", "--preset", "smoke", "--precision", "fp16",
                         "--root", str(tmp_path)], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert p.returncode == 2 and "invalid choice: 'fp16'" in p.stderr
@@ -125,7 +125,7 @@ def test_bench_train_profile_trains_in_the_precision_it_is_given(tmp_path, monke
     from srg.cli import main
 
     seen = []
-    monkeypatch.setattr(srg.bench_train, "bench_train_profile", lambda preset, **kw: seen.append(preset) or {})
+    monkeypatch.setattr(srg.bench_train, "bench_train_profile", lambda ctx, **kw: seen.append(ctx.preset) or {})
     for precision, expected in (("fp32", "fp32"), ("bf16", "bf16"), (None, "fp32")):  # smoke's own: fp32
         assert main(["bench", "train", "--profile", "--preset", "smoke", "--root", str(tmp_path),
                      *(["--precision", precision] if precision else [])]) == 0

@@ -6,6 +6,7 @@ import builtins
 import pytest
 
 from srg.cluster import ClusterError, check_backend, import_ray
+from srg.context import RunContext
 from srg.eval import sweep
 from srg.layout import Layout
 from srg.presets import PRESETS
@@ -33,12 +34,14 @@ def local_ray():
 
 def test_ray_rows_equal_the_local_pools(smoke_models, local_ray):
     once = dict(exposures=[100], trials=2, workers=2, progress=False, layout=Layout("smoke", smoke_models))
-    local = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "local.csv", **once)
-    on_ray = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "ray.csv", backend="ray", **once)
+    local = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), out=smoke_models / "local.csv", **once)
+    on_ray = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), out=smoke_models / "ray.csv",
+                   backend="ray", **once)
     assert local["ran"] == on_ray["ran"] == 2 and on_ray["backend"] == "ray"
     assert rows_by_cell(smoke_models / "ray.csv") == rows_by_cell(smoke_models / "local.csv")
     # the Ray sweep resumes from its own rows like the local one
-    again = sweep("pickbig", "mujoco", "graspprompt", SMOKE, out=smoke_models / "ray.csv", backend="ray", **once)
+    again = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), out=smoke_models / "ray.csv",
+                  backend="ray", **once)
     assert again["ran"] == 0 and again["already_done"] == 2
     assert local_ray.is_initialized()  # a session the caller started is left running
 
@@ -107,7 +110,7 @@ def _spec(root, image_size=(60, 80)):
 
 def test_actors_that_cannot_start_stop_the_sweep_with_a_named_error(smoke_models, local_ray):
     from srg.cluster import run_cells_ray
-    from srg.rollout import EvalError
+    from srg.context import EvalError
 
     written = []
     with pytest.raises(EvalError, match="Ray actors died"):  # no actor can build its renderer
@@ -117,7 +120,7 @@ def test_actors_that_cannot_start_stop_the_sweep_with_a_named_error(smoke_models
 
 def test_an_episode_that_raises_on_ray_is_retried_then_named(smoke_models, local_ray):
     from srg.cluster import run_cells_ray
-    from srg.rollout import MAX_TRIALS, EvalError
+    from srg.context import MAX_TRIALS, EvalError
 
     written = []
     with pytest.raises(EvalError, match=f"trial {MAX_TRIALS} failed 2 times on Ray"):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import blank_row
 
+from srg.context import RunContext
 from srg.crosssim import BOUNDS_FIELDS
 from srg.exposures import EXPOSURES_MS, exposure_text
 from srg.layout import Layout
@@ -68,7 +69,7 @@ def two_simulators(tmp_path) -> Layout:
 
 
 def test_the_report_gives_each_pair_its_rates_and_paired_drops(root):
-    result = crosssim_report("cpu", root)
+    result = crosssim_report(RunContext.of("cpu", root.root))
     assert sorted(map(tuple, result["pairs"])) == sorted(RATES)
     with open(root.crosssim().with_suffix(".csv"), newline="") as f:
         rows = list(csv.DictReader(f))
@@ -91,7 +92,7 @@ def test_the_report_gives_each_pair_its_rates_and_paired_drops(root):
 
 
 def test_the_full_model_dropping_least_is_a_claim_that_holds_here(root):
-    result = crosssim_report("cpu", root)
+    result = crosssim_report(RunContext.of("cpu", root.root))
     assert result["claim"] == "holds"
     assert "**holds**" in (root.crosssim() / "claims.md").read_text()
 
@@ -102,11 +103,11 @@ def test_the_claim_fails_when_full_drops_most(tmp_path):
     for sim in ("mujoco", "pybullet"):
         write_rows(layout.episodes(sim), [r for (t, e), rs in rates.items() if e == sim for v, x in rs.items()
                                          for r in rows_for(t, sim, v, x)], EPISODE_FIELDS)
-    assert crosssim_report("cpu", layout)["claim"] == "fails"
+    assert crosssim_report(RunContext.of("cpu", layout.root))["claim"] == "fails"
 
 
 def test_ranking_agreement_of_same_order_and_its_intervals(root):
-    ranking = crosssim_report("cpu", root)["ranking"]
+    ranking = crosssim_report(RunContext.of("cpu", root.root))["ranking"]
     task = ranking["tasks"]["pickbig"]
     assert task["variants"] == ["dp", "depth", "full"]
     assert task["pearson_r"] == pytest.approx(pearson([0.5, 0.6, 0.9], [0.4, 0.55, 0.85]), abs=1e-3)
@@ -126,7 +127,7 @@ def test_a_task_of_two_variants_has_no_ranking_r_but_its_mmrv(tmp_path):
         write_rows(layout.episodes(sim), [r for (train, evaluated), rates in two.items() if evaluated == sim
                                           for v, rate in rates.items() for r in rows_for(train, sim, v, rate)],
                    EPISODE_FIELDS)
-    task = crosssim_report("cpu", layout)["ranking"]["tasks"]["pickbig"]
+    task = crosssim_report(RunContext.of("cpu", layout.root))["ranking"]["tasks"]["pickbig"]
     assert task["variants"] == ["dp", "full"]
     # undefined numbers come back as None (the JSON a command prints has no NaN)
     assert task["pearson_r"] is None and task["pearson_r_corrected"] is None
@@ -141,14 +142,14 @@ def test_no_cross_simulator_rows_is_an_error(tmp_path):
     layout = Layout("cpu", tmp_path)
     write_rows(layout.episodes("mujoco"), rows_for("mujoco", "mujoco", "dp", 0.5), EPISODE_FIELDS)
     with pytest.raises(FileNotFoundError, match="no cross-simulator"):
-        crosssim_report("cpu", layout)
+        crosssim_report(RunContext.of("cpu", layout.root))
 
 
 def test_a_model_swept_only_in_the_other_simulator_so_far_is_reported(tmp_path):
     # a run part-way: mujoco's models swept in pybullet before their own sweeps wrote mujoco's file
     layout = Layout("cpu", tmp_path)
     write_rows(layout.episodes("pybullet"), rows_for("mujoco", "pybullet", "dp", 0.25), EPISODE_FIELDS)
-    result = crosssim_report("cpu", layout)
+    result = crosssim_report(RunContext.of("cpu", layout.root))
     assert result["pairs"] == [["mujoco", "pybullet"]]
     assert result["claim"] == "not evaluated"
     text = layout.crosssim().with_suffix(".md").read_text()
@@ -169,7 +170,7 @@ def test_a_models_drop_waits_for_all_its_seeds_in_both_simulators(tmp_path):
     write_rows(layout.episodes("pybullet"), seeded("mujoco", "pybullet", 0, 0.2), EPISODE_FIELDS)
 
     def drop_row():
-        crosssim_report("cpu", layout)
+        crosssim_report(RunContext.of("cpu", layout.root))
         with open(layout.crosssim().with_suffix(".csv"), newline="") as f:
             return next(r for r in csv.DictReader(f) if r["metric"] == "TSR" and r["eval_sim"] == "pybullet")
 
@@ -207,7 +208,7 @@ def test_table1s_claims_are_checked_in_each_simulator_side_by_side(root):
     from srg.report.table import Table
     from srg.store import read_rows
 
-    result = crosssim_report("cpu", root)
+    result = crosssim_report(RunContext.of("cpu", root.root))
     assert [c["claim"] for c in result["table1_claims"]] == [c.text for c in CLAIMS]
     for sim in ("mujoco", "pybullet"):
         own = Table(read_rows(root.episodes(sim)), "cpu", sim)
@@ -235,7 +236,7 @@ def test_how_each_models_episodes_ended_in_its_own_simulator_and_in_the_other(tm
              for r in rows_for("mujoco", "pybullet", "dp", 0.25)]
     write_rows(layout.episodes("mujoco"), own, EPISODE_FIELDS)
     write_rows(layout.episodes("pybullet"), moved, EPISODE_FIELDS)
-    crosssim_report("cpu", layout)
+    crosssim_report(RunContext.of("cpu", layout.root))
     lines = layout.crosssim().with_suffix(".md").read_text().split("## How the episodes ended")[1].splitlines()
     header = next(x for x in lines if x.startswith("| Task"))
     assert header.split(" | ")[4:7] == ["success", "time_limit", "object_lost"]
@@ -248,7 +249,7 @@ def test_a_ranking_of_fewer_than_two_variants_says_so_instead_of_an_empty_table(
     for sim in ("mujoco", "pybullet"):
         write_rows(layout.episodes(sim), rows_for("mujoco", sim, "dp", 0.5) + rows_for("pybullet", sim, "dp", 0.4),
                    EPISODE_FIELDS)
-    crosssim_report("cpu", layout)
+    crosssim_report(RunContext.of("cpu", layout.root))
     text = layout.crosssim().with_suffix(".md").read_text().split("## Do the simulators rank")[1].split("\n## ")[0]
     assert "no task has two variants" in text and "| Task |" not in text
 
@@ -269,7 +270,7 @@ def test_exposure_curves_compared_across_the_simulators(tmp_path):
     for sim in ("mujoco", "pybullet"):
         write_rows(layout.episodes(sim), [r for (t, e), by in curves.items() if e == sim for v, ks in by.items()
                                          for r in rows(t, sim, v, ks)], EPISODE_FIELDS)
-    shapes = {x["variant"]: x for x in crosssim_report("cpu", layout)["shapes"]}
+    shapes = {x["variant"]: x for x in crosssim_report(RunContext.of("cpu", layout.root))["shapes"]}
     assert set(shapes) == {"dp", "depth"}
     assert shapes["dp"]["pearson_r"] == pytest.approx(pearson(rise, [k // 2 for k in rise]), abs=1e-3)
     assert shapes["depth"]["pearson_r"] == pytest.approx(-1.0)  # the same curve, reversed

@@ -3,6 +3,7 @@
 import pytest
 import torch
 
+from srg.context import RunContext
 from srg.device import DeviceError, forward_precision, resolve_device, rng_state, set_rng_state, to_device
 
 
@@ -44,8 +45,8 @@ def test_a_checkpoint_trained_on_one_device_loads_and_samples_alike_on_the_other
     record_demos("pickbig", "mujoco", 2, demos, image_size=SMALL_IMAGE, progress=False)
     for trained_on, loaded_on in (("cuda", "cpu"), ("cpu", "cuda")):
         out = tmp_path / trained_on
-        train_policy("pickbig", "mujoco", VARIANTS.get("full"), PRESETS.get("smoke"), out=out, demo_dir=demos,
-                     progress=False, device=trained_on)
+        train_policy("pickbig", "mujoco", VARIANTS.get("full"),
+                     RunContext.of(PRESETS.get("smoke"), device=trained_on), out=out, demo_dir=demos, progress=False)
         chunks = []
         for device in (trained_on, loaded_on):
             policy = load_policy(out / "checkpoint.pt", device=device).freeze_for_inference("fp32")
@@ -119,8 +120,8 @@ def test_a_training_records_the_precision_auto_resolved_to_and_keeps_it_on_resum
     no_bf16 = {"cpu_name": "AMD EPYC", "amx_bf16": False, "avx512_bf16": False}
     monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: no_bf16)
     out = tmp_path / "run"
-    train_policy("pickbig", "mujoco", VARIANTS.get("dp"), auto, out=out, demo_dir=demos, progress=False,
-                 stop_after=1, device="cpu")
+    train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(auto, device="cpu"), out=out, demo_dir=demos,
+                 progress=False, stop_after=1)
     config = json.loads((out / "config.json").read_text())
     assert config["precision"] == "fp32" and config["preset"]["policy"]["precision"] == "auto"
     assert config["segments"][0]["from_step"] == 0 and config["segments"][0]["precision"] == "fp32"
@@ -129,8 +130,8 @@ def test_a_training_records_the_precision_auto_resolved_to_and_keeps_it_on_resum
     import pytest
 
     with pytest.warns(RuntimeWarning) as caught:
-        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), auto, out=out, demo_dir=demos, progress=False,
-                     resume=True, device="cpu")
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(auto, device="cpu"), out=out,
+                     demo_dir=demos, progress=False, resume=True)
     said = " ".join(str(w.message) for w in caught)
     assert "goes on in fp32" in said and "another CPU kind" in said
     config = json.loads((out / "config.json").read_text())
@@ -144,7 +145,6 @@ def test_a_pipeline_that_would_train_in_bfloat16_without_the_hardware_says_so(tm
 
     import torch
 
-    from srg.layout import Layout
     from srg.pipeline.stages import run_pipeline
     from srg.presets import PRESETS
     from srg.sim import SIMULATORS
@@ -153,10 +153,11 @@ def test_a_pipeline_that_would_train_in_bfloat16_without_the_hardware_says_so(tm
 
     smoke = PRESETS.get("smoke")
     bf16 = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="bf16"))
-    args = ([SIMULATORS.names()[0]], [TASKS.names()[0]], [VARIANTS.names()[0]], Layout("smoke", tmp_path))
+    args = ([SIMULATORS.names()[0]], [TASKS.names()[0]], [VARIANTS.names()[0]])
     monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {"cpu_name": "AMD EPYC"})
-    (warning,) = run_pipeline("table1", bf16, *args, dry_run=True, device="cpu")["warnings"]
+    (warning,) = run_pipeline("table1", RunContext.of(bf16, tmp_path, device="cpu"), *args, dry_run=True)["warnings"]
     assert "no AMX or AVX512-BF16" in warning
-    assert run_pipeline("table1", dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="fp32")),
-                        *args, dry_run=True, device="cpu")["warnings"] == []
-    assert run_pipeline("demos", bf16, *args, dry_run=True, device="cpu")["warnings"] == []  # nothing trains
+    fp32 = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="fp32"))
+    assert run_pipeline("table1", RunContext.of(fp32, tmp_path, device="cpu"), *args, dry_run=True)["warnings"] == []
+    nothing_trains = run_pipeline("demos", RunContext.of(bf16, tmp_path, device="cpu"), *args, dry_run=True)
+    assert nothing_trains["warnings"] == []

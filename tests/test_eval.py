@@ -14,13 +14,14 @@ import time
 import pytest
 from conftest import blank_row, process_group_gone
 
+from srg.context import EvalError
+from srg.context import RunContext
 from srg.eval import sweep
 from srg.exposures import ExposureError, parse_exposures
 from srg.layout import Layout
 from srg.perception.frames import load_frames
 from srg.perception.train import train_grasp
 from srg.presets import PRESETS
-from srg.rollout import EvalError
 from srg.store import EPISODE_FIELDS, StoreError, read_rows
 
 SMOKE = PRESETS.get("smoke")
@@ -37,10 +38,10 @@ def rows_without_wall_time(path):
 
 
 def test_one_and_two_workers_write_the_same_rows(root):
-    a = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=1, out=root / "w1.csv",
-              progress=False, layout=Layout("smoke", root))
-    b = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=2, out=root / "w2.csv",
-              progress=False, layout=Layout("smoke", root))
+    a = sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, root), exposures=[10, 100], trials=2, workers=1,
+              out=root / "w1.csv", progress=False)
+    b = sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, root), exposures=[10, 100], trials=2, workers=2,
+              out=root / "w2.csv", progress=False)
     assert a["ran"] == b["ran"] == 4
     one, two = rows_without_wall_time(root / "w1.csv"), rows_without_wall_time(root / "w2.csv")
     assert one == two
@@ -50,8 +51,8 @@ def test_one_and_two_workers_write_the_same_rows(root):
     for r in one:
         by_trial.setdefault(r["trial"], set()).add((r["seed"], r["placement"]))
     assert all(len(v) == 1 for v in by_trial.values())
-    again = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, workers=1, out=root / "w1.csv",
-                  progress=False, layout=Layout("smoke", root))
+    again = sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, root), exposures=[10, 100], trials=2, workers=1,
+                  out=root / "w1.csv", progress=False)
     assert again["ran"] == 0 and again["already_done"] == 4
     assert len(read_rows(root / "w1.csv")) == 4
 
@@ -100,8 +101,8 @@ def test_a_signal_stops_the_sweep_and_its_workers_with_one_line_and_a_rerun_fini
 
 def test_rows_of_another_checkpoint_are_not_mixed_in(root):
     out, layout = root / "stale.csv", Layout("smoke", root)
-    sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False,
-          layout=layout)
+    sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, layout.root), exposures=[100], trials=1, workers=1,
+          out=out, progress=False)
     rows = read_rows(out)
     rows[0]["checkpoint"] = "0123456789abcdef"  # as if the model had been retrained since
     with open(out, "w", newline="") as f:
@@ -109,10 +110,10 @@ def test_rows_of_another_checkpoint_are_not_mixed_in(root):
         w.writeheader()
         w.writerows(rows)
     with pytest.raises(EvalError, match="--fresh"):
-        sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, progress=False,
-              layout=layout)
-    r = sweep("pickbig", "mujoco", "dp", SMOKE, exposures=[100], trials=1, workers=1, out=out, fresh=True,
-              progress=False, layout=layout)
+        sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, layout.root), exposures=[100], trials=1, workers=1,
+              out=out, progress=False)
+    r = sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, layout.root), exposures=[100], trials=1, workers=1,
+              out=out, fresh=True, progress=False)
     assert r["ran"] == 1 and [x["checkpoint"] for x in read_rows(out)] == [r["checkpoint"]]
 
 
@@ -124,28 +125,28 @@ def test_a_retrained_detector_is_a_different_model(root, tmp_path):
         shutil.copytree(src / name, task_dir / name)
     once = dict(exposures=[100], trials=1, workers=1, out=tmp_path / "episodes.csv", progress=False,
                 layout=Layout("smoke", tmp_path))
-    dp = sweep("pickbig", "mujoco", "dp", SMOKE, **once)
+    dp = sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), **once)
     assert dp["checkpoint"] == hashlib.sha256((task_dir / "dp" / "checkpoint.pt").read_bytes()).hexdigest()[:16]
-    assert sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)["ran"] == 1
+    assert sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), **once)["ran"] == 1
     front = load_frames(root / "demos", "train", 0.5, cameras=("front",), every=3)
     train_grasp(front, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, seed=1,
                 progress=False)
-    assert sweep("pickbig", "mujoco", "dp", SMOKE, **once)["already_done"] == 1  # DP reads no detector
+    assert sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), **once)["already_done"] == 1  # DP reads no detector
     with pytest.raises(EvalError, match="perception weights"):
-        sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
+        sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), **once)
     (task_dir / "perception" / "grasp_detector.pt").unlink()
     with pytest.raises(StoreError, match="train it first"):
-        sweep("pickbig", "mujoco", "graspprompt", SMOKE, **once)
+        sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), **once)
 
 
 def test_a_sweep_runs_the_policy_in_the_precision_asked_and_its_rows_say_which(root):
     once = dict(exposures=[100], trials=1, workers=1, progress=False, layout=Layout("smoke", root))
-    sweep("pickbig", "mujoco", "dp", SMOKE, out=root / "auto.csv", **once)
-    sweep("pickbig", "mujoco", "dp", SMOKE, out=root / "bf16.csv", precision="bf16", **once)
+    sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), out=root / "auto.csv", **once)
+    sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), out=root / "bf16.csv", precision="bf16", **once)
     assert [r["precision"] for r in read_rows(root / "auto.csv")] == ["fp32"]  # trained in float32
     assert [r["precision"] for r in read_rows(root / "bf16.csv")] == ["bf16"]
     with pytest.raises(ValueError, match="--precision must be one of auto, fp32, bf16"):
-        sweep("pickbig", "mujoco", "dp", SMOKE, out=root / "x.csv", precision="fp16", **once)
+        sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), out=root / "x.csv", precision="fp16", **once)
 
 
 def test_bad_sweep_inputs_get_clear_errors(root):
@@ -155,17 +156,15 @@ def test_bad_sweep_inputs_get_clear_errors(root):
         parse_exposures(",")
     for workers in (0, -1, 1000):
         with pytest.raises(EvalError, match=f"--workers must be between 1 and .*, got {workers}"):
-            sweep("pickbig", "mujoco", "dp", SMOKE, trials=1, workers=workers, progress=False,
-                  layout=Layout("smoke", root))
+            sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, root), trials=1, workers=workers, progress=False)
     with pytest.raises(ValueError, match="exposure must be"):
         parse_exposures("0,100")
     with pytest.raises(EvalError, match="srg train"):
-        sweep("pickbig", "pybullet", "dp", SMOKE, train_sim="pybullet", trials=1, progress=False,
-              layout=Layout("smoke", root))
+        sweep("pickbig", "pybullet", "dp", RunContext.of(SMOKE, root), train_sim="pybullet", trials=1, progress=False)
     from srg.registry import UnknownNameError
 
     with pytest.raises(UnknownNameError):
-        sweep("pickbig", "mujoco", "nope", SMOKE, trials=1, progress=False, layout=Layout("smoke", root))
+        sweep("pickbig", "mujoco", "nope", RunContext.of(SMOKE, root), trials=1, progress=False)
 
 
 def test_missing_cells_and_check_say_what_a_model_still_needs(tmp_path):
@@ -180,9 +179,9 @@ def test_missing_cells_and_check_say_what_a_model_still_needs(tmp_path):
         w.writerow(base | {"variant": "full", "exposure_ms": "10", "trial": "1"})  # another model's row
     from srg.eval import missing_cells
 
-    left = missing_cells("pickbig", "mujoco", "dp", SMOKE, exposures=[10, 100], trials=2, out=out)
+    left = missing_cells("pickbig", "mujoco", "dp", RunContext.of(SMOKE), exposures=[10, 100], trials=2, out=out)
     assert left == [(100.0, 0), (10.0, 1)]
-    assert missing_cells("pickbig", "mujoco", "dp", SMOKE, exposures=[10], trials=1, out=out) == []
+    assert missing_cells("pickbig", "mujoco", "dp", RunContext.of(SMOKE), exposures=[10], trials=1, out=out) == []
     cli = [sys.executable, "-m", "srg", "eval", "--task", "pickbig", "--sim", "mujoco", "--variant", "dp",
            "--preset", "smoke", "--out", str(out), "--check"]
     assert subprocess.run(cli + ["--exposures", "10", "--trials", "1"], capture_output=True, timeout=120).returncode == 0

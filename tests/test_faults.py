@@ -15,12 +15,13 @@ import pytest
 import torch
 from conftest import blank_row
 
+from srg.context import EvalError, RunContext
 from srg.eval import run_cells, sweep
 from srg.exposures import canonical_exposures, parse_exposures
 from srg.layout import Layout
 from srg.presets import PRESETS
 from srg.report.table1 import report
-from srg.rollout import EvalError, ModelSpec
+from srg.rollout import ModelSpec
 from srg.store import EPISODE_FIELDS, StoreError, prepare_for_append, read_episodes, read_rows
 from srg.train import lock_run, train_policy
 from srg.variants import VARIANTS
@@ -55,7 +56,7 @@ def own(root: Path, name: str) -> Path:
 
 def once(root, variant="dp", **kw):
     args = dict(exposures=[100], trials=1, workers=1, progress=False, layout=Layout("smoke", root))
-    return sweep("pickbig", "mujoco", variant, SMOKE, **{**args, **kw})
+    return sweep("pickbig", "mujoco", variant, RunContext.of(SMOKE), **{**args, **kw})
 
 
 def srg(*args, root=None):
@@ -144,7 +145,7 @@ def test_a_foreign_file_is_an_error_for_every_reader_and_stays_as_it_was(root):
     with pytest.raises(StoreError, match="not an episodes file"):
         read_rows(foreign)
     with pytest.raises(StoreError, match="not an episodes file"):
-        report("smoke", "mujoco", layout=Layout("smoke", root))
+        report(RunContext.of("smoke", root), "mujoco")
     for cmd in (["eval", "--preset", "smoke", "--variant", "dp", "--check"], ["report", "--preset", "smoke"]):
         p = srg(*cmd, root=root)
         assert p.returncode == 2 and "not an episodes file" in p.stderr
@@ -217,7 +218,7 @@ def test_a_hand_edited_row_is_refused_by_the_report_and_the_sweep_naming_its_lin
     write_rows(path, [*valid, a_row(trial="0") | edit])
     before = digest(path)
     with pytest.raises(StoreError, match=f"line 4: {why}"):
-        report("smoke", "mujoco", layout=Layout("smoke", tmp_path))
+        report(RunContext.of("smoke", tmp_path), "mujoco")
     with pytest.raises(StoreError, match=f"line 4: {why}"):
         prepare_for_append(path)  # what the sweep does first
     assert digest(path) == before
@@ -233,8 +234,9 @@ def test_check_counts_rows_of_a_retrained_model_as_not_done(root):
     assert srg(*check, root=root).returncode == 0
     layout = Layout("smoke", root)
     # another training (seed 7) replaces the checkpoint of seed 0's folder: another model there
-    train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, seed=7, demo_dir=root / "demos", progress=False,
-                 layout=layout, fresh=True, out=layout.policy_run("mujoco", "pickbig", "dp"))
+    train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE, layout.root), seed=7,
+                 demo_dir=root / "demos", progress=False, fresh=True,
+                 out=layout.policy_run("mujoco", "pickbig", "dp"))
     rows_file = Layout("smoke", root).episodes("mujoco")
     before = digest(rows_file)
     p = srg(*check, root=root)
@@ -245,8 +247,8 @@ def test_check_counts_rows_of_a_retrained_model_as_not_done(root):
 def test_a_partial_checkpoint_is_swept_only_when_asked_and_marked(root):
     own(root, "dp")
     layout = Layout("smoke", root)
-    train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, demo_dir=root / "demos", progress=False,
-                 layout=layout, fresh=True, stop_after=2)
+    train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE, layout.root), demo_dir=root / "demos",
+                 progress=False, fresh=True, stop_after=2)
     with pytest.raises(EvalError, match="trained 2 of its preset's 4 steps.*--allow-partial"):
         once(root)
     r = once(root, allow_partial=True)
@@ -259,16 +261,16 @@ def test_a_finished_run_is_not_trained_over_and_a_running_one_is_locked(root):
     before = digest(run / "checkpoint.pt")
     kw = dict(demo_dir=root / "demos", progress=False, layout=layout)
     with pytest.raises(ValueError, match="trained 4 of 4 steps; --resume continues it, --fresh"):
-        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, **kw)
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), **kw)
     assert digest(run / "checkpoint.pt") == before
     held = lock_run(run)
     try:
         with pytest.raises(ValueError, match="another training is writing"):
-            train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, fresh=True, **kw)
+            train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), fresh=True, **kw)
     finally:
         held.close()
     assert digest(run / "checkpoint.pt") == before
-    assert train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, resume=True, **kw)["up_to_date"]
+    assert train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), resume=True, **kw)["up_to_date"]
 
 
 def test_a_temporary_file_left_by_a_killed_writer_is_removed_on_the_next_write(root):
@@ -292,7 +294,7 @@ def test_a_truncated_demo_stops_training_and_is_recorded_again(root):
     bad.write_bytes(bad.read_bytes()[:2000])
     before = digest(bad)
     with pytest.raises(DemoLoadError, match="episode_000001.npz"):
-        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, out=root / "new", demo_dir=demos,
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), out=root / "new", demo_dir=demos,
                      progress=False)
     assert digest(bad) == before
     from srg.perception.frames import load_frames
@@ -303,8 +305,8 @@ def test_a_truncated_demo_stops_training_and_is_recorded_again(root):
     assert r["recorded_again"] == [1] and r["recorded"] == 1 and r["load_errors"] == []
     (demos / "episode_000000.npz").unlink()  # a manifest row whose file is gone
     with pytest.raises(DemoLoadError, match="episode_000000.npz"):
-        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), SMOKE, out=root / "new2", demo_dir=demos,
-                     progress=False)
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), out=root / "new2",
+                     demo_dir=demos, progress=False)
     assert record_demos("pickbig", "mujoco", 2, demos, image_size=(60, 80), progress=False)["recorded_again"] == [0]
 
 
@@ -332,6 +334,7 @@ TRAIN = """
 import dataclasses, sys
 from pathlib import Path
 import torch
+from srg.context import RunContext
 from srg.presets import PRESETS
 from srg.train import train_policy
 from srg.variants import VARIANTS
@@ -339,8 +342,8 @@ torch.set_num_threads(1)
 smoke = PRESETS.get("smoke")
 preset = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, steps=24, checkpoint_every=2))
 out, demos, resume = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1"
-train_policy("pickbig", "mujoco", VARIANTS.get("dp"), preset, seed=5, out=out, demo_dir=demos, resume=resume,
-             progress=False)
+train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(preset), seed=5, out=out, demo_dir=demos,
+             resume=resume, progress=False)
 """
 
 

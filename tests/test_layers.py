@@ -19,7 +19,9 @@ LAYERS = [
     grimp.Layer("cluster"),  # the sweep's Ray backend
     grimp.Layer("recording"),
     grimp.Layer("rollout"),  # the one rollout: eval, cluster and recording all run episodes through it
-    grimp.Layer("train", "env", "presets", "store"),
+    grimp.Layer("train", "env"),
+    grimp.Layer("context"),  # the run context every command builds once: preset, layout, device, split
+    grimp.Layer("presets", "store"),
     grimp.Layer("undefined", "files", "registry", "geometry", "config", "blas"),  # the foundations
 ]
 

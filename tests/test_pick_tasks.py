@@ -18,7 +18,7 @@ CUP, GOODS = TASKS.get("pickcup"), TASKS.get("pickgoods")
 
 
 def test_demo_seeds_below_the_evaluation_splits():
-    from srg.rollout import SPLIT_SEED_BASE
+    from srg.context import SPLIT_SEED_BASE
 
     assert min(SPLIT_SEED_BASE.values()) >= DEMO_SEED_LIMIT
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from srg.context import RunContext
 from srg.exposures import EXPOSURES_MS
 from srg.layout import Layout
 from srg.pipeline.events import ALIVE_SECONDS, estimate_seconds, read_event_log
@@ -209,7 +210,7 @@ def _write_complete_results(layout: Layout, sim: str) -> None:
 def test_complete_committed_results_leave_only_the_report_to_run(tmp_path):
     layout = Layout("smoke", tmp_path)
     sims = SIMULATORS.names()
-    stages, targets = table1_stages(SMOKE, sims, TASKS.names(), VARIANTS.names(), layout, cores=2)
+    stages, targets = table1_stages(RunContext.of(SMOKE, layout.root), sims, TASKS.names(), VARIANTS.names(), cores=2)
     todo, _ = plan(stages, targets["table1"])
     kinds = {s.kind for s in todo}
     assert {"demos", "perception", "train", "sweep", "report"} <= kinds  # nothing is there yet
@@ -231,7 +232,8 @@ def test_a_missing_cell_trains_and_sweeps_that_model_alone(tmp_path):
         w = csv.DictWriter(f, EPISODE_FIELDS)
         w.writeheader()
         w.writerows(r for r in rows if r is not gone)
-    stages, targets = table1_stages(SMOKE, [sim], TASKS.names(), VARIANTS.names(), layout, cores=2)
+    stages, targets = table1_stages(RunContext.of(SMOKE, layout.root), [sim], TASKS.names(), VARIANTS.names(),
+                                    cores=2)
     todo = {s.name for s in plan(stages, targets["table1"])[0]}
     where = f"{sim}/{task}"
     assert {f"sweep {where}/{variant}", f"train {where}/{variant}", f"demos {where}", f"report {sim}"} <= todo
@@ -250,7 +252,7 @@ def test_a_policy_over_several_tasks_is_one_training_that_every_tasks_sweep_wait
     preset = dataclasses.replace(SMOKE, name="smoke-shared", policy=dataclasses.replace(SMOKE.policy, train_tasks=shared))
     layout = Layout("smoke-shared", tmp_path)
     sim, variant = SIMULATORS.names()[0], VARIANTS.names()[0]
-    stages, targets = table1_stages(preset, [sim], shared[:1], [variant], layout, cores=2)
+    stages, targets = table1_stages(RunContext.of(preset, layout.root), [sim], shared[:1], [variant], cores=2)
     by_name = {s.name: s for s in stages}
     trains = [s for s in stages if s.kind == "train"]
     assert [s.name for s in trains] == [f"train {sim}/{tasks_key(shared)}/{variant}"]
@@ -259,7 +261,7 @@ def test_a_policy_over_several_tasks_is_one_training_that_every_tasks_sweep_wait
     sweep = by_name[f"sweep {sim}/{shared[0]}/{variant}"]
     assert trains[0].name in sweep.deps
     assert layout.policy_run(sim, shared, variant) == layout.task_runs(sim, "+".join(sorted(shared))) / variant
-    stages, _ = table1_stages(preset, [sim], shared, [variant], layout, cores=2)
+    stages, _ = table1_stages(RunContext.of(preset, layout.root), [sim], shared, [variant], cores=2)
     assert sum(s.kind == "train" for s in stages) == 1 and sum(s.kind == "sweep" for s in stages) == len(shared)
     with pytest.raises(ValueError, match="not among them"):
         dataclasses.replace(preset, policy=dataclasses.replace(preset.policy, train_tasks=shared[:1])) \
@@ -403,7 +405,7 @@ def test_a_changed_tree_is_refused_for_what_results_rest_on(tmp_path):
     git("add", ".")
     git("commit", "-qm", "init")
     (repo / "srg" / "code.py").write_text("x = 2\n")
-    args = ("demos", SMOKE, [SIMULATORS.names()[0]], [TASKS.names()[0]], VARIANTS.names(), Layout("smoke", tmp_path))
+    args = ("demos", RunContext.of(SMOKE, tmp_path), [SIMULATORS.names()[0]], [TASKS.names()[0]], VARIANTS.names())
     with pytest.raises(PipelineError, match=r"differ from the commit \(srg/code.py\).*--allow-dirty"):
         run_pipeline(*args, source_root=repo, progress=False)
     assert run_pipeline(*args, source_root=repo, dry_run=True)["uncommitted_changes"] == ["srg/code.py"]
@@ -417,7 +419,7 @@ def test_each_training_seed_is_a_model_with_its_own_training_and_sweep(tmp_path)
     preset = replace(SMOKE, policy=replace(SMOKE.policy, train_seeds=2))
     layout = Layout("smoke", tmp_path)
     sim, task, variant = SIMULATORS.names()[0], TASKS.names()[0], VARIANTS.names()[0]
-    stages, _ = table1_stages(preset, [sim], [task], [variant], layout, cores=2)
+    stages, _ = table1_stages(RunContext.of(preset, layout.root), [sim], [task], [variant], cores=2)
     by_name = {s.name: s for s in stages}
     where = f"{sim}/{task}/{variant}"
     for seed, label in ((0, where), (1, f"{where}/seed-1")):
@@ -441,9 +443,9 @@ def test_train_seeds_of_gives_the_named_models_their_own_number_of_trainings(tmp
     preset = replace(SMOKE, policy=replace(SMOKE.policy, train_seeds=1,
                                            train_seeds_of={f"{named_task}/{named_variant}": 3}))
     layout = Layout("smoke", tmp_path)
-    stages, _ = table1_stages(preset, sims, tasks, variants, layout, cores=2)
+    stages, _ = table1_stages(RunContext.of(preset, layout.root), sims, tasks, variants, cores=2)
     if len(sims) == 2:
-        crosssim_stages(stages, preset, sims, tasks, variants, layout)
+        crosssim_stages(stages, RunContext.of(preset, layout.root), sims, tasks, variants)
     trains = {s.name for s in stages if s.kind == "train"}
     sweeps = [s.name for s in stages if s.kind in ("sweep", "crosssim-sweep")]
     for sim in sims:
@@ -471,8 +473,8 @@ def test_the_crosssim_goal_sweeps_each_model_in_the_other_simulator_once_it_is_t
     sims = SIMULATORS.names()
     if len(sims) != 2:
         pytest.skip("the cross-simulator goal compares two simulators")
-    stages, targets = table1_stages(SMOKE, sims, TASKS.names(), VARIANTS.names(), layout, cores=2)
-    report = crosssim_stages(stages, SMOKE, sims, TASKS.names(), VARIANTS.names(), layout)
+    stages, targets = table1_stages(RunContext.of(SMOKE, layout.root), sims, TASKS.names(), VARIANTS.names(), cores=2)
+    report = crosssim_stages(stages, RunContext.of(SMOKE, layout.root), sims, TASKS.names(), VARIANTS.names())
     by_name = {s.name: s for s in stages}
     assert len({s.name for s in stages}) == len(stages)
     cross = [s for s in stages if s.kind == "crosssim-sweep"]
@@ -490,7 +492,7 @@ def test_the_crosssim_goal_sweeps_each_model_in_the_other_simulator_once_it_is_t
     todo, _ = plan(stages, targets["table1"] + report)
     assert {s.kind for s in todo} >= {"crosssim-sweep", "bounds", "pixels", "report"}
     with pytest.raises(PipelineError, match="two simulators"):
-        crosssim_stages(stages, SMOKE, sims[:1], TASKS.names(), VARIANTS.names(), layout)
+        crosssim_stages(stages, RunContext.of(SMOKE, layout.root), sims[:1], TASKS.names(), VARIANTS.names())
     ray = SweepBackend("ray", "auto", 16)
     assert ray.args(1) == ["--backend", "ray", "--address", "auto", "--workers", "16"] and ray.cores(SMOKE) == (1, 1)
     assert SweepBackend().args(2) == ["--workers", "2"]

@@ -4,6 +4,7 @@ re-runs an episode from its seed to the outcome of its logged row."""
 
 import pytest
 
+from srg.context import RunContext
 from srg.eval import sweep
 from srg.layout import Layout
 from srg.presets import PRESETS
@@ -18,8 +19,8 @@ VARIANT = "full"  # every stream: the estimated depth, the detector's box and th
 def recorded(smoke_models):
     out = smoke_models / "results" / "smoke" / "mujoco" / "episodes.csv"
     once = dict(exposures=[100], trials=2, workers=1, progress=False, layout=Layout("smoke", smoke_models))
-    summary = sweep("pickbig", "mujoco", VARIANT, SMOKE, out=out, record=1, **once)
-    plain = sweep("pickbig", "mujoco", VARIANT, SMOKE, out=smoke_models / "unrecorded.csv", **once)
+    summary = sweep("pickbig", "mujoco", VARIANT, RunContext.of(SMOKE), out=out, record=1, **once)
+    plain = sweep("pickbig", "mujoco", VARIANT, RunContext.of(SMOKE), out=smoke_models / "unrecorded.csv", **once)
     return smoke_models, out, summary, plain
 
 
@@ -49,7 +50,7 @@ def test_recording_changes_no_row(recorded):
 
 def test_viz_reruns_an_episode_to_its_logged_outcome(recorded, tmp_path):
     root, _, _, _ = recorded
-    result = record_episode(f"pickbig,mujoco,{VARIANT},100,1", SMOKE, Layout("smoke", root), out=tmp_path / "e.rrd")
+    result = record_episode(f"pickbig,mujoco,{VARIANT},100,1", RunContext.of(SMOKE, root), out=tmp_path / "e.rrd")
     assert result["logged_row_agrees"] is True
     assert read_recording(tmp_path / "e.rrd")["/cameras/front/rgb"] == result["outcome"]["steps"]
 

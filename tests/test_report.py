@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from srg.context import RunContext
 from srg.exposures import EXPOSURES_MS
 from srg.layout import Layout
 from srg.report.agreement import r_cells
@@ -96,7 +97,7 @@ def test_gsr_counts_an_episodes_attempts_as_one_cluster():
 
 
 def test_report_writes_every_output(episodes, tmp_path):
-    out = report("cpu", "mujoco", layout=Layout("cpu", tmp_path))
+    out = report(RunContext.of("cpu", tmp_path), "mujoco")
     d = episodes.parent
     for name in ("table1.md", "table1.csv", "table1_cells.csv", "table1.tex", "table1_vs_paper.md", "claims.md",
                  "plots/pickbig.png"):
@@ -122,7 +123,7 @@ def test_report_writes_every_output(episodes, tmp_path):
 
 def test_report_plots_the_perception_curves_of_each_task_that_has_them(episodes, tmp_path):
     layout = Layout("cpu", tmp_path)
-    assert not any("perception_" in p for p in report("cpu", "mujoco", layout=layout)["plots"])
+    assert not any("perception_" in p for p in report(RunContext.of("cpu", layout.root), "mujoco")["plots"])
     assert "## Perception" not in (episodes.parent / "table1.md").read_text()
     depth = layout.perception_results("mujoco", "pickbig", "depth")
     depth.parent.mkdir(parents=True, exist_ok=True)
@@ -131,7 +132,8 @@ def test_report_plots_the_perception_curves_of_each_task_that_has_them(episodes,
         w.writerow(["sim", "preset", "depth_provider", "camera", "exposure_ms", "abs_rel", "delta1"])
         for t in EXPOSURES_MS:
             w.writerows([["mujoco", "cpu", "student", cam, t, 0.02, 0.97] for cam in ("front", "wrist")])
-    plots = report("cpu", "mujoco", layout=layout)["plots"]  # the detector's file is not there: depth alone
+    # the detector's file is not there: depth alone
+    plots = report(RunContext.of("cpu", layout.root), "mujoco")["plots"]
     assert str(episodes.parent / "plots" / "perception_pickbig.png") in plots
     assert (episodes.parent / "plots" / "perception_pickbig.png").stat().st_size > 0
     md = (episodes.parent / "table1.md").read_text()  # the table links the figure, by a path beside it
@@ -183,8 +185,8 @@ def test_report_reads_one_split_and_writes_val_apart(episodes, tmp_path):
     rows = list(csv.DictReader(open(episodes)))
     with open(episodes, "a", newline="") as f:
         csv.DictWriter(f, EPISODE_FIELDS).writerows([{**r, "split": "val", "tsr": "0"} for r in rows])
-    test = report("cpu", "mujoco", layout=Layout("cpu", tmp_path))
-    val = report("cpu", "mujoco", layout=Layout("cpu", tmp_path), split="val")
+    test = report(RunContext.of("cpu", tmp_path), "mujoco")
+    val = report(RunContext.of("cpu", tmp_path, split="val"), "mujoco")
     assert test["avg"]["pickbig/dp/TSR"] == 95.0 and val["avg"]["pickbig/dp/TSR"] == 0.0
     assert (episodes.parent / "val" / "table1.md").exists() and "Validation seeds" in (episodes.parent / "val" / "claims.md").read_text()
 
@@ -230,7 +232,7 @@ def test_each_training_seeds_avg_and_the_spread_between_them(tmp_path):
 
 def test_report_without_episodes_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="srg eval"):
-        report("cpu", "mujoco", layout=Layout("cpu", tmp_path / "elsewhere"))
+        report(RunContext.of("cpu", tmp_path / "elsewhere"), "mujoco")
 
 
 def test_a_file_of_only_other_simulators_models_points_to_the_crosssim_report(tmp_path):
@@ -241,7 +243,7 @@ def test_a_file_of_only_other_simulators_models_points_to_the_crosssim_report(tm
         w.writeheader()
         w.writerow(row("dp", 100, 0, 1, 1, 1, sim="pybullet", train_sim="mujoco"))
     with pytest.raises(FileNotFoundError, match=r"only rows of models trained in mujoco .*--crosssim"):
-        report("cpu", "pybullet", layout=Layout("cpu", tmp_path))
+        report(RunContext.of("cpu", tmp_path), "pybullet")
 
 
 def test_shapes_and_orderings_against_the_paper_by_hand():

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from srg import stats
+from srg.context import RunContext
 from srg.exposures import EXPOSURES_MS
 from srg.layout import Layout
 from srg.report.crosssim import crosssim_report
@@ -85,7 +86,7 @@ def fast_bootstrap(monkeypatch):
 def test_every_report_is_written_for_any_sweep_size(tmp_path, fast_bootstrap, trials, seeds, exposures, rate):
     both = Layout("smoke", tmp_path / "both")
     write_episodes(both, trials, seeds, exposures, rate, trained_in=SIMS)
-    result = report("smoke", "mujoco", layout=both)
+    result = report(RunContext.of("smoke", both.root), "mujoco")
     assert_all_finite(result, "report")
     table = None
     for name in REPORT_FILES:
@@ -105,7 +106,7 @@ def test_every_report_is_written_for_any_sweep_size(tmp_path, fast_bootstrap, tr
     for trained_in, layout in ((SIMS, both), (SIMS[:1], Layout("smoke", tmp_path / "one"))):
         if layout is not both:
             write_episodes(layout, trials, seeds, exposures, rate, trained_in=trained_in)
-        result = crosssim_report("smoke", layout)
+        result = crosssim_report(RunContext.of("smoke", layout.root))
         assert_all_finite(result, "crosssim")
         stem = layout.crosssim()
         for path in (stem.with_suffix(".md"), stem.with_suffix(".csv"), stem / "claims.md",

@@ -6,6 +6,7 @@ from conftest import load_repro_script
 from test_crosssim_report import RATES, two_simulators
 
 from srg.claims import CLAIMS
+from srg.context import RunContext
 from srg.report.crosssim import crosssim_report
 from srg.report.table1 import report
 
@@ -34,8 +35,8 @@ Prose after.
 def results(tmp_path):
     root = two_simulators(tmp_path)
     for sim in ("mujoco", "pybullet"):
-        report("cpu", sim, layout=root)
-    crosssim_report("cpu", root)
+        report(RunContext.of("cpu", root.root), sim)
+    crosssim_report(RunContext.of("cpu", root.root))
     readme = root.preset_results() / "README.md"
     readme.write_text(BLOCKS)
     return readme

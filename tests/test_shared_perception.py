@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from conftest import SMALL_IMAGE
 
+from srg.context import RunContext
 from srg.data.demos import record_demos
 from srg.layout import Layout, tasks_key
 from srg.perception.frames import load_frames
@@ -80,7 +81,7 @@ def test_the_pipeline_trains_shared_perception_once_for_all_its_tasks(tmp_path):
     from srg.pipeline.stages import table1_stages
 
     layout = Layout("smoke-sp", tmp_path)
-    stages, targets = table1_stages(preset, ["mujoco"], list(shared), ["full"], layout, cores=2)
+    stages, targets = table1_stages(RunContext.of(preset, layout.root), ["mujoco"], list(shared), ["full"], cores=2)
     by_name = {s.name: s for s in stages}
     trainings = [s for s in stages if s.kind == "perception"]
     assert sorted(s.name for s in trainings) == sorted(f"perception mujoco/{tasks_key(shared)}/{k}" for k in ("depth", "grasp"))

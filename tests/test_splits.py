@@ -6,10 +6,11 @@ import subprocess
 
 import pytest
 
+from srg.context import MAX_TRIALS, SPLIT_SEED_BASE, EvalError, trial_seed
+from srg.context import RunContext
 from srg.eval import sweep
 from srg.layout import SOURCE_ROOT, Layout
 from srg.presets import PRESETS
-from srg.rollout import MAX_TRIALS, SPLIT_SEED_BASE, EvalError, trial_seed
 from srg.store import read_rows
 
 
@@ -36,8 +37,8 @@ def test_val_and_test_sweeps_write_rows_with_disjoint_seeds(smoke_models, tmp_pa
     layout = Layout("smoke", smoke_models)
     out = tmp_path / "episodes.csv"
     for split in ("val", "test"):
-        sweep("pickbig", "mujoco", "dp", PRESETS.get("smoke"), exposures=[100], trials=2, workers=1, out=out,
-              progress=False, layout=layout, split=split)
+        sweep("pickbig", "mujoco", "dp", RunContext.of(PRESETS.get("smoke"), layout.root, split=split),
+              exposures=[100], trials=2, workers=1, out=out, progress=False)
     rows = read_rows(out)
     seeds = {split: {int(r["seed"]) for r in rows if r["split"] == split} for split in ("val", "test")}
     assert len(rows) == 4 and all(len(s) == 2 for s in seeds.values())
@@ -72,13 +73,13 @@ def test_another_models_rows_of_one_split_do_not_block_the_other(smoke_models, t
                     seed="1000000", exposure_ms="100", checkpoint="an-older-model")
     append_row(out, old)
     smoke = PRESETS.get("smoke")
-    sweep("pickbig", "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, out=out, progress=False,
-          layout=layout, split="test")
+    sweep("pickbig", "mujoco", "dp", RunContext.of(smoke, layout.root, split="test"), exposures=[100], trials=1,
+          workers=1, out=out, progress=False)
     with pytest.raises(EvalError, match="--fresh"):
-        sweep("pickbig", "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, out=out, progress=False,
-              layout=layout, split="val")
-    sweep("pickbig", "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, out=out, progress=False,
-          layout=layout, split="val", fresh=True)
+        sweep("pickbig", "mujoco", "dp", RunContext.of(smoke, layout.root, split="val"), exposures=[100], trials=1,
+              workers=1, out=out, progress=False)
+    sweep("pickbig", "mujoco", "dp", RunContext.of(smoke, layout.root, split="val"), exposures=[100], trials=1,
+          workers=1, out=out, progress=False, fresh=True)
     rows = read_rows(out)
     assert sorted(r["split"] for r in rows) == ["test", "val"]
     assert len({r["checkpoint"] for r in rows}) == 1 and rows[0]["checkpoint"] != "an-older-model"

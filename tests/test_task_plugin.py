@@ -38,10 +38,9 @@ PIPELINE = '''
 import json, sys
 from pathlib import Path
 import torch
+from srg.context import RunContext
 from srg.data.demos import load_demos, record_demos
 from srg.eval import sweep
-from srg.layout import Layout
-from srg.presets import PRESETS
 from srg.store import read_rows
 from srg.tasks import TASKS
 from srg.train import train_policy
@@ -49,10 +48,11 @@ from srg.variants import VARIANTS
 
 torch.set_num_threads(1)
 root, task = Path(sys.argv[1]), "throwaway_lift_cube"
-smoke, layout = PRESETS.get("smoke"), Layout("smoke", root)
+ctx = RunContext.of("smoke", root)
+layout = ctx.layout
 demos = record_demos(task, "mujoco", 1, layout.demos("mujoco", task), image_size=(60, 80), progress=False)
-trained = train_policy(task, "mujoco", VARIANTS.get("dp"), smoke, layout=layout, progress=False, stop_after=1)
-swept = sweep(task, "mujoco", "dp", smoke, exposures=[100], trials=1, workers=1, layout=layout, progress=False,
+trained = train_policy(task, "mujoco", VARIANTS.get("dp"), ctx, progress=False, stop_after=1)
+swept = sweep(task, "mujoco", "dp", ctx.with_split("test"), exposures=[100], trials=1, workers=1, progress=False,
               allow_partial=True)
 rows = read_rows(layout.episodes("mujoco"))
 z = load_demos(layout.demos("mujoco", task)).episodes[0]["object_poses"][:, 0, 2]

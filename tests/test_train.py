@@ -6,6 +6,7 @@ import json
 import pytest
 import torch
 
+from srg.context import RunContext
 from srg.data.demos import record_demos
 from srg.presets import PRESETS
 from srg.train import load_policy, train_policy
@@ -22,8 +23,8 @@ def demos(tmp_path_factory):
 
 
 def run(demos, out, variant="full", **kw):
-    return train_policy("pickbig", "mujoco", VARIANTS.get(variant), PRESETS.get("smoke"), seed=3, out=out,
-                        demo_dir=demos, progress=False, **kw)
+    return train_policy("pickbig", "mujoco", VARIANTS.get(variant), RunContext.of(PRESETS.get("smoke")), seed=3,
+                        out=out, demo_dir=demos, progress=False, **kw)
 
 
 def test_training_writes_checkpoint_config_and_log(demos, tmp_path):
@@ -81,12 +82,12 @@ def test_resume_of_a_complete_run_is_a_no_op_and_another_config_is_refused(demos
     config = json.loads((tmp_path / "dp" / "config.json").read_text())
     del config["preset"]["policy"]["train_seeds_of"]
     (tmp_path / "dp" / "config.json").write_text(json.dumps(config))
-    assert train_policy("pickbig", "mujoco", VARIANTS.get("dp"), more, seed=3, out=tmp_path / "dp", demo_dir=demos,
-                        progress=False, resume=True)["up_to_date"]
+    assert train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(more), seed=3, out=tmp_path / "dp",
+                        demo_dir=demos, progress=False, resume=True)["up_to_date"]
     longer = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, steps=smoke.policy.steps + 1))
     with pytest.raises(ValueError, match="different .*schedule"):
-        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), longer, seed=3, out=tmp_path / "dp", demo_dir=demos,
-                     progress=False, resume=True)
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(longer), seed=3, out=tmp_path / "dp",
+                     demo_dir=demos, progress=False, resume=True)
 
 
 def test_bf16_autocast_trains_float32_weights(demos, tmp_path):
@@ -94,8 +95,8 @@ def test_bf16_autocast_trains_float32_weights(demos, tmp_path):
 
     smoke = PRESETS.get("smoke")
     bf16 = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="bf16"))
-    r = train_policy("pickbig", "mujoco", VARIANTS.get("dp"), bf16, seed=3, out=tmp_path / "bf16", demo_dir=demos,
-                     progress=False)
+    r = train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(bf16), seed=3, out=tmp_path / "bf16",
+                     demo_dir=demos, progress=False)
     assert r["final_loss"] is not None and r["final_loss"] == r["final_loss"]  # finite, not NaN
     state = torch.load(tmp_path / "bf16" / "checkpoint.pt", weights_only=True)
     assert {k: v.dtype for k, v in state["model"].items() if v.is_floating_point() and v.dtype != torch.float32} == {}
@@ -182,11 +183,12 @@ TWICE = """
 import sys
 from pathlib import Path
 import torch
+from srg.context import RunContext
 from srg.presets import PRESETS
 from srg.train import train_policy
 from srg.variants import VARIANTS
 torch.set_num_threads(1)
-train_policy("pickbig", "mujoco", VARIANTS.get("full"), PRESETS.get("smoke"), seed=11, out=Path(sys.argv[1]),
+train_policy("pickbig", "mujoco", VARIANTS.get("full"), RunContext.of("smoke"), seed=11, out=Path(sys.argv[1]),
              demo_dir=Path(sys.argv[2]), progress=False)
 """
 
@@ -274,7 +276,8 @@ def test_a_policy_over_several_tasks_trains_on_all_their_demos_and_knows_each_pr
     layout = Layout("smoke-shared", tmp_path)
     shutil.copytree(demos, layout.demos("mujoco", "pickbig"))
     record_demos(other, "mujoco", 1, layout.demos("mujoco", other), image_size=SMALL_IMAGE, progress=False)
-    r = train_policy(other, "mujoco", VARIANTS.get("dp"), preset, layout=layout, progress=False, device="cpu")
+    r = train_policy(other, "mujoco", VARIANTS.get("dp"), RunContext.of(preset, layout.root, device="cpu"),
+                     progress=False)
     run_dir = layout.policy_run("mujoco", ("pickbig", other), "dp")
     assert r["out"] == str(run_dir) and run_dir.name == "dp" and run_dir.parent.name == f"pickbig+{other}"
     cfg = json.loads((run_dir / "config.json").read_text())
@@ -300,5 +303,5 @@ def test_bfloat16_training_without_bfloat16_hardware_warns_before_it_starts(demo
     bf16 = dataclasses.replace(smoke, policy=dataclasses.replace(smoke.policy, precision="bf16"))
     monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {"cpu_name": "AMD EPYC"})
     with pytest.warns(RuntimeWarning, match="no AMX or AVX512-BF16"):
-        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), bf16, seed=3, out=tmp_path / "bf16", demo_dir=demos,
-                     progress=False, stop_after=1, device="cpu")
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(bf16, device="cpu"), seed=3,
+                     out=tmp_path / "bf16", demo_dir=demos, progress=False, stop_after=1)

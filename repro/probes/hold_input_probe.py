@@ -37,8 +37,9 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
 
+    from srg.context import trial_seed
     from srg.env import make_env
-    from srg.rollout import PolicyRunner, trial_seed
+    from srg.rollout import PolicyRunner
     from srg.tasks import TASKS
     from srg.train import load_policy
     from srg.variants import VARIANTS

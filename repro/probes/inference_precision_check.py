@@ -34,10 +34,11 @@ def main() -> None:
 
     from scipy.stats import binomtest
 
+    from srg.context import trial_seed
     from srg.env import make_env
     from srg.files import write_json_atomic
     from srg.provenance import provenance
-    from srg.rollout import PolicyRunner, run_episode, trial_seed
+    from srg.rollout import PolicyRunner, run_episode
     from srg.stats import wilson
     from srg.tasks import TASKS
     from srg.train import load_policy

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+from srg.context import RunContext
 from srg.layout import Layout, tasks_key
 from srg.pipeline.events import estimate_seconds, read_event_log
 from srg.pipeline.scheduler import PipelineError, Scheduler, Stage, plan
@@ -85,19 +86,21 @@ def _train_progress(layout: Layout, sim: str, task: str | Sequence[str], variant
     return progress
 
 
-def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str, seed: int, train_sim: str | None = None):
+def _sweep_state(ctx: RunContext, sim: str, task: str, variant: str, seed: int, train_sim: str | None = None):
     """(done, progress) of one model's test sweep in `sim` (the model trained in `train_sim`,
     by default `sim` itself): done when every cell is written and, where the model is on disk,
     by it (`srg eval --check`'s test)."""
     from srg.exposures import EXPOSURES_MS
 
+    test = ctx.with_split("test")
+    preset, layout = ctx.preset, ctx.layout
     cells = len(EXPOSURES_MS) * preset.eval.trials
 
     def done() -> bool:
         from srg.eval import missing_cells, stale_rows
 
-        return not (missing_cells(task, sim, variant, preset, layout=layout, train_seed=seed, train_sim=train_sim)
-                    or stale_rows(task, sim, variant, preset, layout=layout, train_seed=seed, train_sim=train_sim))
+        return not (missing_cells(task, sim, variant, test, train_seed=seed, train_sim=train_sim)
+                    or stale_rows(task, sim, variant, test, train_seed=seed, train_sim=train_sim))
 
     def progress() -> tuple[int, int]:
         from srg.store import model_key, model_rows, read_rows
@@ -109,18 +112,16 @@ def _sweep_state(layout: Layout, preset, sim: str, task: str, variant: str, seed
     return done, progress
 
 
-def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str], layout: Layout,
-                  cores: int, device: str = "auto",
+def table1_stages(ctx: RunContext, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str], cores: int,
                   backend: SweepBackend = SweepBackend()) -> tuple[list[Stage], dict[str, list[str]]]:
     """Every stage of Table 1 for these simulators, tasks and variants, and the targets of each
-    make goal (`table1`, `demos`, `perception`); the stages that run networks run them on
-    `device` (`srg ... --device`)."""
+    make goal (`table1`, `demos`, `perception`); the stages that run networks run them on the
+    context's device (`srg ... --device`)."""
     from srg.perception import DEPTH_WEIGHTS, DETECTOR_WEIGHTS
     from srg.variants import VARIANTS, in_paper_order
 
-    p = preset.name
-    root = ["--root", str(layout.root)]
-    dev = ["--device", device]
+    preset, layout = ctx.preset, ctx.layout
+    dev = ["--device", ctx.device]
     stages: list[Stage] = []
     targets: dict[str, list[str]] = {"table1": [], "demos": [], "perception": []}
     # a policy or perception models trained over several tasks (`train_tasks`) need all their
@@ -131,11 +132,11 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
         sweeps = []
         for task in with_demos:
             demos = f"demos {sim}/{task}"
-            stages.append(Stage(demos, "demos", lambda n, at=["--task", task, "--sim", sim, "--preset", p, *root]:
+            stages.append(Stage(demos, "demos", lambda n, at=["--task", task, "--sim", sim, *ctx.cli_args()]:
                                 _srg("demos", *at), done=_demos_done(layout, sim, task, preset.data.demos_per_task)))
             targets["demos"].append(demos)
         for task in tasks:
-            at = ["--task", task, "--sim", sim, "--preset", p, *root]
+            at = ["--task", task, "--sim", sim, *ctx.cli_args()]
             where = f"{sim}/{task}"
             demos = tuple(f"demos {sim}/{t}" for t in preset.training_tasks(task))
             # the perception models this task reads: its own, or those trained over several tasks
@@ -166,21 +167,22 @@ def table1_stages(preset, sims: Sequence[str], tasks: Sequence[str], variants: S
             for order, v in enumerate(in_paper_order(variants)):
                 reads = tuple(perception[kind] for kind in VARIANTS.get(v).reads.trained_perception)
                 for seed in range(preset.swept_seeds(task, v)):
-                    sweeps.append(_model_stages(stages, layout, preset, [*at, *dev], sim, task, v, seed, order,
+                    sweeps.append(_model_stages(stages, ctx, [*at, *dev], sim, task, v, seed, order,
                                                 cores, demos, reads, backend))
         report = f"report {sim}"
-        stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", "--preset", p, "--sim", sim, *root),
+        stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", *ctx.cli_args(), "--sim", sim),
                             deps=tuple(sweeps)))
         targets["table1"].append(report)
     return stages, targets
 
 
-def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], sim: str, task: str, variant: str,
+def _model_stages(stages: list[Stage], ctx: RunContext, at: list[str], sim: str, task: str, variant: str,
                   seed: int, order: int, cores: int, train_deps: tuple[str, ...], sweep_deps: tuple[str, ...],
                   backend: SweepBackend = SweepBackend()) -> str:
     """Add the training and the test sweep of one model (variant, training seed) to `stages`;
     returns the sweep's name. A policy trained over several tasks is one training, which the
     sweeps of all of them wait for."""
+    preset, layout = ctx.preset, ctx.layout
     trained_on = preset.training_tasks(task)
     run = layout.policy_run(sim, trained_on, variant, seed)
     suffix = f"/{variant}" + (f"/seed-{seed}" if seed else "")
@@ -205,7 +207,7 @@ def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], si
         stages.append(Stage(train, "train", train_cmd, deps=train_deps, done=trained, cores=(1, cores),
                             progress=_train_progress(layout, sim, trained_on, variant, preset.policy.steps, seed),
                             kept=checkpointed, order=order))
-    done, progress = _sweep_state(layout, preset, sim, task, variant, seed)
+    done, progress = _sweep_state(ctx, sim, task, variant, seed)
     sweep = f"sweep {label}"
     stages.append(Stage(sweep, "sweep",
                         lambda n: _srg("eval", *at, "--variant", variant, *seed_args, "--split", "test",
@@ -215,16 +217,15 @@ def _model_stages(stages: list[Stage], layout: Layout, preset, at: list[str], si
     return sweep
 
 
-def strip_stages(preset, sims: Sequence[str], tasks: Sequence[str], layout: Layout) -> list[Stage]:
+def strip_stages(ctx: RunContext, sims: Sequence[str], tasks: Sequence[str]) -> list[Stage]:
     return [Stage(f"strip {sim}/{task}", "strip",
-                  lambda n, sim=sim, task=task: _srg("exposure-strip", "--task", task, "--sim", sim, "--preset",
-                                                     preset.name, "--root", str(layout.root),
-                                                     "--out", str(layout.strip(sim, task))))
+                  lambda n, sim=sim, task=task: _srg("exposure-strip", "--task", task, "--sim", sim, *ctx.cli_args(),
+                                                     "--out", str(ctx.layout.strip(sim, task))))
             for sim in sims for task in tasks]
 
 
-def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
-                    layout: Layout, device: str = "auto", backend: SweepBackend = SweepBackend()) -> list[str]:
+def crosssim_stages(stages: list[Stage], ctx: RunContext, sims: Sequence[str], tasks: Sequence[str],
+                    variants: Sequence[str], backend: SweepBackend = SweepBackend()) -> list[str]:
     """Add to Table 1's `stages` (which train every model) what the cross-simulator report needs:
     every model swept in each other simulator (a sweep that waits only for its model and the
     perception models it reads, so it runs as soon as the model is trained, beside the model's
@@ -235,12 +236,12 @@ def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Seq
     if len(sims) != 2:
         raise PipelineError(f"the cross-simulator goal takes two simulators, got {', '.join(sims) or 'none'} "
                             "(make crosssim SIMS=\"mujoco pybullet\")")
-    p, root, dev = preset.name, ["--root", str(layout.root)], ["--device", device]
+    preset = ctx.preset
     names = {s.name for s in stages}
     deps = [s.name for s in stages if s.kind in ("sweep", "report")]
     for train_sim, sim in itertools.permutations(sims, 2):
         for task in tasks:
-            at = ["--task", task, "--sim", sim, "--train-sim", train_sim, "--preset", p, *root, *dev]
+            at = ["--task", task, "--sim", sim, "--train-sim", train_sim, *ctx.cli_args(), "--device", ctx.device]
             for order, v in enumerate(in_paper_order(variants)):
                 seen_by = tasks_key(preset.perception_tasks(task))
                 reads = tuple(f"perception {train_sim}/{seen_by}/{kind}"
@@ -249,7 +250,7 @@ def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Seq
                     suffix = f"/{v}" + (f"/seed-{seed}" if seed else "")
                     train = f"train {train_sim}/{tasks_key(preset.training_tasks(task))}{suffix}"
                     seed_args = ["--train-seed", str(seed)] if seed else []
-                    done, progress = _sweep_state(layout, preset, sim, task, v, seed, train_sim=train_sim)
+                    done, progress = _sweep_state(ctx, sim, task, v, seed, train_sim=train_sim)
                     name = f"crosssim-sweep {sim}/{task}{suffix}/from-{train_sim}"
                     stages.append(Stage(name, "crosssim-sweep",
                                         lambda n, at=at, v=v, seed_args=seed_args: _srg(
@@ -262,20 +263,22 @@ def crosssim_stages(stages: list[Stage], preset, sims: Sequence[str], tasks: Seq
         for source, sim in itertools.product(sims, sims):
             name = f"bounds {sim}/{task}/from-{source}"
             stages.append(Stage(name, "bounds", lambda n, task=task, sim=sim, source=source: _srg(
-                "bounds", "--task", task, "--sim", sim, "--source-sim", source, "--preset", p, *root),
-                done=_bounds_done(layout, preset, task, sim, source)))
+                "bounds", "--task", task, "--sim", sim, "--source-sim", source, *ctx.cli_args()),
+                done=_bounds_done(ctx, task, sim, source)))
             deps.append(name)
         name = f"pixels {task}"
-        stages.append(Stage(name, "pixels", lambda n, task=task: _srg("pixels", "--task", task, "--preset", p, *root),
-                            done=_pixels_done(layout, preset, task)))
+        stages.append(Stage(name, "pixels", lambda n, task=task: _srg("pixels", "--task", task, *ctx.cli_args()),
+                            done=_pixels_done(ctx, task)))
         deps.append(name)
     report = "report crosssim"
-    stages.append(Stage(report, "report", lambda n: _srg("report", "--crosssim", "--preset", p, *root),
+    stages.append(Stage(report, "report", lambda n: _srg("report", "--crosssim", *ctx.cli_args()),
                         deps=tuple(deps)))
     return [report]
 
 
-def _bounds_done(layout: Layout, preset, task: str, sim: str, source: str) -> Callable[[], bool]:
+def _bounds_done(ctx: RunContext, task: str, sim: str, source: str) -> Callable[[], bool]:
+    preset, layout = ctx.preset, ctx.layout
+
     def done() -> bool:
         from srg.crosssim import BOUND_POLICIES
         from srg.files import read_csv
@@ -286,7 +289,9 @@ def _bounds_done(layout: Layout, preset, task: str, sim: str, source: str) -> Ca
     return done
 
 
-def _pixels_done(layout: Layout, preset, task: str) -> Callable[[], bool]:
+def _pixels_done(ctx: RunContext, task: str) -> Callable[[], bool]:
+    preset, layout = ctx.preset, ctx.layout
+
     def done() -> bool:
         from srg.files import read_csv
 
@@ -302,11 +307,12 @@ PRODUCING = ("demos", "perception", "perception-eval", "train", "sweep", "crosss
              "bounds", "pixels")  # the stages whose outputs a result rests on
 
 
-def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
-                 layout: Layout, cores: int | None = None, dry_run: bool = False, progress: bool = True,
-                 allow_dirty: bool = False, source_root: Path | None = None, device: str = "auto",
+def run_pipeline(goal: str, ctx: RunContext, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
+                 cores: int | None = None, dry_run: bool = False, progress: bool = True,
+                 allow_dirty: bool = False, source_root: Path | None = None,
                  backend: SweepBackend = SweepBackend()) -> dict:
-    """Run `goal`'s stages, the sweeps' episodes on `backend`. Stages that make what a result
+    """Run `goal`'s stages at the context's preset and root, their networks on its device, the
+    sweeps' episodes on `backend`. Stages that make what a result
     rests on (demos, perception, training, sweeps) run only from committed code: with code or
     configs changed since the commit the run stops and names the files, unless `allow_dirty`
     (every row it writes then carries '<commit>+dirty')."""
@@ -316,14 +322,15 @@ def run_pipeline(goal: str, preset, sims: Sequence[str], tasks: Sequence[str], v
 
     if goal not in GOALS:
         raise PipelineError(f"unknown goal {goal!r}; goals: {', '.join(GOALS)}")
+    preset, layout, device = ctx.preset, ctx.layout, ctx.device
     if not cores:
         cores = usable_cores()
     if goal == "strips":
-        stages = strip_stages(preset, sims, tasks, layout)
+        stages = strip_stages(ctx, sims, tasks)
         targets = [s.name for s in stages]
     else:
-        stages, goals = table1_stages(preset, sims, tasks, variants, layout, cores, device, backend)
-        targets = goals["table1"] + crosssim_stages(stages, preset, sims, tasks, variants, layout, device, backend) \
+        stages, goals = table1_stages(ctx, sims, tasks, variants, cores, backend)
+        targets = goals["table1"] + crosssim_stages(stages, ctx, sims, tasks, variants, backend) \
             if goal == "crosssim" else goals[goal]
     todo, done = plan(stages, targets)
     changed = changed_files(source_root or SOURCE_ROOT) or []

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from srg.claims import CLAIMS, NOT_EVALUATED, combine_verdicts
+from srg.context import RunContext
 from srg.crosssim import PIXEL_EXPOSURE_MS
 from srg.files import read_csv, save_figure, write_text_atomic
 from srg.layout import Layout
@@ -282,11 +283,10 @@ def claims_by_simulator(same: dict[str, object]) -> list[dict]:
     return out
 
 
-def crosssim_report(preset: str, layout: Layout | None = None, split: str = "test") -> dict:
+def crosssim_report(ctx: RunContext) -> dict:
     """results/<preset>/crosssim.{md,csv} and crosssim/ (claims.md, plots/<task>.png) from the
-    simulators' episodes.csv, bounds.csv and pixel files."""
-
-    layout = layout or Layout(preset)
+    simulators' episodes.csv, bounds.csv and pixel files, of the context's split."""
+    preset, layout, split = ctx.preset.name, ctx.layout, ctx.split
     rows = {s: [r for r in read_rows(layout.episodes(s)) if r["split"] == split]
             for s in SIMULATORS.names() if layout.episodes(s).exists()}
     sims = sorted(rows)

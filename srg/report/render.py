@@ -15,7 +15,7 @@ from srg.report.table import (ALL_METRICS, AVG, COLUMNS, GSR_PER_TRIAL, METRICS,
 from srg.undefined import mark
 
 
-def _header(table: Table, preset_obj) -> str:
+def _header(table: Table, description: str | None) -> str:
     tsr = [table.get(t, v, "TSR", e) for t in table.tasks for v in table.variants for e in EXPOSURES_MS]
     n = sorted({int(c.n) for c in tsr if c is not None})
     n_text = f"{n[0]}" if len(n) == 1 else f"{n[0]}–{n[-1]}" if n else "0"
@@ -24,7 +24,7 @@ def _header(table: Table, preset_obj) -> str:
     split = {"test": "the **test** seeds, which nothing was chosen on",
              "val": "the **validation** seeds, which presets, defaults and probes were chosen on: not a held-out "
                     "result"}[table.split]
-    lines = [f"Preset `{table.preset}`, simulator `{table.sim}`" + (f": {preset_obj.description}" if preset_obj else "."),
+    lines = [f"Preset `{table.preset}`, simulator `{table.sim}`" + (f": {description}" if description else "."),
              "",
              f"{table.n_rows} episodes on {split}; n = {n_text} episodes per TSR cell (over its training seeds); "
              f"{seeds_text} training seed(s) per model. Values in %; AVG is the mean of the ten exposures. Every "
@@ -50,9 +50,9 @@ def _avg_text(c: Cell | None) -> str:
     return f"{100 * c.rate:.0f} [{100 * c.interval[0]:.0f}–{100 * c.interval[1]:.0f}]"
 
 
-def table_markdown(table: Table, preset_obj=None) -> str:
+def table_markdown(table: Table, description: str | None = None) -> str:
     task_name, variant_name, _ = display_names()
-    out = [f"# Table 1 — TSR and GSR across exposures ({table.sim})", "", _header(table, preset_obj), "",
+    out = [f"# Table 1 — TSR and GSR across exposures ({table.sim})", "", _header(table, description), "",
            "| Task | Model | Metric | " + " | ".join(f"{c} ms" if c != AVG else c for c in COLUMNS) + " |",
            "|" + "---|" * (3 + len(COLUMNS))]
     for task in table.tasks:
@@ -235,7 +235,7 @@ def cells_csv(table: Table) -> str:
     return buf.getvalue()
 
 
-def table_tex(table: Table, preset_obj=None) -> str:
+def table_tex(table: Table) -> str:
     task_name, variant_name, _ = display_names()
     variants = ordered_variants(table)
     lines = [r"\begin{table*}[t]", r"\centering", r"\small",

@@ -35,8 +35,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from srg.claims import CLAIMS
+from srg.context import RunContext
 from srg.files import write_text_atomic
-from srg.layout import Layout
 from srg.report.paper import read_paper_table, vs_paper_markdown
 from srg.report.plots import plot_perception, plot_task
 from srg.report.render import (cells_csv, claims_markdown, perception_markdown, seeds_csv, table_csv, table_markdown,
@@ -48,13 +48,10 @@ from srg.undefined import finite_or_none, with_footnotes
 _write = write_text_atomic
 
 
-def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None, layout: Layout | None = None,
-           split: str = "test") -> dict:
-    from srg.presets import PRESETS
-
-    layout = layout or Layout(preset)
-    if preset_obj is None and preset in PRESETS:  # the header describes the preset (a collected run's report too)
-        preset_obj = PRESETS.get(preset)
+def report(ctx: RunContext, sim: str, episodes: Path | None = None) -> dict:
+    """The report of the context's split in `sim`, from `episodes` (default: the layout's
+    episodes file of `sim`), written beside it."""
+    preset, description, layout, split = ctx.preset.name, ctx.preset.description, ctx.layout, ctx.split
     out = (Path(episodes).parent / ("val" if split == "val" else "")) if episodes else layout.report(sim, split)
     episodes = Path(episodes or layout.episodes(sim))
     if not episodes.exists():
@@ -74,7 +71,7 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
     _write(out / "table1.csv", table_csv(table))
     _write(out / "table1_cells.csv", cells_csv(table))
     _write(out / "table1_seeds.csv", seeds_csv(table))
-    _write(out / "table1.tex", table_tex(table, preset_obj))
+    _write(out / "table1.tex", table_tex(table))
     _write(out / "table1_vs_paper.md", with_footnotes(vs_paper_markdown(table, paper)))
     plots, perceived = [], []
     for task in table.tasks:
@@ -86,7 +83,7 @@ def report(preset: str, sim: str, episodes: Path | None = None, preset_obj=None,
                             out / "plots" / f"perception_{task}.png")
             plots.append(str(out / "plots" / f"perception_{task}.png"))
             perceived.append(task)
-    _write(out / "table1.md", with_footnotes(table_markdown(table, preset_obj) + perception_markdown(perceived)))
+    _write(out / "table1.md", with_footnotes(table_markdown(table, description) + perception_markdown(perceived)))
     claims = CLAIMS
     _write(out / "claims.md", with_footnotes(claims_markdown(table, claims)))
     avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)
