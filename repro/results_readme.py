@@ -48,7 +48,7 @@ from pathlib import Path
 
 from srg.files import read_csv, write_text_atomic
 from srg.layout import Layout
-from srg.report.table import display_names
+from srg.report.table import display_names, percent, round_half_away
 
 BEGIN = re.compile(r"^<!-- generated: (?P<spec>[^>]*?) -->$")
 END = "<!-- end generated -->"
@@ -193,8 +193,7 @@ def perception_block(reports: Reports, sim: str) -> list[str]:
              or (folder / t / "perception_grasp.csv").exists()]
     if not tasks:
         raise ReadmeError(f"{folder}: no task has perception results (run `srg perception eval`)")
-    absrel = lambda v: f"{v:.3f}"
-    percent = lambda v: f"{100 * v:.0f}"
+    absrel = lambda v: round_half_away(v, 3)
     tol = f"{POSITION_TOLERANCE_M * 100:g} cm and {ANGLE_TOLERANCE_DEG:g}°"
     out = [f"| Task | depth | front AbsRel | wrist AbsRel | grasp detected (%) | grasp within {tol} (%) "
            f"| within, with the true depth (%) |", "|---|---|---|---|---|---|---|"]
@@ -227,8 +226,9 @@ def times_block(reports: Reports) -> list[str]:
     out = ["| Stage kind | Stages | Minutes each: median (range) | Hours, summed (stages ran side by side) |",
            "|---|---:|---|---:|"]
     for kind, minutes in by_kind.items():
-        out.append(f"| {kind} | {len(minutes)} | {statistics.median(minutes):.1f} ({min(minutes):.1f}–{max(minutes):.1f}) "
-                   f"| {times['kind_seconds'][kind] / 3600:.2f} |")
+        median, low, high = (round_half_away(x, 1) for x in (statistics.median(minutes), min(minutes), max(minutes)))
+        out.append(f"| {kind} | {len(minutes)} | {median} ({low}–{high}) "
+                   f"| {round_half_away(times['kind_seconds'][kind] / 3600, 2)} |")
     runs = times["invocations"]
     unended = sum(not r["ended"] for r in runs)
     out += ["", f"Wall time: **{times['wall_seconds'] / 3600:.2f} h** over {len(runs)} invocations of the pipeline, "

@@ -47,8 +47,8 @@ def _delta_text(ca, cb, d: float, lo: float, hi: float) -> str:
     undefined (with the reason) where the rows give none."""
     if not is_defined(lo, hi):
         why = ca.undefined or cb.undefined or ONE_TRIAL
-        return f"Δ {100 * d:+.0f} [{mark(why)}]"
-    return f"Δ {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]"
+        return f"Δ {percent(d, sign=True)} [{mark(why)}]"
+    return f"Δ {percent(d, sign=True)} [{percent(lo, sign=True)}, {percent(hi, sign=True)}]"
 
 
 def _greater(table, task, a, b, metric="TSR", exposures=EXPOSURES_MS, by: float = 0.0) -> tuple[str, str, float | None]:
@@ -102,7 +102,7 @@ def raises_by(task: str, variant: str, claimed: float, metric: str = "TSR", expo
         verdict = (NOT_EVALUATED if not is_defined(lo, hi) else "holds" if lo > 0 and lo <= claimed <= hi
                    else "fails" if not (lo <= claimed <= hi) else "inconclusive")
         return verdict, (f"{_task_name(task)}: {_model_name(variant)} {percent(ca.rate)} vs {_model_name('dp')} "
-                         f"{percent(cb.rate)}, {_delta_text(ca, cb, d, lo, hi)} (paper: {100 * claimed:+.0f})")
+                         f"{percent(cb.rate)}, {_delta_text(ca, cb, d, lo, hi)} (paper: {percent(claimed, sign=True)})")
     return check
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ from srg.layout import Layout
 from srg.report.agreement import (MMRV_TEXT, PEAK_TEXT, R_CORRECTED_TEXT, curve_agreement, measured_peaks, peaks_text,
                                   r_cells, with_interval)
 from srg.report.render import end_reason_columns, per_episode_text
-from srg.report.table import AVG, Table, display_names, ordered_variants, percent
+from srg.report.table import AVG, Table, display_names, ordered_variants, percent, round_half_away
 from srg.sim import SIMULATORS
 from srg.stats import bootstrap_interval, mmrv, paired_contrast, paired_difference, pearson_agreement
 from srg.store import read_rows
@@ -95,7 +96,7 @@ def _interval(lo, hi, why: str = ONE_TRIAL) -> str:
     """A difference's interval in points, marked undefined (`srg.undefined`) where there is none."""
     if not is_defined(lo, hi):
         return f"[{mark(why)}]"
-    return f"[{100 * lo:+.0f}, {100 * hi:+.0f}]"
+    return f"[{percent(lo, sign=True)}, {percent(hi, sign=True)}]"
 
 
 def drops(tables: dict[tuple[str, str], object], task: str, variant: str, metric: str = "TSR") -> dict:
@@ -148,9 +149,9 @@ def full_drops_least(tables, tasks, variants) -> tuple[str, str]:
                 d, lo, hi = paired_contrast([vo.estimate, vc.estimate, fo.estimate, fc.estimate], [1, -1, -1, 1])
                 verdicts.append(NOT_EVALUATED if not is_defined(lo, hi) else "holds" if lo > 0 else "fails" if hi < 0
                                 else "inconclusive")
-                parts.append(f"{variant_name(v)} {100 * d:+.0f} {_interval(lo, hi)}")
+                parts.append(f"{variant_name(v)} {percent(d, sign=True)} {_interval(lo, hi)}")
             verdict = combine_verdicts([(v, "") for v in verdicts])[0]
-            results.append((verdict, f"{where}: {variant_name('full')} drops {100 * (fo.rate - fc.rate):+.0f}; "
+            results.append((verdict, f"{where}: {variant_name('full')} drops {percent(fo.rate - fc.rate, sign=True)}; "
                                      f"the others' drop minus its: {', '.join(parts)}"))
     return combine_verdicts(results) if results else (NOT_EVALUATED, "no cross-simulator rows")
 
@@ -221,7 +222,7 @@ def plot_crosssim(tables, bounds_by, task: str, variants: list[str], path: Path)
             what = (f"ceiling: {source}'s demos replayed" if policy == "replay"
                     else f"floor: holds the first action ({source}'s demos)")
             ax.axhline(100 * k / n, ls=style, lw=1.2, color="0.2" if source != evaluated else "0.6",
-                       label=f"{what}: {100 * k / n:.0f}%")
+                       label=f"{what}: {percent(Fraction(k, n))}%")
         ax.set_xticks(range(len(variants)), names)
         ax.set_title(f"evaluated in {evaluated}", fontsize=10)
         ax.set_ylim(0, 105)
@@ -336,7 +337,7 @@ def crosssim_report(ctx: RunContext) -> dict:
             line += [(f"{percent(tsr[p][0].rate)} [{mark(tsr[p][0].undefined)}]" if tsr[p][0].undefined else
                       f"{percent(tsr[p][0].rate)} [{percent(tsr[p][0].interval[0])}, {percent(tsr[p][0].interval[1])}]")
                      if p in tsr else "—" for p in pairs]
-            line += [(f"{100 * tsr[p][1][0]:+.0f} {_interval(*tsr[p][1][1:])}" if p in tsr and tsr[p][1] else "—")
+            line += [(f"{percent(tsr[p][1][0], sign=True)} {_interval(*tsr[p][1][1:])}" if p in tsr and tsr[p][1] else "—")
                      for p in pairs if p[0] != p[1]]
             line += [percent(gsr[p][0].rate) if p in gsr else "—" for p in pairs]
             md.append("| " + " | ".join(line) + " |")
@@ -358,7 +359,7 @@ def crosssim_report(ctx: RunContext) -> dict:
         if task in pixels:
             md += ["Pixels, the two simulators' images of the same scenes (mean absolute difference of 8-bit values, first frames of "
                    f"{next(iter(pixels[task].values()))[2]} test scenes): " + "; ".join(
-                       f"{cam} {nom:.1f} noise-free, {exp:.1f} after the sensor model at {PIXEL_EXPOSURE_MS:g} ms"
+                       f"{cam} {round_half_away(nom, 1)} noise-free, {round_half_away(exp, 1)} after the sensor model at {PIXEL_EXPOSURE_MS:g} ms"
                        for cam, (nom, exp, _) in pixels[task].items())]
         else:
             md += [f"Pixels: not measured (`srg pixels --task {task}`)"]

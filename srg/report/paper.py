@@ -14,7 +14,7 @@ from srg.exposures import EXPOSURES_MS
 from srg.layout import SOURCE_ROOT
 from srg.report.agreement import (MMRV_TEXT, PEAK_TEXT, R_CORRECTED_TEXT, curve_agreement, measured_peaks, peaks,
                                   peaks_text, r_cells, with_interval)
-from srg.report.table import AVG, COLUMNS, METRICS, Table, display_names, ordered_variants
+from srg.report.table import AVG, COLUMNS, METRICS, Table, display_names, ordered_variants, percent
 from srg.stats import bootstrap_interval, mmrv, pearson_agreement
 
 PAPER_TABLE = SOURCE_ROOT / "repro" / "paper_table1.csv"
@@ -40,16 +40,16 @@ def vs_paper_markdown(table: Table, paper: dict) -> str:
                 cells = []
                 for col, t in zip(COLUMNS, list(EXPOSURES_MS) + [AVG]):
                     c = table.get(task, v, m, t)
-                    ours = None if c is None else 100 * c.rate
-                    theirs = None if ref is None else ref[col]
+                    ours = None if c is None else c.rate
+                    theirs = None if ref is None else ref[col] / 100
                     if ours is None and theirs is None:
                         cells.append("—")
                     elif theirs is None:
-                        cells.append(f"{ours:.0f} / —")
+                        cells.append(f"{percent(ours)} / —")
                     elif ours is None:
-                        cells.append(f"— / {theirs:.0f}")
+                        cells.append(f"— / {percent(theirs)}")
                     else:
-                        cells.append(f"{ours:.0f} / {theirs:.0f} ({ours - theirs:+.0f})")
+                        cells.append(f"{percent(ours)} / {percent(theirs)} ({percent(ours - theirs, sign=True)})")
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells) + " |")
     return "\n".join(out + [""] + shapes_and_orderings_markdown(table, paper)) + "\n"
 
@@ -116,7 +116,7 @@ def shapes_and_orderings_markdown(table: Table, paper: dict) -> list[str]:
     out += ["| Task | here, best first | paper, best first | r of the AVGs: corrected [95%] | observed | MMRV |",
             "|---|---|---|---|---|---|"]
     for x in agreement["orderings"]:
-        order = lambda avgs: " > ".join(f"{variant_name(v)} {100 * a:.0f}" for a, v in
+        order = lambda avgs: " > ".join(f"{variant_name(v)} {percent(a)}" for a, v in
                                         sorted(zip(avgs, x["variants"]), key=lambda p: -p[0]))
         out.append(f"| {task_name(x['task'])} | {order(x['avg'])} | {order(x['paper_avg'])} | "
                    f"{r_cells(x)} | {with_interval(x['mmrv'], x['mmrv_ci'], 3)} |")

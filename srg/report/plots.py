@@ -8,7 +8,7 @@ from pathlib import Path
 
 from srg.exposures import EXPOSURES_MS
 from srg.files import read_csv, save_figure
-from srg.report.table import AVG, METRICS, Table, _pct, display_names, ordered_variants
+from srg.report.table import AVG, METRICS, Table, _pct, display_names, ordered_variants, percent
 
 
 def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
@@ -43,7 +43,7 @@ def plot_task(table: Table, task: str, paper: dict, path: Path) -> None:
                         label="paper")
             title = f"{variant_name(v)} {m}: AVG {_pct(avg)}"
             if ref is not None and AVG in ref:
-                title += f" (paper {ref['AVG']:.0f})"
+                title += f" (paper {percent(ref['AVG'] / 100)})"
             ax.set_title(title, fontsize=9)
             ax.set_ylim(-3, 103)
             ax.grid(alpha=0.3)

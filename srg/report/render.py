@@ -11,7 +11,7 @@ import io
 
 from srg.exposures import EXPOSURES_MS
 from srg.report.table import (ALL_METRICS, AVG, COLUMNS, GSR_PER_TRIAL, METRICS, Cell, Table, _pct, display_names,
-                              ordered_variants)
+                              ordered_variants, percent, round_half_away)
 from srg.undefined import mark
 
 
@@ -46,8 +46,8 @@ def _avg_text(c: Cell | None) -> str:
     if c is None:
         return "—"
     if c.undefined:
-        return f"{100 * c.rate:.0f} [{mark(c.undefined)}]"
-    return f"{100 * c.rate:.0f} [{100 * c.interval[0]:.0f}–{100 * c.interval[1]:.0f}]"
+        return f"{percent(c.rate)} [{mark(c.undefined)}]"
+    return f"{percent(c.rate)} [{percent(c.interval[0])}–{percent(c.interval[1])}]"
 
 
 def table_markdown(table: Table, description: str | None = None) -> str:
@@ -116,9 +116,9 @@ def seeds_markdown(table: Table) -> str:
             per_seed = {seed: table.seed_cell(task, v, m, seed) for seed in table.train_seeds(task, v)}
             pooled = table.get(task, v, m, AVG)
             done = [c.rate for c in per_seed.values() if c is not None]
-            spread = f"{100 * (max(done) - min(done)):.0f}" if len(done) > 1 else "—"
+            spread = percent(max(done) - min(done)) if len(done) > 1 else "—"
             sigma = "—" if pooled is None or pooled.estimate is None else \
-                f"{100 * (pooled.estimate.var_seed * pooled.seeds) ** 0.5:.0f}"
+                percent((pooled.estimate.var_seed * pooled.seeds) ** 0.5)
             seeds = "; ".join(f"{seed}: {_avg_text(c)}" for seed, c in per_seed.items())
             out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | {seeds} | {spread} | {sigma} | "
                        f"{_avg_text(pooled)} |")
@@ -219,8 +219,12 @@ def table_csv(table: Table) -> str:
 def cells_csv(table: Table) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
+    # n_eff: the sample size the interval is computed at. A cell of several training seeds is the
+    # mean of the seeds' rates (each training one draw of the model): successes and trials are
+    # the seeds' totals, per_seed each seed's counts ("seed:k/n") at an exposure, or its mean over
+    # the exposures in AVG (the mean of the row's ten exposure cells).
     w.writerow(["task", "variant", "metric", "exposure_ms", "rate", "successes", "trials", "wilson_low", "wilson_high",
-                "n_eff", "train_seeds"])  # n_eff: the sample size the interval is computed at
+                "n_eff", "train_seeds", "per_seed"])
     for task in table.tasks:
         for v in ordered_variants(table):
             for m in ALL_METRICS:
@@ -228,10 +232,16 @@ def cells_csv(table: Table) -> str:
                     c = table.get(task, v, m, t)
                     label = t if t == AVG else f"{t:g}"
                     if c is None:
-                        w.writerow([task, v, m, label, "", "", "", "", "", "", table.seeds(task, v)])
+                        w.writerow([task, v, m, label, "", "", "", "", "", "", table.seeds(task, v), ""])
                         continue
-                    w.writerow([task, v, m, label, f"{c.rate:.4f}", int(c.k), int(c.n), *c.bound_text(),
-                                "" if c.undefined else f"{c.n_eff:.2f}", c.seeds])
+                    if t == AVG:
+                        per_seed = ";".join(f"{seed}:{'' if s is None else round_half_away(s.rate, 6)}"
+                                            for seed in table.train_seeds(task, v)
+                                            for s in [table.seed_cell(task, v, m, seed)])
+                    else:
+                        per_seed = ";".join(f"{seed}:{k}/{n}" for seed, (k, n) in table.seed_counts(task, v, m, t).items())
+                    w.writerow([task, v, m, label, round_half_away(c.rate, 4), int(c.k), int(c.n), *c.bound_text(),
+                                "" if c.undefined else round_half_away(c.n_eff, 2), c.seeds, per_seed])
     return buf.getvalue()
 
 

@@ -10,7 +10,9 @@ pooled. This is all the claims (`srg.claims`) need; the report's writers read it
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
@@ -68,7 +70,7 @@ class Cell:
         """The interval's two ends as CSV fields: empty where it is undefined."""
         if self.undefined:
             return "", ""
-        return f"{self.interval[0]:.{digits}f}", f"{self.interval[1]:.{digits}f}"
+        return round_half_away(self.interval[0], digits), round_half_away(self.interval[1], digits)
 
 
 class Table:
@@ -185,6 +187,12 @@ class Table:
                 Cell.of(est, sum(k for k, _ in cells.values()), sum(n for _, n in cells.values()))
         return self._cache[key]
 
+    def seed_counts(self, task: str, variant: str, metric: str, exposure: float) -> dict[int, tuple[int, int]]:
+        """Each training seed's (successes, attempts) at one exposure: a cell of several seeds is
+        the mean of their rates, k/n each, not the ratio of the summed counts."""
+        return {seed: (sum(k for k, _ in cells.values()), sum(n for _, n in cells.values()))
+                for seed, cells in sorted(self._cells(task, variant, metric, (float(exposure),)).items()) if cells}
+
     def train_seeds(self, task: str, variant: str) -> list[int]:
         return sorted(self.outcomes.get((task, variant), {}).get("TSR", {}))
 
@@ -266,9 +274,32 @@ def ordered_variants(table: Table) -> list[str]:
 COLUMNS = [f"{t:g}" for t in EXPOSURES_MS] + [AVG]
 
 
-def percent(x: float | None, digits: int = 0) -> str:
-    """A rate in percent, as every report writes it: "—" where there is none (missing, NaN)."""
-    return "—" if x is None or x != x else f"{100 * x:.{digits}f}"
+# Every figure a report, a README block or a plot label prints is rounded one way: half away
+# from zero, on the exact fraction. A rate here is a ratio of counts or a mean of a few such
+# ratios, so the float is taken as the fraction nearest to it of denominator at most 10^9: a
+# value that is exactly a half (54.5%, 9/200 = 4.5%) is recovered as one, which f"{x:.0f}"
+# (binary rounding, then half to even) gets wrong both ways.
+_DENOMINATOR = 10**9
+
+
+def round_half_away(x: float | Fraction, digits: int = 0, sign: bool = False) -> str:
+    """`x` to `digits` decimals, exact halves away from zero; `sign`: "+" before a positive value."""
+    exact = x if isinstance(x, Fraction) else Fraction(x).limit_denominator(_DENOMINATOR)
+    scaled = abs(exact) * 10**digits
+    units = math.floor(scaled + Fraction(1, 2))
+    negative = exact < 0 and units != 0
+    whole, part = divmod(units, 10**digits)
+    text = f"{whole}" + (f".{part:0{digits}d}" if digits else "")
+    return ("-" if negative else "+" if sign and units != 0 else "") + text
+
+
+def percent(x: float | None, digits: int = 0, sign: bool = False) -> str:
+    """A rate (or a difference of rates) in percent, as every report writes it: "—" where there
+    is none (missing, NaN); `round_half_away` to `digits` decimals."""
+    if x is None or x != x:
+        return "—"
+    return round_half_away(100 * (x if isinstance(x, Fraction) else Fraction(x).limit_denominator(_DENOMINATOR)),
+                           digits, sign)
 
 
 def _pct(c: Cell | None, digits: int = 0) -> str:

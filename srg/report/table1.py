@@ -41,7 +41,7 @@ from srg.report.paper import read_paper_table, vs_paper_markdown
 from srg.report.plots import plot_perception, plot_task
 from srg.report.render import (cells_csv, claims_markdown, perception_markdown, seeds_csv, table_csv, table_markdown,
                                table_tex)
-from srg.report.table import AVG, METRICS, Table, ordered_variants
+from srg.report.table import AVG, METRICS, Table, ordered_variants, percent
 from srg.store import read_rows
 from srg.undefined import finite_or_none, with_footnotes
 
@@ -86,7 +86,7 @@ def report(ctx: RunContext, sim: str, episodes: Path | None = None) -> dict:
     _write(out / "table1.md", with_footnotes(table_markdown(table, description) + perception_markdown(perceived)))
     claims = CLAIMS
     _write(out / "claims.md", with_footnotes(claims_markdown(table, claims)))
-    avg = {f"{task}/{v}/{m}": round(100 * c.rate, 1) for task in table.tasks for v in ordered_variants(table)
+    avg = {f"{task}/{v}/{m}": float(percent(c.rate, 1)) for task in table.tasks for v in ordered_variants(table)
            for m in METRICS if (c := table.get(task, v, m, AVG)) is not None}
     return finite_or_none({"preset": preset, "sim": sim, "split": split, "episodes": table.n_rows,
                            "table": str(out / "table1.md"), "plots": plots, "claims": str(out / "claims.md"),
