@@ -184,7 +184,8 @@ def cmd_train(args) -> None:
 
     torch.set_num_threads(args.threads)
     result = train_policy(args.task, args.sim, VARIANTS.get(args.variant), args.ctx, seed=args.train_seed,
-                          out=args.out, resume=args.resume, demo_dir=args.demos, fresh=args.fresh)
+                          out=args.out, resume=args.resume, demo_dir=args.demos, fresh=args.fresh,
+                          allow_other_recording=args.allow_other_recording)
     if os.environ.get("RANK", "0") == "0":  # under torchrun, one JSON line from the first process
         _emit(result)
 
@@ -307,7 +308,7 @@ def cmd_pipeline(args) -> None:
 
     result = run_pipeline(args.goal, args.ctx, _names(args.sims, SIMULATORS), _names(args.tasks, TASKS),
                           _names(args.variants, VARIANTS), cores=args.cores, dry_run=args.dry_run,
-                          allow_dirty=args.allow_dirty,
+                          allow_dirty=args.allow_dirty, allow_other_recording=args.allow_other_recording,
                           backend=SweepBackend(args.backend, args.address, args.workers))
     if args.dry_run:
         est = result["estimate"]

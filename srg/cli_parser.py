@@ -28,6 +28,10 @@ def _add_common(p, task=True, sim=True, preset=True, seed=True, out=False, out_r
         p.add_argument("--out", required=out_required, type=Path, help="output path")
 
 
+OTHER_RECORDING_HELP = ("learn from this recording of the demos though the run's first steps or its peers (the other "
+                        "models of its task) learnt from another; the report marks every comparison across recordings")
+
+
 def _train_seed(text: str) -> int:
     try:
         seed = int(text)
@@ -76,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "trains into the run folder's seed-N/")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     p.add_argument("--fresh", action="store_true", help="start the run folder's training again from step 0")
+    p.add_argument("--allow-other-recording", action="store_true", help=OTHER_RECORDING_HELP)
     p.add_argument("--demos", type=Path, default=None, help="demo folder (default data/<preset>/<sim>/<task>/demos)")
     p.add_argument("--threads", type=int, default=max(1, (os.cpu_count() or 1)), help="torch CPU threads")
     p.add_argument("--device", default="auto", help=DEVICE_HELP)
@@ -144,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", default="", help="variants (default: every file in ablations/)")
     p.add_argument("--cores", type=int, default=None, help="cores the stages share (default: this machine's)")
     p.add_argument("--dry-run", action="store_true", help="print what would run and what is done; run nothing")
+    p.add_argument("--allow-other-recording", action="store_true", help="every training: " + OTHER_RECORDING_HELP)
     p.add_argument("--allow-dirty", action="store_true",
                    help="train and sweep from uncommitted code (for development; rows read <commit>+dirty)")
     p.add_argument("--device", default="auto", help=DEVICE_HELP + " (for every stage that runs a network)")

@@ -254,6 +254,7 @@ def _sweep_locked(run: SweepRun) -> dict:
     from tqdm import tqdm
 
     from srg.provenance import git_commit
+    from srg.recordings import run_recording
     from srg.variants import VARIANTS
 
     spec, out, model, split, workers = run.spec, run.out, run.model, run.spec.split, run.workers
@@ -278,6 +279,7 @@ def _sweep_locked(run: SweepRun) -> dict:
     if not cells:
         return {**summary, "wall_seconds": 0.0}
     commit = git_commit()
+    recording = run_recording(Path(spec.checkpoint).parent) or ""  # the demos the model learnt from
     t0 = time.perf_counter()
     successes = 0
     check_model(spec)
@@ -290,7 +292,7 @@ def _sweep_locked(run: SweepRun) -> dict:
         for k, v in outcome.pop("_timings").items():
             seconds_by_part[k] = seconds_by_part.get(k, 0.0) + v
         append_row(out, {**model, "split": split, "exposure_ms": exposure_text(exposure_ms), "trial": trial, **outcome,
-                         "checkpoint": ckpt_hash, "git_commit": commit})
+                         "checkpoint": ckpt_hash, "git_commit": commit, "recording": recording})
         summary["ran"] += 1
         successes += int(outcome["tsr"])
         bar.update()

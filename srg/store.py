@@ -29,7 +29,8 @@ from srg.files import atomic_open, naming
 
 EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "train_seed", "preset", "split", "exposure_ms", "trial",
                   "seed", "placement", "target", "tsr", "grasp_attempts", "grasp_successes", "air_closes", "steps",
-                  "sim_seconds", "wall_seconds", "end_reason", "checkpoint", "git_commit", "device", "precision"]
+                  "sim_seconds", "wall_seconds", "end_reason", "checkpoint", "git_commit", "device", "precision",
+                  "recording"]
 MODEL_KEYS = ("task", "sim", "train_sim", "variant", "train_seed", "preset")  # the rows of one evaluated model
 SPLITS = ("val", "test")  # evaluation seeds: `val` for whatever chooses, `test` for the tables alone
 
@@ -40,9 +41,12 @@ SPLITS = ("val", "test")  # evaluation seeds: `val` for whatever chooses, `test`
 EPISODE_FIELDS_V1 = ["task", "sim", "train_sim", "variant", "preset", "exposure_ms", "trial", "seed", "placement",
                      "tsr", "grasp_attempts", "grasp_successes", "steps", "sim_seconds", "wall_seconds",
                      "end_reason", "checkpoint", "git_commit"]
+# The columns before rows named the demo recording their model learnt from
+# (`srg.data.demos.recording_digest`): unknown, left empty.
+EPISODE_FIELDS_V5 = EPISODE_FIELDS[:-1]
 # The columns before rows named the precision the policy's convolutions ran in: it was the one
 # the policy trained in (its config.json says which), left empty.
-EPISODE_FIELDS_V4 = EPISODE_FIELDS[:-1]
+EPISODE_FIELDS_V4 = EPISODE_FIELDS_V5[:-1]
 # The columns before rows named the episode's target object: every such row is of a task with
 # one target (PickBig), which an empty `target` stands for.
 EPISODE_FIELDS_V3 = [f for f in EPISODE_FIELDS_V4 if f != "target"]
@@ -51,10 +55,11 @@ EPISODE_FIELDS_V2 = EPISODE_FIELDS_V3[:-1]
 # Older headers, and what their rows read as in today's columns; the first append rewrites such
 # a file in today's columns (`prepare_for_append`).
 OLDER_COLUMNS = {tuple(EPISODE_FIELDS_V1): {"train_seed": "0", "split": "val", "air_closes": "", "device": "cpu",
-                                            "target": "", "precision": ""},
-                 tuple(EPISODE_FIELDS_V2): {"device": "cpu", "target": "", "precision": ""},
-                 tuple(EPISODE_FIELDS_V3): {"target": "", "precision": ""},
-                 tuple(EPISODE_FIELDS_V4): {"precision": ""}}
+                                            "target": "", "precision": "", "recording": ""},
+                 tuple(EPISODE_FIELDS_V2): {"device": "cpu", "target": "", "precision": "", "recording": ""},
+                 tuple(EPISODE_FIELDS_V3): {"target": "", "precision": "", "recording": ""},
+                 tuple(EPISODE_FIELDS_V4): {"precision": "", "recording": ""},
+                 tuple(EPISODE_FIELDS_V5): {"recording": ""}}
 
 
 class StoreError(RuntimeError):

@@ -34,6 +34,8 @@ import numpy as np
 import torch
 
 from srg.context import RunContext
+from srg.data.demos import recording_digest
+from srg.recordings import check_recording
 from srg.files import atomic_open, naming, write_json_atomic
 from srg.layout import tasks_key
 from srg.perception import build_augmentation
@@ -170,13 +172,15 @@ def lock_run(out: Path):
 
 def train_policy(task: str, sim: str, variant, ctx: RunContext, seed: int = 0, out: Path | None = None,
                  resume: bool = False, demo_dir: Path | list[Path] | None = None, progress: bool = True,
-                 stop_after: int | None = None, fresh: bool = False) -> dict:
+                 stop_after: int | None = None, fresh: bool = False, allow_other_recording: bool = False) -> dict:
     """Train the model of `variant` that `task` is evaluated with, at the context's preset and on
     its device: on the task's demos, or on the demos of every task the preset trains one policy
     over (`Preset.training_tasks`).
     `stop_after` ends the run early at that step (after writing a checkpoint), which is how the
     resume test interrupts it. A folder that holds a run is continued with `resume` or started
-    again with `fresh`, never overwritten silently."""
+    again with `fresh`, never overwritten silently. The demo recording it learns from
+    (`recording_digest`) is recorded, and must be the one its first steps and its peers (the
+    other models of its task and simulator) learnt from, unless `allow_other_recording`."""
     from tqdm import tqdm
 
     preset, layout = ctx.preset, ctx.layout
@@ -209,12 +213,16 @@ def train_policy(task: str, sim: str, variant, ctx: RunContext, seed: int = 0, o
     precision = precision or here
     if slow := precision_warning(precision, device):
         warnings.warn(slow, RuntimeWarning, stacklevel=2)
+    recording = "+".join(recording_digest(d) for d in demo_dirs)
+    peers = layout.task_runs(sim, task)
+    check_recording(out, demo_dirs, recording, resume, peers if peers in out.parents else None, allow_other_recording)
     run = setup_training(variant, preset, demo_dirs, seed, rank, world, device, precision)
     step = 0
     demos = str(demo_dirs[0]) if len(demo_dirs) == 1 else [str(d) for d in demo_dirs]
     config = {"task": task, "sim": sim, "variant": dataclasses.asdict(variant), "preset": dataclasses.asdict(preset),
               "policy": run.policy.cfg.to_dict(), "prompts": run.data.prompts, "demos": demos, "seed": seed,
-              "world_size": world, "precision": precision, **run.determinism, **describe(device)}
+              "world_size": world, "precision": precision, "recording": recording, **run.determinism,
+              **describe(device)}
     if resume:
         if not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")

@@ -20,6 +20,7 @@ LAYERS = [
     grimp.Layer("recording"),
     grimp.Layer("rollout"),  # the one rollout: eval, cluster and recording all run episodes through it
     grimp.Layer("train", "env"),
+    grimp.Layer("recordings"),  # which demo recording a model learnt from
     grimp.Layer("context"),  # the run context every command builds once: preset, layout, device, split
     grimp.Layer("presets", "store"),
     grimp.Layer("undefined", "files", "registry", "geometry", "config", "blas"),  # the foundations

@@ -33,24 +33,14 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 from srg.blas import environment_for_other_code
-from srg.data.demos import MANIFEST, read_manifest
+from srg.data.demos import MANIFEST, episode_arrays, read_manifest
 from srg.files import write_json_atomic
 from srg.layout import SOURCE_ROOT, Layout
 from srg.provenance import machine, provenance
 
 OUT = SOURCE_ROOT / "results" / "checks" / "demo_digests.json"
-
-
-def _episode_arrays(path: Path):
-    """(name, header, bytes) of each of an episode's arrays, by name; the header is the name,
-    dtype and shape the digest covers before the bytes."""
-    with np.load(path, allow_pickle=False) as episode:
-        for name in sorted(episode.files):
-            array = np.ascontiguousarray(episode[name])
-            yield name, f"{name}|{array.dtype.str}|{array.shape}|".encode(), array.tobytes()
 
 
 def demo_set_digest(demos: Path) -> dict:
@@ -61,7 +51,7 @@ def demo_set_digest(demos: Path) -> dict:
     rows = read_manifest(demos)
     for row in rows:
         episode = hashlib.sha256()
-        for name, head, data in _episode_arrays(demos / row["file"]):
+        for name, head, data in episode_arrays(demos / row["file"]):
             for sha in (whole, episode, arrays.setdefault(name, hashlib.sha256())):
                 sha.update(head)
                 sha.update(data)
@@ -152,8 +142,8 @@ def compare_episodes(demos: Path, again: Path) -> str:
     differ = set()
     rows = read_manifest(again)
     for row in rows:
-        mine = {name: (head, data) for name, head, data in _episode_arrays(demos / row["file"])}
-        theirs = {name: (head, data) for name, head, data in _episode_arrays(again / row["file"])}
+        mine = {name: (head, data) for name, head, data in episode_arrays(demos / row["file"])}
+        theirs = {name: (head, data) for name, head, data in episode_arrays(again / row["file"])}
         differ |= {n for n in {*mine, *theirs} if mine.get(n) != theirs.get(n)}
     return "same" if not differ else f"differs (arrays: {', '.join(sorted(differ))}; {len(rows)} episodes)"
 

@@ -19,6 +19,8 @@ continues where it stopped.
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import os
 import time
 import zipfile
@@ -135,6 +137,46 @@ def read_manifest(out_dir: Path) -> list[dict]:
     return rows
 
 
+DIGEST = "digest.json"
+
+
+def episode_arrays(path: Path):
+    """(name, header, bytes) of each array of one episode file, by name: what a digest reads
+    (the zip's own timestamps and compression do not count)."""
+    with np.load(path, allow_pickle=False) as episode:
+        for name in sorted(episode.files):
+            array = np.ascontiguousarray(episode[name])
+            yield name, f"{name}|{array.dtype.str}|{array.shape}|".encode(), array.tobytes()
+
+
+def recording_digest(out_dir: Path) -> str:
+    """The recording a demo set is: "sha256:" and the first 16 hex digits of the sha256 of its
+    episodes' arrays in the manifest's order. Two recordings of one commit are the same data
+    exactly when their digests are equal (they need not be: `results/checks/demo_digests.json`).
+    Kept in digest.json beside the manifest, and taken again whenever the manifest has changed."""
+    out_dir = Path(out_dir)
+    manifest = (out_dir / MANIFEST).read_bytes()
+    manifest_sha = hashlib.sha256(manifest).hexdigest()
+    cached = out_dir / DIGEST
+    if cached.exists():
+        try:
+            known = json.loads(cached.read_text())
+            if known.get("manifest_sha256") == manifest_sha:
+                return known["recording"]
+        except (ValueError, KeyError, TypeError):
+            pass  # an unreadable cache is taken again
+    whole = hashlib.sha256()
+    rows = read_manifest(out_dir)
+    for row in rows:
+        for _, head, data in episode_arrays(out_dir / row["file"]):
+            whole.update(head)
+            whole.update(data)
+    recording = f"sha256:{whole.hexdigest()[:16]}"
+    write_json_atomic(cached, {"recording": recording, "sha256": whole.hexdigest(), "episodes": len(rows),
+                               "manifest_sha256": manifest_sha})
+    return recording
+
+
 @dataclass
 class DemoSet:
     episodes: list[dict]
@@ -227,7 +269,9 @@ def record_demos(task: str, sim: str, episodes: int, out_dir: Path, image_size=(
     rows = read_manifest(out_dir)
     wall = round(time.perf_counter() - t_start, 2)
     loaded = load_demos(out_dir, only_successful=False, strict=False)  # read everything back: nothing silently broken
+    recording = recording_digest(out_dir) if not loaded.errors else None
     return {"task": task, "sim": sim, "episodes": len(rows), "recorded": len(todo), "recorded_again": rerecorded,
+            "recording": recording,
             "tsr": float(np.mean([r["tsr"] == "1" for r in rows])) if rows else 0.0,
             "steps": int(sum(int(r["steps"]) for r in rows)), "loaded_back": len(loaded.episodes),
             "load_errors": [str(e) for e in loaded.errors], "wall_seconds": wall, "out": str(out_dir)}

@@ -113,10 +113,12 @@ def _sweep_state(ctx: RunContext, sim: str, task: str, variant: str, seed: int, 
 
 
 def table1_stages(ctx: RunContext, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str], cores: int,
-                  backend: SweepBackend = SweepBackend()) -> tuple[list[Stage], dict[str, list[str]]]:
+                  backend: SweepBackend = SweepBackend(),
+                  allow_other_recording: bool = False) -> tuple[list[Stage], dict[str, list[str]]]:
     """Every stage of Table 1 for these simulators, tasks and variants, and the targets of each
     make goal (`table1`, `demos`, `perception`); the stages that run networks run them on the
-    context's device (`srg ... --device`)."""
+    context's device (`srg ... --device`); `allow_other_recording` lets a training learn from
+    another demo recording than its peers (`srg train --allow-other-recording`)."""
     from srg.perception import DEPTH_WEIGHTS, DETECTOR_WEIGHTS
     from srg.variants import VARIANTS, in_paper_order
 
@@ -168,7 +170,7 @@ def table1_stages(ctx: RunContext, sims: Sequence[str], tasks: Sequence[str], va
                 reads = tuple(perception[kind] for kind in VARIANTS.get(v).reads.trained_perception)
                 for seed in range(preset.swept_seeds(task, v)):
                     sweeps.append(_model_stages(stages, ctx, [*at, *dev], sim, task, v, seed, order,
-                                                cores, demos, reads, backend))
+                                                cores, demos, reads, backend, allow_other_recording))
         report = f"report {sim}"
         stages.append(Stage(report, "report", lambda n, sim=sim: _srg("report", *ctx.cli_args(), "--sim", sim),
                             deps=tuple(sweeps)))
@@ -178,7 +180,7 @@ def table1_stages(ctx: RunContext, sims: Sequence[str], tasks: Sequence[str], va
 
 def _model_stages(stages: list[Stage], ctx: RunContext, at: list[str], sim: str, task: str, variant: str,
                   seed: int, order: int, cores: int, train_deps: tuple[str, ...], sweep_deps: tuple[str, ...],
-                  backend: SweepBackend = SweepBackend()) -> str:
+                  backend: SweepBackend = SweepBackend(), allow_other_recording: bool = False) -> str:
     """Add the training and the test sweep of one model (variant, training seed) to `stages`;
     returns the sweep's name. A policy trained over several tasks is one training, which the
     sweeps of all of them wait for."""
@@ -192,7 +194,8 @@ def _model_stages(stages: list[Stage], ctx: RunContext, at: list[str], sim: str,
 
     def train_cmd(n):
         resume = ["--resume"] if (run / "checkpoint.pt").exists() else []
-        return _srg("train", *at, "--variant", variant, *seed_args, "--threads", str(n), *resume)
+        other = ["--allow-other-recording"] if allow_other_recording else []
+        return _srg("train", *at, "--variant", variant, *seed_args, "--threads", str(n), *resume, *other)
 
     def checkpointed() -> tuple[int, int]:
         from srg.train import trained_steps
@@ -310,7 +313,7 @@ PRODUCING = ("demos", "perception", "perception-eval", "train", "sweep", "crosss
 def run_pipeline(goal: str, ctx: RunContext, sims: Sequence[str], tasks: Sequence[str], variants: Sequence[str],
                  cores: int | None = None, dry_run: bool = False, progress: bool = True,
                  allow_dirty: bool = False, source_root: Path | None = None,
-                 backend: SweepBackend = SweepBackend()) -> dict:
+                 backend: SweepBackend = SweepBackend(), allow_other_recording: bool = False) -> dict:
     """Run `goal`'s stages at the context's preset and root, their networks on its device, the
     sweeps' episodes on `backend`. Stages that make what a result
     rests on (demos, perception, training, sweeps) run only from committed code: with code or
@@ -329,7 +332,7 @@ def run_pipeline(goal: str, ctx: RunContext, sims: Sequence[str], tasks: Sequenc
         stages = strip_stages(ctx, sims, tasks)
         targets = [s.name for s in stages]
     else:
-        stages, goals = table1_stages(ctx, sims, tasks, variants, cores, backend)
+        stages, goals = table1_stages(ctx, sims, tasks, variants, cores, backend, allow_other_recording)
         targets = goals["table1"] + crosssim_stages(stages, ctx, sims, tasks, variants, backend) \
             if goal == "crosssim" else goals[goal]
     todo, done = plan(stages, targets)

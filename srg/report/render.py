@@ -62,7 +62,7 @@ def table_markdown(table: Table, description: str | None = None) -> str:
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells)
                            + f" | {_avg_text(table.get(task, v, m, 'AVG'))} |")
     return "\n".join(out) + "\n\n" + seeds_markdown(table) + targets_markdown(table) + grasps_markdown(table) + "\n" \
-        + end_reasons_markdown(table) + "\n" + provenance_markdown(table)
+        + end_reasons_markdown(table) + "\n" + recordings_markdown(table) + "\n" + provenance_markdown(table)
 
 
 def targets_markdown(table: Table) -> str:
@@ -178,15 +178,41 @@ def provenance_markdown(table: Table) -> str:
     out = ["## Where the rows came from", "",
            "Per model and training seed: its rows, the commits they were swept at (rows), the model hashes "
            "(policy checkpoint and the perception weights it reads), and the rows swept from uncommitted code.", "",
-           "| Task | Model | seed | rows | commits | models | rows from uncommitted code |", "|---|---|---|---|---|---|---|"]
+           "| Task | Model | seed | rows | commits | models | demo recording | rows from uncommitted code |",
+           "|---|---|---|---|---|---|---|---|"]
     order = {v: i for i, v in enumerate(ordered_variants(table))}
     for m in sorted(table.provenance(), key=lambda m: (m["task"], order.get(m["variant"], 99), m["train_seed"])):
         commits = ", ".join(f"`{c}` ({n})" for c, n in m["commits"].items())
         models = ", ".join(f"`{c}` ({n})" for c, n in m["checkpoints"].items())
+        recordings = ", ".join(f"`{c}` ({n})" for c, n in m["recordings"].items())
         dirty = f"**{m['dirty_rows']}**" if m["dirty_rows"] else "0"
         out.append(f"| {task_name(m['task'])} | {variant_name(m['variant'])} | {m['train_seed']} | {m['rows']} | "
-                   f"{commits} | {models} | {dirty} |")
+                   f"{commits} | {models} | {recordings} | {dirty} |")
     return "\n".join(out) + "\n"
+
+
+def recordings_text(table: Table, task: str, variants) -> str | None:
+    """"⚠ ..." naming the models of `task` by the demo recording they learnt from, where they
+    learnt from more than one; None where they share one."""
+    task_name, variant_name, _ = display_names()
+    groups = table.recording_groups(task, variants)
+    if len(groups) < 2:
+        return None
+    return f"⚠ {task_name(task)}: " + "; ".join(f"{', '.join(variant_name(v) for v in vs)} `{rec}`"
+                                                for rec, vs in groups.items())
+
+
+def recordings_markdown(table: Table) -> str:
+    """## Demo recordings: a task whose models learnt from different recordings of its demos,
+    whose comparisons therefore compare recordings too."""
+    marks = [m for task in table.tasks if (m := recordings_text(table, task, ordered_variants(table)))]
+    text = ("Each model's trainings learnt from one recording of the demos (its digest, "
+            "`srg.data.demos.recording_digest`; per seed in the provenance below). A comparison between models of "
+            "different recordings compares the recordings too: two recordings of one commit need not be the same "
+            "data.")
+    if not marks:
+        return f"## Demo recordings\n\n{text} Every task's models here learnt from one recording.\n"
+    return f"## Demo recordings\n\n{text} Models of different recordings:\n\n" + "\n".join(f"- {m}" for m in marks) + "\n"
 
 
 def end_reasons_markdown(table: Table) -> str:
@@ -290,12 +316,13 @@ def claims_markdown(table: Table, claims) -> str:
            "seed part in its interval, so a verdict that reads one is about that trained model, not about training "
            "it again: a comparison of a model of several seeds with a model of one counts the first's training luck "
            "only (table1.md's training seeds section shows how far the seeds moved the models trained several "
-           "times).", ""]
+           "times). Demo recordings: \"one\" where the models a verdict reads learnt from one recording of the "
+           "demos; else the models by recording (⚠), whose comparison compares the recordings too.", ""]
     if table.split == "val":
         out += ["**Validation seeds: these verdicts are not held-out results.**", ""]
     if table.preset == "smoke":
         out += ["**Smoke preset: these verdicts mean nothing.**", ""]
-    out += ["| # | Claim (paper) | Verdict | Numbers | Seeds |", "|---|---|---|---|---|"]
+    out += ["| # | Claim (paper) | Verdict | Numbers | Seeds | Demo recordings |", "|---|---|---|---|---|---|"]
     for i, claim in enumerate(claims, 1):
         table.touched.clear()
         verdict, numbers = claim.check(table)
@@ -303,5 +330,6 @@ def claims_markdown(table: Table, claims) -> str:
         by_task = {t: ", ".join(f"{variant_name(v)} {table.seeds(t, v)}" for tt, v in read if tt == t)
                    for t in dict.fromkeys(t for t, _ in read)}
         seeds = "; ".join(f"{task_name(t)}: {models}" for t, models in by_task.items()) or "—"
-        out.append(f"| {i} | {claim.text} | **{verdict}** | {numbers} | {seeds} |")
+        across = [m for t in by_task if (m := recordings_text(table, t, [v for tt, v in read if tt == t]))]
+        out.append(f"| {i} | {claim.text} | **{verdict}** | {numbers} | {seeds} | {'; '.join(across) or 'one'} |")
     return "\n".join(out) + "\n"

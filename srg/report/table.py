@@ -22,6 +22,7 @@ from srg.store import StoreError, is_v1
 from srg.undefined import ONE_TRIAL, is_defined
 
 AVG = "AVG"  # Table 1's last column: the mean over the ten exposures
+UNKNOWN_RECORDING = "unknown"  # rows swept before they named their model's demo recording
 
 METRICS = ("TSR", "GSR")
 
@@ -234,15 +235,33 @@ class Table:
             return None
         return (ca, cb, *paired_difference(ca.estimate, cb.estimate))
 
+    def recording(self, task: str, variant: str) -> str:
+        """The demo recording(s) a model's trainings learnt from (`srg.recordings`), "+"-joined
+        where its seeds learnt from several; UNKNOWN_RECORDING for rows that predate the record."""
+        found = sorted({r.get("recording") or UNKNOWN_RECORDING for r in self.rows
+                        if (r["task"], r["variant"]) == (task, variant)})
+        return " & ".join(found)
+
+    def recording_groups(self, task: str, variants) -> dict[str, list[str]]:
+        """The models of `variants` in `task` by the recording they learnt from: more than one
+        group means their comparisons compare recordings as well as models."""
+        groups: dict[str, list[str]] = {}
+        for v in variants:
+            if self.seeds(task, v):
+                groups.setdefault(self.recording(task, v), []).append(v)
+        return groups
+
     def provenance(self) -> list[dict]:
-        """Per model (task, variant, training seed): its rows, the commits and checkpoints they
-        came from, and how many came from uncommitted code."""
+        """Per model (task, variant, training seed): its rows, the commits, checkpoints and demo
+        recordings they came from, and how many came from uncommitted code."""
         out: dict[tuple, dict] = {}
         for r in self.rows:
             m = out.setdefault((r["task"], r["variant"], int(r["train_seed"])),
                                {"task": r["task"], "variant": r["variant"], "train_seed": int(r["train_seed"]),
-                                "rows": 0, "commits": {}, "checkpoints": {}, "dirty_rows": 0})
+                                "rows": 0, "commits": {}, "checkpoints": {}, "recordings": {}, "dirty_rows": 0})
             m["rows"] += 1
+            recording = r.get("recording") or UNKNOWN_RECORDING
+            m["recordings"][recording] = m["recordings"].get(recording, 0) + 1
             commit = r["git_commit"]
             m["commits"][commit.split("+")[0][:12]] = m["commits"].get(commit.split("+")[0][:12], 0) + 1
             m["checkpoints"][r["checkpoint"]] = m["checkpoints"].get(r["checkpoint"], 0) + 1
