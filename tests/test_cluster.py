@@ -8,7 +8,6 @@ import pytest
 from srg.cluster import ClusterError, check_backend, import_ray
 from srg.context import RunContext
 from srg.eval import sweep
-from srg.layout import Layout
 from srg.presets import PRESETS
 from srg.store import read_rows
 
@@ -33,14 +32,14 @@ def local_ray():
 
 
 def test_ray_rows_equal_the_local_pools(smoke_models, local_ray):
-    once = dict(exposures=[100], trials=2, workers=2, progress=False, layout=Layout("smoke", smoke_models))
-    local = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), out=smoke_models / "local.csv", **once)
-    on_ray = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), out=smoke_models / "ray.csv",
+    once = dict(exposures=[100], trials=2, workers=2, progress=False)
+    local = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE, smoke_models), out=smoke_models / "local.csv", **once)
+    on_ray = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE, smoke_models), out=smoke_models / "ray.csv",
                    backend="ray", **once)
     assert local["ran"] == on_ray["ran"] == 2 and on_ray["backend"] == "ray"
     assert rows_by_cell(smoke_models / "ray.csv") == rows_by_cell(smoke_models / "local.csv")
     # the Ray sweep resumes from its own rows like the local one
-    again = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), out=smoke_models / "ray.csv",
+    again = sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE, smoke_models), out=smoke_models / "ray.csv",
                   backend="ray", **once)
     assert again["ran"] == 0 and again["already_done"] == 2
     assert local_ray.is_initialized()  # a session the caller started is left running

@@ -123,30 +123,31 @@ def test_a_retrained_detector_is_a_different_model(root, tmp_path):
     task_dir = runs / "smoke" / "mujoco" / "pickbig"
     for name in ("dp", "graspprompt", "perception"):
         shutil.copytree(src / name, task_dir / name)
-    once = dict(exposures=[100], trials=1, workers=1, out=tmp_path / "episodes.csv", progress=False,
-                layout=Layout("smoke", tmp_path))
-    dp = sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), **once)
+    once = dict(exposures=[100], trials=1, workers=1, out=tmp_path / "episodes.csv", progress=False)
+    dp = sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, tmp_path), **once)
     assert dp["checkpoint"] == hashlib.sha256((task_dir / "dp" / "checkpoint.pt").read_bytes()).hexdigest()[:16]
-    assert sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), **once)["ran"] == 1
+    assert sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE, tmp_path), **once)["ran"] == 1
     front = load_frames(root / "demos", "train", 0.5, cameras=("front",), every=3)
     train_grasp(front, task_dir / "perception", steps=2, batch=2, lr=1e-3, width=4, augment_prob=0.5, seed=1,
                 progress=False)
-    assert sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), **once)["already_done"] == 1  # DP reads no detector
+    # DP reads no detector
+    assert sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, tmp_path), **once)["already_done"] == 1
     with pytest.raises(EvalError, match="perception weights"):
-        sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), **once)
+        sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE, tmp_path), **once)
     (task_dir / "perception" / "grasp_detector.pt").unlink()
     with pytest.raises(StoreError, match="train it first"):
-        sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE), **once)
+        sweep("pickbig", "mujoco", "graspprompt", RunContext.of(SMOKE, tmp_path), **once)
 
 
 def test_a_sweep_runs_the_policy_in_the_precision_asked_and_its_rows_say_which(root):
-    once = dict(exposures=[100], trials=1, workers=1, progress=False, layout=Layout("smoke", root))
-    sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), out=root / "auto.csv", **once)
-    sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), out=root / "bf16.csv", precision="bf16", **once)
+    once = dict(exposures=[100], trials=1, workers=1, progress=False)
+    sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, root), out=root / "auto.csv", **once)
+    sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, root), out=root / "bf16.csv", precision="bf16", **once)
     assert [r["precision"] for r in read_rows(root / "auto.csv")] == ["fp32"]  # trained in float32
     assert [r["precision"] for r in read_rows(root / "bf16.csv")] == ["bf16"]
     with pytest.raises(ValueError, match="--precision must be one of auto, fp32, bf16"):
-        sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE), out=root / "x.csv", precision="fp16", **once)
+        sweep("pickbig", "mujoco", "dp", RunContext.of(SMOKE, root), out=root / "x.csv", precision="fp16",
+              **once)
 
 
 def test_bad_sweep_inputs_get_clear_errors(root):

@@ -55,8 +55,8 @@ def own(root: Path, name: str) -> Path:
 
 
 def once(root, variant="dp", **kw):
-    args = dict(exposures=[100], trials=1, workers=1, progress=False, layout=Layout("smoke", root))
-    return sweep("pickbig", "mujoco", variant, RunContext.of(SMOKE), **{**args, **kw})
+    args = dict(exposures=[100], trials=1, workers=1, progress=False)
+    return sweep("pickbig", "mujoco", variant, RunContext.of(SMOKE, root), **{**args, **kw})
 
 
 def srg(*args, root=None):
@@ -257,20 +257,20 @@ def test_a_partial_checkpoint_is_swept_only_when_asked_and_marked(root):
 
 
 def test_a_finished_run_is_not_trained_over_and_a_running_one_is_locked(root):
-    layout, run = Layout("smoke", root), own(root, "dp")
+    run = own(root, "dp")
     before = digest(run / "checkpoint.pt")
-    kw = dict(demo_dir=root / "demos", progress=False, layout=layout)
+    kw = dict(demo_dir=root / "demos", progress=False)
     with pytest.raises(ValueError, match="trained 4 of 4 steps; --resume continues it, --fresh"):
-        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), **kw)
+        train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE, root), **kw)
     assert digest(run / "checkpoint.pt") == before
     held = lock_run(run)
     try:
         with pytest.raises(ValueError, match="another training is writing"):
-            train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), fresh=True, **kw)
+            train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE, root), fresh=True, **kw)
     finally:
         held.close()
     assert digest(run / "checkpoint.pt") == before
-    assert train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE), resume=True, **kw)["up_to_date"]
+    assert train_policy("pickbig", "mujoco", VARIANTS.get("dp"), RunContext.of(SMOKE, root), resume=True, **kw)["up_to_date"]
 
 
 def test_a_temporary_file_left_by_a_killed_writer_is_removed_on_the_next_write(root):

@@ -6,7 +6,6 @@ import pytest
 
 from srg.context import RunContext
 from srg.eval import sweep
-from srg.layout import Layout
 from srg.presets import PRESETS
 from srg.recording import parse_episode, read_recording, record_episode, recording_path
 from srg.store import read_rows
@@ -18,9 +17,9 @@ VARIANT = "full"  # every stream: the estimated depth, the detector's box and th
 @pytest.fixture(scope="module")
 def recorded(smoke_models):
     out = smoke_models / "results" / "smoke" / "mujoco" / "episodes.csv"
-    once = dict(exposures=[100], trials=2, workers=1, progress=False, layout=Layout("smoke", smoke_models))
-    summary = sweep("pickbig", "mujoco", VARIANT, RunContext.of(SMOKE), out=out, record=1, **once)
-    plain = sweep("pickbig", "mujoco", VARIANT, RunContext.of(SMOKE), out=smoke_models / "unrecorded.csv", **once)
+    once = dict(exposures=[100], trials=2, workers=1, progress=False)
+    summary = sweep("pickbig", "mujoco", VARIANT, RunContext.of(SMOKE, smoke_models), out=out, record=1, **once)
+    plain = sweep("pickbig", "mujoco", VARIANT, RunContext.of(SMOKE, smoke_models), out=smoke_models / "unrecorded.csv", **once)
     return smoke_models, out, summary, plain
 
 
