@@ -211,7 +211,8 @@ class SrgEnv(gym.Env):
             "seed": self.episode_seed, "placement": self.initial_state.placement,
             "target": self.initial_state.target, "steps": self.steps,
             "end_reason": end_reason, "tsr": int(m.success), "grasp_attempts": m.grasp_attempts,
-            "grasp_successes": m.grasp_successes, "air_closes": m.air_closes, "sim_seconds": self.backend.sim_time,
+            "grasp_successes": m.grasp_successes, "grasp_failures": dict(m.grasp_failures),
+            "air_closes": m.air_closes, "sim_seconds": self.backend.sim_time,
         }
 
 

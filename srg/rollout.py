@@ -161,6 +161,7 @@ def run_episode(env, runner: PolicyRunner, seed: int, exposure_ms: float, record
     runner.tracing = False
     return {"seed": seed, "placement": info["placement"], "target": info["target"], "tsr": info["tsr"],
             "grasp_attempts": info["grasp_attempts"], "grasp_successes": info["grasp_successes"],
+            **{f"grasps_failed_{why}": n for why, n in info["grasp_failures"].items()},
             "air_closes": info["air_closes"], "steps": info["steps"], "sim_seconds": round(info["sim_seconds"], 3),
             "wall_seconds": round(time.perf_counter() - t0, 3), "end_reason": info["end_reason"],
             "device": str(runner.device), "precision": runner.precision,

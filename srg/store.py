@@ -30,7 +30,9 @@ from srg.files import atomic_open, naming
 EPISODE_FIELDS = ["task", "sim", "train_sim", "variant", "train_seed", "preset", "split", "exposure_ms", "trial",
                   "seed", "placement", "target", "tsr", "grasp_attempts", "grasp_successes", "air_closes", "steps",
                   "sim_seconds", "wall_seconds", "end_reason", "checkpoint", "git_commit", "device", "precision",
-                  "recording"]
+                  "recording", "grasps_failed_strategy", "grasps_failed_slip", "grasps_failed_dropped"]
+# an episode's failed grasp attempts by how they failed (srg.tasks.monitor.GRASP_FAILURES)
+GRASP_FAILURE_FIELDS = ("grasps_failed_strategy", "grasps_failed_slip", "grasps_failed_dropped")
 MODEL_KEYS = ("task", "sim", "train_sim", "variant", "train_seed", "preset")  # the rows of one evaluated model
 SPLITS = ("val", "test")  # evaluation seeds: `val` for whatever chooses, `test` for the tables alone
 
@@ -41,9 +43,11 @@ SPLITS = ("val", "test")  # evaluation seeds: `val` for whatever chooses, `test`
 EPISODE_FIELDS_V1 = ["task", "sim", "train_sim", "variant", "preset", "exposure_ms", "trial", "seed", "placement",
                      "tsr", "grasp_attempts", "grasp_successes", "steps", "sim_seconds", "wall_seconds",
                      "end_reason", "checkpoint", "git_commit"]
+# The columns before rows counted how their failed grasp attempts failed: not recorded, empty.
+EPISODE_FIELDS_V6 = EPISODE_FIELDS[:-len(GRASP_FAILURE_FIELDS)]
 # The columns before rows named the demo recording their model learnt from
 # (`srg.data.demos.recording_digest`): unknown, left empty.
-EPISODE_FIELDS_V5 = EPISODE_FIELDS[:-1]
+EPISODE_FIELDS_V5 = EPISODE_FIELDS_V6[:-1]
 # The columns before rows named the precision the policy's convolutions ran in: it was the one
 # the policy trained in (its config.json says which), left empty.
 EPISODE_FIELDS_V4 = EPISODE_FIELDS_V5[:-1]
@@ -54,12 +58,15 @@ EPISODE_FIELDS_V3 = [f for f in EPISODE_FIELDS_V4 if f != "target"]
 EPISODE_FIELDS_V2 = EPISODE_FIELDS_V3[:-1]
 # Older headers, and what their rows read as in today's columns; the first append rewrites such
 # a file in today's columns (`prepare_for_append`).
+_UNRECORDED_FAILURES = dict.fromkeys(GRASP_FAILURE_FIELDS, "")
 OLDER_COLUMNS = {tuple(EPISODE_FIELDS_V1): {"train_seed": "0", "split": "val", "air_closes": "", "device": "cpu",
-                                            "target": "", "precision": "", "recording": ""},
-                 tuple(EPISODE_FIELDS_V2): {"device": "cpu", "target": "", "precision": "", "recording": ""},
-                 tuple(EPISODE_FIELDS_V3): {"target": "", "precision": "", "recording": ""},
-                 tuple(EPISODE_FIELDS_V4): {"precision": "", "recording": ""},
-                 tuple(EPISODE_FIELDS_V5): {"recording": ""}}
+                                            "target": "", "precision": "", "recording": "", **_UNRECORDED_FAILURES},
+                 tuple(EPISODE_FIELDS_V2): {"device": "cpu", "target": "", "precision": "", "recording": "",
+                                            **_UNRECORDED_FAILURES},
+                 tuple(EPISODE_FIELDS_V3): {"target": "", "precision": "", "recording": "", **_UNRECORDED_FAILURES},
+                 tuple(EPISODE_FIELDS_V4): {"precision": "", "recording": "", **_UNRECORDED_FAILURES},
+                 tuple(EPISODE_FIELDS_V5): {"recording": "", **_UNRECORDED_FAILURES},
+                 tuple(EPISODE_FIELDS_V6): dict(_UNRECORDED_FAILURES)}
 
 
 class StoreError(RuntimeError):
@@ -131,6 +138,15 @@ def _range_problem(row: dict, names: dict[str, frozenset]) -> str | None:
         return f"air_closes = {row['air_closes']} is negative"
     if int(row["grasp_successes"]) > int(row["grasp_attempts"]):
         return f"grasp_successes = {row['grasp_successes']} is more than grasp_attempts = {row['grasp_attempts']}"
+    failures = [row.get(f, "") for f in GRASP_FAILURE_FIELDS]
+    if any(failures):  # rows from before they were counted leave them empty
+        try:
+            counts = [int(v) for v in failures]
+        except ValueError:
+            return f"{', '.join(GRASP_FAILURE_FIELDS)} = {', '.join(map(repr, failures))} are not counts"
+        if min(counts) < 0 or sum(counts) > int(row["grasp_attempts"]) - int(row["grasp_successes"]):
+            return (f"{', '.join(GRASP_FAILURE_FIELDS)} = {', '.join(failures)} are not within the "
+                    f"{int(row['grasp_attempts']) - int(row['grasp_successes'])} failed attempt(s)")
     exposure = float(row["exposure_ms"])
     if not (math.isfinite(exposure) and exposure > 0):
         return f"exposure_ms = {row['exposure_ms']!r} is not a positive number of milliseconds"

@@ -205,7 +205,9 @@ HAND_EDITS = [({"tsr": "2"}, "tsr = '2' is not 0 or 1"),
               ({"task": "pickmoon"}, "task = 'pickmoon' is not registered"),
               ({"exposure_ms": "nan"}, "exposure_ms = 'nan' is not a positive number"),
               ({"exposure_ms": "100.0"}, r"the cell \(dp, test, 100.0 ms, trial 0\) is written twice"),
-              ({"checkpoint": "another", "trial": "1"}, "checkpoint another is not the model's of its other rows")]
+              ({"checkpoint": "another", "trial": "1"}, "checkpoint another is not the model's of its other rows"),
+              ({"grasp_attempts": "1", "grasps_failed_slip": "1", "grasps_failed_dropped": "1"},
+               "grasps_failed_strategy, grasps_failed_slip, grasps_failed_dropped = 0, 1, 1 are not within the 1 failed")]
 
 
 @pytest.mark.parametrize("edit,why", HAND_EDITS, ids=[e[1].split(" ")[0] for e in HAND_EDITS])

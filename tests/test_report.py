@@ -301,3 +301,23 @@ def test_shapes_and_orderings_say_when_nothing_is_complete():
 
     table = Table([row("dp", 100, 0, 1, 1, 1)], "cpu", "mujoco")
     assert "Not measured yet" in "\n".join(shapes_and_orderings_markdown(table, {}))
+
+
+def test_successes_without_a_grasp_success_say_why():
+    from conftest import blank_row
+    from srg.report.render import ungrasped_markdown
+
+    def lifted(trial, **fields):
+        return blank_row(**{"variant": "dp", "trial": str(trial), "tsr": "1", "grasp_attempts": "1",
+                            "end_reason": "success", **fields})
+
+    rows = [lifted(0, grasps_failed_strategy="1"), lifted(1, grasps_failed_slip="1"),
+            lifted(2, grasps_failed_dropped="1"), lifted(3),  # an attempt never decided
+            lifted(4, grasp_attempts="0"),  # lifted without an attempt the monitor saw
+            lifted(5, grasps_failed_strategy="", grasps_failed_slip="", grasps_failed_dropped=""),  # before the count
+            lifted(6, grasp_successes="1")]  # a grasp success: not counted here
+    table = Table(rows, "smoke", "mujoco")
+    assert table.ungrasped_successes[("pickbig", "dp")] == {"strategy": 1, "slip": 1, "dropped": 1, "undecided": 1,
+                                                           "no attempt": 1, "not recorded": 1}
+    line = [x for x in ungrasped_markdown(table).splitlines() if x.startswith("| PickBig")][0]
+    assert line.split(" | ")[2:4] == ["7", "6"]  # 7 successes, 6 of them without a grasp success

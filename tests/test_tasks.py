@@ -128,6 +128,7 @@ def test_grasping_off_centre_along_the_long_side_is_still_the_strategy(sim_name)
         for seed in (0, 3):
             info = run_expert(env, seed, grasp_shift=(0.0, 0.022))
             assert info["tsr"] == 1 and info["grasp_attempts"] == 1 and _gsr(info) == 1
+            assert sum(info["grasp_failures"].values()) == 0
     finally:
         env.close()
 
@@ -139,6 +140,7 @@ def test_a_grasp_about_the_wrong_axis_is_not_a_grasp_success(sim_name):
         info = run_expert(env, 2, yaw_offset=np.pi / 2)
         assert info["tsr"] == 1  # the block was lifted, so the zero below is the strategy check
         assert info["grasp_attempts"] == 1 and _gsr(info) == 0
+        assert info["grasp_failures"] == {"strategy": 1, "slip": 0, "dropped": 0}  # and the row says why
     finally:
         env.close()
 

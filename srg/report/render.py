@@ -10,8 +10,8 @@ import csv
 import io
 
 from srg.exposures import EXPOSURES_MS
-from srg.report.table import (ALL_METRICS, AVG, COLUMNS, GSR_PER_TRIAL, METRICS, Cell, Table, _pct, display_names,
-                              ordered_variants, percent, round_half_away)
+from srg.report.table import (ALL_METRICS, AVG, COLUMNS, GSR_PER_TRIAL, METRICS, UNGRASPED, Cell, Table, _pct,
+                              display_names, ordered_variants, percent, round_half_away)
 from srg.undefined import mark
 
 
@@ -62,7 +62,7 @@ def table_markdown(table: Table, description: str | None = None) -> str:
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {m} | " + " | ".join(cells)
                            + f" | {_avg_text(table.get(task, v, m, 'AVG'))} |")
     return "\n".join(out) + "\n\n" + seeds_markdown(table) + targets_markdown(table) + grasps_markdown(table) + "\n" \
-        + end_reasons_markdown(table) + "\n" + recordings_markdown(table) + "\n" + provenance_markdown(table)
+        + end_reasons_markdown(table) + "\n" + ungrasped_markdown(table) + "\n" + recordings_markdown(table) + "\n" + provenance_markdown(table)
 
 
 def targets_markdown(table: Table) -> str:
@@ -213,6 +213,27 @@ def recordings_markdown(table: Table) -> str:
     if not marks:
         return f"## Demo recordings\n\n{text} Every task's models here learnt from one recording.\n"
     return f"## Demo recordings\n\n{text} Models of different recordings:\n\n" + "\n".join(f"- {m}" for m in marks) + "\n"
+
+
+def ungrasped_markdown(table: Table) -> str:
+    """## Successes without a grasp success: per model, why its successful episodes record no
+    successful grasp (`srg.report.table.UNGRASPED`)."""
+    task_name, variant_name, _ = display_names()
+    out = ["## Successes without a grasp success", "",
+           "Successful episodes of each model with no successful grasp, by why: an attempt made with another strategy "
+           "than the task's (lifted all the same), one that slipped in the hand or was dropped before the lift, "
+           "attempts never decided (the task succeeded before the grasp's lift, or the gripper let go), no attempt, "
+           "or rows from before these were counted.", "",
+           "| Task | Model | successes | without a grasp success | " + " | ".join(UNGRASPED) + " |",
+           "|" + "---|" * (4 + len(UNGRASPED))]
+    for task in table.tasks:
+        for v in ordered_variants(table):
+            why = table.ungrasped_successes.get((task, v))
+            if why:
+                done = sum(int(r["tsr"]) for r in table.rows if (r["task"], r["variant"]) == (task, v))
+                out.append(f"| {task_name(task)} | {variant_name(v)} | {done} | {sum(why.values())} | "
+                           + " | ".join(str(why[w]) for w in UNGRASPED) + " |")
+    return "\n".join(out) + "\n"
 
 
 def end_reasons_markdown(table: Table) -> str:

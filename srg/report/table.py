@@ -33,6 +33,24 @@ GSR_PER_TRIAL = "GSR per trial"
 ALL_METRICS = METRICS + (GSR_PER_TRIAL,)
 
 
+# Why a successful episode has no successful grasp: an attempt failed the task's strategy,
+# slipped or was dropped (srg.tasks.monitor.GRASP_FAILURES, in that order of precedence), its
+# attempts were never decided (the episode succeeded before the grasp's lift, or the gripper let
+# go), there was no attempt, or the row predates the count.
+UNGRASPED = ("strategy", "slip", "dropped", "undecided", "no attempt", "not recorded")
+
+
+def _ungrasped(row: dict) -> str:
+    if int(row["grasp_attempts"]) == 0:
+        return "no attempt"
+    if not row.get("grasps_failed_strategy"):
+        return "not recorded"
+    for why in ("strategy", "slip", "dropped"):
+        if int(row[f"grasps_failed_{why}"]) > 0:
+            return why
+    return "undecided"
+
+
 def _outcome(row: dict, metric: str) -> tuple[int, int]:
     """(successes, attempts) that one episode adds to a metric."""
     if metric == "TSR":
@@ -106,6 +124,8 @@ class Table:
         self.outcomes: dict[tuple[str, str], dict[str, dict[int, dict]]] = {}
         self.end_reasons: dict[tuple[str, str], dict[str, int]] = {}  # (task, variant) -> reason -> episodes
         self.air_closes: dict[tuple[str, str], list[int]] = {}
+        # (task, variant) -> why its successful episodes have no successful grasp -> episodes
+        self.ungrasped_successes: dict[tuple[str, str], dict[str, int]] = {}
         # task -> trial -> the object the trial asks for (tasks whose episodes name one; the
         # rows of a one-target task leave it empty)
         self.targets: dict[str, dict[int, str]] = {}
@@ -121,6 +141,9 @@ class Table:
                 by_seed.setdefault(int(r["train_seed"]), {})[cell] = _outcome(r, metric)
             if not is_v1(r):
                 self.air_closes.setdefault(model, []).append(int(r["air_closes"]))
+            if r["tsr"] == "1" and int(r["grasp_successes"]) == 0:
+                why = self.ungrasped_successes.setdefault(model, dict.fromkeys(UNGRASPED, 0))
+                why[_ungrasped(r)] += 1
         self.tasks = sorted({t for t, _ in self.outcomes})
         self.variants = sorted({v for _, v in self.outcomes})
         self.touched: set[tuple[str, str]] = set()  # models read since it was last cleared (claims' seed counts)

@@ -18,6 +18,11 @@ from srg.sim.robot import FINGER_LINKS, HAND_LINK, panda_kinematics
 # object (knocked or thrown off the table), the physics diverged.
 END_REASONS = ("success", "time_limit", "wrong_object", "object_lost", "sim_unstable")
 
+# How a decided grasp attempt failed: the settled grasp was not the task's strategy, the object
+# slipped in the hand during the lift, or the hold was lost before the lift completed. An attempt
+# the episode ends on, or that the gripper lets go of by opening, is undecided, none of these.
+GRASP_FAILURES = ("strategy", "slip", "dropped")
+
 
 # How a closing of the gripper is read (control steps of 0.1 s; the fingers close 2 cm a step).
 ATTEMPT_DISTANCE = 0.02  # a close with the TCP this near an object (its bounding box) is an attempt
@@ -64,6 +69,7 @@ class EpisodeMonitor:
         self.rest_z = {name: backend.body_pose(name)[0][2] for name in self.present}
         self.grasp_attempts = 0
         self.grasp_successes = 0
+        self.grasp_failures = dict.fromkeys(GRASP_FAILURES, 0)
         self.air_closes = 0
         self.success = False
         self.end_reason: str | None = None
@@ -193,6 +199,7 @@ class EpisodeMonitor:
         if not held:
             if c.established:
                 c.done = True  # dropped, or never squared in the hand, before the lift completed
+                self.grasp_failures["dropped"] += 1
             return
         c.established = True
         if not c.judged:
@@ -203,10 +210,12 @@ class EpisodeMonitor:
             c.hand_T_obj = self.in_hand(self.target)
             if not c.strategy_ok:
                 c.done = True
+                self.grasp_failures["strategy"] += 1
             return
         slip = np.linalg.norm(self.in_hand(self.target)[:3, 3] - c.hand_T_obj[:3, 3])
         if slip > task.slip_tolerance:
             c.done = True
+            self.grasp_failures["slip"] += 1
         elif self.height_above_rest(self.target) >= task.grasp_lift:
             c.done = True
             self.grasp_successes += 1
