@@ -108,6 +108,14 @@ class EvalSection:
 
 
 @dataclass(frozen=True)
+class PipelineSection:
+    # A stage whose log and progress have not changed for this long is reported as stalled
+    # (every stage writes a progress line at least each episode or training step).
+    stall_minutes: float = 30.0
+    stage_hours: float = 0.0  # a stage running longer is stopped as failed; 0: no limit
+
+
+@dataclass(frozen=True)
 class Preset:
     name: str
     description: str
@@ -116,6 +124,7 @@ class Preset:
     perception: PerceptionSection
     policy: PolicySection
     eval: EvalSection
+    pipeline: PipelineSection = field(default_factory=PipelineSection)
     extends: str = ""  # the preset this one changes ("" for a preset of its own)
 
     @property
@@ -207,6 +216,9 @@ def load_preset(path: Path) -> Preset:
     if not 0 < preset.perception.train_fraction < 1:
         raise ConfigError(f"{path}: [perception] train_fraction must be between 0 and 1 (the rest is held out), "
                           f"got {preset.perception.train_fraction}")
+    if not preset.pipeline.stall_minutes > 0 or preset.pipeline.stage_hours < 0:
+        raise ConfigError(f"{path}: [pipeline] stall_minutes must be positive and stage_hours 0 (no limit) or "
+                          f"positive, got {preset.pipeline.stall_minutes} and {preset.pipeline.stage_hours}")
     if preset.eval.max_steps < 0:
         raise ConfigError(f"{path}: [eval] max_steps must be 0 (each task's own) or a number of control steps, "
                           f"got {preset.eval.max_steps}")

@@ -496,3 +496,46 @@ def test_the_crosssim_goal_sweeps_each_model_in_the_other_simulator_once_it_is_t
     ray = SweepBackend("ray", "auto", 16)
     assert ray.args(1) == ["--backend", "ray", "--address", "auto", "--workers", "16"] and ray.cores(SMOKE) == (1, 1)
     assert SweepBackend().args(2) == ["--workers", "2"]
+
+
+def quiet_stage(tmp: Path, name: str, prints: int, then_sleep: float) -> Stage:
+    """A stage that writes `prints` lines a tenth of a second apart, then nothing for `then_sleep` s."""
+    code = f"import sys, time\nfor i in range({prints}):\n    print(i, flush=True); time.sleep(0.1)\ntime.sleep({then_sleep})"
+    return Stage(name, "sweep", lambda n: [sys.executable, "-c", code])
+
+
+def test_a_stage_that_writes_nothing_for_the_stall_time_is_reported_and_one_past_its_limit_fails(tmp_path):
+    from srg.pipeline.events import log_events
+
+    log = tmp_path / "logs"
+    quiet = quiet_stage(tmp_path, "sweep quiet", prints=3, then_sleep=2.5)
+    busy = quiet_stage(tmp_path, "sweep busy", prints=25, then_sleep=0.0)
+    result = Scheduler([quiet, busy], 2, log, poll_seconds=0.02, status_seconds=0.1, show_progress=False,
+                       stall_seconds=1.0).run(["sweep quiet", "sweep busy"])
+    assert sorted(result.ran) == ["sweep busy", "sweep quiet"]  # a stall is reported, not ended
+    events = [(what, text) for _, what, text in log_events(log / "pipeline.log")]
+    stalled = [text for what, text in events if what == "stalled"]
+    assert len(stalled) == 1 and stalled[0].startswith("sweep quiet: no output or progress for")
+
+    hung = quiet_stage(tmp_path, "sweep hung", prints=1, then_sleep=60.0)
+    t0 = time.perf_counter()
+    result = Scheduler([hung], 1, log, poll_seconds=0.02, status_seconds=0.1, show_progress=False,
+                       limit_seconds=1.0).run(["sweep hung"])
+    assert result.failed == ["sweep hung"] and time.perf_counter() - t0 < 30
+    events = [(what, text) for _, what, text in log_events(log / "pipeline.log")]
+    assert [w for w, _ in events].count("timeout") == 1
+    assert any(w == "failed" and "stopped at the stage time limit of 0m01s" in t for w, t in events)
+
+
+def test_a_preset_sets_the_stall_time_and_the_stage_limit_and_refuses_nonsense(tmp_path):
+    from srg.config import ConfigError
+    from srg.presets import PRESET_DIR, load_preset
+
+    for name in PRESETS.names():
+        p = PRESETS.get(name).pipeline
+        assert p.stall_minutes > 0 and p.stage_hours >= 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text('extends = "smoke"\nname = "bad"\n\n[pipeline]\nstall_minutes = 0\n')
+    (tmp_path / "smoke.toml").write_text((PRESET_DIR / "smoke.toml").read_text())
+    with pytest.raises(ConfigError, match=r"\[pipeline\] stall_minutes must be positive"):
+        load_preset(bad)

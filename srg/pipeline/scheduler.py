@@ -8,6 +8,7 @@ child on a signal. It knows nothing of srg's commands (`srg.pipeline.stages` bui
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -16,6 +17,8 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from srg.pipeline.events import ALIVE_SECONDS, finished_seconds_by_kind, read_event_log
+
+STOP_GRACE_SECONDS = 30.0  # a stage past its time limit gets this long to stop on SIGTERM, then SIGKILL
 from srg.signals import raise_stopped_on_signals
 
 # What starts first among stages that are ready at the same time (lower first). Demos and
@@ -58,6 +61,11 @@ class _Running:
     log: object
     start_units: int | None = None  # the stage's progress when it started, which its ETA's rate counts from
     counted_from: float | None = None  # when start_units was read, if not at `started`
+    activity: tuple | None = None  # (log size, progress units) when last seen to change
+    active_at: float = 0.0
+    stalled: bool = False  # reported as writing nothing for the stall time
+    timed_out: bool = False  # ended for running past the stage time limit
+    stop_sent_at: float | None = None
 
 
 @dataclass
@@ -150,7 +158,12 @@ class Scheduler:
     or in earlier ones of the same log (a resumed stage counts with its earlier segments)."""
 
     def __init__(self, stages: Sequence[Stage], cores: int, log_dir: Path, poll_seconds: float = 0.2,
-                 show_progress: bool = True, status_seconds: float = 2.0, alive_seconds: float = ALIVE_SECONDS):
+                 show_progress: bool = True, status_seconds: float = 2.0, alive_seconds: float = ALIVE_SECONDS,
+                 stall_seconds: float | None = None, limit_seconds: float | None = None):
+        """`stall_seconds`: a running stage whose log and progress have not changed for this long
+        is reported ("stalled" in the event log, on the progress line) until they change again;
+        `limit_seconds`: a stage running longer is stopped and counted as failed. None: neither."""
+        self.stall_seconds, self.limit_seconds = stall_seconds, limit_seconds
         self.stages = list(stages)
         self.alive_seconds = alive_seconds
         self.cores = max(1, int(cores))
@@ -204,6 +217,8 @@ class Scheduler:
                         self._event("done", f"{name} ({_fmt_seconds(seconds)})")
                     else:
                         result.failed.append(name)
+                        if r.timed_out:
+                            code = f"{code}, stopped at the stage time limit of {_fmt_seconds(self.limit_seconds)}"
                         self._event("failed", f"{name} exit {code}; log {self._log_path(r.stage)}")
                         tail = self._log_path(r.stage).read_text(errors="replace").strip().splitlines()[-3:]
                         bar.write(f"{name} failed (exit {code}), log {self._log_path(r.stage)}:\n  "
@@ -225,6 +240,7 @@ class Scheduler:
                     self._event("alive", ", ".join(running) or "-")
                     last_alive = time.perf_counter()
                 if time.perf_counter() - last_status >= self.status_seconds:
+                    self._watch(running, bar)
                     bar.set_postfix_str(self._status(running, pending), refresh=True)
                     last_status = time.perf_counter()
                 time.sleep(self.poll)
@@ -233,7 +249,7 @@ class Scheduler:
                 r.process.terminate()
             for r in running.values():
                 try:
-                    r.process.wait(timeout=30)
+                    r.process.wait(timeout=STOP_GRACE_SECONDS)
                 except subprocess.TimeoutExpired:
                     r.process.kill()
                 self._event("stopped", r.stage.name)
@@ -263,6 +279,33 @@ class Scheduler:
         units = stage.progress()[0] if stage.progress else None
         return _Running(stage, process, cores, time.perf_counter(), log, units)
 
+    def _watch(self, running: dict[str, _Running], bar) -> None:
+        """Report a stage that has written nothing and made no progress for `stall_seconds`, and
+        stop one that has run past `limit_seconds` (its exit then counts as a failure)."""
+        now = time.perf_counter()
+        for name, r in running.items():
+            try:
+                units = r.stage.progress()[0] if r.stage.progress else None
+            except (OSError, ValueError, KeyError):
+                units = None
+            activity = (self._log_path(r.stage).stat().st_size, units)
+            if activity != r.activity:
+                if r.stalled:
+                    self._event("resumed", f"{name} after {_fmt_seconds(now - r.active_at)} without output")
+                r.activity, r.active_at, r.stalled = activity, now, False
+            elif self.stall_seconds and not r.stalled and now - r.active_at >= self.stall_seconds:
+                r.stalled = True
+                self._event("stalled", f"{name}: no output or progress for {_fmt_seconds(now - r.active_at)}")
+                bar.write(f"srg pipeline: warning: {name} has written nothing for {_fmt_seconds(now - r.active_at)} "
+                          f"(stopped, or hung?); its log: {self._log_path(r.stage)}", file=sys.stderr)
+            if self.limit_seconds and not r.timed_out and now - r.started >= self.limit_seconds:
+                r.timed_out, r.stop_sent_at = True, now
+                self._event("timeout", f"{name} ran {_fmt_seconds(now - r.started)}, past the stage time limit")
+                r.process.terminate()  # its own signal handler stops its workers; counted as failed on exit
+                r.process.send_signal(signal.SIGCONT)  # a stopped process takes the signal only once it runs
+            elif r.timed_out and now - r.stop_sent_at >= STOP_GRACE_SECONDS:
+                r.process.kill()  # it did not stop on the signal
+
     def _dependants(self, failed: str, pending: dict[str, Stage]) -> list[str]:
         out, frontier = [], {failed}
         while frontier:
@@ -283,6 +326,8 @@ class Scheduler:
         for name, r in running.items():
             elapsed = time.perf_counter() - r.started
             eta, text = None, f"{name} [{r.cores}c {_fmt_seconds(elapsed)}"
+            if r.stalled:
+                text += f" STALLED {_fmt_seconds(time.perf_counter() - r.active_at)}"
             if r.stage.progress is not None:
                 try:
                     now, total = r.stage.progress()

@@ -352,6 +352,9 @@ def run_pipeline(goal: str, ctx: RunContext, sims: Sequence[str], tasks: Sequenc
         raise PipelineError(f"code or configs differ from the commit ({shown}); a result must come from committed "
                             "code: commit them, or pass --allow-dirty (make ALLOW_DIRTY=1), which marks every row "
                             "it writes '<commit>+dirty'")
-    result = Scheduler(stages, cores, layout.pipeline_logs(), show_progress=progress).run(targets, (todo, done))
+    limits = preset.pipeline
+    result = Scheduler(stages, cores, layout.pipeline_logs(), show_progress=progress,
+                       stall_seconds=60 * limits.stall_minutes,
+                       limit_seconds=3600 * limits.stage_hours or None).run(targets, (todo, done))
     return {"goal": goal, "preset": preset.name, "sims": list(sims), "tasks": list(tasks),
             "variants": list(variants), "cores": cores, "logs": str(layout.pipeline_logs()), **result.to_dict()}
