@@ -122,7 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="Table 1, its comparison with the paper, plots and claims from episodes.csv")
     _add_common(p, task=False, seed=False)
-    p.add_argument("--episodes", type=Path, default=None, help="default: results/<preset>/<sim>/episodes.csv")
+    p.add_argument("--episodes", type=Path, default=None,
+                   help="the rows to report (default: results/<preset>/<sim>/episodes.csv under --root); the report "
+                        "goes beside them, the perception curves it plots come from --root")
     p.add_argument("--split", choices=["test", "val"], default="test",
                    help="the rows a table is made of (a table never mixes splits); val writes to val/")
     p.add_argument("--crosssim", action="store_true",
