@@ -73,7 +73,7 @@ def test_claims_markdown_names_tasks_and_models_as_table1_does_and_each_tasks_se
     text = claims_markdown(Table(pickbig + pickcup, "cpu", "mujoco"), CLAIMS[:1])
     line = next(x for x in text.splitlines() if x.startswith("| 1 |"))
     assert "PickBig: Ours 100 vs DP 10" in line and "PickCup: Ours 100 vs DP 10" in line
-    assert line.endswith("| PickBig: DP 1, Ours 1; PickCup: DP 1, Ours 1 |")
+    assert line.endswith("| PickBig: DP 1, Ours 1; PickCup: DP 1, Ours 1 | one |")  # one demo recording
 
 
 def test_a_claim_over_every_task_is_not_evaluated_while_a_task_lacks_the_model_and_fails_on_one_counterexample():
