@@ -66,7 +66,7 @@ def log_events(path: Path):
         except ValueError:  # not an event (a line someone added by hand)
             continue
         rest = line[20:]
-        what = "not run" if rest.startswith("not run") else rest.split(" ", 1)[0]
+        what = next((w for w in ("not run", "ran on") if rest.startswith(w)), rest.split(" ", 1)[0])
         yield at, what, rest[8:].strip() if len(rest) > 8 else ""
 
 

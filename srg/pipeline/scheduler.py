@@ -159,10 +159,14 @@ class Scheduler:
 
     def __init__(self, stages: Sequence[Stage], cores: int, log_dir: Path, poll_seconds: float = 0.2,
                  show_progress: bool = True, status_seconds: float = 2.0, alive_seconds: float = ALIVE_SECONDS,
-                 stall_seconds: float | None = None, limit_seconds: float | None = None):
+                 stall_seconds: float | None = None, limit_seconds: float | None = None, executor=None):
         """`stall_seconds`: a running stage whose log and progress have not changed for this long
         is reported ("stalled" in the event log, on the progress line) until they change again;
-        `limit_seconds`: a stage running longer is stopped and counted as failed. None: neither."""
+        `limit_seconds`: a stage running longer is stopped and counted as failed. None: neither.
+        `executor`: where the stages run (`srg.pipeline.executors`; default: processes here)."""
+        from srg.pipeline.executors import LocalExecutor
+
+        self.executor = executor or LocalExecutor()
         self.stall_seconds, self.limit_seconds = stall_seconds, limit_seconds
         self.stages = list(stages)
         self.alive_seconds = alive_seconds
@@ -209,6 +213,7 @@ class Scheduler:
                     seconds = time.perf_counter() - r.started
                     result.seconds[name] = seconds
                     del running[name]
+                    self._event("ran on", f"{name} {self.executor.where(r.process)}")
                     bar.update()
                     if code == 0:
                         self._took.setdefault(r.stage.kind, []).append(self._earlier.get(name, 0.0) + seconds)
@@ -275,7 +280,7 @@ class Scheduler:
         log = open(self._log_path(stage), "a", buffering=1)
         log.write(f"\n# {time.strftime('%Y-%m-%dT%H:%M:%S')} {' '.join(argv)}\n")
         self._event("start", f"{stage.name} on {cores} core(s): {' '.join(argv)}")
-        process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        process = self.executor.start(argv, log, cores)
         units = stage.progress()[0] if stage.progress else None
         return _Running(stage, process, cores, time.perf_counter(), log, units)
 
