@@ -15,6 +15,7 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -34,12 +35,22 @@ class LocalExecutor:
         pass
 
 
+def _die_with_parent() -> None:
+    """In the command's process, before it runs: SIGTERM when the task's worker dies (a forced
+    cancel or a lost worker), so that no command outlives its task (Linux's PR_SET_PDEATHSIG)."""
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
+
+
 def run_stage_command(argv: list[str], log_path: str) -> tuple[int, str]:
     """A stage's command on this node, its output appended to `log_path`: (exit code, node).
-    Interrupted (a Ray cancel), it stops the command's process group and raises again."""
+    Interrupted (a Ray cancel), it stops the command's process group and raises again; killed
+    (a forced cancel), its command is sent SIGTERM by the kernel."""
     with open(log_path, "a", buffering=1) as log:
         process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                   start_new_session=True)
+                                   start_new_session=True,
+                                   preexec_fn=_die_with_parent if sys.platform == "linux" else None)
         try:
             while process.poll() is None:  # Python between waits, where Ray's cancel is raised
                 time.sleep(0.2)
@@ -60,6 +71,7 @@ class RayStage:
         self.ray, self.ref = ray, ref
         self.returncode: int | None = None
         self.node: str | None = None
+        self.stop_asked_at: float | None = None
 
     def poll(self) -> int | None:
         if self.returncode is None and self.ray.wait([self.ref], timeout=0)[0]:
@@ -74,6 +86,9 @@ class RayStage:
     def wait(self, timeout: float | None = None) -> int:
         end = None if timeout is None else time.monotonic() + timeout
         while self.poll() is None:
+            if self.stop_asked_at is not None and time.monotonic() - self.stop_asked_at >= STOP_SECONDS:
+                self.kill()  # the interrupt did not reach the task: end its worker (its command goes too)
+                self.stop_asked_at = None
             if end is not None and time.monotonic() >= end:
                 raise subprocess.TimeoutExpired("ray task", timeout)
             time.sleep(0.1)
@@ -81,6 +96,7 @@ class RayStage:
 
     def terminate(self) -> None:
         self.ray.cancel(self.ref)  # KeyboardInterrupt in the task: it stops its command's group
+        self.stop_asked_at = time.monotonic()
 
     def kill(self) -> None:
         self.ray.cancel(self.ref, force=True)
