@@ -230,7 +230,7 @@ def ungrasped_markdown(table: Table) -> str:
         for v in ordered_variants(table):
             why = table.ungrasped_successes.get((task, v))
             if why:
-                done = sum(int(r["tsr"]) for r in table.rows if (r["task"], r["variant"]) == (task, v))
+                done = sum(k for cells in table.outcomes[(task, v)]["TSR"].values() for k, _ in cells.values())
                 out.append(f"| {task_name(task)} | {variant_name(v)} | {done} | {sum(why.values())} | "
                            + " | ".join(str(why[w]) for w in UNGRASPED) + " |")
     return "\n".join(out) + "\n"

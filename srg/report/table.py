@@ -126,6 +126,7 @@ class Table:
         self.air_closes: dict[tuple[str, str], list[int]] = {}
         # (task, variant) -> why its successful episodes have no successful grasp -> episodes
         self.ungrasped_successes: dict[tuple[str, str], dict[str, int]] = {}
+        self._recordings: dict[tuple[str, str], set[str]] = {}  # (task, variant) -> demo recordings
         # task -> trial -> the object the trial asks for (tasks whose episodes name one; the
         # rows of a one-target task leave it empty)
         self.targets: dict[str, dict[int, str]] = {}
@@ -135,6 +136,7 @@ class Table:
             model = (r["task"], r["variant"])
             reasons = self.end_reasons.setdefault(model, {})
             reasons[r["end_reason"]] = reasons.get(r["end_reason"], 0) + 1
+            self._recordings.setdefault(model, set()).add(r.get("recording") or UNKNOWN_RECORDING)
             cell = (float(r["exposure_ms"]), int(r["trial"]))
             for metric in ALL_METRICS:
                 by_seed = self.outcomes.setdefault(model, {}).setdefault(metric, {})
@@ -261,9 +263,7 @@ class Table:
     def recording(self, task: str, variant: str) -> str:
         """The demo recording(s) a model's trainings learnt from (`srg.recordings`), "+"-joined
         where its seeds learnt from several; UNKNOWN_RECORDING for rows that predate the record."""
-        found = sorted({r.get("recording") or UNKNOWN_RECORDING for r in self.rows
-                        if (r["task"], r["variant"]) == (task, variant)})
-        return " & ".join(found)
+        return " & ".join(sorted(self._recordings.get((task, variant), ())))
 
     def recording_groups(self, task: str, variants) -> dict[str, list[str]]:
         """The models of `variants` in `task` by the recording they learnt from: more than one
@@ -324,9 +324,13 @@ COLUMNS = [f"{t:g}" for t in EXPOSURES_MS] + [AVG]
 _DENOMINATOR = 10**9
 
 
+def _exact(x: float | Fraction) -> Fraction:
+    return x if isinstance(x, Fraction) else Fraction(x).limit_denominator(_DENOMINATOR)
+
+
 def round_half_away(x: float | Fraction, digits: int = 0, sign: bool = False) -> str:
     """`x` to `digits` decimals, exact halves away from zero; `sign`: "+" before a positive value."""
-    exact = x if isinstance(x, Fraction) else Fraction(x).limit_denominator(_DENOMINATOR)
+    exact = _exact(x)
     scaled = abs(exact) * 10**digits
     units = math.floor(scaled + Fraction(1, 2))
     negative = exact < 0 and units != 0
@@ -340,8 +344,7 @@ def percent(x: float | None, digits: int = 0, sign: bool = False) -> str:
     is none (missing, NaN); `round_half_away` to `digits` decimals."""
     if x is None or x != x:
         return "—"
-    return round_half_away(100 * (x if isinstance(x, Fraction) else Fraction(x).limit_denominator(_DENOMINATOR)),
-                           digits, sign)
+    return round_half_away(100 * _exact(x), digits, sign)
 
 
 def _pct(c: Cell | None, digits: int = 0) -> str:
